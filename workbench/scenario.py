@@ -1,0 +1,274 @@
+"""The scenario: every parameter of the paper's setup in one frozen, validated object.
+
+Defaults are the paper's values where it states them (Sections III-B, VII) and documented
+choices where it does not (see ``../shared/PAPER_NOTES.md``); each unstated one says so in
+``UNSTATED`` so reports can flag it. Construct with keyword overrides, ``Scenario(N=30)``,
+derive with ``scenario.replace(mass=600.0)``, persist with ``to_toml`` / ``from_toml``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from .state import NU, NX
+
+#: The paper's literal initial state (Section III-B), SI units and rad.
+PAPER_X0: tuple[float, ...] = (
+    -50.0, 40.3, -10.5, 0.01, 0.02, 0.04, 0.03, -0.06, 0.01, 0.005, 0.003, 0.002,
+)
+
+LinearizationPoint = Literal["target", "x0"]
+QBiasMode = Literal["calibrate-poles", "given"]
+DelayChannel = Literal["actuator", "measurement"]
+DelaySchedule = Literal["none", "constant", "random", "alternating"]
+DisturbanceModel = Literal["paper-box", "delay-induced", "linearization-residual", "ellipsoidal"]
+
+_CHOICES: dict[str, tuple[str, ...]] = {
+    "euler": ("ZYX",),
+    "linearization": ("target", "x0"),
+    "q_bias_mode": ("calibrate-poles", "given"),
+    "delay_channel": ("actuator", "measurement"),
+    "delay_schedule": ("none", "constant", "random", "alternating"),
+    "disturbance_model": ("paper-box", "delay-induced", "linearization-residual", "ellipsoidal"),
+}
+
+#: Parameters the paper does not state, with the reason for the default (PAPER_NOTES).
+UNSTATED: dict[str, str] = {
+    "mass": "from ||B_v|| ~ Ts/m ~ 4e-3 (Sec. III-B)",
+    "inertia": "isotropic 100 kg m^2, from ||B_w|| ~ Ts/J ~ 2e-2 (Sec. III-B)",
+    "r_off": "order of a centimetre per axis, suggested by the 0.13 N m peak torque",
+    "euler": "ZYX (yaw-pitch-roll) convention, not stated",
+    "linearization": "target at rest; the paper's literal x0 contradicts its own 'at rest' text",
+    "q_bias": "not stated; calibrated to the paper's closed-loop poles by default",
+    "r_weights": "only cond(R) = 10 is stated; forces weighted 10x torques",
+    "x_min": "state bounds not stated; generous box that is inactive on the paper's manoeuvre",
+    "du_max": "bound on input change per step for the delay-induced disturbance model",
+}
+
+
+def _vec(name: str, value: Any, n: int) -> tuple[float, ...]:
+    arr = np.asarray(value, dtype=float).reshape(-1) if np.ndim(value) else None
+    if arr is None or arr.size != n:
+        got = "a scalar" if arr is None else f"length {arr.size}"
+        raise ValueError(f"Scenario.{name}: expected a vector of length {n}, got {got}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"Scenario.{name}: every entry must be finite (no NaN or inf)")
+    return tuple(float(a) for a in arr)
+
+
+def _positive(name: str, value: Any, *, integer: bool = False, minimum: float = 0.0,
+              strict: bool = True) -> Any:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"Scenario.{name}: expected a number, got {value!r}") from None
+    ok = math.isfinite(v) and (v > minimum if strict else v >= minimum)
+    if integer and (not ok or v != int(v)):
+        rel = ">" if strict else ">="
+        raise ValueError(f"Scenario.{name}: expected an integer {rel} {minimum:g}, got {value!r}")
+    if not ok:
+        rel = ">" if strict else ">="
+        raise ValueError(f"Scenario.{name}: must be finite and {rel} {minimum:g}, got {value!r}")
+    return int(v) if integer else v
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Every parameter of the paper's setup (SI units, angles in rad).
+
+    Attributes are validated on construction; a bad value raises ``ValueError`` naming the
+    field and its allowed range.
+    """
+
+    # --- plant (Sec. III-A) ---
+    mass: float = 500.0
+    """Chaser mass m (kg). Unstated; from ‖B_v‖ ≈ Ts/m ≈ 4e-3."""
+    inertia: tuple[tuple[float, float, float], ...] = ((100.0, 0, 0), (0, 100.0, 0), (0, 0, 100.0))
+    """Inertia J (kg·m²), symmetric positive definite. Unstated; from ‖B_ω‖ ≈ Ts/J."""
+    r_off: tuple[float, float, float] = (0.01, 0.01, 0.01)
+    """Thruster offset (m): torque coupling τ_c = r_off × F_body. Unstated."""
+    euler: str = "ZYX"
+    """Euler convention: R(Θ) = Rz(ψ) Ry(θ) Rx(φ). Only ZYX is implemented."""
+
+    # --- discretisation and integration (Sec. III-B) ---
+    Ts: float = 2.0
+    """Sampling period (s)."""
+    substeps: int = 20
+    """Fixed-step RK4 sub-steps per sample (h = Ts/substeps)."""
+    fd_step: float = 1e-6
+    """Relative central finite-difference step for the Jacobians."""
+    linearization: str = "target"
+    """'target': the docking equilibrium at rest; 'x0': the paper's literal x0 (PAPER_NOTES 1)."""
+
+    # --- manoeuvre (Sec. II, III-B, VII) ---
+    x0: tuple[float, ...] = PAPER_X0
+    """Initial state (the paper's literal x0)."""
+    x_ref: tuple[float, ...] = (0.0,) * NX
+    """Reference: the docking equilibrium at the origin."""
+    u_min: tuple[float, ...] = (-20.0, -20.0, -20.0, -5.0, -5.0, -5.0)
+    u_max: tuple[float, ...] = (20.0, 20.0, 20.0, 5.0, 5.0, 5.0)
+    x_min: tuple[float, ...] = (-200.0,) * 3 + (-2.0,) * 3 + (-1.0,) * 3 + (-0.2,) * 3
+    """State lower bounds. Unstated; inactive on the paper's manoeuvre."""
+    x_max: tuple[float, ...] = (200.0,) * 3 + (2.0,) * 3 + (1.0,) * 3 + (0.2,) * 3
+    sim_steps: int = 150
+    """Closed-loop simulation length in samples (150 × 2 s = 300 s)."""
+
+    # --- weights and synthesis (Sec. V, VII) ---
+    N: int = 45
+    """MPC horizon (steps)."""
+    alpha_Q: float = 20.0
+    alpha_R: float = 1.0
+    r_weights: tuple[float, ...] = (10.0, 10.0, 10.0, 1.0, 1.0, 1.0)
+    """Diagonal of R before α_R; cond(R) = 10 as in Table II."""
+    q_bias_mode: str = "calibrate-poles"
+    """'calibrate-poles': fit Q_bias to the paper's poles (a named step); 'given': use q_bias."""
+    q_bias: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    """Q_bias per group (position, velocity, attitude, rate); initial guess when calibrating."""
+    pole_translation: tuple[float, float] = (0.9639, 0.0182)
+    """Target closed-loop pole a ± bi for the translational pairs (Sec. VII)."""
+    pole_rotation: tuple[float, float] = (0.8507, 0.0682)
+    """Target closed-loop pole a ± bi for the rotational pairs (Sec. VII)."""
+    gramian_horizon: int = 0
+    """Steps of the finite-horizon Gramian; 0 means the MPC horizon N (PAPER_NOTES 2)."""
+    gramian_eps: float = 1e-9
+    """Regularisation ε in S = diag(1/√(diag W_c + ε))."""
+
+    # --- delay and disturbance (Sec. II, VIII) ---
+    delay_max: int = 3
+    """Delay bound d̄ (samples)."""
+    delay_channel: str = "actuator"
+    delay_schedule: str = "random"
+    delay_constant: int = 2
+    """Delay used by the 'constant' schedule (the paper's Fig. 3 case)."""
+    disturbance_model: str = "paper-box"
+    du_max: tuple[float, ...] = (0.5, 0.5, 0.5, 0.05, 0.05, 0.05)
+    """Bound on |u_k − u_{k−1}| per channel for the 'delay-induced' model (N, N·m)."""
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731  (frozen dataclass)
+        set_("mass", _positive("mass", self.mass))
+        J = np.asarray(self.inertia, dtype=float)
+        if J.shape != (3, 3):
+            raise ValueError(f"Scenario.inertia: expected a 3x3 matrix, got shape {J.shape}")
+        if not np.all(np.isfinite(J)):
+            raise ValueError("Scenario.inertia: every entry must be finite (no NaN or inf)")
+        if not np.allclose(J, J.T, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(J).max())):
+            raise ValueError("Scenario.inertia: must be symmetric (J = J^T)")
+        if np.linalg.eigvalsh(J).min() <= 0:
+            raise ValueError("Scenario.inertia: must be positive definite (all eigenvalues > 0)")
+        set_("inertia", tuple(tuple(float(a) for a in row) for row in J))
+        set_("r_off", _vec("r_off", self.r_off, 3))
+        for name, choices in _CHOICES.items():
+            if getattr(self, name) not in choices:
+                raise ValueError(
+                    f"Scenario.{name}: {getattr(self, name)!r} is not one of {list(choices)}"
+                )
+        set_("Ts", _positive("Ts", self.Ts))
+        set_("substeps", _positive("substeps", self.substeps, integer=True, minimum=1, strict=False))
+        set_("fd_step", _positive("fd_step", self.fd_step))
+        set_("sim_steps", _positive("sim_steps", self.sim_steps, integer=True, minimum=1,
+                                    strict=False))
+        set_("N", _positive("N", self.N, integer=True, minimum=1, strict=False))
+        set_("gramian_horizon", _positive("gramian_horizon", self.gramian_horizon, integer=True,
+                                          strict=False))
+        set_("gramian_eps", _positive("gramian_eps", self.gramian_eps, strict=False))
+        set_("alpha_Q", _positive("alpha_Q", self.alpha_Q))
+        set_("alpha_R", _positive("alpha_R", self.alpha_R))
+        set_("x0", _vec("x0", self.x0, NX))
+        set_("x_ref", _vec("x_ref", self.x_ref, NX))
+        for lo_name, hi_name, n in (("u_min", "u_max", NU), ("x_min", "x_max", NX)):
+            lo, hi = _vec(lo_name, getattr(self, lo_name), n), _vec(hi_name, getattr(self, hi_name), n)
+            bad = [i for i in range(n) if not lo[i] < hi[i]]
+            if bad:
+                raise ValueError(
+                    f"Scenario.{lo_name}: entry {bad[0]} ({lo[bad[0]]:g}) must be below "
+                    f"{hi_name}[{bad[0]}] ({hi[bad[0]]:g})"
+                )
+            set_(lo_name, lo)
+            set_(hi_name, hi)
+        rw = _vec("r_weights", self.r_weights, NU)
+        if min(rw) <= 0:
+            raise ValueError("Scenario.r_weights: every entry must be > 0 (R must be positive definite)")
+        set_("r_weights", rw)
+        qb = _vec("q_bias", self.q_bias, 4)
+        if min(qb) <= 0:
+            raise ValueError("Scenario.q_bias: every entry must be > 0")
+        set_("q_bias", qb)
+        for name in ("pole_translation", "pole_rotation"):
+            a, b = _vec(name, getattr(self, name), 2)
+            if not math.hypot(a, b) < 1.0:
+                raise ValueError(f"Scenario.{name}: |a ± bi| must be < 1 (a stable pole), got {a:g} ± {b:g}i")
+            set_(name, (a, b))
+        set_("delay_max", _positive("delay_max", self.delay_max, integer=True, strict=False))
+        set_("delay_constant", _positive("delay_constant", self.delay_constant, integer=True,
+                                         strict=False))
+        du = _vec("du_max", self.du_max, NU)
+        if min(du) < 0:
+            raise ValueError("Scenario.du_max: every entry must be >= 0")
+        set_("du_max", du)
+        set_("seed", _positive("seed", self.seed, integer=True, strict=False))
+
+    # --- convenience views (numpy copies; the scenario itself stays immutable) ---
+    @property
+    def J(self) -> np.ndarray:
+        return np.array(self.inertia)
+
+    @property
+    def R_weight(self) -> np.ndarray:
+        """Input weight R = α_R diag(r_weights)."""
+        return self.alpha_R * np.diag(self.r_weights)
+
+    @property
+    def gramian_steps(self) -> int:
+        return self.gramian_horizon or self.N
+
+    @property
+    def decision_variables(self) -> int:
+        """QP size counting the initial state as a variable: N·n_u + (N+1)·n_x."""
+        return self.N * NU + (self.N + 1) * NX
+
+    def replace(self, **overrides: Any) -> "Scenario":
+        """A copy with some fields replaced (validated again)."""
+        unknown = set(overrides) - {f.name for f in fields(self)}
+        if unknown:
+            raise ValueError(f"Scenario has no field(s) {sorted(unknown)}")
+        return dataclasses.replace(self, **overrides)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {f.name: _plain(getattr(self, f.name)) for f in fields(self)}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "Scenario":
+        unknown = set(data) - {f.name for f in fields(cls)}
+        if unknown:
+            raise ValueError(f"Scenario has no field(s) {sorted(unknown)}")
+        return cls(**data)
+
+    def to_toml(self, path: str | Path) -> None:
+        import tomli_w
+
+        Path(path).write_text(tomli_w.dumps(self.to_dict()))
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> "Scenario":
+        with open(path, "rb") as fh:
+            return cls.from_dict(tomllib.load(fh))
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+def paper_scenario(**overrides: Any) -> Scenario:
+    """The paper's scenario with optional keyword overrides."""
+    return Scenario(**overrides)
