@@ -1,0 +1,71 @@
+"""Solver-agnostic description of the MPC quadratic program and the result every solver path returns.
+
+The QP (eqs. (5)–(7) of the paper) in deviation from the reference x_ref:
+
+    min  Σ_{i<N} ‖x_i − x_ref‖²_Q + ‖u_i‖²_R + ‖x_N − x_ref‖²_P
+    s.t. x_0 = x_init,  x_{i+1} = A x_i + B u_i,  x_min ≤ x_i ≤ x_max,  u_min ≤ u_i ≤ u_max.
+
+Every solver path (cvxpy reference, direct QP solvers, the pre-factored fast path) takes an
+``MPCProblemData`` and returns an ``MPCResult`` of the same shape.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: cvxpy-style statuses that count as a usable solution.
+OK_STATUSES = frozenset({"optimal", "optimal_inaccurate", "solved", "unconstrained-optimal"})
+
+
+@dataclass(frozen=True)
+class MPCProblemData:
+    """Matrices and bounds of one MPC QP (bounds may already be tightened)."""
+
+    A: np.ndarray
+    B: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    P: np.ndarray
+    N: int
+    x_min: np.ndarray
+    x_max: np.ndarray
+    u_min: np.ndarray
+    u_max: np.ndarray
+    x_ref: np.ndarray
+
+    @property
+    def nx(self) -> int:
+        return int(self.A.shape[0])
+
+    @property
+    def nu(self) -> int:
+        return int(self.B.shape[1])
+
+    @property
+    def n_variables(self) -> int:
+        """Decision variables counting the initial state: N·n_u + (N+1)·n_x (822 in the paper)."""
+        return self.N * self.nu + (self.N + 1) * self.nx
+
+
+@dataclass(frozen=True)
+class MPCResult:
+    """One solve: the first input, the predicted trajectories, and how the solve went."""
+
+    u: np.ndarray
+    """First input to apply (n_u,); the nominal input for Tube-MPC."""
+    x_pred: np.ndarray
+    """Predicted (nominal) states, shape (N+1, n_x); row 0 is the initial (nominal) state."""
+    u_pred: np.ndarray
+    """Predicted inputs, shape (N, n_u)."""
+    status: str
+    objective: float
+    solve_time: float
+    """Wall-clock seconds spent in the solver call (s)."""
+    solver: str
+    info: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.status in OK_STATUSES
