@@ -31,12 +31,69 @@ def cmd_diagnose(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_certificates(args: argparse.Namespace) -> int:
+    # owned by the certificates module (issue 3)
+    from .certificates.report import certificates_table, table1
+
+    scenario = _scenario(args)
+    df = table1(scenario) if args.table1 else certificates_table(scenario)
+    print(render(df, args.format))
+    return 0
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    # owned by the reproduce module (issue 4)
+    from .reproduce import reproduce
+
+    return int(reproduce(_scenario(args), out_dir=args.out, fmt=args.format) or 0)
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    # owned by the studies package (issue 5)
+    from .studies import run_study
+
+    return int(run_study(args.name, quick=args.quick, workers=args.workers,
+                         scheduler=args.scheduler, out_dir=args.out, fmt=args.format) or 0)
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    # owned by the bench module (issue 6)
+    from .bench import run_benchmarks
+
+    return int(run_benchmarks(quick=args.quick, out_dir=args.out, fmt=args.format) or 0)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="workbench", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("diagnose", help="Sec. III-B, VII and Table II numbers beside the paper's")
     _add_common(p)
     p.set_defaults(func=cmd_diagnose)
+
+    p = sub.add_parser("certificates", help="RPI certificates x disturbance models; Table I")
+    _add_common(p)
+    p.add_argument("--table1", action="store_true", help="print the Table I reproduction instead")
+    p.set_defaults(func=cmd_certificates)
+
+    p = sub.add_parser("reproduce", help="the paper end to end: Tables I-III and Figures 1-3")
+    _add_common(p)
+    p.add_argument("--out", type=Path, default=Path("paper_figures"), help="figure directory")
+    p.set_defaults(func=cmd_reproduce)
+
+    p = sub.add_parser("study", help="run a study: delay-bound, disturbance-model, monte-carlo, conservatism")
+    _add_common(p)
+    p.add_argument("name")
+    p.add_argument("--quick", action="store_true", help="a small version of the study")
+    p.add_argument("--workers", type=int, default=1, help="local worker processes")
+    p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:port)")
+    p.add_argument("--out", type=Path, default=Path("results"), help="result directory")
+    p.set_defaults(func=cmd_study)
+
+    p = sub.add_parser("bench", help="benchmarks: solve times, scaling, certificates, throughput")
+    _add_common(p)
+    p.add_argument("--quick", action="store_true")
+    p.add_argument("--out", type=Path, default=Path("benchmarks/results"))
+    p.set_defaults(func=cmd_bench)
     return parser
 
 
