@@ -1,0 +1,113 @@
+"""The paper's numerical diagnostics (Sec. III-B, Sec. VII, Table II) beside the workbench's.
+
+Every quantity is defined here precisely; norms are spectral (2-)norms unless stated:
+block norms ‖A_ij‖₂ of the partition (p, v, Θ, ω), largest |entry| of the cross-coupling
+blocks, cond₂(A), Euclidean row norms of A, rank of [B, AB, …, A¹¹B], closed-loop poles
+λ(A − BK), ρ(A_cl), cond₂(Q), cond₂(R), the extreme eigenvalues of the DARE solution P, and the
+QP size N·n_u + (N+1)·n_x.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from .linearize import block, controllability_rank, largest_coupling, nominal_model
+from .scenario import Scenario
+from .synthesis import Design, controllability_gramian, design, spectral_radius
+
+
+@dataclass(frozen=True)
+class Row:
+    quantity: str
+    paper: Any
+    workbench: Any
+    note: str
+
+
+def _poles_text(poles: np.ndarray) -> str:
+    """Compact cluster text: 'a±bi (×k)' per distinct pair, to 4 decimals."""
+    upper = poles[poles.imag >= -1e-12]
+    keys: dict[tuple[float, float], int] = {}
+    for z in upper:
+        k = (round(z.real, 4), round(abs(z.imag), 4))
+        keys[k] = keys.get(k, 0) + (2 if abs(z.imag) > 1e-12 else 1)
+    return ", ".join(f"{a:.4f}±{b:.4f}i (×{n})" for (a, b), n in sorted(keys.items(), reverse=True))
+
+
+def _row_norm_text(A: np.ndarray) -> str:
+    return ", ".join(f"{v:.3f}" for v in sorted(set(np.round(np.linalg.norm(A, axis=1), 3))))
+
+
+def diagnostics_rows(scenario: Scenario) -> list[Row]:
+    """All Sec. III-B / VII / Table II rows; the note explains each non-reproduction."""
+    d: Design = design(scenario)
+    A, B = np.asarray(d.A), np.asarray(d.B)
+    other = "x0" if scenario.linearization == "target" else "target"
+    A_other = np.asarray(nominal_model(scenario.replace(linearization=other)).A)
+    at_other = f"at the '{other}' linearisation point"
+    ev_P = np.linalg.eigvalsh(d.P)
+    Ts, m = scenario.Ts, scenario.mass
+    cal = d.calibration
+    try:
+        controllability_gramian(A, B, None)
+        gram_note = "infinite-horizon Gramian exists"
+        gram_val = "exists"
+    except ValueError:
+        gram_val = "no solution"
+        gram_note = (f"rho(A) = {spectral_radius(A):.6f}: W = A W A^T + B B^T has no solution; "
+                     f"the workbench uses the {scenario.gramian_steps}-step finite Gramian")
+
+    rows = [
+        Row("||A_pp||", 1.00, float(np.linalg.norm(block(A, "p", "p"), 2)), "reproduces"),
+        Row("||A_pv||", 2.00, float(np.linalg.norm(block(A, "p", "v"), 2)), "reproduces (= Ts)"),
+        Row("||A_ThTh||", 1.00, float(np.linalg.norm(block(A, "Θ", "Θ"), 2)),
+            f"{np.linalg.norm(block(A_other, 'Θ', 'Θ'), 2):.4f} {at_other}"),
+        Row("||A_Thw||", 2.00, float(np.linalg.norm(block(A, "Θ", "ω"), 2)), "reproduces (= Ts)"),
+        Row("max|A_pTh|", "1e-3 to 1e-2", largest_coupling(A, "p", "Θ"),
+            "zero at u0 = 0 at any point: dR(Θ)F/dΘ vanishes when F = 0; the paper's value "
+            "needs a non-zero operating force"),
+        Row("max|A_vw|", "1e-3 to 1e-2", largest_coupling(A, "v", "ω"),
+            "zero at u0 = 0 for the same reason; "
+            f"{largest_coupling(A_other, 'v', 'ω'):.2e} {at_other}"),
+        Row("||B_v||", 4e-3, float(np.linalg.norm(B[3:6], 2)),
+            f"Ts/m with m = {m:g} kg (unstated mass chosen to match)"),
+        Row("||B_w||", 2e-2, float(np.linalg.norm(B[9:12], 2)),
+            "Ts/J plus the r_off x F column (unstated J = 100 kg m^2 chosen to match)"),
+        Row("rank C", 12, controllability_rank(A, B), "reproduces"),
+        Row("cond(A)", 5.83, float(np.linalg.cond(A)),
+            f"(1+sqrt2)^2 for Ts=2 double integrators; {np.linalg.cond(A_other):.3f} {at_other}"),
+        Row("row norms of A", "0.999, 1.618, 2.236", _row_norm_text(A),
+            "1.618 = ||[[1, 1], [0, 1]]||_2, the Ts = 1 double integrator; with "
+            f"Ts = {Ts:g} the rows are [1, Ts] and [0, 1]; {_row_norm_text(A_other)} {at_other}"),
+        Row("Wc = A Wc A^T + B B^T", "solved", gram_val, gram_note),
+        Row("q_bias (p, v, Th, w)", "not stated", ", ".join(f"{q:.4g}" for q in d.q_bias),
+            ("calibrated to the paper's poles (named step 'calibrate-poles'), "
+             f"max pole error {cal.max_pole_error:.1e}") if cal else "given by the scenario"),
+        Row("lambda(A_cl)", "0.9639±0.0182i (×6), 0.8507±0.0682i (×6)",
+            _poles_text(d.closed_loop_poles),
+            "matches by calibration of Q_bias, not independently" if cal and cal.success
+            else "Q_bias given, not calibrated" if not cal else "calibration did not converge"),
+        Row("rho(A_cl)", 0.964, d.rho,
+            "matches by calibration" if cal and cal.success else "see lambda(A_cl)"),
+        Row("cond(Q)", 3.20e3, float(np.linalg.cond(d.Q)),
+            "follows from the calibrated Q_bias and the Gramian scaling; not forced"),
+        Row("cond(R)", 10.0, float(np.linalg.cond(d.R)), "forces weighted 10x torques (assumed)"),
+        Row("lambda_min(P)", 0.0398, float(ev_P[0]),
+            "depends on the unstated absolute scale of R (and of Q); only ratios are comparable"),
+        Row("lambda_max(P)", 528.68, float(ev_P[-1]),
+            f"same; cond(P) = {ev_P[-1] / ev_P[0]:.4g} vs the paper's {528.68 / 0.0398:.4g}"),
+        Row("alpha_Q, alpha_R", "20, 1", f"{scenario.alpha_Q:g}, {scenario.alpha_R:g}", "as stated"),
+        Row("QP decision variables", 822, scenario.decision_variables,
+            "N n_u + (N+1) n_x, counting the initial state"),
+    ]
+    return rows
+
+
+def diagnostics_table(scenario: Scenario) -> pd.DataFrame:
+    """The rows as a DataFrame with columns quantity | paper | workbench | note."""
+    return pd.DataFrame([r.__dict__ for r in diagnostics_rows(scenario)],
+                        columns=["quantity", "paper", "workbench", "note"])
