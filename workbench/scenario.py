@@ -102,7 +102,7 @@ class Scenario:
     """Sampling period (s)."""
     substeps: int = 20
     """Fixed-step RK4 sub-steps per sample (h = Ts/substeps)."""
-    fd_step: float = 1e-6
+    fd_step: float = 1e-5
     """Relative central finite-difference step for the Jacobians."""
     linearization: str = "target"
     """'target': the docking equilibrium at rest; 'x0': the paper's literal x0 (PAPER_NOTES 1)."""

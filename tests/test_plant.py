@@ -1,0 +1,118 @@
+"""Physical laws of the nonlinear 6-DOF plant and the order of its integrator."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from workbench.plant import Plant, euler_rate_matrix, rotation_matrix
+
+angles = st.tuples(st.floats(-3.1, 3.1), st.floats(-1.4, 1.4), st.floats(-3.1, 3.1))
+J_ASYM = np.array([[120.0, 3.0, -2.0], [3.0, 90.0, 1.5], [-2.0, 1.5, 70.0]])
+
+
+def skew(w):
+    return np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+
+
+@given(angles)
+def test_rotation_is_orthonormal_with_det_one(theta):
+    R = rotation_matrix(np.array(theta))
+    assert np.allclose(R.T @ R, np.eye(3), atol=1e-12)
+    assert np.linalg.det(R) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_rotation_follows_zyx_convention():
+    psi = 0.3
+    R = rotation_matrix(np.array([0.0, 0.0, psi]))
+    # yaw alone rotates body x towards LVLH +y
+    assert np.allclose(R @ [1, 0, 0], [np.cos(psi), np.sin(psi), 0])
+    phi, th = 0.2, -0.4
+    Rx = np.array([[1, 0, 0], [0, np.cos(phi), -np.sin(phi)], [0, np.sin(phi), np.cos(phi)]])
+    Ry = np.array([[np.cos(th), 0, np.sin(th)], [0, 1, 0], [-np.sin(th), 0, np.cos(th)]])
+    Rz = np.array([[np.cos(psi), -np.sin(psi), 0], [np.sin(psi), np.cos(psi), 0], [0, 0, 1]])
+    assert np.allclose(rotation_matrix(np.array([phi, th, psi])), Rz @ Ry @ Rx, atol=1e-14)
+
+
+@settings(max_examples=50)
+@given(angles, st.tuples(*[st.floats(-1, 1)] * 3))
+def test_euler_rate_map_is_consistent_with_dR_dt(theta, omega):
+    """Θ̇ = T(Θ)ω must give Ṙ = R [ω]× (body rates): checked by a central difference of R."""
+    theta, omega = np.array(theta), np.array(omega)
+    h = 1e-6
+    dtheta = euler_rate_matrix(theta) @ omega
+    dR = (rotation_matrix(theta + h * dtheta) - rotation_matrix(theta - h * dtheta)) / (2 * h)
+    assert np.allclose(dR, rotation_matrix(theta) @ skew(omega), atol=1e-6)
+
+
+def _torque_free_state(rng):
+    x = np.zeros(12)
+    x[6:9] = rng.uniform(-0.5, 0.5, 3)
+    x[9:12] = rng.uniform(-0.05, 0.05, 3)
+    return x
+
+
+def test_torque_free_motion_conserves_momentum_and_energy():
+    plant = Plant(mass=500.0, J=J_ASYM, r_off=np.zeros(3), substeps=40)
+    x = _torque_free_state(np.random.default_rng(1))
+    H0, T0 = plant.angular_momentum_inertial(x), plant.rotational_energy(x)
+    for _ in range(200):  # 400 s, several rotations of the tumbling body's rate vector
+        x = plant.step(x, np.zeros(6), 2.0)
+    assert np.allclose(plant.angular_momentum_inertial(x), H0, rtol=0, atol=1e-9 * np.linalg.norm(H0) + 1e-12)
+    assert plant.rotational_energy(x) == pytest.approx(T0, rel=1e-9)
+    # and the gyroscopic term really acted: ω changed direction in the body frame
+    assert not np.allclose(x[9:12], _torque_free_state(np.random.default_rng(1))[9:12], atol=1e-4)
+
+
+def test_gyroscopic_sign():
+    """ω̇ = −J⁻¹(ω × Jω): for ω = (1, 1, 0) and J = diag(1, 2, 3), ω × Jω = (0, 0, 1)."""
+    plant = Plant(mass=1.0, J=np.diag([1.0, 2.0, 3.0]), r_off=np.zeros(3))
+    x = np.zeros(12)
+    x[9:12] = [1.0, 1.0, 0.0]
+    assert np.allclose(plant.deriv(x, np.zeros(6))[9:12], [0, 0, -1.0 / 3.0])
+
+
+def test_force_without_offset_causes_no_rotation_and_offset_torque_is_r_cross_F():
+    F = np.array([3.0, -2.0, 5.0, 0, 0, 0])
+    plant = Plant(mass=500.0, J=J_ASYM, r_off=np.zeros(3))
+    x = plant.step(np.zeros(12), F, 2.0)
+    assert np.all(x[6:12] == 0.0)
+    r = np.array([0.01, -0.02, 0.005])
+    plant = Plant(mass=500.0, J=J_ASYM, r_off=r)
+    assert np.allclose(plant.deriv(np.zeros(12), F)[9:12], np.linalg.solve(J_ASYM, np.cross(r, F[:3])))
+
+
+def test_constant_force_at_zero_attitude_is_exact_uniform_acceleration():
+    plant = Plant(mass=500.0, J=np.eye(3) * 100, r_off=np.zeros(3))
+    u = np.array([10.0, 0, -4.0, 0, 0, 0])
+    x = plant.step(np.zeros(12), u, 2.0)
+    a = u[:3] / 500.0
+    assert np.allclose(x[0:3], 0.5 * a * 4.0, atol=1e-15)
+    assert np.allclose(x[3:6], a * 2.0, atol=1e-15)
+
+
+def test_body_force_is_rotated_into_lvlh():
+    plant = Plant(mass=2.0, J=np.eye(3), r_off=np.zeros(3))
+    x = np.zeros(12)
+    x[8] = np.pi / 2  # yaw 90°: body x points along LVLH +y
+    assert np.allclose(plant.deriv(x, [4.0, 0, 0, 0, 0, 0])[3:6], [0, 2.0, 0], atol=1e-14)
+
+
+def test_rk4_converges_at_fourth_order():
+    plant = Plant(mass=500.0, J=J_ASYM, r_off=np.array([0.01, 0.02, -0.01]))
+    x0 = np.array([1, 2, 3, 0.1, 0, -0.1, 0.3, -0.2, 0.5, 0.3, -0.2, 0.25])
+    u = np.array([5.0, -3.0, 2.0, 0.5, -0.2, 0.1])
+    ref = plant.step(x0, u, 2.0, substeps=2048)
+    errs = [np.linalg.norm(plant.step(x0, u, 2.0, substeps=n) - ref) for n in (4, 8, 16)]
+    orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    assert np.all(orders > 3.7) and np.all(orders < 4.3)
+
+
+def test_batched_step_equals_per_state_step():
+    plant = Plant(mass=500.0, J=J_ASYM, r_off=np.array([0.01, 0.0, 0.02]))
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(7, 12)) * 0.1
+    U = rng.normal(size=(7, 6))
+    batched = plant.step(X, U, 2.0)
+    single = np.stack([plant.step(X[i], U[i], 2.0) for i in range(7)])
+    assert np.allclose(batched, single, rtol=0, atol=1e-14)
