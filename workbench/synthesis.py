@@ -22,7 +22,6 @@ import scipy.optimize
 
 from .linearize import LinearModel, nominal_model
 from .scenario import Scenario
-from .state import NX
 
 
 def spectral_radius(A: np.ndarray) -> float:
@@ -232,7 +231,14 @@ class Design:
 
 
 def design_from(model: LinearModel, scenario: Scenario, q_bias: np.ndarray | None = None) -> Design:
-    """Synthesis for an explicit model (e.g. a re-linearisation) with the scenario's weights."""
+    """Synthesis for an explicit model (e.g. a re-linearisation) with the scenario's weights.
+
+    ``q_bias`` (four group weights) overrides the scenario's choice, skipping calibration.
+    """
+    if q_bias is not None:
+        q_bias = np.asarray(q_bias, dtype=float).reshape(-1)
+        if q_bias.size != 4 or np.any(q_bias <= 0):
+            raise ValueError("design_from: q_bias must be four positive group weights (p, v, Θ, ω)")
     A, B = np.asarray(model.A), np.asarray(model.B)
     Wc = controllability_gramian(A, B, scenario.gramian_steps)
     S = gramian_scaling(Wc, scenario.gramian_eps)
@@ -248,9 +254,7 @@ def design_from(model: LinearModel, scenario: Scenario, q_bias: np.ndarray | Non
     Q = state_weight(S, q_bias, scenario.alpha_Q)
     K, P = dlqr(A, B, Q, R)
     return Design(model=model, Wc=Wc, S=S, Q=Q, R=R, P=P, K=K, A_cl=A - B @ K,
-                  q_bias=tuple(float(q) for q in np.asarray(q_bias).reshape(-1)[:4]) if np.size(q_bias) == 4
-                  else tuple(float(q) for q in np.asarray(q_bias)[::3]),
-                  calibration=calibration)
+                  q_bias=tuple(float(q) for q in q_bias), calibration=calibration)
 
 
 @lru_cache(maxsize=64)
@@ -262,5 +266,5 @@ def design(scenario: Scenario) -> Design:
 __all__ = [
     "Calibration", "Design", "calibrate_q_bias", "controllability_gramian", "design",
     "design_from", "dlqr", "gramian_scaling", "is_schur", "is_stabilizable", "spectral_radius",
-    "state_weight", "NX",
+    "state_weight",
 ]
