@@ -1,0 +1,478 @@
+"""Sweep runner: a grid of scenario overrides × job options × seeds, run on any executor.
+
+A sweep is data (a ``SweepSpec``, from a dict or a TOML file). It expands to the Cartesian
+product
+
+    configurations = (scenario grid) × (option grid) × (explicit points) × (seeds),
+
+each a ``Config`` identified by ``key`` = SHA-256 of the canonical JSON of the *full*
+configuration (job, every field of the resolved ``Scenario``, options, seed). A job is a
+picklable, importable function ``job(scenario, options) -> {metric: scalar}``; the seed is
+``scenario.seed``. Jobs run on a ``concurrent.futures`` executor: in-process for
+``workers=1``, a ``ProcessPoolExecutor`` for ``workers>1``, or a Dask ``distributed`` cluster
+when a scheduler address is given.
+
+Every finished row is written at once, atomically, as ``<out>/<name>/parts/<key>.json``; a
+sweep that is killed and restarted skips the keys already on disk and loses none. A job that
+raises is recorded as a row (``status='error'``, ``error=<message>``) and never stops the
+sweep; a broken executor stops it with the finished rows kept. The consolidated table
+(``table.parquet`` and ``table.csv``) has one row per configuration, in configuration order,
+and each row carries the full configuration and the code version. No wall-clock time enters
+a row, so two runs with the same seeds give identical rows.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import hashlib
+import importlib
+import json
+import math
+import os
+import re
+import subprocess
+import tomllib
+from dataclasses import dataclass, field, fields
+from functools import lru_cache
+from itertools import product
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from . import __version__
+from .scenario import Scenario
+
+Job = Callable[[Scenario, Mapping[str, Any]], Mapping[str, Any]]
+
+#: Columns the runner owns; a job's metrics must not reuse these names.
+RESERVED = ("key", "sweep", "label", "job", "seed", "status", "error", "code_version", "git_commit")
+SCENARIO_PREFIX = "scenario."
+OPTION_PREFIX = "option."
+_SCENARIO_FIELDS = frozenset(f.name for f in fields(Scenario))
+_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+_JOB_RE = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
+
+
+# --------------------------------------------------------------------------- configuration
+
+def _plain(value: Any) -> Any:
+    """JSON-ready copy: tuples/arrays → lists, numpy scalars → Python scalars."""
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _canonical(value: Any) -> str:
+    return json.dumps(_plain(value), sort_keys=True, separators=(",", ":"), allow_nan=True)
+
+
+@dataclass(frozen=True)
+class Config:
+    """One point of a sweep: the job, the scenario overrides, the job options and the seed."""
+
+    job: str
+    scenario: Mapping[str, Any]
+    options: Mapping[str, Any]
+    seed: int
+    label: str = ""
+
+    def resolved(self) -> Scenario:
+        """The full scenario this configuration runs (overrides on the defaults, seed set)."""
+        return Scenario(**dict(self.scenario), seed=self.seed)
+
+    @property
+    def key(self) -> str:
+        """Hash of the full configuration; independent of the label and of the code version."""
+        full = {"job": self.job, "scenario": self.resolved().to_dict(),
+                "options": dict(self.options), "seed": self.seed}
+        return hashlib.sha256(_canonical(full).encode()).hexdigest()[:20]
+
+
+def _axes(where: str, grid: Mapping[str, Any]) -> dict[str, list]:
+    out = {}
+    for name, values in dict(grid).items():
+        if isinstance(values, (str, bytes)) or not isinstance(values, Iterable):
+            raise ValueError(f"SweepSpec.{where}[{name!r}]: expected a list of values, got {values!r}")
+        values = list(values)
+        if not values:
+            raise ValueError(f"SweepSpec.{where}[{name!r}]: the list of values is empty")
+        out[str(name)] = values
+    return out
+
+
+def _check_scenario_names(where: str, names: Iterable[str]) -> None:
+    unknown = sorted(set(names) - _SCENARIO_FIELDS)
+    if unknown:
+        raise ValueError(f"SweepSpec.{where}: {unknown} are not Scenario fields "
+                         f"(job options go in 'options' / 'option_grid')")
+    if "seed" in set(names):
+        raise ValueError(f"SweepSpec.{where}: set seeds with SweepSpec.seeds, not as a scenario override")
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A sweep described as data.
+
+    ``scenario`` / ``options`` are fixed overrides; ``grid`` (scenario fields) and
+    ``option_grid`` (job options) are axes of the Cartesian product; ``points`` is an optional
+    explicit axis of ``{"label", "scenario", "options"}`` bundles for non-Cartesian designs;
+    ``seeds`` is the innermost axis.
+    """
+
+    name: str
+    job: str
+    seeds: tuple[int, ...] = (0,)
+    scenario: Mapping[str, Any] = field(default_factory=dict)
+    grid: Mapping[str, Sequence[Any]] = field(default_factory=dict)
+    options: Mapping[str, Any] = field(default_factory=dict)
+    option_grid: Mapping[str, Sequence[Any]] = field(default_factory=dict)
+    points: tuple[Mapping[str, Any], ...] = ()
+
+    def __post_init__(self) -> None:
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731  (frozen dataclass)
+        if not isinstance(self.name, str) or not _NAME_RE.match(self.name):
+            raise ValueError(f"SweepSpec.name: {self.name!r} must be a non-empty file-name-safe "
+                             f"string (letters, digits, '_', '-', '.')")
+        if not callable(self.job) and not (isinstance(self.job, str) and _JOB_RE.match(self.job)):
+            raise ValueError(f"SweepSpec.job: {self.job!r} must be 'package.module:function'")
+        if callable(self.job):
+            set_("job", job_path(self.job))
+        seeds = self.seeds
+        if isinstance(seeds, Mapping):  # {start = 0, count = 500}
+            seeds = range(int(seeds.get("start", 0)), int(seeds.get("start", 0)) + int(seeds["count"]))
+        seeds = tuple(seeds)
+        if not seeds or any(isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0
+                            for s in seeds):
+            raise ValueError(f"SweepSpec.seeds: expected a non-empty list of integers >= 0, got {seeds!r}")
+        if len(set(seeds)) != len(seeds):
+            raise ValueError("SweepSpec.seeds: seeds must be distinct")
+        set_("seeds", tuple(int(s) for s in seeds))
+        set_("scenario", dict(self.scenario))
+        set_("options", dict(self.options))
+        set_("grid", _axes("grid", self.grid))
+        set_("option_grid", _axes("option_grid", self.option_grid))
+        _check_scenario_names("scenario", self.scenario)
+        _check_scenario_names("grid", self.grid)
+        clash = sorted(set(self.options) & set(self.option_grid))
+        if clash:
+            raise ValueError(f"SweepSpec.option_grid: {clash} are also fixed in 'options'")
+        points = []
+        for i, p in enumerate(self.points):
+            extra = set(p) - {"label", "scenario", "options"}
+            if extra:
+                raise ValueError(f"SweepSpec.points[{i}]: unknown keys {sorted(extra)} "
+                                 f"(allowed: label, scenario, options)")
+            _check_scenario_names(f"points[{i}].scenario", p.get("scenario", {}))
+            points.append({"label": str(p.get("label", "")), "scenario": dict(p.get("scenario", {})),
+                           "options": dict(p.get("options", {}))})
+        set_("points", tuple(points))
+
+    # --- construction from data ---
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "SweepSpec":
+        unknown = set(data) - {f.name for f in fields(cls)}
+        if unknown:
+            raise ValueError(f"SweepSpec has no field(s) {sorted(unknown)}")
+        data = dict(data)
+        if "points" in data:
+            data["points"] = tuple(data["points"])
+        return cls(**data)
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> "SweepSpec":
+        with open(path, "rb") as fh:
+            return cls.from_dict(tomllib.load(fh))
+
+    def to_dict(self) -> dict[str, Any]:
+        return _plain({f.name: getattr(self, f.name) for f in fields(self)})
+
+    # --- expansion ---
+    def configurations(self) -> list[Config]:
+        """Every configuration, in a fixed order; validated (bad overrides raise here)."""
+        g_names, o_names = list(self.grid), list(self.option_grid)
+        points = self.points or ({"label": "", "scenario": {}, "options": {}},)
+        out: list[Config] = []
+        for g_vals in product(*self.grid.values()):
+            for o_vals in product(*self.option_grid.values()):
+                for p in points:
+                    scen = {**self.scenario, **dict(zip(g_names, g_vals)), **p["scenario"]}
+                    opts = {**self.options, **dict(zip(o_names, o_vals)), **p["options"]}
+                    for seed in self.seeds:
+                        out.append(Config(job=self.job, scenario=_plain(scen), options=_plain(opts),
+                                          seed=seed, label=p["label"]))
+        keys: dict[str, Config] = {}
+        for c in out:
+            try:
+                k = c.key
+            except ValueError as exc:
+                raise ValueError(f"SweepSpec {self.name!r}: configuration {dict(c.scenario)} is "
+                                 f"invalid: {exc}") from None
+            if k in keys:
+                raise ValueError(f"SweepSpec {self.name!r}: two points give the same configuration "
+                                 f"({dict(c.scenario)}, {dict(c.options)}, seed {c.seed}); "
+                                 f"remove the duplicate")
+            keys[k] = c
+        return out
+
+
+# --------------------------------------------------------------------------- jobs and rows
+
+def job_path(fn: Callable) -> str:
+    """'module:function' for an importable top-level function (what the spec and rows record)."""
+    mod, name = getattr(fn, "__module__", None), getattr(fn, "__qualname__", "")
+    if not mod or "." in name or "<" in name or mod == "__main__":
+        raise ValueError(f"SweepSpec.job: {fn!r} must be a top-level function of an importable "
+                         f"module (workers import it by name)")
+    return f"{mod}:{name}"
+
+
+def resolve_job(path: str) -> Job:
+    mod, _, name = path.partition(":")
+    try:
+        fn = getattr(importlib.import_module(mod), name)
+    except (ImportError, AttributeError) as exc:
+        raise ValueError(f"SweepSpec.job: cannot import {path!r}: {exc}") from None
+    if not callable(fn):
+        raise ValueError(f"SweepSpec.job: {path!r} is not callable")
+    return fn
+
+
+@lru_cache(maxsize=1)
+def code_version() -> tuple[str, str]:
+    """(workbench.__version__, git commit of the package with '+dirty' for local edits, or '')."""
+    here = Path(__file__).resolve().parent
+    try:
+        head = subprocess.run(["git", "-C", str(here), "rev-parse", "--short=12", "HEAD"],
+                              capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain",
+                                "--untracked-files=no", "--", str(here)],
+                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+        return __version__, head + ("+dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return __version__, ""
+
+
+def _scalar(name: str, v: Any) -> Any:
+    if isinstance(v, np.generic):
+        v = v.item()
+    if v is None or isinstance(v, (bool, int, str)):
+        return v
+    if isinstance(v, float):
+        return v
+    raise TypeError(f"metric {name!r} is a {type(v).__name__}; jobs must return scalars "
+                    f"(float, int, bool, str or None)")
+
+
+def config_columns(config: Config) -> dict[str, Any]:
+    """The configuration part of a row: every scenario field and every option, flattened."""
+    row: dict[str, Any] = {}
+    for k, v in config.resolved().to_dict().items():
+        row[SCENARIO_PREFIX + k] = _canonical(v) if isinstance(v, list) else v
+    for k, v in sorted(config.options.items()):
+        row[OPTION_PREFIX + k] = _canonical(v) if isinstance(v, (list, dict)) else v
+    return row
+
+
+def run_config(config: Config, sweep: str = "", version: tuple[str, str] | None = None) -> dict[str, Any]:
+    """Run one configuration and return its row (a job error becomes an error row)."""
+    version = version or code_version()
+    row: dict[str, Any] = {"key": config.key, "sweep": sweep, "label": config.label,
+                           "job": config.job, "seed": config.seed}
+    row.update(config_columns(config))
+    try:
+        metrics = resolve_job(config.job)(config.resolved(), dict(config.options))
+        if not isinstance(metrics, Mapping):
+            raise TypeError(f"job returned {type(metrics).__name__}, expected a dict of metrics")
+        clean = {}
+        for k, v in metrics.items():
+            k = str(k)
+            if k in RESERVED or k.startswith((SCENARIO_PREFIX, OPTION_PREFIX)):
+                raise ValueError(f"metric name {k!r} is reserved by the sweep runner")
+            clean[k] = _scalar(k, v)
+        row.update(clean)
+        row.update(status="ok", error="")
+    except Exception as exc:  # noqa: BLE001  (a failing job is data, not a crash)
+        row.update(status="error", error=f"{type(exc).__name__}: {exc}")
+    row.update(code_version=version[0], git_commit=version[1])
+    return row
+
+
+# --------------------------------------------------------------------------- storage
+
+def sweep_dir(out_dir: str | Path, name: str) -> Path:
+    return Path(out_dir) / name
+
+
+def _write_part(parts: Path, row: Mapping[str, Any]) -> None:
+    """Atomic: a killed writer leaves at most a '.tmp' file, which readers ignore."""
+    final = parts / f"{row['key']}.json"
+    tmp = parts / f".{row['key']}.{os.getpid()}.tmp"
+    with open(tmp, "w") as fh:
+        json.dump(row, fh, allow_nan=True)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, final)
+
+
+def finished_keys(out_dir: str | Path, name: str) -> set[str]:
+    parts = sweep_dir(out_dir, name) / "parts"
+    return {p.stem for p in parts.glob("*.json")} if parts.is_dir() else set()
+
+
+def _read_parts(parts: Path, keys: Sequence[str]) -> list[dict]:
+    rows = []
+    for k in keys:
+        p = parts / f"{k}.json"
+        if p.exists():
+            with open(p) as fh:
+                rows.append(json.load(fh))
+    return rows
+
+
+def load_table(out_dir: str | Path, name: str) -> pd.DataFrame:
+    """The consolidated table of a finished sweep (``table.parquet``)."""
+    path = sweep_dir(out_dir, name) / "table.parquet"
+    if not path.exists():
+        raise ValueError(f"no sweep table at {path}; run the sweep first")
+    return pd.read_parquet(path)
+
+
+def _homogenise(df: pd.DataFrame) -> pd.DataFrame:
+    """Columns mixing Python types (e.g. an option that is a bool in one row and a string in
+    another) become JSON strings, so the parquet schema is one type per column."""
+    for c in df.columns:
+        if df[c].dtype != object:
+            continue
+        kinds = {type(v) for v in df[c] if v is not None and not (isinstance(v, float) and math.isnan(v))}
+        if len(kinds - {int, float}) > 1 or (kinds - {int, float} and kinds & {int, float}):
+            df[c] = [None if v is None else (v if isinstance(v, str) else _canonical(v)) for v in df[c]]
+    return df
+
+
+def _consolidate(rows: list[dict], where: Path) -> pd.DataFrame:
+    df = _homogenise(pd.DataFrame(rows))
+    front = [c for c in RESERVED if c in df.columns]
+    conf = [c for c in df.columns if c.startswith((SCENARIO_PREFIX, OPTION_PREFIX))]
+    metrics = [c for c in df.columns if c not in front and c not in conf]
+    df = df[front[:5] + metrics + front[5:] + conf].reset_index(drop=True)
+    tmp = where / ".table.parquet.tmp"
+    df.to_parquet(tmp, index=False)
+    os.replace(tmp, where / "table.parquet")
+    df.to_csv(where / "table.csv", index=False)
+    return df
+
+
+# --------------------------------------------------------------------------- running
+
+@dataclass(frozen=True)
+class SweepResult:
+    """A finished sweep: the table (one row per configuration) and what this call did."""
+
+    table: pd.DataFrame
+    path: Path
+    ran: int
+    """Configurations executed by this call."""
+    skipped: int
+    """Configurations already on disk from an earlier (possibly killed) run."""
+
+    @property
+    def errors(self) -> int:
+        return int((self.table["status"] != "ok").sum())
+
+
+def _make_executor(workers: int, scheduler: Any) -> tuple[cf.Executor | None, Callable[[], None]]:
+    if scheduler is not None:
+        try:
+            from distributed import Client
+        except ImportError:  # pragma: no cover
+            raise ValueError("scheduler: the Dask 'distributed' package is not installed "
+                             "(pip install 'dask[distributed]')") from None
+        client = scheduler if isinstance(scheduler, Client) else Client(scheduler, timeout=30)
+        ex = client.get_executor(pure=False)
+        return ex, (lambda: None) if client is scheduler else client.close
+    if workers <= 1:
+        return None, lambda: None
+    ex = cf.ProcessPoolExecutor(max_workers=workers)
+    return ex, lambda: ex.shutdown(wait=True, cancel_futures=True)
+
+
+def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out_dir: str | Path = "results", *,
+              workers: int = 1, scheduler: Any = None, progress: bool = True,
+              retry_errors: bool = False) -> SweepResult:
+    """Run every configuration not already on disk, then write the consolidated table.
+
+    ``workers=1`` runs in this process; ``workers>1`` uses local processes; ``scheduler`` (a
+    Dask address such as ``tcp://host:8786``, or a ``distributed.Client``) uses that cluster,
+    whose workers must be able to import the job. ``retry_errors`` re-runs rows that
+    previously ended with ``status='error'``.
+    """
+    if isinstance(spec, (str, Path)):
+        spec = SweepSpec.from_toml(spec)
+    elif not isinstance(spec, SweepSpec):
+        spec = SweepSpec.from_dict(spec)
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise ValueError(f"workers: expected an integer >= 1, got {workers!r}")
+    configs = spec.configurations()
+    resolve_job(spec.job)  # fail before any work if the job cannot be imported
+    where = sweep_dir(out_dir, spec.name)
+    parts = where / "parts"
+    parts.mkdir(parents=True, exist_ok=True)
+    (where / "spec.json").write_text(json.dumps(spec.to_dict(), indent=2, sort_keys=True))
+
+    keys = [c.key for c in configs]
+    done = finished_keys(out_dir, spec.name)
+    if retry_errors:
+        done -= {r["key"] for r in _read_parts(parts, sorted(done & set(keys)))
+                 if r.get("status") != "ok"}
+    todo = [c for c, k in zip(configs, keys) if k not in done]
+    version = code_version()
+
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=len(configs), initial=len(configs) - len(todo), desc=spec.name,
+               unit="run", disable=not progress, leave=False)
+    executor, close = _make_executor(int(workers), scheduler) if todo else (None, lambda: None)
+    try:
+        if executor is None:
+            for c in todo:
+                _write_part(parts, run_config(c, spec.name, version))
+                bar.update()
+        else:
+            futures = [executor.submit(run_config, c, spec.name, version) for c in todo]
+            for fut in cf.as_completed(futures):
+                try:
+                    row = fut.result()
+                except Exception as exc:  # the executor broke, not the job: keep rows, stop
+                    raise RuntimeError(f"sweep {spec.name!r} stopped by its executor "
+                                       f"({type(exc).__name__}: {exc}); finished rows are kept "
+                                       f"in {parts}, run again to resume") from exc
+                _write_part(parts, row)
+                bar.update()
+    finally:
+        bar.close()
+        close()
+    rows = _read_parts(parts, keys)
+    if len(rows) != len(keys):  # pragma: no cover  (a part vanished under us)
+        raise RuntimeError(f"sweep {spec.name!r}: {len(keys) - len(rows)} rows missing in {parts}")
+    table = _consolidate(rows, where)
+    return SweepResult(table=table, path=where / "table.parquet", ran=len(todo),
+                       skipped=len(configs) - len(todo))
+
+
+def metric_columns(table: pd.DataFrame) -> list[str]:
+    """Columns a job produced (everything that is neither bookkeeping nor configuration)."""
+    return [c for c in table.columns if c not in RESERVED
+            and not c.startswith((SCENARIO_PREFIX, OPTION_PREFIX))]
+
+
+__all__ = [
+    "Config", "Job", "SweepResult", "SweepSpec", "code_version", "config_columns",
+    "finished_keys", "job_path", "load_table", "metric_columns", "resolve_job", "run_config",
+    "run_sweep", "sweep_dir",
+]
