@@ -12,16 +12,46 @@ from pathlib import Path
 from .report import FORMATS, render
 
 
+def _parse_set(items: list[str] | None) -> dict:
+    """``KEY=VALUE`` pairs, VALUE read as a TOML literal (``N=30``, ``r_off=[0, 0, 0.02]``)."""
+    import tomllib
+
+    out = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"--set expects KEY=VALUE, got {item!r}")
+        try:
+            out[key.strip()] = tomllib.loads(f"v = {value.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[key.strip()] = value.strip()  # a bare word: treat as a string
+    return out
+
+
 def _scenario(args: argparse.Namespace):
+    """The scenario: defaults, then the ``--scenario`` TOML file, then ``--set`` overrides."""
     from .scenario import Scenario
 
-    return Scenario.from_toml(args.scenario) if getattr(args, "scenario", None) else Scenario()
+    path = getattr(args, "scenario", None)
+    if path is not None and not Path(path).is_file():
+        raise ValueError(f"--scenario: no such file {str(path)!r}")
+    base = Scenario.from_toml(path) if path else Scenario()
+    overrides = _parse_set(getattr(args, "set", None))
+    return base.replace(**overrides) if overrides else base
 
 
 def _add_common(p: argparse.ArgumentParser, *, table: bool = True) -> None:
     p.add_argument("--scenario", type=Path, help="TOML file with scenario overrides")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override one scenario field (repeatable), e.g. --set N=30")
     if table:
         p.add_argument("--format", choices=FORMATS, default="table")
+
+
+def cmd_scenario(args: argparse.Namespace) -> int:
+    """Print the effective scenario as TOML, unstated paper parameters marked."""
+    print(_scenario(args).to_toml_string(comments=True), end="")
+    return 0
 
 
 def cmd_diagnose(args: argparse.Namespace) -> int:
@@ -66,6 +96,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="workbench", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("scenario", help="print the effective scenario as TOML (a template for --scenario)")
+    _add_common(p, table=False)
+    p.set_defaults(func=cmd_scenario)
+
     p = sub.add_parser("diagnose", help="Sec. III-B, VII and Table II numbers beside the paper's")
     _add_common(p)
     p.set_defaults(func=cmd_diagnose)
@@ -105,6 +139,9 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:  # bad input: one line naming the parameter, no traceback
         print(f"workbench {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # output piped into head & co.
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ derive with ``scenario.replace(mass=600.0)``, persist with ``to_toml`` / ``from_
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import tomllib
 from dataclasses import dataclass, fields
@@ -252,15 +253,36 @@ class Scenario:
             raise ValueError(f"Scenario has no field(s) {sorted(unknown)}")
         return cls(**data)
 
-    def to_toml(self, path: str | Path) -> None:
-        import tomli_w
+    def to_toml_string(self, comments: bool = False) -> str:
+        """One ``key = value`` line per field; with ``comments``, unstated parameters are marked."""
+        lines = []
+        for key, value in self.to_dict().items():
+            line = f"{key} = {_toml_value(value)}"
+            if comments and key in UNSTATED:
+                line += f"  # unstated in the paper: {UNSTATED[key]}"
+            lines.append(line)
+        return "\n".join(lines) + "\n"
 
-        Path(path).write_text(tomli_w.dumps(self.to_dict()))
+    def to_toml(self, path: str | Path) -> None:
+        Path(path).write_text(self.to_toml_string())
 
     @classmethod
     def from_toml(cls, path: str | Path) -> "Scenario":
         with open(path, "rb") as fh:
             return cls.from_dict(tomllib.load(fh))
+
+
+def _toml_value(value: Any) -> str:
+    """Inline TOML for the scenario's value types (numbers, strings, nested lists)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)  # a JSON string is a valid TOML basic string
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {type(value).__name__} to TOML")
 
 
 def _plain(value: Any) -> Any:
