@@ -1,0 +1,223 @@
+"""The protocol every convex set offers, and the implicit sets built from it.
+
+A compact convex set S ⊂ Rⁿ is handled through its support function h_S(η) = max_{x∈S} ηᵀx,
+its support point argmax, its gauge γ_S(x) = min{t ≥ 0 : x − c ∈ t(S − c)} (membership is
+γ ≤ 1), and cvxpy constraints meaning x ∈ S. Linear images and Minkowski sums stay implicit:
+h_{MS}(η) = h_S(Mᵀη) and h_{S⊕T} = h_S + h_T, so no vertex is ever enumerated.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+
+import cvxpy as cp
+import numpy as np
+
+
+def as_directions(directions: np.ndarray, dim: int) -> tuple[np.ndarray, bool]:
+    """Directions as a (k, dim) array plus a flag saying whether a single (dim,) vector was given."""
+    D = np.asarray(directions, dtype=float)
+    single = D.ndim == 1
+    D = np.atleast_2d(D)
+    if D.ndim != 2 or D.shape[1] != dim:
+        raise ValueError(f"directions: expected shape (k, {dim}) or ({dim},), got {np.shape(directions)}")
+    return D, single
+
+
+def _unsqueeze(values: np.ndarray, single: bool):
+    return values[0].item() if single and values.ndim == 1 else (values[0] if single else values)
+
+
+class ConvexSet(ABC):
+    """A compact convex set in Rⁿ with a centre ``center`` (a point of the set, its symmetry centre
+    when it has one)."""
+
+    dim: int
+    center: np.ndarray
+
+    # --- to implement -------------------------------------------------------------------------
+    @abstractmethod
+    def _support(self, D: np.ndarray) -> np.ndarray:
+        """h_S(η) for each row η of D (k, n) -> (k,)."""
+
+    @abstractmethod
+    def _support_point(self, D: np.ndarray) -> np.ndarray:
+        """A maximiser of ηᵀx over S for each row of D (k, n) -> (k, n)."""
+
+    @abstractmethod
+    def scaled_constraints(self, x: cp.Expression, t) -> list[cp.Constraint]:
+        """cvxpy constraints meaning x ∈ c + t(S − c), jointly convex in (x, t ≥ 0) (the perspective).
+
+        ``t`` is a number or a cvxpy scalar variable; ``constraints`` is the case t = 1 and the
+        generic gauge minimises t.
+        """
+
+    def _gauge(self, X: np.ndarray) -> np.ndarray:
+        """Gauge about the centre, γ(x) = min{t ≥ 0: x − c ∈ t(S − c)}, rows of X (k, n) -> (k,).
+
+        Generic version: one conic program in (x, t), compiled once around a Parameter for x.
+        Subclasses with a closed form override it.
+        """
+        return _ProgramGauge.of(self)(X)
+
+    def constraints(self, x: cp.Expression) -> list[cp.Constraint]:
+        """cvxpy constraints meaning x ∈ S (auxiliary variables are created as needed)."""
+        return self.scaled_constraints(x, 1.0)
+
+    # --- the public protocol ------------------------------------------------------------------
+    def support(self, directions: np.ndarray):
+        """h_S(η) = max_{x∈S} ηᵀx; (k, n) -> (k,), (n,) -> float."""
+        D, single = as_directions(directions, self.dim)
+        return _unsqueeze(self._support(D), single)
+
+    def support_point(self, directions: np.ndarray) -> np.ndarray:
+        """argmax_{x∈S} ηᵀx; (k, n) -> (k, n), (n,) -> (n,)."""
+        D, single = as_directions(directions, self.dim)
+        P = self._support_point(D)
+        return P[0] if single else P
+
+    def gauge(self, points: np.ndarray):
+        """Minkowski functional about the centre: x ∈ S ⇔ γ(x) ≤ 1 (inf outside the affine hull)."""
+        X, single = as_directions(points, self.dim)
+        return _unsqueeze(self._gauge(X), single)
+
+    def contains(self, points: np.ndarray, tol: float = 1e-9):
+        """x ∈ S up to a relative tolerance (γ(x) ≤ 1 + tol); (k, n) -> bool (k,), (n,) -> bool."""
+        X, single = as_directions(points, self.dim)
+        inside = self._gauge(X) <= 1.0 + tol
+        return bool(inside[0]) if single else inside
+
+    def extents(self) -> np.ndarray:
+        """Half-widths of the interval hull per coordinate: (h(e_i) + h(−e_i)) / 2."""
+        I = np.eye(self.dim)
+        return 0.5 * (self._support(I) + self._support(-I))
+
+    def interval_hull(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) with lo_i = −h(−e_i), hi_i = h(e_i): the smallest box containing S."""
+        I = np.eye(self.dim)
+        return -self._support(-I), self._support(I)
+
+    def log_volume(self) -> float:
+        """log of the n-dimensional volume; −inf for a set without interior, nan if not available."""
+        return math.nan
+
+    def linear_map(self, M: np.ndarray) -> "ConvexSet":
+        """{M x : x ∈ S}, kept implicit unless a subclass has a closed form."""
+        return LinearImage(self, M)
+
+    def minkowski_sum(self, other: "ConvexSet") -> "ConvexSet":
+        """S ⊕ T = {x + y}, kept implicit (support functions add)."""
+        return MinkowskiSum([self, other])
+
+    def scaled(self, factor: float) -> "ConvexSet":
+        """c + factor·(S − c) for factor ≥ 0."""
+        if not factor >= 0:
+            raise ValueError(f"scaled: factor must be >= 0, got {factor!r}")
+        c = self.center
+        return self.translate(-c).linear_map(factor * np.eye(self.dim)).translate(c)
+
+    def translate(self, t: np.ndarray) -> "ConvexSet":
+        """S + t."""
+        return MinkowskiSum([self], offset=t)
+
+    def _check_dim(self, other: "ConvexSet") -> None:
+        if other.dim != self.dim:
+            raise ValueError(f"dimension mismatch: {self.dim} vs {other.dim}")
+
+
+class LinearImage(ConvexSet):
+    """M·S for an m×n matrix M: h(η) = h_S(Mᵀη); membership by a cvxpy feasibility problem."""
+
+    def __init__(self, base: ConvexSet, M: np.ndarray):
+        M = np.atleast_2d(np.asarray(M, dtype=float))
+        if M.shape[1] != base.dim:
+            raise ValueError(f"linear_map: M must have {base.dim} columns, got shape {M.shape}")
+        self.base, self.M, self.dim = base, M, M.shape[0]
+        self.center = M @ base.center
+
+    def _support(self, D):
+        return self.base._support(D @ self.M)
+
+    def _support_point(self, D):
+        return self.base._support_point(D @ self.M) @ self.M.T
+
+    def scaled_constraints(self, x, t):
+        z = cp.Variable(self.base.dim)
+        return [x == self.M @ z] + self.base.scaled_constraints(z, t)
+
+    def linear_map(self, M):
+        return LinearImage(self.base, np.asarray(M, float) @ self.M)
+
+
+class MinkowskiSum(ConvexSet):
+    """offset + S_1 ⊕ … ⊕ S_m, implicit: h(η) = ηᵀoffset + Σ h_{S_i}(η)."""
+
+    def __init__(self, sets: Sequence[ConvexSet], offset: np.ndarray | None = None):
+        if not sets:
+            raise ValueError("MinkowskiSum: needs at least one set")
+        self.dim = sets[0].dim
+        for s in sets:
+            sets[0]._check_dim(s)
+        self.sets = tuple(sets)
+        self.offset = np.zeros(self.dim) if offset is None else np.asarray(offset, float).reshape(self.dim)
+        self.center = self.offset + sum(s.center for s in self.sets)
+
+    def _support(self, D):
+        return D @ self.offset + sum(s._support(D) for s in self.sets)
+
+    def _support_point(self, D):
+        return self.offset + sum(s._support_point(D) for s in self.sets)
+
+    def scaled_constraints(self, x, t):
+        parts = [cp.Variable(self.dim) for _ in self.sets]
+        cons = [x - self.center == sum(z - s.center for s, z in zip(self.sets, parts))]
+        for s, z in zip(self.sets, parts):
+            cons += s.scaled_constraints(z, t)
+        return cons
+
+    def minkowski_sum(self, other):
+        self._check_dim(other)
+        return MinkowskiSum([*self.sets, other], self.offset)
+
+    def translate(self, t):
+        return MinkowskiSum(self.sets, self.offset + np.asarray(t, float))
+
+    def linear_map(self, M):
+        M = np.asarray(M, float)
+        return MinkowskiSum([s.linear_map(M) for s in self.sets], M @ self.offset)
+
+
+class _ProgramGauge:
+    """min t s.t. x ∈ c + t(S − c), built once per set around a Parameter x and re-solved."""
+
+    _cache: "dict[int, tuple[ConvexSet, _ProgramGauge]]" = {}
+
+    def __init__(self, S: ConvexSet):
+        self.x = cp.Parameter(S.dim)
+        self.t = cp.Variable(nonneg=True)
+        self.problem = cp.Problem(cp.Minimize(self.t), S.scaled_constraints(self.x, self.t))
+
+    @classmethod
+    def of(cls, S: ConvexSet) -> "_ProgramGauge":
+        hit = cls._cache.get(id(S))
+        if hit is None or hit[0] is not S:
+            if len(cls._cache) > 64:
+                cls._cache.clear()
+            hit = (S, cls(S))
+            cls._cache[id(S)] = hit
+        return hit[1]
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        out = np.empty(len(X))
+        for k, x in enumerate(X):
+            self.x.value = x
+            self.problem.solve(solver=cp.CLARABEL)
+            if self.problem.status in ("infeasible", "infeasible_inaccurate"):
+                out[k] = math.inf
+            elif self.problem.status in ("optimal", "optimal_inaccurate"):
+                out[k] = float(self.t.value)
+            else:
+                raise RuntimeError(f"gauge: the membership program ended {self.problem.status!r}")
+        return out

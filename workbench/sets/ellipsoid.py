@@ -1,0 +1,146 @@
+"""Ellipsoid E(c, Q) = {x : (x − c)ᵀ Q⁻¹ (x − c) ≤ 1} = {c + L u : ‖u‖₂ ≤ 1}, Q = L Lᵀ ⪰ 0.
+
+h(η) = ηᵀc + √(ηᵀQη);  γ(x) = ‖L⁻¹(x − c)‖₂;  semi-axes √λ_i(Q);
+log vol = log vol(B₂ⁿ) + ½ log det Q. Degenerate Q (rank < n) is allowed: the set is flat.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cvxpy as cp
+import numpy as np
+import scipy.special
+
+from .base import ConvexSet
+
+
+def _factor(Q: np.ndarray) -> np.ndarray:
+    """A square root L with Q = L Lᵀ (eigen-based, works for semidefinite Q)."""
+    lam, V = np.linalg.eigh(Q)
+    return V * np.sqrt(np.clip(lam, 0.0, None))
+
+
+class Ellipsoid(ConvexSet):
+    """{x : (x − c)ᵀ Q⁻¹ (x − c) ≤ 1} (keyword-only: ``Ellipsoid(c=…, Q=…)``; c defaults to 0)."""
+
+    def __init__(self, *, Q: np.ndarray, c: np.ndarray | None = None, rtol: float = 1e-12):
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        if Q.ndim != 2 or Q.shape[0] != Q.shape[1]:
+            raise ValueError(f"Ellipsoid: Q must be a square matrix, got shape {Q.shape}")
+        if not np.all(np.isfinite(Q)):
+            raise ValueError("Ellipsoid: Q must be finite")
+        scale = max(1.0, float(np.abs(Q).max()))
+        if not np.allclose(Q, Q.T, rtol=1e-9, atol=1e-12 * scale):
+            raise ValueError("Ellipsoid: Q must be symmetric")
+        Q = 0.5 * (Q + Q.T)
+        lam = np.linalg.eigvalsh(Q)
+        if lam.min() < -1e-9 * max(lam.max(), 1e-300):
+            raise ValueError(f"Ellipsoid: Q must be positive semidefinite, min eigenvalue {lam.min():.3e}")
+        n = Q.shape[0]
+        self.Q, self.dim = Q, n
+        self.center = np.zeros(n) if c is None else np.asarray(c, float).reshape(n)
+        self.L = _factor(Q)
+        self.rank = int(np.sum(lam > rtol * max(lam.max(), 1e-300)))
+
+    def __repr__(self) -> str:
+        return f"Ellipsoid(dim={self.dim}, semi_axes={np.array2string(self.semi_axes(), precision=4)})"
+
+    def semi_axes(self) -> np.ndarray:
+        """√λ_i(Q), ascending."""
+        return np.sqrt(np.clip(np.linalg.eigvalsh(self.Q), 0.0, None))
+
+    def _support(self, D):
+        return D @ self.center + np.sqrt(np.maximum(np.einsum("ki,ij,kj->k", D, self.Q, D), 0.0))
+
+    def _support_point(self, D):
+        QD = D @ self.Q
+        nrm = np.sqrt(np.maximum(np.einsum("ki,ki->k", QD, D), 0.0))
+        return self.center + QD / np.where(nrm > 0, nrm, 1.0)[:, None]
+
+    def _gauge(self, X):
+        d = X - self.center
+        if self.rank == self.dim:
+            Lc = np.linalg.cholesky(self.Q)
+            u = np.linalg.solve(Lc, d.T)
+            return np.sqrt(np.einsum("ik,ik->k", u, u))
+        # flat ellipsoid: least-squares coordinates, infinite off its affine hull
+        u, *_ = np.linalg.lstsq(self.L, d.T, rcond=None)
+        off = np.linalg.norm(self.L @ u - d.T, axis=0)
+        g = np.linalg.norm(u, axis=0)
+        return np.where(off <= 1e-9 * (1.0 + np.linalg.norm(d, axis=1)), g, np.inf)
+
+    def scaled_constraints(self, x, t):
+        u = cp.Variable(self.dim)
+        return [x - self.center == self.L @ u, cp.norm(u, 2) <= t]
+
+    def extents(self):
+        return np.sqrt(np.clip(np.diag(self.Q), 0.0, None))
+
+    def log_volume(self) -> float:
+        if self.rank < self.dim:
+            return -math.inf
+        n = self.dim
+        log_ball = 0.5 * n * math.log(math.pi) - scipy.special.gammaln(0.5 * n + 1.0)
+        return float(log_ball + 0.5 * np.linalg.slogdet(self.Q)[1])
+
+    def linear_map(self, M):
+        M = np.atleast_2d(np.asarray(M, float))
+        if M.shape[1] != self.dim:
+            raise ValueError(f"linear_map: M must have {self.dim} columns, got shape {M.shape}")
+        return Ellipsoid(c=M @ self.center, Q=M @ self.Q @ M.T)
+
+    def scaled(self, factor):
+        if not factor >= 0:
+            raise ValueError(f"scaled: factor must be >= 0, got {factor!r}")
+        return Ellipsoid(c=self.center, Q=factor**2 * self.Q)
+
+    def translate(self, t):
+        return Ellipsoid(c=self.center + np.asarray(t, float), Q=self.Q)
+
+    def contains_ellipsoid(self, other: "Ellipsoid", tol: float = 1e-9) -> bool:
+        """E(c₂, Q₂) ⊆ E(c₁, Q₁), exactly: max_{‖u‖≤1} ‖L₁⁻¹(c₂ − c₁) + L₁⁻¹L₂u‖₂ ≤ 1.
+
+        The maximisation is a trust-region subproblem solved in closed form up to a scalar
+        secular equation (``_max_norm_affine_ball``); Q₁ must be full rank.
+        """
+        self._check_dim(other)
+        if self.rank < self.dim:
+            raise ValueError("contains_ellipsoid: the outer ellipsoid must be full-dimensional")
+        Lc = np.linalg.cholesky(self.Q)
+        M = np.linalg.solve(Lc, other.L)
+        d = np.linalg.solve(Lc, other.center - self.center)
+        return _max_norm_affine_ball(M, d) <= 1.0 + tol
+
+
+def _max_norm_affine_ball(M: np.ndarray, d: np.ndarray) -> float:
+    """max_{‖u‖₂≤1} ‖d + M u‖₂ (trust-region subproblem for a convex maximisation).
+
+    The maximum is attained on ‖u‖ = 1; by Lagrange, u = (μI − MᵀM)⁻¹Mᵀd with μ ≥ σ_max²,
+    μ found by bisection on ‖u(μ)‖ = 1 (the hard case falls back to the top singular vector).
+    """
+    if not np.any(d):
+        return float(np.linalg.norm(M, 2)) if M.size else 0.0
+    U, s, Vt = np.linalg.svd(M, full_matrices=False)
+    b = U.T @ d
+    d_perp2 = max(float(d @ d - b @ b), 0.0)
+    s2 = s**2
+    c = s * b  # Mᵀd in the right-singular basis
+
+    def unorm(mu):
+        return np.sqrt(np.sum((c / (mu - s2)) ** 2))
+
+    lo = s2.max() * (1 + 1e-15) + 1e-300
+    hi = lo + np.linalg.norm(c) + 1.0
+    while unorm(hi) > 1.0:
+        hi = 2.0 * hi
+    if unorm(lo) < 1.0:  # hard case: add the top singular direction
+        u = c / (lo - s2)
+        u[np.argmax(s2)] += math.sqrt(max(1.0 - float(u @ u), 0.0))
+    else:
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if unorm(mid) > 1.0 else (lo, mid)
+        u = c / (hi - s2)
+    y = b + s * u
+    return float(math.sqrt(y @ y + d_perp2))

@@ -1,0 +1,133 @@
+"""Zonotope Z(c, G) = {c + Gξ : ‖ξ‖∞ ≤ 1}, G ∈ R^{n×m}: linear images and Minkowski sums are exact.
+
+h(η) = ηᵀc + ‖Gᵀη‖₁;  M·Z = Z(Mc, MG);  Z₁ ⊕ Z₂ = Z(c₁ + c₂, [G₁ G₂]);
+γ(x) = min{‖ξ‖∞ : Gξ = x − c} (an LP). Nothing here enumerates vertices.
+"""
+
+from __future__ import annotations
+
+import math
+from itertools import combinations
+
+import cvxpy as cp
+import numpy as np
+import scipy.optimize
+import scipy.sparse as sp
+
+from .base import ConvexSet
+from .box import Box
+
+
+class Zonotope(ConvexSet):
+    """{c + Gξ : ‖ξ‖∞ ≤ 1} (keyword-only: ``Zonotope(c=…, G=…)``; c defaults to 0)."""
+
+    def __init__(self, *, G: np.ndarray, c: np.ndarray | None = None):
+        G = np.asarray(G, dtype=float)
+        if G.ndim == 1:
+            G = G[:, None]
+        if G.ndim != 2:
+            raise ValueError(f"Zonotope: G must be an n x m matrix, got shape {G.shape}")
+        if not np.all(np.isfinite(G)):
+            raise ValueError("Zonotope: G must be finite")
+        self.dim = G.shape[0]
+        keep = np.any(G != 0.0, axis=0)  # zero generators add nothing
+        self.G = G[:, keep] if not np.all(keep) else G
+        self.center = np.zeros(self.dim) if c is None else np.asarray(c, float).reshape(self.dim)
+
+    @classmethod
+    def from_box(cls, box: Box) -> "Zonotope":
+        return cls(c=box.center, G=np.diag(box.radius))
+
+    def __repr__(self) -> str:
+        return f"Zonotope(dim={self.dim}, generators={self.n_generators})"
+
+    @property
+    def n_generators(self) -> int:
+        return self.G.shape[1]
+
+    def has_interior(self, tol: float = 1e-12) -> bool:
+        """rank G = n (otherwise the set is flat: no interior in Rⁿ)."""
+        if self.n_generators < self.dim:
+            return False
+        s = np.linalg.svd(self.G, compute_uv=False)
+        return bool(s[-1] > tol * max(s[0], 1e-300)) if s.size else False
+
+    def _support(self, D):
+        return D @ self.center + np.abs(D @ self.G).sum(axis=1)
+
+    def _support_point(self, D):
+        return self.center + np.sign(D @ self.G) @ self.G.T
+
+    def _gauge(self, X):
+        n, m = self.G.shape
+        out = np.empty(len(X))
+        if m == 0:
+            return np.where(np.all(np.isclose(X, self.center, atol=1e-12), axis=1), 0.0, np.inf)
+        # variables [ξ (m), t]: min t s.t. Gξ = x − c, −t ≤ ξ_j ≤ t
+        I = sp.identity(m, format="csr")
+        ones = sp.csr_matrix(np.ones((m, 1)))
+        A_ub = sp.vstack([sp.hstack([I, -ones]), sp.hstack([-I, -ones])], format="csr")
+        b_ub = np.zeros(2 * m)
+        A_eq = sp.hstack([sp.csr_matrix(self.G), sp.csr_matrix((n, 1))], format="csr")
+        cost = np.zeros(m + 1)
+        cost[-1] = 1.0
+        bounds = [(None, None)] * m + [(0, None)]
+        for k, x in enumerate(X):
+            res = scipy.optimize.linprog(cost, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=x - self.center,
+                                         bounds=bounds, method="highs")
+            if res.status == 2:
+                out[k] = math.inf
+            elif res.status == 0:
+                out[k] = float(res.x[-1])
+            else:
+                raise RuntimeError(f"Zonotope.gauge: LP ended with status {res.status}: {res.message}")
+        return out
+
+    def scaled_constraints(self, x, t):
+        if self.n_generators == 0:
+            return [x == self.center]
+        xi = cp.Variable(self.n_generators)
+        return [x - self.center == self.G @ xi, xi <= t, xi >= -t]
+
+    def extents(self):
+        return np.abs(self.G).sum(axis=1)
+
+    def log_volume(self, max_subsets: int = 20000) -> float:
+        """log vol = log(2ⁿ Σ_{|S|=n} |det G_S|) (exact); nan when there are too many subsets."""
+        n, m = self.G.shape
+        if not self.has_interior():
+            return -math.inf
+        if math.comb(m, n) > max_subsets:
+            return math.nan
+        total = sum(abs(np.linalg.det(self.G[:, list(S)])) for S in combinations(range(m), n))
+        return float(n * math.log(2.0) + math.log(total))
+
+    def linear_map(self, M):
+        M = np.atleast_2d(np.asarray(M, float))
+        if M.shape[1] != self.dim:
+            raise ValueError(f"linear_map: M must have {self.dim} columns, got shape {M.shape}")
+        return Zonotope(c=M @ self.center, G=M @ self.G)
+
+    def minkowski_sum(self, other):
+        self._check_dim(other)
+        if isinstance(other, Box):
+            other = Zonotope.from_box(other)
+        if isinstance(other, Zonotope):
+            return Zonotope(c=self.center + other.center, G=np.hstack([self.G, other.G]))
+        return super().minkowski_sum(other)
+
+    def scaled(self, factor):
+        if not factor >= 0:
+            raise ValueError(f"scaled: factor must be >= 0, got {factor!r}")
+        return Zonotope(c=self.center, G=factor * self.G)
+
+    def translate(self, t):
+        return Zonotope(c=self.center + np.asarray(t, float), G=self.G)
+
+    def vertices_of_generators(self, max_vertices: int = 4096) -> np.ndarray:
+        """c + G σ for every sign vector σ; only for few generators (≤ log₂ max_vertices)."""
+        m = self.n_generators
+        if 2**m > max_vertices:
+            raise ValueError(f"Zonotope: {m} generators give 2^{m} sign vectors; use support()")
+        signs = np.array(np.meshgrid(*[[-1.0, 1.0]] * m, indexing="ij")).reshape(m, -1).T if m else np.zeros((1, 0))
+        return self.center + signs @ self.G.T
