@@ -1,0 +1,338 @@
+"""The fast online MPC path against independent solutions of the same QP.
+
+References: a cvxpy + Clarabel build of the QP at tight tolerances (written here, independent
+of ``workbench.fastmpc``), the sparse KKT system of the equality-constrained problem solved by
+scipy, closed forms on a scalar system, and the DARE (with P = P_∞ the Riccati gains are
+constant and equal to the LQR K).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import cvxpy as cp
+import numpy as np
+import pytest
+import scipy.linalg
+from hypothesis import given, settings, strategies as st
+
+from workbench.fastmpc import FastMPC, condensed_matrices, riccati_policy
+from workbench.qp_types import MPCProblemData
+from workbench.scenario import Scenario
+from workbench.synthesis import design, dlqr
+
+#: Clarabel's default gap tolerance (1e-8) leaves first-input errors up to ~1e-2 relative when
+#: bounds are active (the objective is flat to 1e-8 in weakly constrained directions).
+TIGHT = dict(tol_gap_abs=1e-14, tol_gap_rel=1e-14, tol_feas=1e-14, tol_ktratio=1e-12, max_iter=400)
+
+
+def rel_err(u: np.ndarray, u_ref: np.ndarray) -> float:
+    """‖u − u_ref‖∞ / ‖u_ref‖∞ (with a floor so that u_ref = 0 is not divided by)."""
+    return float(np.abs(u - u_ref).max() / max(np.abs(u_ref).max(), 1e-9))
+
+
+class CvxpyReference:
+    """The QP of ``qp_types`` in cvxpy (stage-wise bounds as Parameters), solved by Clarabel."""
+
+    def __init__(self, d: MPCProblemData) -> None:
+        N, nx, nu = d.N, d.nx, d.nu
+        self.x = cp.Variable((N + 1, nx))
+        self.u = cp.Variable((N, nu))
+        self.x0 = cp.Parameter(nx)
+        self.xlo, self.xhi = cp.Parameter((N, nx)), cp.Parameter((N, nx))
+        self.ulo, self.uhi = cp.Parameter((N, nu)), cp.Parameter((N, nu))
+        dx = self.x - np.tile(d.x_ref, (N + 1, 1))
+        cost = sum(cp.quad_form(dx[i], d.Q) + cp.quad_form(self.u[i], d.R) for i in range(N))
+        cost += cp.quad_form(dx[N], d.P)
+        cons = [self.x[0] == self.x0,
+                self.x[1:] == self.x[:-1] @ d.A.T + self.u @ d.B.T,
+                self.u >= self.ulo, self.u <= self.uhi,
+                self.x[1:] >= self.xlo, self.x[1:] <= self.xhi]
+        self.problem = cp.Problem(cp.Minimize(cost), cons)
+        self.set_bounds(d.x_min, d.x_max, d.u_min, d.u_max)
+
+    def set_bounds(self, x_min, x_max, u_min, u_max) -> None:
+        N, nx, nu = self.u.shape[0], self.x.shape[1], self.u.shape[1]
+        big = 1e9  # Parameters cannot hold inf; far beyond any state of these tests
+        self.xlo.value = np.maximum(np.broadcast_to(x_min, (N, nx)), -big)
+        self.xhi.value = np.minimum(np.broadcast_to(x_max, (N, nx)), big)
+        self.ulo.value = np.maximum(np.broadcast_to(u_min, (N, nu)), -big)
+        self.uhi.value = np.minimum(np.broadcast_to(u_max, (N, nu)), big)
+
+    def solve(self, x_init: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        self.x0.value = np.asarray(x_init, float)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            self.problem.solve(solver=cp.CLARABEL, **TIGHT)
+        assert self.problem.status in ("optimal", "optimal_inaccurate"), self.problem.status
+        return self.u.value, self.x.value, float(self.problem.value)
+
+
+def paper_data(**overrides) -> MPCProblemData:
+    s = Scenario(**overrides)
+    d = design(s)
+    return MPCProblemData(A=np.array(d.A), B=np.array(d.B), Q=np.array(d.Q), R=np.array(d.R),
+                          P=np.array(d.P), N=s.N, x_min=np.array(s.x_min),
+                          x_max=np.array(s.x_max), u_min=np.array(s.u_min),
+                          u_max=np.array(s.u_max), x_ref=np.array(s.x_ref))
+
+
+def small_data(N=4, seed=0, nx=3, nu=2, box=np.inf, x_ref=None) -> MPCProblemData:
+    """A random small system with PD weights; an arbitrary (not DARE) terminal weight."""
+    rng = np.random.default_rng(seed)
+    A = np.eye(nx) + 0.3 * rng.standard_normal((nx, nx))
+    B = rng.standard_normal((nx, nu))
+    Lq, Lr, Lp = (rng.standard_normal((n, n)) for n in (nx, nu, nx))
+    return MPCProblemData(A=A, B=B, Q=Lq @ Lq.T + 0.1 * np.eye(nx), R=Lr @ Lr.T + 0.5 * np.eye(nu),
+                          P=Lp @ Lp.T + np.eye(nx), N=N, x_min=np.full(nx, -np.inf),
+                          x_max=np.full(nx, np.inf), u_min=np.full(nu, -box),
+                          u_max=np.full(nu, box),
+                          x_ref=np.zeros(nx) if x_ref is None else np.asarray(x_ref, float))
+
+
+def kkt_solution(d: MPCProblemData, x_init: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Equality-constrained QP (bounds dropped) by its sparse KKT system, z = [x_0…x_N, u_0…]."""
+    N, nx, nu = d.N, d.nx, d.nu
+    nX, nU = (N + 1) * nx, N * nu
+    Hx = scipy.linalg.block_diag(*([d.Q] * N + [d.P]))
+    H = 2 * scipy.linalg.block_diag(Hx, *([d.R] * N))
+    g = np.concatenate([-2 * Hx @ np.tile(d.x_ref, N + 1), np.zeros(nU)])
+    E = np.zeros((nX, nX + nU))
+    e = np.zeros(nX)
+    E[:nx, :nx] = np.eye(nx)
+    e[:nx] = x_init
+    for i in range(N):
+        r = slice((i + 1) * nx, (i + 2) * nx)
+        E[r, (i + 1) * nx:(i + 2) * nx] = np.eye(nx)
+        E[r, i * nx:(i + 1) * nx] = -d.A
+        E[r, nX + i * nu:nX + (i + 1) * nu] = -d.B
+    K = np.block([[H, E.T], [E, np.zeros((nX, nX))]])
+    sol = np.linalg.solve(K, np.concatenate([-g, e]))
+    z = sol[:nX + nU]
+    return z[nX:].reshape(N, nu), z[:nX].reshape(N + 1, nx)
+
+
+# ------------------------------------------------------------------ closed forms and exactness
+def test_scalar_one_step_closed_form():
+    """N = 1: u* = −(b p a)/(r + b² p) x for x⁺ = a x + b u, cost q x² + r u² + p x₁²."""
+    a, b, q, r, p = 1.3, 0.7, 2.0, 0.5, 3.0
+    d = MPCProblemData(A=np.array([[a]]), B=np.array([[b]]), Q=np.array([[q]]),
+                       R=np.array([[r]]), P=np.array([[p]]), N=1, x_min=np.array([-np.inf]),
+                       x_max=np.array([np.inf]), u_min=np.array([-10.0]), u_max=np.array([10.0]),
+                       x_ref=np.zeros(1))
+    x = 2.0
+    res = FastMPC(d).solve(np.array([x]))
+    u_star = -(b * p * a) / (r + b * b * p) * x
+    assert res.status == "unconstrained-optimal"
+    assert res.u[0] == pytest.approx(u_star, rel=1e-13)
+    x1 = a * x + b * u_star
+    assert res.objective == pytest.approx(q * x * x + r * u_star ** 2 + p * x1 ** 2, rel=1e-13)
+
+
+def test_scalar_saturated_input_is_the_clipped_optimum():
+    """N = 1 scalar: the bounded optimum is the unconstrained one clipped to the box."""
+    d = MPCProblemData(A=np.array([[1.0]]), B=np.array([[1.0]]), Q=np.array([[1.0]]),
+                       R=np.array([[0.1]]), P=np.array([[5.0]]), N=1, x_min=np.array([-np.inf]),
+                       x_max=np.array([np.inf]), u_min=np.array([-0.5]), u_max=np.array([0.5]),
+                       x_ref=np.zeros(1))
+    res = FastMPC(d).solve(np.array([3.0]))
+    assert res.status == "optimal" and res.info["path"] == "qp"
+    assert res.u[0] == pytest.approx(-0.5, abs=1e-12)
+
+
+def test_dare_terminal_weight_gives_constant_lqr_gains():
+    """With P = P_∞ (the DARE), every K_i of the finite-horizon recursion equals the LQR K."""
+    d = small_data(N=6, seed=3)
+    K, P = dlqr(d.A, d.B, d.Q, d.R)
+    pol = riccati_policy(d.A, d.B, d.Q, d.R, P, d.N)
+    np.testing.assert_allclose(pol.K, np.broadcast_to(K, pol.K.shape), rtol=1e-9, atol=1e-11)
+
+
+@pytest.mark.parametrize("x_ref", [None, [0.4, -1.0, 2.0]])
+def test_unconstrained_solution_solves_the_kkt_system(x_ref):
+    """No bound active: the fast path's trajectory is the KKT solution (affine term c included)."""
+    d = small_data(N=5, seed=1, x_ref=x_ref)
+    x_init = np.array([1.0, -2.0, 0.5])
+    res = FastMPC(d).solve(x_init)
+    U, X = kkt_solution(d, x_init)
+    assert res.status == "unconstrained-optimal"
+    np.testing.assert_allclose(res.u_pred, U, rtol=1e-9, atol=1e-11)
+    np.testing.assert_allclose(res.x_pred, X, rtol=1e-9, atol=1e-11)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000), N=st.integers(1, 8), nx=st.integers(1, 4),
+       nu=st.integers(1, 3))
+def test_riccati_map_equals_condensed_normal_equations(seed, N, nx, nu):
+    """Riccati roll-out U(dx_0) = −H⁻¹f(dx_0) of the condensed QP, for random systems."""
+    d = small_data(N=N, seed=seed, nx=nx, nu=nu, x_ref=np.linspace(-1, 1, nx))
+    c = d.A @ d.x_ref - d.x_ref
+    pol = riccati_policy(d.A, d.B, d.Q, d.R, d.P, N, c)
+    Phi, Gamma, Cv = condensed_matrices(d.A, d.B, N, c)
+    Qbar = scipy.linalg.block_diag(*([d.Q] * (N - 1) + [d.P]))
+    H = Gamma.T @ Qbar @ Gamma + np.kron(np.eye(N), d.R)
+    dx0 = np.random.default_rng(seed).standard_normal(nx)
+    U = np.linalg.solve(H, -Gamma.T @ Qbar @ (Phi @ dx0 + Cv))
+    z = np.append(dx0, 1.0)
+    np.testing.assert_allclose(pol.U @ z, U, rtol=1e-7, atol=1e-9 * (1 + np.abs(U).max()))
+    np.testing.assert_allclose(pol.X[nx:] @ z, Phi @ dx0 + Gamma @ U + Cv, rtol=1e-7,
+                               atol=1e-9 * (1 + np.abs(U).max()))
+
+
+def test_condensed_predictions_match_simulation():
+    """Φ dx_0 + Γ U + C equals the recursion dx⁺ = A dx + B u + c."""
+    d = small_data(N=7, seed=5)
+    c = np.array([0.1, -0.2, 0.3])
+    Phi, Gamma, Cv = condensed_matrices(d.A, d.B, d.N, c)
+    rng = np.random.default_rng(0)
+    dx, U = rng.standard_normal(3), rng.standard_normal((d.N, 2))
+    traj, x = [], dx
+    for u in U:
+        x = d.A @ x + d.B @ u + c
+        traj.append(x)
+    np.testing.assert_allclose(Phi @ dx + Gamma @ U.reshape(-1) + Cv, np.concatenate(traj),
+                               rtol=1e-12, atol=1e-12)
+
+
+# ------------------------------------------------------------------ the paper's QP
+@pytest.fixture(scope="module")
+def paper():
+    d = paper_data()
+    return d, CvxpyReference(d)
+
+
+def test_paper_qp_agrees_with_cvxpy_clarabel_along_the_lqr_run(paper):
+    """Paper's scenario (bounds inactive): first input equal to the reference to 1e-5 rel."""
+    d, ref = paper
+    fast = FastMPC(d)
+    x = np.array(Scenario().x0)
+    for _ in range(4):
+        res = fast.solve(x)
+        u_ref, _, obj = ref.solve(x)
+        assert res.status == "unconstrained-optimal"
+        assert rel_err(res.u, u_ref[0]) < 1e-5
+        assert res.objective == pytest.approx(obj, rel=1e-7)
+        x = d.A @ x + d.B @ res.u
+    assert fast.stats["unconstrained"] == 4 and fast.stats["qp"] == 0
+
+
+def test_paper_qp_with_tight_input_bound_agrees_and_is_kkt_optimal(paper):
+    """Inputs bounded at 2 % of the actuator limits: saturated QP, solved by the fallback."""
+    d, ref = paper
+    u_lo, u_hi = 0.02 * d.u_min, 0.02 * d.u_max
+    fast = FastMPC(d)
+    fast.update_bounds(u_min=u_lo, u_max=u_hi)
+    ref.set_bounds(d.x_min, d.x_max, u_lo, u_hi)
+    try:
+        x = np.array(Scenario().x0)
+        for _ in range(3):  # warm-started re-solves along a trajectory
+            x_solved = x
+            res = fast.solve(x)
+            u_ref, _, obj = ref.solve(x)
+            assert res.ok and res.info["path"] == "qp"
+            assert rel_err(res.u, u_ref[0]) < 1e-5
+            assert res.objective == pytest.approx(obj, rel=1e-9)
+            assert np.all(res.u_pred >= u_lo - 1e-9) and np.all(res.u_pred <= u_hi + 1e-9)
+            x = d.A @ x + d.B @ res.u
+        # KKT by independent linear algebra on the condensed QP: gradient zero on free inputs,
+        # multiplier signs right on the active ones (state bounds are far away here)
+        c = np.zeros(d.nx)
+        Phi, Gamma, Cv = condensed_matrices(d.A, d.B, d.N, c)
+        Qbar = scipy.linalg.block_diag(*([d.Q] * (d.N - 1) + [d.P]))
+        U = res.u_pred.reshape(-1)
+        grad = 2 * (Gamma.T @ Qbar @ (Phi @ x_solved + Gamma @ U + Cv) + np.kron(np.eye(d.N), d.R) @ U)
+        lo, hi = np.tile(u_lo, d.N), np.tile(u_hi, d.N)
+        at_lo, at_hi = np.isclose(U, lo, atol=1e-10), np.isclose(U, hi, atol=1e-10)
+        free = ~(at_lo | at_hi)
+        assert at_lo.any() and at_hi.any()
+        scale = np.abs(grad).max()
+        assert np.abs(grad[free]).max() < 1e-9 * scale
+        assert np.all(grad[at_lo] >= -1e-9 * scale) and np.all(grad[at_hi] <= 1e-9 * scale)
+    finally:
+        ref.set_bounds(d.x_min, d.x_max, d.u_min, d.u_max)
+
+
+def test_active_stagewise_state_bound_agrees_with_reference():
+    """A stage-wise (tightened) state bound that binds: v_x capped at half its free peak."""
+    d = paper_data(N=12)
+    x = np.array(Scenario().x0)
+    fast = FastMPC(d)
+    vx_peak = fast.solve(x).x_pred[:, 3].max()
+    x_hi = np.tile(np.array(d.x_max), (d.N, 1))
+    x_hi[1:, 3] = 0.5 * vx_peak  # from stage 2 on
+    fast.update_bounds(x_max=x_hi)
+    ref = CvxpyReference(d)
+    ref.set_bounds(d.x_min, x_hi, d.u_min, d.u_max)
+    res = fast.solve(x)
+    u_ref, _, obj = ref.solve(x)
+    assert res.ok and res.info["path"] == "qp"
+    assert rel_err(res.u, u_ref[0]) < 1e-5
+    assert res.objective == pytest.approx(obj, rel=1e-9)
+    assert np.max(res.x_pred[2:, 3]) == pytest.approx(0.5 * vx_peak, rel=1e-9)  # active
+    assert np.all(res.x_pred[1:, 3] <= x_hi[:, 3] + 1e-9)
+
+
+def test_update_bounds_back_to_loose_returns_to_unconstrained_path(paper):
+    d, _ = paper
+    fast = FastMPC(d)
+    x = np.array(Scenario().x0)
+    u_free = fast.solve(x).u
+    fast.update_bounds(u_min=0.02 * d.u_min, u_max=0.02 * d.u_max)
+    assert fast.solve(x).info["path"] == "qp"
+    fast.update_bounds(u_min=d.u_min, u_max=d.u_max)
+    res = fast.solve(x)
+    assert res.info["path"] == "unconstrained"
+    np.testing.assert_array_equal(res.u, u_free)
+
+
+# ------------------------------------------------------------------ edge cases and errors
+def test_infeasible_qp_is_reported_not_returned_as_a_number():
+    """|u| ≤ 0.01 cannot stop x⁺ = x + u from x = 5 within x ≤ 1: status infeasible, NaN input."""
+    d = MPCProblemData(A=np.eye(1), B=np.eye(1), Q=np.eye(1), R=np.eye(1), P=np.eye(1), N=3,
+                       x_min=np.array([-1.0]), x_max=np.array([1.0]), u_min=np.array([-0.01]),
+                       u_max=np.array([0.01]), x_ref=np.zeros(1))
+    res = FastMPC(d).solve(np.array([5.0]))
+    assert not res.ok and res.status == "infeasible"
+    assert np.isnan(res.u).all()
+
+
+def test_bound_on_initial_state_option():
+    d = small_data(N=3, seed=2)
+    d = MPCProblemData(**{**d.__dict__, "x_min": np.full(3, -1.0), "x_max": np.full(3, 1.0)})
+    res = FastMPC(d, bound_initial_state=True).solve(np.array([2.0, 0.0, 0.0]))
+    assert res.status == "infeasible" and "x_0" in res.info["reason"]
+
+
+def test_fallback_none_reports_active_bound():
+    d = small_data(N=3, seed=0, box=1e-3)
+    res = FastMPC(d, fallback="none").solve(np.array([5.0, 5.0, 5.0]))
+    assert res.status == "bound_active" and not res.ok
+
+
+@pytest.mark.parametrize("field, value, match", [
+    ("N", 0, "horizon N"),
+    ("B", np.ones((2, 2)), "B must have 3 rows"),
+    ("R", np.zeros((2, 2)), "R must be positive definite"),
+    ("Q", -np.eye(3), "Q must be positive semidefinite"),
+    ("A", np.full((3, 3), np.nan), "A has NaN"),
+    ("u_min", np.array([1.0, 1.0]), "exceeds u_max"),
+    ("x_max", np.ones(4), "x_max must have shape"),
+    ("x_ref", np.ones(2), "x_ref must be"),
+])
+def test_bad_problem_data_raises_value_error(field, value, match):
+    d = small_data(box=0.5)
+    bad = MPCProblemData(**{**d.__dict__, field: value})
+    with pytest.raises(ValueError, match=match):
+        FastMPC(bad)
+
+
+def test_bad_solve_input_and_options_raise_value_error():
+    d = small_data()
+    with pytest.raises(ValueError, match="x_init must have length 3"):
+        FastMPC(d).solve(np.zeros(4))
+    with pytest.raises(ValueError, match="NaN or inf"):
+        FastMPC(d).solve(np.array([0.0, np.nan, 0.0]))
+    with pytest.raises(ValueError, match="fallback"):
+        FastMPC(d, fallback="osqp")
+    with pytest.raises(ValueError, match="u_min must have shape"):
+        FastMPC(d).update_bounds(u_min=np.zeros((2, 2)))

@@ -1,0 +1,339 @@
+"""Fast online solve of the MPC QP: a pre-computed exact solution when no bound is active,
+a warm-started dual active-set QP (DAQP) when one is.
+
+The QP is the one of ``qp_types`` (eqs. (5)–(7)). In deviation coordinates dx = x − x_ref the
+dynamics are affine, dx⁺ = A dx + B u + c with c = (A − I) x_ref, and the equality-constrained
+problem (bounds dropped) is solved by the finite-horizon Riccati recursion from P_N = P:
+
+    K_i = (R + BᵀP_{i+1}B)⁻¹ BᵀP_{i+1}A,   k_i = (R + BᵀP_{i+1}B)⁻¹ Bᵀ(P_{i+1}c + s_{i+1}),
+    P_i = Q + AᵀP_{i+1}(A − BK_i),          s_i = (A − BK_i)ᵀ(P_{i+1}c + s_{i+1}),   s_N = 0,
+
+with u_i = −K_i dx_i − k_i. Rolling it forward once from the unit columns gives one affine map
+[dx_0; 1] ↦ (u_0…u_{N−1}, x_0…x_N), so an online solve is two matrix–vector products. The
+QP is strictly convex (R ≻ 0), so when that trajectory satisfies every bound it *is* the
+constrained optimum (the bounds are then inactive and all multipliers zero). Otherwise the
+condensed QP
+
+    min ½ UᵀHU + fᵀU,  H = 2(ΓᵀQ̄Γ + R̄),  f = 2ΓᵀQ̄(Φ dx_0 + C),  u_min ≤ U ≤ u_max,
+    x_min − x_ref − Φ dx_0 − C ≤ ΓU ≤ x_max − x_ref − Φ dx_0 − C,
+
+with X = Φ dx_0 + ΓU + C the stacked predictions x_1…x_N and Q̄ = blkdiag(Q, …, Q, P), goes to
+DAQP, set up once (H factorised once) and warm-started from the previous active set.
+
+Bounds may be one vector per signal or one row per stage (Tube-MPC tightens stage-wise);
+``update_bounds`` changes them without rebuilding anything.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .qp_types import MPCProblemData, MPCResult
+
+#: DAQP treats magnitudes at or above this as infinite.
+_DAQP_INF = 1e30
+#: DAQP exit flags that mean an optimal point (1: optimal, 2: optimal with soft constraints).
+_DAQP_OK = (1, 2)
+_DAQP_STATUS = {-1: "infeasible", -2: "cycling", -3: "unbounded", -4: "iteration_limit",
+                -5: "nonconvex", -6: "initial_active_set_overdetermined", -7: "setup_failed"}
+
+
+@dataclass(frozen=True)
+class AffinePolicy:
+    """The unconstrained optimum as an affine map of [dx_0; 1] (dx_0 = x_init − x_ref).
+
+    ``U @ z`` is the stacked inputs u_0…u_{N−1} (N·n_u,), ``X @ z`` the stacked predicted
+    states x_0…x_N in deviation coordinates ((N+1)·n_x,), ``K`` the time-varying gains K_i.
+    """
+
+    U: np.ndarray
+    X: np.ndarray
+    K: np.ndarray
+    k: np.ndarray
+
+
+def riccati_policy(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, P: np.ndarray,
+                   N: int, c: np.ndarray | None = None) -> AffinePolicy:
+    """Finite-horizon affine Riccati recursion (module docstring) and its forward roll-out."""
+    nx, nu = B.shape
+    c = np.zeros(nx) if c is None else np.asarray(c, float)
+    K = np.empty((N, nu, nx))
+    k = np.empty((N, nu))
+    Pn, s = np.asarray(P, float), np.zeros(nx)
+    for i in range(N - 1, -1, -1):
+        BtP = B.T @ Pn
+        G = R + BtP @ B
+        rhs = np.column_stack([BtP @ A, BtP @ c + B.T @ s])
+        sol = np.linalg.solve(G, rhs)
+        K[i], k[i] = sol[:, :nx], sol[:, nx]
+        Acl = A - B @ K[i]
+        s = Acl.T @ (Pn @ c + s)
+        Pn = Q + A.T @ Pn @ Acl
+        Pn = 0.5 * (Pn + Pn.T)  # keep it symmetric against round-off over long horizons
+    T = np.hstack([np.eye(nx), np.zeros((nx, 1))])  # dx_i = T_i [dx_0; 1]
+    Us, Xs = [], [T]
+    for i in range(N):
+        Ui = -K[i] @ T
+        Ui[:, nx] -= k[i]
+        T = A @ T + B @ Ui
+        T[:, nx] += c
+        Us.append(Ui)
+        Xs.append(T)
+    return AffinePolicy(U=np.vstack(Us), X=np.vstack(Xs), K=K, k=k)
+
+
+def condensed_matrices(A: np.ndarray, B: np.ndarray, N: int,
+                       c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(Φ, Γ, C) with stacked dx_1…dx_N = Φ dx_0 + Γ U + C for dx⁺ = A dx + B u + c."""
+    nx, nu = B.shape
+    powers = [np.eye(nx)]
+    for _ in range(N):
+        powers.append(A @ powers[-1])
+    Phi = np.vstack(powers[1:])
+    AkB = np.stack([powers[j] @ B for j in range(N)])  # A^j B, j = 0…N−1
+    lag = np.arange(N)[:, None] - np.arange(N)[None, :]  # block (i, j) of Γ is A^{i−j} B
+    blocks = np.where((lag >= 0)[:, :, None, None], AkB[np.clip(lag, 0, None)], 0.0)
+    Gamma = blocks.transpose(0, 2, 1, 3).reshape(N * nx, N * nu)
+    Cv = np.cumsum(np.stack([powers[j] @ c for j in range(N)]), axis=0).reshape(-1)
+    return Phi, Gamma, Cv
+
+
+def _check_matrix(name: str, M: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    M = np.asarray(M, dtype=float)
+    if M.shape != shape:
+        raise ValueError(f"FastMPC: {name} must have shape {shape}, got {M.shape}")
+    if not np.all(np.isfinite(M)):
+        raise ValueError(f"FastMPC: {name} has NaN or inf entries")
+    return M
+
+
+def _check_psd(name: str, M: np.ndarray, *, strict: bool) -> None:
+    if not np.allclose(M, M.T, rtol=1e-9, atol=1e-12 * max(1.0, np.abs(M).max())):
+        raise ValueError(f"FastMPC: {name} must be symmetric")
+    lam = np.linalg.eigvalsh(0.5 * (M + M.T))
+    floor = 1e-12 * max(1.0, np.abs(lam).max())
+    if strict and lam.min() <= floor:
+        raise ValueError(f"FastMPC: {name} must be positive definite (λ_min = {lam.min():.3g}); "
+                         "the input weight R needs R ≻ 0 for a unique optimum")
+    if not strict and lam.min() < -floor:
+        raise ValueError(f"FastMPC: {name} must be positive semidefinite (λ_min = {lam.min():.3g})")
+
+
+def _stage_bounds(name: str, value: np.ndarray, rows: int, n: int) -> np.ndarray:
+    """A bound given per signal (n,) or per stage (rows, n), returned as (rows, n)."""
+    v = np.asarray(value, dtype=float)
+    if v.shape == (n,):
+        v = np.broadcast_to(v, (rows, n))
+    elif v.shape != (rows, n):
+        raise ValueError(f"FastMPC: {name} must have shape ({n},) or ({rows}, {n}), got {v.shape}")
+    if np.any(np.isnan(v)):
+        raise ValueError(f"FastMPC: {name} has NaN entries (use ±inf for 'no bound')")
+    return np.array(v)
+
+
+class FastMPC:
+    """Online solver of one ``MPCProblemData`` QP: ``FastMPC(data).solve(x_init) -> MPCResult``.
+
+    Options (keyword-only):
+      ``bound_initial_state`` — also require x_min ≤ x_0 ≤ x_max (x_0 = x_init is fixed, so a
+        violation means the QP is infeasible); default False: bounds apply to x_1…x_N.
+      ``feas_tol`` — slack allowed when accepting the unconstrained solution (default 0: the
+        accepted solution is exactly feasible, hence exactly optimal).
+      ``fallback`` — 'daqp' (default) or 'none' (report ``status='bound_active'`` instead).
+      ``daqp_settings`` — dict passed to DAQP (e.g. ``{'primal_tol': 1e-8}``).
+    """
+
+    def __init__(self, data: MPCProblemData, *, bound_initial_state: bool = False,
+                 feas_tol: float = 0.0, fallback: str = "daqp",
+                 daqp_settings: dict | None = None) -> None:
+        N = int(data.N)
+        if N < 1 or N != data.N:
+            raise ValueError(f"FastMPC: the horizon N must be an integer >= 1, got {data.N!r}")
+        A = np.asarray(data.A, dtype=float)
+        if A.ndim != 2 or A.shape[0] != A.shape[1]:
+            raise ValueError(f"FastMPC: A must be square, got shape {A.shape}")
+        nx = A.shape[0]
+        B = np.asarray(data.B, dtype=float)
+        if B.ndim != 2 or B.shape[0] != nx:
+            raise ValueError(f"FastMPC: B must have {nx} rows (n_x), got shape {B.shape}")
+        nu = B.shape[1]
+        A, B = _check_matrix("A", A, (nx, nx)), _check_matrix("B", B, (nx, nu))
+        Q, R, P = (_check_matrix(n, getattr(data, n), s)
+                   for n, s in (("Q", (nx, nx)), ("R", (nu, nu)), ("P", (nx, nx))))
+        _check_psd("Q", Q, strict=False)
+        _check_psd("P", P, strict=False)
+        _check_psd("R", R, strict=True)
+        x_ref = np.asarray(data.x_ref, dtype=float).reshape(-1)
+        if x_ref.shape != (nx,) or not np.all(np.isfinite(x_ref)):
+            raise ValueError(f"FastMPC: x_ref must be a finite vector of length {nx}")
+        if fallback not in ("daqp", "none"):
+            raise ValueError(f"FastMPC: fallback must be 'daqp' or 'none', got {fallback!r}")
+        if not (np.isfinite(feas_tol) and feas_tol >= 0):
+            raise ValueError(f"FastMPC: feas_tol must be finite and >= 0, got {feas_tol!r}")
+
+        self.data = data
+        self.N, self.nx, self.nu = N, nx, nu
+        self._A, self._B, self._Q, self._R, self._P = A, B, Q, R, P
+        self._x_ref = x_ref
+        self._c = A @ x_ref - x_ref
+        self._bound_x0 = bool(bound_initial_state)
+        self._feas_tol = float(feas_tol)
+        self._fallback = fallback
+        self._daqp_settings = dict(daqp_settings or {})
+        policy = riccati_policy(A, B, Q, R, P, N, self._c)
+        self.policy = policy
+        # one stacked map for inputs and states: a single matvec per solve
+        self._M = np.vstack([policy.U, policy.X])
+        self._nU = N * nu
+        self._daqp = None
+        self._cond = None
+        self.stats = {"solves": 0, "unconstrained": 0, "qp": 0, "qp_iterations": 0}
+        self.update_bounds(x_min=data.x_min, x_max=data.x_max, u_min=data.u_min,
+                           u_max=data.u_max)
+
+    # ------------------------------------------------------------------ bounds
+    def update_bounds(self, *, x_min=None, x_max=None, u_min=None, u_max=None) -> None:
+        """Replace any of the bounds (per signal or per stage; x bounds may have N or N+1 rows).
+
+        Cheap: only the bound arrays change; the factorisations are kept. Rows of a stage-wise
+        state bound are x_1…x_N (N rows) or x_0…x_N (N+1 rows).
+        """
+        N, nx, nu = self.N, self.nx, self.nu
+
+        def xb(name, v, old):
+            if v is None:
+                return old
+            v = np.asarray(v, dtype=float)
+            if v.ndim == 2 and v.shape[0] == N:  # x_1…x_N given: x_0 inherits row 0
+                v = np.vstack([v[:1], v])
+            return _stage_bounds(name, v, N + 1, nx)
+
+        new = {
+            "x_min": xb("x_min", x_min, getattr(self, "_x_lo", None)),
+            "x_max": xb("x_max", x_max, getattr(self, "_x_hi", None)),
+            "u_min": self._u_lo if u_min is None else _stage_bounds("u_min", u_min, N, nu),
+            "u_max": self._u_hi if u_max is None else _stage_bounds("u_max", u_max, N, nu),
+        }
+        for lo, hi in (("x_min", "x_max"), ("u_min", "u_max")):
+            bad = np.argwhere(new[lo] > new[hi])
+            if bad.size:
+                i, j = bad[0]
+                raise ValueError(f"FastMPC: {lo}[stage {i}, entry {j}] = {new[lo][i, j]:g} exceeds "
+                                 f"{hi} = {new[hi][i, j]:g}: the bound set is empty")
+        self._x_lo, self._x_hi = new["x_min"], new["x_max"]
+        self._u_lo, self._u_hi = new["u_min"], new["u_max"]
+        # bounds on the deviations dx_1…dx_N and on U, flattened once for the online check
+        self._dx_lo = (self._x_lo[1:] - self._x_ref).reshape(-1)
+        self._dx_hi = (self._x_hi[1:] - self._x_ref).reshape(-1)
+        self._U_lo, self._U_hi = self._u_lo.reshape(-1), self._u_hi.reshape(-1)
+        self._lo = np.concatenate([self._U_lo, self._dx_lo])
+        self._hi = np.concatenate([self._U_hi, self._dx_hi])
+
+    # ------------------------------------------------------------------ solve
+    def solve(self, x_init: np.ndarray) -> MPCResult:
+        """First input and predictions of the MPC QP from ``x_init`` (exact when accepted)."""
+        t0 = time.perf_counter()
+        x_init = np.asarray(x_init, dtype=float).reshape(-1)
+        if x_init.shape != (self.nx,):
+            raise ValueError(f"FastMPC.solve: x_init must have length {self.nx}, got {x_init.size}")
+        if not np.all(np.isfinite(x_init)):
+            raise ValueError("FastMPC.solve: x_init has NaN or inf entries")
+        self.stats["solves"] += 1
+        if self._bound_x0 and (np.any(x_init < self._x_lo[0]) or np.any(x_init > self._x_hi[0])):
+            return self._failed("infeasible", t0, "x_init violates the bound on x_0")
+        dx0 = x_init - self._x_ref
+        z = self._M[:, : self.nx] @ dx0 + self._M[:, self.nx]
+        tol = self._feas_tol
+        # z = [U; dx_0; dx_1…dx_N]: check U and dx_1…dx_N in one comparison
+        check = np.concatenate([z[: self._nU], z[self._nU + self.nx:]])
+        if np.all(check >= self._lo - tol) and np.all(check <= self._hi + tol):
+            self.stats["unconstrained"] += 1
+            U = z[: self._nU].reshape(self.N, self.nu)
+            DX = z[self._nU:].reshape(self.N + 1, self.nx)
+            return self._result(U, DX, "unconstrained-optimal", "fast-unconstrained", t0,
+                                {"path": "unconstrained", "active_bounds": 0})
+        if self._fallback == "none":
+            return self._failed("bound_active", t0, "a bound is active and fallback='none'")
+        return self._solve_qp(dx0, t0)
+
+    def _solve_qp(self, dx0: np.ndarray, t0: float) -> MPCResult:
+        """Warm-started DAQP on the condensed QP (module docstring)."""
+        import daqp
+
+        if self._cond is None:
+            Phi, Gamma, Cv = condensed_matrices(self._A, self._B, self.N, self._c)
+            Qbar_G = np.empty_like(Gamma)
+            nx = self.nx
+            for i in range(self.N):  # Q̄Γ block row by block row (Q̄ is block diagonal)
+                W = self._P if i == self.N - 1 else self._Q
+                Qbar_G[i * nx:(i + 1) * nx] = W @ Gamma[i * nx:(i + 1) * nx]
+            H = 2.0 * (Gamma.T @ Qbar_G + np.kron(np.eye(self.N), self._R))
+            GtQ = 2.0 * Qbar_G.T
+            self._cond = {"Phi": Phi, "Gamma": Gamma, "C": Cv, "H": 0.5 * (H + H.T),
+                          "F": GtQ @ Phi, "f0": GtQ @ Cv}
+        cd = self._cond
+        free = cd["Phi"] @ dx0 + cd["C"]  # predictions with U = 0
+        f = cd["F"] @ dx0 + cd["f0"]
+        nU = self._nU
+        hi = np.concatenate([self._U_hi, self._dx_hi - free])
+        lo = np.concatenate([self._U_lo, self._dx_lo - free])
+        hi, lo = np.minimum(hi, _DAQP_INF), np.maximum(lo, -_DAQP_INF)
+        if self._daqp is None:
+            self._daqp = daqp.Model()
+            flag, _ = self._daqp.setup(cd["H"], f, cd["Gamma"], hi, lo,
+                                       np.zeros(hi.size, dtype=np.int32))
+            if flag < 0:
+                self._daqp = None
+                return self._failed("setup_failed", t0, f"DAQP setup failed (exit flag {flag})")
+            if self._daqp_settings:
+                self._daqp.settings = self._daqp_settings
+        else:
+            flag = self._daqp.update(f=f, bupper=hi, blower=lo)
+            if flag < 0:
+                return self._failed("setup_failed", t0, f"DAQP update failed (exit flag {flag})")
+        U, _, exitflag, info = self._daqp.solve()
+        self.stats["qp"] += 1
+        self.stats["qp_iterations"] += int(info.get("iterations", 0))
+        if exitflag not in _DAQP_OK:
+            self._daqp = None  # a failed workspace is not a warm start worth keeping
+            return self._failed(_DAQP_STATUS.get(exitflag, f"daqp_exit_{exitflag}"), t0,
+                                f"DAQP exit flag {exitflag}")
+        U = np.asarray(U, dtype=float)
+        DXs = free + cd["Gamma"] @ U
+        viol = max(float(np.max(lo[:nU] - U, initial=0.0)), float(np.max(U - hi[:nU], initial=0.0)),
+                   float(np.max(self._dx_lo - DXs, initial=0.0)),
+                   float(np.max(DXs - self._dx_hi, initial=0.0)))
+        scale = 1.0 + max(np.abs(U).max(initial=0.0), np.abs(DXs).max(initial=0.0))
+        if viol > 1e-6 * scale:
+            return self._failed("inaccurate", t0, f"DAQP point violates a bound by {viol:.3g}")
+        lam = np.asarray(info.get("lam", np.zeros(0)))
+        DX = np.vstack([dx0, DXs.reshape(self.N, self.nx)])
+        return self._result(U.reshape(self.N, self.nu), DX, "optimal", "fast-daqp", t0,
+                            {"path": "qp", "iterations": int(info.get("iterations", 0)),
+                             "active_bounds": int(np.count_nonzero(np.abs(lam) > 0)),
+                             "max_violation": viol})
+
+    # ------------------------------------------------------------------ results
+    def _objective(self, U: np.ndarray, DX: np.ndarray) -> float:
+        """Σ_{i<N} dx_iᵀQdx_i + u_iᵀRu_i + dx_NᵀPdx_N (the reference's scaling, no ½)."""
+        stage = np.einsum("ij,jk,ik->", DX[:-1], self._Q, DX[:-1])
+        inputs = np.einsum("ij,jk,ik->", U, self._R, U)
+        return float(stage + inputs + DX[-1] @ self._P @ DX[-1])
+
+    def _result(self, U, DX, status, solver, t0, info) -> MPCResult:
+        X = DX + self._x_ref
+        obj = self._objective(U, DX)
+        return MPCResult(u=U[0].copy(), x_pred=X, u_pred=U, status=status, objective=obj,
+                         solve_time=time.perf_counter() - t0, solver=solver, info=info)
+
+    def _failed(self, status: str, t0: float, reason: str) -> MPCResult:
+        nan_u = np.full((self.N, self.nu), np.nan)
+        return MPCResult(u=nan_u[0], x_pred=np.full((self.N + 1, self.nx), np.nan), u_pred=nan_u,
+                         status=status, objective=float("nan"),
+                         solve_time=time.perf_counter() - t0, solver="fast", info={"reason": reason})
+
+
+__all__ = ["AffinePolicy", "FastMPC", "condensed_matrices", "riccati_policy"]
