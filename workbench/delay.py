@@ -1,0 +1,151 @@
+"""Delay channel between controller and plant (Sec. II, VIII; PAPER_NOTES "the delay model").
+
+Semantics, one index per sample k:
+
+* **Actuator delay.** The controller issues command c_k at step k. At step k the channel
+  delivers the command issued at step k − d_k. The plant applies the *newest* command that
+  has arrived so far, i.e. the one with issue index
+
+      a_k = max(a_{k−1}, k − d_k),      a_{−1} = −∞,
+
+  so an older command that arrives after a newer one is discarded (out-of-order arrival),
+  a command that is overtaken is never applied, and while nothing has arrived (a_k < 0) the
+  plant applies the zero input (the held "last applied" value at start).
+* **Measurement delay.** The same rule on the sensor side: the controller at step k sees the
+  newest state sample that has arrived, x_{m_k} with m_k = max(m_{k−1}, k − d_k). The initial
+  state x_0 is known at k = 0 (it is the manoeuvre's starting point), so m_k ≥ 0 always.
+
+Schedules d_k: 'none' (0), 'constant' (d), 'random' (i.i.d. uniform integers in [0, d̄] from a
+seeded ``numpy.random.default_rng``), 'alternating' (the adversarial extremes 0, d̄, 0, d̄, …).
+The delay acts only in the simulation of the plant; the prediction model is never edited.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+SCHEDULES = ("none", "constant", "random", "alternating")
+CHANNELS = ("actuator", "measurement")
+
+
+def delay_schedule(kind: str, steps: int, *, d_max: int = 3, d_const: int = 2,
+                   seed: int = 0) -> np.ndarray:
+    """Integer delays d_0 … d_{steps−1} (samples) of the named schedule.
+
+    'random' draws d_k ~ U{0, …, d̄} i.i.d. from ``default_rng(seed)``, so a seed fixes the
+    realisation bit for bit; 'alternating' is 0, d̄, 0, d̄, … (the largest possible jumps).
+    """
+    if kind not in SCHEDULES:
+        raise ValueError(f"delay schedule {kind!r} is not one of {list(SCHEDULES)}")
+    if int(steps) < 0:
+        raise ValueError(f"delay_schedule: steps must be >= 0, got {steps!r}")
+    if int(d_max) < 0 or int(d_const) < 0:
+        raise ValueError("delay_schedule: d_max and d_const must be >= 0 (delays in samples)")
+    n = int(steps)
+    if kind == "none":
+        return np.zeros(n, dtype=int)
+    if kind == "constant":
+        return np.full(n, int(d_const), dtype=int)
+    if kind == "random":
+        return np.random.default_rng(int(seed)).integers(0, int(d_max) + 1, size=n)
+    return np.where(np.arange(n) % 2 == 1, int(d_max), 0).astype(int)
+
+
+def applied_indices(delays: np.ndarray) -> np.ndarray:
+    """a_k = max(a_{k−1}, k − d_k): issue index of the command in force at step k (−1: none yet).
+
+    Closed form of the recursion: a_k = max_{j ≤ k} (j − d_j), clipped below at −1.
+    """
+    d = np.asarray(delays, dtype=int)
+    if d.size and d.min() < 0:
+        raise ValueError("applied_indices: delays must be >= 0")
+    return np.maximum(np.maximum.accumulate(np.arange(d.size) - d), -1)
+
+
+@dataclass
+class ActuatorChannel:
+    """Mutable per-run actuator channel: push the command of step k, get the input applied at k.
+
+    ``delays[k]`` is d_k of the module docstring. The channel keeps the issued commands so a
+    predictor can read the pending ones (issued but not yet in force).
+    """
+
+    delays: np.ndarray
+    nu: int = 6
+
+    def __post_init__(self) -> None:
+        self.delays = np.asarray(self.delays, dtype=int)
+        if self.delays.size and self.delays.min() < 0:
+            raise ValueError("ActuatorChannel: delays must be >= 0 (samples)")
+        self._issued: list[np.ndarray] = []
+        self._applied_index = -1
+
+    @property
+    def applied_index(self) -> int:
+        """Issue index of the command currently in force (−1 before the first arrival)."""
+        return self._applied_index
+
+    def push(self, command: np.ndarray) -> tuple[np.ndarray, int]:
+        """Issue c_k (k = number of earlier pushes); returns (applied input u_k, index a_k)."""
+        k = len(self._issued)
+        if k >= self.delays.size:
+            raise ValueError(f"ActuatorChannel: the schedule has {self.delays.size} steps; "
+                             f"step {k} is past its end")
+        self._issued.append(np.array(command, dtype=float).reshape(self.nu))
+        self._applied_index = max(self._applied_index, k - int(self.delays[k]))
+        if self._applied_index < 0:
+            return np.zeros(self.nu), -1
+        return self._issued[self._applied_index].copy(), self._applied_index
+
+    def issued(self, j: int) -> np.ndarray:
+        """Command issued at step j (zero for j < 0, the input in force before any arrival)."""
+        return self._issued[j].copy() if j >= 0 else np.zeros(self.nu)
+
+    def pending_inputs(self, assumed_delay: int) -> np.ndarray:
+        """Inputs in force at steps k, …, k+d̂−1 (k = next step) if every future delay is d̂.
+
+        With a_{k+i} = max(a_{k−1}, k+i−d̂) and i < d̂ every index is below k, so these are
+        commands already issued: exactly what a predictor can know before it issues c_k, which
+        takes effect at k+d̂. Shape (d̂, n_u).
+        """
+        d_hat = int(assumed_delay)
+        if d_hat < 0:
+            raise ValueError(f"pending_inputs: assumed_delay must be >= 0, got {assumed_delay!r}")
+        k = len(self._issued)
+        a, out = self._applied_index, np.zeros((d_hat, self.nu))
+        for i in range(d_hat):
+            a = max(a, k + i - d_hat)
+            out[i] = self.issued(a)
+        return out
+
+
+@dataclass
+class MeasurementChannel:
+    """Sensor-side delay: feed x_k, get the newest arrived sample x_{m_k} and its index m_k."""
+
+    delays: np.ndarray
+
+    def __post_init__(self) -> None:
+        self.delays = np.asarray(self.delays, dtype=int)
+        if self.delays.size and self.delays.min() < 0:
+            raise ValueError("MeasurementChannel: delays must be >= 0 (samples)")
+        self._samples: list[np.ndarray] = []
+        self._index = 0
+
+    def push(self, x: np.ndarray) -> tuple[np.ndarray, int]:
+        """Record x_k and return (x_{m_k}, m_k) with m_k = max(m_{k−1}, k − d_k, 0)."""
+        k = len(self._samples)
+        if k >= self.delays.size:
+            raise ValueError(f"MeasurementChannel: the schedule has {self.delays.size} steps; "
+                             f"step {k} is past its end")
+        self._samples.append(np.array(x, dtype=float))
+        self._index = max(self._index, k - int(self.delays[k]), 0)
+        return self._samples[self._index].copy(), self._index
+
+
+__all__ = [
+    "ActuatorChannel", "CHANNELS", "MeasurementChannel", "SCHEDULES", "applied_indices",
+    "delay_schedule",
+]
