@@ -1,0 +1,449 @@
+"""Nominal MPC (eqs. (5)–(7)) and Tube-MPC (Sec. IV) as cvxpy problems compiled once.
+
+Nominal QP, in the notation of ``qp_types``:
+
+    min  Σ_{i<N} ‖x_i − x_ref‖²_Q + ‖u_i‖²_R + ‖x_N − x_ref‖²_P
+    s.t. x_0 = x_init,  x_{i+1} = A x_i + B u_i + c,
+         x_min ≤ x_i ≤ x_max (i = 1…N),  u_min ≤ u_i ≤ u_max,  [x_N ∈ X_f]
+
+x_init, x_ref, the bounds and (with ``parametric_model=True``) A, B and the affine term c are
+``cp.Parameter``s, so re-solving, tightening and re-linearising never rebuild the problem.
+
+Tube-MPC, with the sign convention of PAPER_NOTES 7 (the paper prints a plus sign):
+
+    u = u_nom − K (x − x_nom),   so   e⁺ = (A − BK) e + w = A_cl e + w   for e = x − x_nom,
+
+the nominal problem solved on tightened bounds X ⊖ E, U ⊖ KE. Two variants:
+'rigid' — x_nom is propagated by the prediction model from the previous solution
+(x_nom,k+1 = x_pred[1]); 'msr' — Mayne, Seron & Raković (2005): x_nom,0 is a decision
+variable with x − x_nom,0 ∈ E.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any, Callable, Sequence
+
+import cvxpy as cp
+import numpy as np
+
+from .qp_types import MPCProblemData, MPCResult
+from .scenario import Scenario
+
+#: Default tolerances per solver; OSQP and SCS are first-order, so they are set tight enough
+#: for the agreement tests and the post-solve verification below.
+SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {
+    "CLARABEL": {},
+    "OSQP": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 200000, "polishing": True,
+             "warm_start": False},
+    "SCS": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 200000, "warm_start": False},
+}
+#: Bound / dynamics violation (relative to 1 + |bound|) above which an "optimal" answer is rejected.
+VERIFY_TOL: dict[str, float] = {"CLARABEL": 1e-6, "OSQP": 1e-4, "SCS": 1e-4}
+SOLVERS = ("CLARABEL", "OSQP", "SCS", "fast")
+
+
+def _sqrt_psd(M: np.ndarray) -> np.ndarray:
+    """L with LᵀL = M for symmetric PSD M (eigen-factor; tolerates singular Q)."""
+    w, V = np.linalg.eigh(0.5 * (M + M.T))
+    return np.diag(np.sqrt(np.clip(w, 0.0, None))) @ V.T
+
+
+def problem_data(scenario: Scenario, design: Any = None) -> MPCProblemData:
+    """The paper's QP for a scenario: nominal (A, B), calibrated Q, R, DARE P, scenario bounds."""
+    if design is None:
+        from .synthesis import design as _design
+
+        design = _design(scenario)
+    return MPCProblemData(A=np.array(design.A), B=np.array(design.B), Q=np.array(design.Q),
+                          R=np.array(design.R), P=np.array(design.P), N=scenario.N,
+                          x_min=np.array(scenario.x_min), x_max=np.array(scenario.x_max),
+                          u_min=np.array(scenario.u_min), u_max=np.array(scenario.u_max),
+                          x_ref=np.array(scenario.x_ref))
+
+
+@dataclass(frozen=True)
+class EllipsoidalTerminalSet:
+    """X_f = {x : (x − x_ref)ᵀ P (x − x_ref) ≤ level}, a level set of the terminal cost."""
+
+    P: np.ndarray
+    level: float
+
+    def constraints(self, z: cp.Expression, x_ref: cp.Expression) -> list[cp.Constraint]:
+        return [cp.sum_squares(_sqrt_psd(np.asarray(self.P)) @ (z - x_ref)) <= self.level]
+
+
+def lqr_terminal_set(data: MPCProblemData, K: np.ndarray) -> EllipsoidalTerminalSet:
+    """Largest level set of xᵀPx on which u = −K(x − x_ref) respects the input bounds.
+
+    max_{xᵀPx ≤ γ} k_iᵀx = √(γ k_iᵀP⁻¹k_i), so γ = min_i b_i² / (k_iᵀ P⁻¹ k_i), with b_i the
+    distance from 0 to the nearer input bound. Invariant under A − BK when P is the DARE
+    solution of (A, B, Q, R) and K its gain (the Lyapunov decrease of P). Requires 0 ∈ int U.
+    """
+    K = np.asarray(K, float)
+    b = np.minimum(data.u_max, -data.u_min)
+    if np.any(b <= 0):
+        raise ValueError("lqr_terminal_set: u = 0 must lie strictly inside [u_min, u_max]")
+    Pinv_K = np.linalg.solve(data.P, K.T)
+    gains = np.einsum("ij,ji->i", K, Pinv_K)
+    return EllipsoidalTerminalSet(P=np.array(data.P), level=float(np.min(b ** 2 / gains)))
+
+
+def _containment(E: Any, z: cp.Expression) -> list[cp.Constraint]:
+    """cvxpy constraints z ∈ E for a set of the certificates package (or any with that protocol)."""
+    for name in ("constraints", "containment_constraints", "cvxpy_constraints", "contains_cvx"):
+        fn = getattr(E, name, None)
+        if callable(fn):
+            out = fn(z)
+            return list(out) if isinstance(out, (list, tuple)) else [out]
+    raise ValueError(f"initial_set: {type(E).__name__} offers no cvxpy containment constraints "
+                     "(expected a method constraints(expr))")
+
+
+class NominalMPC:
+    """The QP (5)–(7) compiled once around Parameters; ``solve(x_init)`` returns ``MPCResult``.
+
+    ``solver``: 'CLARABEL' (reference), 'OSQP', 'SCS', or 'fast' (``workbench.fastmpc.FastMPC``,
+    a pre-factored exact path). ``parametric_model=True`` makes A, B, c Parameters (for
+    re-linearised prediction). ``initial_set=E`` frees x_0 with x_init − x_0 ∈ E (the MSR
+    tube); then x_0 is also bounded by the (tightened) state box.
+    """
+
+    def __init__(self, data: MPCProblemData, solver: str = "CLARABEL",
+                 solver_options: dict[str, Any] | None = None, terminal_set: Any = None,
+                 *, parametric_model: bool = False, initial_set: Any = None) -> None:
+        if solver not in SOLVERS:
+            raise ValueError(f"NominalMPC: solver {solver!r} is not one of {list(SOLVERS)}")
+        if int(data.N) < 1:
+            raise ValueError(f"NominalMPC: horizon N must be >= 1, got {data.N!r}")
+        self.data = data
+        self.solver = solver
+        self.solver_options = {**SOLVER_DEFAULTS.get(solver, {}), **(solver_options or {})}
+        self._fast = None
+        if solver == "fast":
+            if parametric_model or initial_set is not None or terminal_set is not None:
+                raise ValueError("NominalMPC: solver='fast' supports the fixed-model rigid QP "
+                                 "only (no re-linearisation, MSR initial set or terminal set)")
+            try:
+                from .fastmpc import FastMPC
+            except ImportError as exc:
+                raise ValueError("NominalMPC: solver='fast' needs workbench.fastmpc.FastMPC, "
+                                 "which is not available in this checkout; use 'CLARABEL'") from exc
+            self._fast = FastMPC(data)
+            return
+        self._build(data, terminal_set, parametric_model, initial_set)
+
+    # ------------------------------------------------------------------ build
+    def _build(self, d: MPCProblemData, terminal_set: Any, parametric_model: bool,
+               initial_set: Any) -> None:
+        nx, nu, N = d.nx, d.nu, int(d.N)
+        self.X = cp.Variable((nx, N + 1), name="x")
+        self.U = cp.Variable((nu, N), name="u")
+        self.x_init = cp.Parameter(nx, name="x_init")
+        self.x_ref = cp.Parameter(nx, name="x_ref", value=np.asarray(d.x_ref, float))
+        self.x_lo = cp.Parameter(nx, name="x_min", value=np.asarray(d.x_min, float))
+        self.x_hi = cp.Parameter(nx, name="x_max", value=np.asarray(d.x_max, float))
+        self.u_lo = cp.Parameter(nu, name="u_min", value=np.asarray(d.u_min, float))
+        self.u_hi = cp.Parameter(nu, name="u_max", value=np.asarray(d.u_max, float))
+        self.parametric_model = parametric_model
+        if parametric_model:
+            self.A = cp.Parameter((nx, nx), name="A", value=np.asarray(d.A, float))
+            self.B = cp.Parameter((nx, nu), name="B", value=np.asarray(d.B, float))
+            self.c = cp.Parameter(nx, name="c", value=np.zeros(nx))
+            dyn = self.X[:, 1:] == self.A @ self.X[:, :N] + self.B @ self.U + self.c[:, None]
+        else:
+            dyn = self.X[:, 1:] == np.asarray(d.A) @ self.X[:, :N] + np.asarray(d.B) @ self.U
+        Xd = self.X - self.x_ref[:, None]
+        cost = (cp.sum_squares(_sqrt_psd(d.Q) @ Xd[:, :N]) + cp.sum_squares(_sqrt_psd(d.R) @ self.U)
+                + cp.sum_squares(_sqrt_psd(d.P) @ Xd[:, N]))
+        first = 1 if initial_set is None else 0
+        cons = [dyn,
+                self.X[:, first:] <= self.x_hi[:, None], self.X[:, first:] >= self.x_lo[:, None],
+                self.U <= self.u_hi[:, None], self.U >= self.u_lo[:, None]]
+        if initial_set is None:
+            cons.append(self.X[:, 0] == self.x_init)
+        else:
+            cons += _containment(initial_set, self.x_init - self.X[:, 0])
+        if terminal_set is not None:
+            cons += terminal_set.constraints(self.X[:, N], self.x_ref)
+        self.problem = cp.Problem(cp.Minimize(cost), cons)
+        self.initial_set = initial_set
+        if not self.problem.is_dcp(dpp=True):  # a rebuild per solve would follow silently
+            raise ValueError("NominalMPC: the problem is not DPP; it would be recompiled every solve")
+
+    # ------------------------------------------------------------------ API
+    @property
+    def n_variables(self) -> int:
+        """Scalar decision variables of the QP (x_0 … x_N and u_0 … u_{N−1})."""
+        if self._fast is not None:
+            return self.data.n_variables
+        return int(sum(v.size for v in self.problem.variables()))
+
+    def set_bounds(self, x_min=None, x_max=None, u_min=None, u_max=None) -> None:
+        """Replace (tightened) bounds without recompiling; each must stay below its upper bound."""
+        if self._fast is not None:
+            self._fast.update_bounds(x_min=x_min, x_max=x_max, u_min=u_min, u_max=u_max)
+            return
+        for lo_p, hi_p, lo, hi, name in ((self.x_lo, self.x_hi, x_min, x_max, "x"),
+                                         (self.u_lo, self.u_hi, u_min, u_max, "u")):
+            lo = lo_p.value if lo is None else np.asarray(lo, float)
+            hi = hi_p.value if hi is None else np.asarray(hi, float)
+            if np.any(lo > hi):
+                i = int(np.argmax(lo > hi))
+                raise ValueError(f"NominalMPC.set_bounds: {name}_min[{i}] = {lo[i]:g} exceeds "
+                                 f"{name}_max[{i}] = {hi[i]:g}; the (tightened) set is empty")
+            lo_p.value, hi_p.value = lo, hi
+
+    def set_model(self, A: np.ndarray, B: np.ndarray, c: np.ndarray | None = None) -> None:
+        """New prediction model x⁺ = A x + B u + c (needs ``parametric_model=True``)."""
+        if self._fast is not None or not self.parametric_model:
+            raise ValueError("NominalMPC.set_model: build with parametric_model=True to "
+                             "re-linearise the prediction model")
+        self.A.value, self.B.value = np.asarray(A, float), np.asarray(B, float)
+        self.c.value = np.zeros(self.data.nx) if c is None else np.asarray(c, float)
+
+    def solve(self, x_init: np.ndarray) -> MPCResult:
+        """Solve from x_init; never raises on solver failure (status says what happened)."""
+        x_init = np.asarray(x_init, dtype=float).reshape(self.data.nx)
+        if not np.all(np.isfinite(x_init)):
+            raise ValueError("NominalMPC.solve: x_init must be finite")
+        if self._fast is not None:
+            return self._fast.solve(x_init)
+        self.x_init.value = x_init
+        try:
+            self.problem.solve(solver=self.solver, **self.solver_options)
+            status = str(self.problem.status)
+        except cp.error.SolverError as exc:
+            status = f"solver_error: {str(exc).splitlines()[0][:120]}"
+        stats = self.problem.solver_stats
+        solve_time = float(getattr(stats, "solve_time", None) or 0.0) if stats else 0.0
+        N, nx, nu = int(self.data.N), self.data.nx, self.data.nu
+        if status in ("optimal", "optimal_inaccurate") and self.U.value is not None:
+            info = self._verify(x_init)
+            if info["max_violation"] > VERIFY_TOL.get(self.solver, 1e-4):
+                status = "verification_failed"
+            return MPCResult(u=np.array(self.U.value[:, 0]), x_pred=np.array(self.X.value.T),
+                             u_pred=np.array(self.U.value.T), status=status,
+                             objective=float(self.problem.value), solve_time=solve_time,
+                             solver=self.solver, info=info)
+        return MPCResult(u=np.full(nu, np.nan), x_pred=np.full((N + 1, nx), np.nan),
+                         u_pred=np.full((N, nu), np.nan), status=status, objective=float("nan"),
+                         solve_time=solve_time, solver=self.solver, info={})
+
+    def _verify(self, x_init: np.ndarray) -> dict[str, float]:
+        """Largest relative violation of the dynamics, the bounds and x_0 = x_init (if fixed)."""
+        X, U = self.X.value, self.U.value
+        A = self.A.value if self.parametric_model else self.data.A
+        B = self.B.value if self.parametric_model else self.data.B
+        c = self.c.value if self.parametric_model else 0.0
+        first = 1 if self.initial_set is None else 0
+        scale = 1.0 + np.abs(X).max()
+        dyn = np.abs(X[:, 1:] - (A @ X[:, :-1] + B @ U + np.reshape(c, (-1, 1)))).max() / scale
+        xv = max(0.0, float(np.max(X[:, first:] - self.x_hi.value[:, None])),
+                 float(np.max(self.x_lo.value[:, None] - X[:, first:])))
+        uv = max(0.0, float(np.max(U - self.u_hi.value[:, None])),
+                 float(np.max(self.u_lo.value[:, None] - U)))
+        x0v = float(np.abs(X[:, 0] - x_init).max()) / scale if self.initial_set is None else 0.0
+        xs = 1.0 + float(np.abs(np.concatenate([self.x_lo.value, self.x_hi.value])).max())
+        us = 1.0 + float(np.abs(np.concatenate([self.u_lo.value, self.u_hi.value])).max())
+        info = {"dynamics_residual": float(dyn), "state_violation": xv / xs,
+                "input_violation": uv / us, "initial_residual": x0v}
+        info["max_violation"] = max(info.values())
+        return info
+
+
+# ---------------------------------------------------------------------- controllers
+@dataclass(frozen=True)
+class ControlStep:
+    """What a controller decides at one step (all SI; vectors of the state/input layout)."""
+
+    u: np.ndarray
+    """Command issued to the actuator channel (N, N·m)."""
+    u_nom: np.ndarray
+    """Nominal input (equals ``u`` for nominal MPC)."""
+    x_nom: np.ndarray
+    """Nominal state the law refers to (the measured/predicted state for nominal MPC)."""
+    status: str
+    solve_time: float
+    objective: float
+    fallback: str = "none"
+    """'none', 'shifted-plan' (previous plan, shifted) or 'ancillary-clipped' (−K(x − x_ref) clipped)."""
+    info: dict = field(default_factory=dict)
+
+
+def ancillary_gain(design: Any, q_scale: float = 1.0, r_scale: float = 1.0) -> np.ndarray:
+    """LQR gain of (A_nom, B_nom, q_scale·Q, r_scale·R); (1, 1) is the design's own K."""
+    from .synthesis import dlqr
+
+    if not (q_scale > 0 and r_scale > 0):
+        raise ValueError("ancillary_gain: q_scale and r_scale must be > 0")
+    if q_scale == 1.0 and r_scale == 1.0:
+        return np.array(design.K)
+    K, _ = dlqr(design.A, design.B, q_scale * np.asarray(design.Q), r_scale * np.asarray(design.R))
+    return K
+
+
+class _PlanFollower:
+    """Shared receding-horizon bookkeeping: relinearisation, fallback on solver failure."""
+
+    def __init__(self, qp: NominalMPC, K: np.ndarray, u_min: np.ndarray, u_max: np.ndarray,
+                 x_ref: np.ndarray, relinearize: Callable[[np.ndarray, np.ndarray], tuple] | None,
+                 relinearize_every: int) -> None:
+        self.qp, self.K = qp, np.asarray(K, float)
+        self.u_min, self.u_max, self.x_ref = np.asarray(u_min), np.asarray(u_max), np.asarray(x_ref)
+        self.relinearize, self.every = relinearize, int(relinearize_every)
+        if self.every < 0:
+            raise ValueError("relinearize_every must be >= 0 (0: fixed prediction model)")
+        if self.every and relinearize is None:
+            raise ValueError("relinearize_every > 0 needs a relinearisation function")
+        self.reset()
+
+    def reset(self) -> None:
+        self.k = 0
+        self.plan: MPCResult | None = None
+        self.plan_age = 0
+        self.u_last = np.zeros(self.K.shape[0])
+
+    def _maybe_relinearize(self, x: np.ndarray) -> None:
+        if self.every and self.k % self.every == 0:
+            A, B, c = self.relinearize(x, self.u_last)
+            self.qp.set_model(A, B, c)
+
+    def _solve(self, x_from: np.ndarray) -> tuple[MPCResult, str]:
+        res = self.qp.solve(x_from)
+        if res.ok:
+            self.plan, self.plan_age = res, 0
+            return res, "none"
+        self.plan_age += 1
+        if self.plan is not None and self.plan_age < self.plan.u_pred.shape[0]:
+            return res, "shifted-plan"
+        return res, "ancillary-clipped"
+
+    def _clip(self, u: np.ndarray) -> np.ndarray:
+        return np.clip(u, self.u_min, self.u_max)
+
+
+class NominalController(_PlanFollower):
+    """Nominal MPC: u_k = first input of the QP solved from the (measured/predicted) state."""
+
+    def command(self, x: np.ndarray) -> ControlStep:
+        x = np.asarray(x, float)
+        self._maybe_relinearize(x)
+        res, fb = self._solve(x)
+        if fb == "none":
+            u = res.u
+        elif fb == "shifted-plan":
+            u = self._clip(self.plan.u_pred[self.plan_age])
+        else:
+            u = self._clip(-self.K @ (x - self.x_ref))
+        self.k += 1
+        self.u_last = u
+        return ControlStep(u=u, u_nom=u, x_nom=x, status=res.status, solve_time=res.solve_time,
+                           objective=res.objective, fallback=fb, info=res.info)
+
+
+class TubeController(_PlanFollower):
+    """Tube-MPC: u = u_nom − K(x − x_nom) on a QP with tightened bounds (rigid or MSR)."""
+
+    def __init__(self, *args: Any, variant: str = "rigid", **kw: Any) -> None:
+        if variant not in ("rigid", "msr"):
+            raise ValueError(f"TubeController: variant {variant!r} is not 'rigid' or 'msr'")
+        self.variant = variant
+        super().__init__(*args, **kw)
+
+    def reset(self, x0: np.ndarray | None = None) -> None:
+        super().reset()
+        self.x_nom = None if x0 is None else np.asarray(x0, float)
+
+    def command(self, x: np.ndarray) -> ControlStep:
+        x = np.asarray(x, float)
+        if self.x_nom is None:  # rigid tube starts on the measured state (e_0 = 0)
+            self.x_nom = x.copy()
+        self._maybe_relinearize(x)
+        res, fb = self._solve(x if self.variant == "msr" else self.x_nom)
+        if fb == "none":
+            u_nom, x_nom, x_next = res.u, res.x_pred[0], res.x_pred[1]
+        elif fb == "shifted-plan":
+            j = self.plan_age
+            u_nom, x_nom, x_next = self.plan.u_pred[j], self.plan.x_pred[j], self.plan.x_pred[j + 1]
+        else:
+            u_nom, x_nom = -self.K @ (x - self.x_ref), x
+            x_next = None
+        u = u_nom - self.K @ (x - x_nom)
+        if fb != "none":
+            u = self._clip(u)
+        self.x_nom = x_next  # None after the last resort: the tube restarts on the next state
+        self.k += 1
+        self.u_last = u
+        return ControlStep(u=u, u_nom=np.asarray(u_nom), x_nom=np.asarray(x_nom),
+                           status=res.status, solve_time=res.solve_time, objective=res.objective,
+                           fallback=fb, info=res.info)
+
+
+def relinearizer(scenario: Scenario) -> Callable[[np.ndarray, np.ndarray], tuple]:
+    """(x̄, ū) ↦ (A, B, c): the sampled plant linearised at (x̄, ū) as x⁺ ≈ A x + B u + c.
+
+    c = Φ(x̄, ū) − A x̄ − B ū makes the affine model exact at the linearisation point.
+    """
+    from .linearize import linearize
+    from .plant import Plant
+
+    plant = Plant.from_scenario(scenario)
+
+    def relin(x_bar: np.ndarray, u_bar: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        m = linearize(plant, x_bar, u_bar, scenario.Ts, scenario.fd_step)
+        return (np.array(m.A), np.array(m.B),
+                np.array(m.x_next_op - m.A @ m.x_op - m.B @ m.u_op))
+
+    return relin
+
+
+def build_controller(scenario: Scenario, *, kind: str = "nominal", variant: str = "rigid",
+                     solver: str = "CLARABEL", solver_options: dict | None = None,
+                     K: np.ndarray | None = None, bounds: dict[str, np.ndarray] | None = None,
+                     tube_set: Any = None, relinearize_every: int = 0,
+                     terminal_set: bool = False) -> NominalController | TubeController:
+    """A nominal or Tube-MPC controller for the scenario's nominal design.
+
+    ``bounds``: tightened x_min/x_max/u_min/u_max for the QP (Tube-MPC); the fallback law is
+    always clipped to the scenario's true input bounds. ``K``: ancillary gain (default LQR K).
+    ``tube_set``: E for the MSR variant. ``terminal_set``: add the LQR level set of P.
+    """
+    from .synthesis import design as _design
+
+    if kind not in ("nominal", "tube"):
+        raise ValueError(f"build_controller: kind {kind!r} is not 'nominal' or 'tube'")
+    d = _design(scenario)
+    data = problem_data(scenario, d)
+    if bounds:
+        unknown = set(bounds) - {"x_min", "x_max", "u_min", "u_max"}
+        if unknown:
+            raise ValueError(f"build_controller: unknown bound names {sorted(unknown)}")
+        data = replace(data, **{k: np.asarray(v, float) for k, v in bounds.items()})
+        for lo, hi in (("x_min", "x_max"), ("u_min", "u_max")):
+            bad = np.asarray(getattr(data, lo)) > np.asarray(getattr(data, hi))
+            if np.any(bad):
+                i = int(np.argmax(bad))
+                raise ValueError(f"build_controller: tightened {lo}[{i}] exceeds {hi}[{i}]; the "
+                                 "tube is larger than the constraint set (choose a smaller "
+                                 "certificate or disturbance model)")
+    K = np.array(d.K) if K is None else np.asarray(K, float)
+    if kind == "tube" and variant == "msr" and tube_set is None:
+        raise ValueError("build_controller: the 'msr' tube needs tube_set (the RPI set E)")
+    Xf = lqr_terminal_set(data, np.array(d.K)) if terminal_set else None
+    qp = NominalMPC(data, solver=solver, solver_options=solver_options, terminal_set=Xf,
+                    parametric_model=relinearize_every > 0,
+                    initial_set=tube_set if (kind == "tube" and variant == "msr") else None)
+    relin = relinearizer(scenario) if relinearize_every > 0 else None
+    args = (qp, K, np.array(scenario.u_min), np.array(scenario.u_max), np.array(scenario.x_ref),
+            relin, relinearize_every)
+    if kind == "nominal":
+        return NominalController(*args)
+    return TubeController(*args, variant=variant)
+
+
+__all__ = [
+    "ControlStep", "EllipsoidalTerminalSet", "NominalController", "NominalMPC", "SOLVERS",
+    "TubeController", "ancillary_gain", "build_controller", "lqr_terminal_set", "problem_data",
+    "relinearizer",
+]
