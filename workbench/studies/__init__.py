@@ -1,0 +1,65 @@
+"""Studies: thin layers on the sweep runner, one module per study.
+
+``delay-bound``        closed loop against the delay bound d̄ (``delay_bound``)
+``disturbance-model``  each disturbance model: certificates, tightening, closed loop (``disturbance_model``)
+``monte-carlo``        ≥ 500 randomised runs; metric distributions and exits from each set (``monte_carlo``)
+``conservatism``       every certificate: its size and what it does to the closed loop (``conservatism``)
+
+``run_study`` is what ``workbench study NAME`` calls; a path to a sweep TOML file instead of a
+name runs that sweep and prints its table.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from pathlib import Path
+from typing import Any
+
+from .base import Study, StudyResult, execute, stored, sweep_name
+
+#: Study name → module (imported lazily: each pulls in the parts of the workbench it needs).
+MODULES = {
+    "delay-bound": "delay_bound",
+    "disturbance-model": "disturbance_model",
+    "monte-carlo": "monte_carlo",
+    "conservatism": "conservatism",
+}
+
+
+def get_study(name: str) -> Study:
+    if name not in MODULES:
+        raise ValueError(f"study {name!r} is not one of {list(MODULES)} (or a sweep .toml file)")
+    return importlib.import_module(f"{__name__}.{MODULES[name]}").STUDY
+
+
+def run_study(name: str, quick: bool = False, workers: int = 1, scheduler: str | None = None,
+              out_dir: str | Path = "results", fmt: str = "table", *, progress: bool = True) -> int:
+    """Run a study (or a sweep TOML), print its summary in ``fmt``; exit code 0, or 1 when a
+    claim the study checks fails (e.g. a verified certificate was left)."""
+    from ..report import render
+
+    if name.endswith(".toml"):
+        from ..sweep import run_sweep
+
+        if not Path(name).is_file():
+            raise ValueError(f"sweep file {name!r} does not exist")
+        res = run_sweep(name, out_dir, workers=workers, scheduler=scheduler, progress=progress)
+        print(render(res.table, fmt))
+        print(f"# {len(res.table)} rows ({res.ran} run, {res.skipped} already done, "
+              f"{res.errors} errors) -> {res.path}", file=sys.stderr)
+        return 0
+    res = execute(get_study(name), quick=quick, workers=workers, scheduler=scheduler,
+                  out_dir=out_dir, progress=progress)
+    print(render(res.summary, fmt))
+    print(f"# {name}: {len(res.table)} runs ({res.sweep.ran} run now, {res.sweep.skipped} "
+          f"already done, {res.sweep.errors} errors) -> {res.directory}", file=sys.stderr)
+    for p in res.figures:
+        print(f"# figure: {p}", file=sys.stderr)
+    for f in res.failures:
+        print(f"# CHECK FAILED: {f}", file=sys.stderr)
+    return 1 if res.failures else 0
+
+
+__all__ = ["MODULES", "Study", "StudyResult", "execute", "get_study", "run_study", "stored",
+           "sweep_name"]

@@ -1,0 +1,79 @@
+"""What a study is: a sweep specification, a job, a summary table and figures.
+
+A study module defines ``STUDY = Study(...)``; ``execute`` runs its sweep through the runner
+(restartable, any executor), writes ``summary.csv`` and the figures beside the sweep table in
+``<out_dir>/<sweep name>/``, and returns everything as a ``StudyResult``. Figures are drawn on
+``matplotlib.figure.Figure`` objects (no pyplot), so any backend, headless included, works.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import pandas as pd
+
+from ..sweep import SweepResult, SweepSpec, run_sweep
+
+Summary = Callable[[pd.DataFrame], pd.DataFrame]
+Figures = Callable[[pd.DataFrame, pd.DataFrame, Path], list[Path]]
+
+
+@dataclass(frozen=True)
+class Study:
+    """A named study: ``spec(quick)`` builds its sweep; ``summarise`` and ``figures`` read the table."""
+
+    name: str
+    title: str
+    spec: Callable[[bool], SweepSpec]
+    summarise: Summary
+    figures: Figures | None = None
+    check: Callable[[pd.DataFrame, pd.DataFrame], list[str]] | None = None
+    """Claims the data must satisfy (e.g. zero exits from verified sets); returns failures."""
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    name: str
+    sweep: SweepResult
+    summary: pd.DataFrame
+    figures: tuple[Path, ...]
+    failures: tuple[str, ...]
+
+    @property
+    def table(self) -> pd.DataFrame:
+        return self.sweep.table
+
+    @property
+    def directory(self) -> Path:
+        return self.sweep.path.parent
+
+
+def sweep_name(study: Study, quick: bool) -> str:
+    return f"{study.name}-quick" if quick else study.name
+
+
+def execute(study: Study, *, quick: bool = False, workers: int = 1, scheduler: Any = None,
+            out_dir: str | Path = "results", progress: bool = True,
+            figures: bool = True) -> StudyResult:
+    spec = study.spec(quick)
+    res = run_sweep(spec, out_dir, workers=workers, scheduler=scheduler, progress=progress)
+    summary = study.summarise(res.table)
+    where = res.path.parent
+    summary.to_csv(where / "summary.csv", index=False)
+    paths: list[Path] = []
+    if figures and study.figures is not None:
+        paths = list(study.figures(res.table, summary, where))
+    failures = tuple(study.check(res.table, summary)) if study.check else ()
+    return StudyResult(name=study.name, sweep=res, summary=summary, figures=tuple(paths),
+                       failures=failures)
+
+
+def stored(study: Study, out_dir: str | Path = "results") -> pd.DataFrame | None:
+    """The stored table of the full study, else of the quick one, else None (for notebooks)."""
+    for quick in (False, True):
+        path = Path(out_dir) / sweep_name(study, quick) / "table.parquet"
+        if path.exists():
+            return pd.read_parquet(path)
+    return None

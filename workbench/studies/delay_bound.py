@@ -1,0 +1,95 @@
+"""Study 'delay-bound': closed-loop quality against the delay bound d̄ ∈ {0, …, 6}.
+
+Grid: d̄ × schedule {constant d = d̄, random d_k ~ U{0…d̄}} × controller {nominal, tube} ×
+predictor {none, linear} × seeds, on the actuator channel of the nonlinear plant. The tube
+uses ``TUBE_CERTIFICATE`` for its tightening, computed for each scenario (so with the
+'delay-induced' disturbance model the tube grows with d̄). Summary per cell: mean and worst of
+the Table III attitude errors, effort, constraint violations, failed solves.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import pandas as pd
+
+from ..scenario import Scenario
+from ..sweep import SweepSpec
+from .base import Study
+from .common import closed_loop, new_figure, ok_rows, save
+
+SCHEDULES = ("constant", "random")
+#: Certificate the tube tightens with (None: untightened tube, ancillary feedback only).
+TUBE_CERTIFICATE: str | None = None
+GROUP = ["scenario.delay_schedule", "scenario.delay_max", "option.controller", "option.predictor"]
+
+
+def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
+    return closed_loop(scenario, options)
+
+
+def spec(quick: bool) -> SweepSpec:
+    bounds = (0, 3) if quick else tuple(range(7))
+    points = [{"label": f"{s} d={d}", "scenario": {"delay_max": d, "delay_schedule": s,
+                                                   "delay_constant": d}}
+              for d in bounds for s in SCHEDULES]
+    options: dict[str, Any] = {}
+    if TUBE_CERTIFICATE is not None:
+        options["certificate"] = TUBE_CERTIFICATE
+    return SweepSpec(
+        name="delay-bound-quick" if quick else "delay-bound",
+        job=f"{__name__}:job",
+        seeds=(0,) if quick else tuple(range(5)),
+        scenario={"sim_steps": 60} if quick else {},
+        options=options,
+        option_grid={"controller": ["nominal", "tube"], "predictor": ["none", "linear"]},
+        points=tuple(points),
+    )
+
+
+def summarise(table: pd.DataFrame) -> pd.DataFrame:
+    """One row per (schedule, d̄, controller, predictor): means over seeds, worst cases, counts."""
+    t = ok_rows(table)
+    g = t.groupby(GROUP, sort=True)
+    out = pd.DataFrame({
+        "runs": g.size(),
+        "rms_attitude_mean": g["rms_attitude"].mean(),
+        "max_attitude_worst": g["max_attitude"].max(),
+        "rms_roll_mean": g["rms_roll"].mean(),
+        "max_roll_worst": g["max_roll"].max(),
+        "rms_effort_mean": g["rms_effort"].mean(),
+        "peak_force_worst": g["peak_force"].max(),
+        "ss_pos_error_worst": g["ss_pos_error"].max(),
+        "input_violations": g["input_violations"].sum(),
+        "failed_solves": g["failed_solves"].sum(),
+    }).reset_index()
+    errors = table[table["status"] != "ok"].groupby(GROUP).size()
+    out["errors"] = [int(errors.get(tuple(r), 0)) for r in out[GROUP].itertuples(index=False)]
+    return out.rename(columns={c: c.split(".", 1)[1] for c in GROUP})
+
+
+def figures(table: pd.DataFrame, summary: pd.DataFrame, where: Path) -> list[Path]:
+    fig, ax = new_figure(ncols=2, nrows=2)
+    for j, sched in enumerate(SCHEDULES):
+        s = summary[summary["delay_schedule"] == sched]
+        for (ctrl, pred), part in s.groupby(["controller", "predictor"]):
+            style = "-" if ctrl == "tube" else "--"
+            marker = "o" if pred == "none" else "s"
+            lab = f"{ctrl}, predictor {pred}"
+            ax[0, j].plot(part["delay_max"], np.degrees(part["rms_attitude_mean"]), style,
+                          marker=marker, label=lab)
+            ax[1, j].plot(part["delay_max"], part["rms_effort_mean"], style, marker=marker, label=lab)
+        ax[0, j].set_title(f"{sched} delay")
+        ax[0, j].set_ylabel("RMS attitude error (deg)")
+        ax[1, j].set_ylabel("RMS control effort")
+        for i in range(2):
+            ax[i, j].set_xlabel("delay bound d̄ (samples of 2 s)")
+            ax[i, j].grid(alpha=0.3)
+    ax[0, 0].legend(fontsize=7)
+    return save(fig, where, "delay_bound")
+
+
+STUDY = Study(name="delay-bound", title="Delay bound d̄ ∈ {0…6}: nominal vs Tube-MPC, ± predictor",
+              spec=spec, summarise=summarise, figures=figures)
