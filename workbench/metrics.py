@@ -1,0 +1,95 @@
+"""Closed-loop metrics, each defined exactly (Sec. VIII and Table III; PAPER_NOTES 8).
+
+Over a run with samples k = 0 … T (states x_k; inputs u_k for k < T, the *applied* inputs):
+
+* ``rms_<axis>``   = √( (1/(T+1)) Σ_k (Θ_axis,k − Θ_ref,axis)² )  (rad), axis ∈ roll, pitch, yaw
+* ``max_<axis>``   = max_k |Θ_axis,k − Θ_ref,axis|  (rad)
+* ``rms_effort``   = √( (1/T) Σ_k ‖u_k‖₂² ), all six channels in SI (N and N·m mixed, as the
+  paper's single "control effort" number must be)
+* ``peak_effort``  = max_k ‖u_k‖₂
+* ``peak_force``   = max_k max_i |F_i,k| (N)   — the paper's |u_F|max, per-channel magnitude
+* ``peak_torque``  = max_k max_i |τ_i,k| (N·m) — the paper's |u_τ|max
+* ``ss_pos_error`` = max over the last ``tail`` samples of ‖p_k − p_ref‖₂ (m); ``ss_att_error``
+  the same for ‖Θ_k − Θ_ref‖₂ (rad); ``tail`` = max(1, ⌈T/10⌉)
+* ``entry_time``   = first t_k after which ‖p_j − p_ref‖₂ ≤ ``bound`` for every j ≥ k (s);
+  NaN if it never enters for good. ``bound`` defaults to the paper's 3.0668 (Sec. VII).
+* ``contained_fraction`` = mean over k < T of 1[x_k − x_nom,k ∈ E] (NaN without a set)
+* ``input_violations`` / ``state_violations`` = number of steps with any applied input / any
+  state outside the scenario's box by more than 1e-9 (relative); ``max_*_violation`` the size
+* ``failed_solves`` = steps whose solver status was not a usable optimum
+* ``mean_solve_time``, ``max_solve_time`` (s, wall clock; never used in tests)
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+from .qp_types import OK_STATUSES
+from .scenario import Scenario
+from .state import ATT, INPUT_NAMES, POS, STATE_NAMES
+
+PAPER_TUBE_RADIUS = 3.0668
+ATTITUDE_AXES = ("roll", "pitch", "yaw")
+
+
+def entry_time(time: np.ndarray, norm: np.ndarray, bound: float) -> float:
+    """First time after which ``norm`` stays ≤ bound for good (NaN if the last sample is outside)."""
+    outside = np.flatnonzero(~(np.asarray(norm) <= bound))
+    if outside.size == 0:
+        return float(time[0])
+    last = int(outside[-1])
+    return float(time[last + 1]) if last + 1 < len(time) else float("nan")
+
+
+def compute_metrics(frame: pd.DataFrame, scenario: Scenario,
+                    bound: float = PAPER_TUBE_RADIUS) -> dict[str, float]:
+    """All metrics of the module docstring for one run's table (``simulate`` layout)."""
+    X = frame[list(STATE_NAMES)].to_numpy()
+    U = frame[["u_" + n for n in INPUT_NAMES]].to_numpy()[:-1]
+    x_ref = np.array(scenario.x_ref)
+    E = X - x_ref
+    t = frame["time"].to_numpy()
+    T = len(U)
+    out: dict[str, float] = {}
+    att = E[:, ATT]
+    for i, axis in enumerate(ATTITUDE_AXES):
+        out[f"rms_{axis}"] = float(np.sqrt(np.mean(att[:, i] ** 2)))
+        out[f"max_{axis}"] = float(np.max(np.abs(att[:, i])))
+    unorm = np.linalg.norm(U, axis=1)
+    out["rms_effort"] = float(np.sqrt(np.mean(unorm ** 2)))
+    out["peak_effort"] = float(np.max(unorm))
+    out["peak_force"] = float(np.max(np.abs(U[:, 0:3])))
+    out["peak_torque"] = float(np.max(np.abs(U[:, 3:6])))
+    tail = max(1, math.ceil(T / 10))
+    pos_norm = np.linalg.norm(E[:, POS], axis=1)
+    out["ss_pos_error"] = float(np.max(pos_norm[-tail:]))
+    out["ss_att_error"] = float(np.max(np.linalg.norm(att, axis=1)[-tail:]))
+    out["entry_time"] = entry_time(t, pos_norm, bound)
+    c = frame["contained"].to_numpy()[:-1]
+    out["contained_fraction"] = float(np.mean(c)) if np.all(np.isfinite(c)) and c.size else float("nan")
+    u_lo, u_hi = np.array(scenario.u_min), np.array(scenario.u_max)
+    x_lo, x_hi = np.array(scenario.x_min), np.array(scenario.x_max)
+    uv = np.maximum(np.maximum(U - u_hi, u_lo - U), 0.0) / (1.0 + np.abs(u_hi))
+    xv = np.maximum(np.maximum(X - x_hi, x_lo - X), 0.0) / (1.0 + np.abs(x_hi))
+    out["input_violations"] = int(np.sum(np.any(uv > 1e-9, axis=1)))
+    out["state_violations"] = int(np.sum(np.any(xv > 1e-9, axis=1)))
+    out["max_input_violation"] = float(np.max(uv * (1.0 + np.abs(u_hi)))) if T else 0.0
+    out["max_state_violation"] = float(np.max(xv * (1.0 + np.abs(x_hi))))
+    st = frame["status"].to_numpy()[:-1]
+    out["failed_solves"] = int(sum(s not in OK_STATUSES for s in st))
+    out["fallback_steps"] = int(np.sum(frame["fallback"].to_numpy()[:-1] != "none"))
+    stime = frame["solve_time"].to_numpy()[:-1]
+    out["mean_solve_time"] = float(np.nanmean(stime)) if T else float("nan")
+    out["max_solve_time"] = float(np.nanmax(stime)) if T else float("nan")
+    return out
+
+
+def improvement(baseline: float, tube: float) -> float:
+    """The paper's formula: 100 % · (baseline − tube) / baseline."""
+    return float("nan") if baseline == 0 else 100.0 * (baseline - tube) / baseline
+
+
+__all__ = ["ATTITUDE_AXES", "PAPER_TUBE_RADIUS", "compute_metrics", "entry_time", "improvement"]

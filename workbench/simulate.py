@@ -1,0 +1,311 @@
+"""Closed loop of an MPC controller on the nonlinear 6-DOF plant through a delay channel.
+
+One step k (k = 0 … T−1, T = ``scenario.sim_steps``, t_k = k·Ts):
+
+    y_k   = x_k, or x_{m_k} under measurement delay            (``delay`` module)
+    x̂_k   = y_k, or the predictor's propagation of y_k through the known inputs
+    c_k   = controller(x̂_k)                                     (nominal or Tube-MPC)
+    u_k   = c_k, or the command in force under actuator delay
+    x_k+1 = Φ(x_k, u_k) + w_k                                  (RK4 on eqs. (1)–(4))
+
+w_k is an optional additive disturbance, i.i.d. points of a set W (an explicit box, or a named
+disturbance model of ``workbench.disturbances``), from its own seeded stream. Delays act only here;
+the prediction model is never edited. Every random draw comes from ``scenario.seed``, so a run
+is bit-for-bit repeatable (except the wall-clock ``solve_time`` column).
+
+A solver failure never stops the run: the status is recorded in the table and the controller's
+documented fallback (shifted previous plan, else the ancillary law clipped to the input bounds)
+is applied. The returned ``SimResult.frame`` has one row per sample k = 0 … T (inputs NaN on
+the last row, which only carries x_T).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from .delay import ActuatorChannel, MeasurementChannel, delay_schedule
+from .plant import Plant
+from .scenario import Scenario
+from .state import INPUT_NAMES, NU, NX, STATE_NAMES
+
+PREDICTORS = ("none", "linear", "nonlinear")
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """Plain, picklable options of one closed loop (``None`` means: take it from the scenario)."""
+
+    controller: str = "nominal"
+    """'nominal' (eqs. (5)–(7)) or 'tube' (Sec. IV-B)."""
+    tube_variant: str = "rigid"
+    """'rigid' or 'msr' (Mayne–Seron–Raković 2005; needs a certificate set)."""
+    solver: str = "CLARABEL"
+    delay_schedule: str | None = None
+    delay_channel: str | None = None
+    predictor: str = "none"
+    """'none'; 'linear' or 'nonlinear': propagate through the nominal linear model or the plant."""
+    predictor_delay: int | None = None
+    """Assumed actuator delay d̂ of the predictor; None: d for 'constant', else ⌈d̄/2⌉."""
+    certificate: str | None = None
+    """Name passed to ``workbench.certificates.compute_certificate``: E for tightening and containment."""
+    x_tighten: tuple[float, ...] | None = None
+    """Explicit state-bound margins (12): the QP uses [x_min + m, x_max − m]."""
+    u_tighten: tuple[float, ...] | None = None
+    """Explicit input-bound margins (6): the QP uses [u_min + m, u_max − m]."""
+    ancillary_q_scale: float = 1.0
+    ancillary_r_scale: float = 1.0
+    """Ancillary gain: LQR of (A, B, q·Q, r·R); (1, 1) is the design's K."""
+    relinearize_every: int = 0
+    """Re-linearise the prediction model about the current state every k steps (0: never)."""
+    terminal_set: bool = False
+    disturbance: str | None = None
+    """Named disturbance model (``workbench.disturbances``) whose set W is sampled, or None."""
+    disturbance_box: tuple[float, ...] | None = None
+    """Explicit half-widths (12) of a uniform additive disturbance on x_{k+1}."""
+    disturbance_scale: float = 1.0
+    disturbance_mode: str = "uniform"
+    """'uniform' draws inside W, 'extreme' on its boundary (see ``sample_set``)."""
+    steps: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.controller not in ("nominal", "tube"):
+            raise ValueError(f"SimOptions.controller: {self.controller!r} is not 'nominal' or 'tube'")
+        if self.tube_variant not in ("rigid", "msr"):
+            raise ValueError(f"SimOptions.tube_variant: {self.tube_variant!r} is not 'rigid' or 'msr'")
+        if self.predictor not in PREDICTORS:
+            raise ValueError(f"SimOptions.predictor: {self.predictor!r} is not one of {list(PREDICTORS)}")
+        for name, n in (("x_tighten", NX), ("u_tighten", NU), ("disturbance_box", NX)):
+            v = getattr(self, name)
+            if v is not None:
+                arr = np.asarray(v, float).reshape(-1)
+                if arr.size != n or not np.all(np.isfinite(arr)) or arr.min() < 0:
+                    raise ValueError(f"SimOptions.{name}: expected {n} finite entries >= 0")
+                object.__setattr__(self, name, tuple(float(a) for a in arr))
+        if self.disturbance_mode not in ("uniform", "extreme"):
+            raise ValueError(f"SimOptions.disturbance_mode: {self.disturbance_mode!r} is not "
+                             "'uniform' or 'extreme'")
+        if not self.disturbance_scale >= 0:
+            raise ValueError("SimOptions.disturbance_scale must be >= 0")
+        if self.steps is not None and int(self.steps) < 1:
+            raise ValueError("SimOptions.steps must be >= 1")
+
+    def replace(self, **kw: Any) -> "SimOptions":
+        return SimOptions(**{**asdict(self), **kw})
+
+
+@dataclass(frozen=True)
+class TubeSetup:
+    """The tube a Tube-MPC run uses: E (or None), QP bounds, and where they came from."""
+
+    E: Any
+    bounds: dict[str, np.ndarray]
+    source: str
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """A closed loop: the per-step table, its metrics, and what produced it."""
+
+    frame: pd.DataFrame
+    metrics: dict[str, float]
+    scenario: Scenario
+    options: SimOptions
+    tube: TubeSetup | None = None
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+    def states(self, prefix: str = "") -> np.ndarray:
+        """(T+1, 12) array of the true (prefix '') or nominal (prefix 'nom_') states."""
+        return self.frame[[prefix + n for n in STATE_NAMES]].to_numpy()
+
+
+def certificate_set(scenario: Scenario, name: str) -> Any:
+    """E from the certificates package (imported lazily; a clear error until it exists)."""
+    try:
+        from .certificates import compute_certificate
+    except ImportError as exc:
+        raise ValueError("SimOptions.certificate needs workbench.certificates.compute_certificate, "
+                         "which is not available in this checkout; pass x_tighten/u_tighten "
+                         "instead") from exc
+    cert = compute_certificate(scenario, name)
+    return getattr(cert, "set", cert)
+
+
+def tube_setup(scenario: Scenario, options: SimOptions) -> TubeSetup | None:
+    """Tightened QP bounds for Tube-MPC: from a certificate (X ⊖ E, U ⊖ KE) or explicit margins."""
+    if options.controller != "tube":
+        return None
+    x_lo, x_hi = np.array(scenario.x_min), np.array(scenario.x_max)
+    u_lo, u_hi = np.array(scenario.u_min), np.array(scenario.u_max)
+    E, source = None, "none (untightened)"
+    if options.certificate is not None:
+        E = certificate_set(scenario, options.certificate)
+        from .synthesis import design
+        from .tightening import tighten
+
+        t = tighten(scenario, design(scenario), E)
+        x_lo, x_hi = np.asarray(t.x_min, float), np.asarray(t.x_max, float)
+        u_lo, u_hi = np.asarray(t.u_min, float), np.asarray(t.u_max, float)
+        source = f"certificate {options.certificate!r}"
+    if options.x_tighten is not None:
+        x_lo, x_hi = x_lo + np.array(options.x_tighten), x_hi - np.array(options.x_tighten)
+        source += " + explicit x margins"
+    if options.u_tighten is not None:
+        u_lo, u_hi = u_lo + np.array(options.u_tighten), u_hi - np.array(options.u_tighten)
+        source += " + explicit u margins"
+    return TubeSetup(E=E, bounds={"x_min": x_lo, "x_max": x_hi, "u_min": u_lo, "u_max": u_hi},
+                     source=source)
+
+
+def sample_set(W: Any, rng: np.random.Generator, mode: str = "uniform") -> np.ndarray:
+    """One random point of W: 'uniform' in the generator coordinates, 'extreme' on their boundary.
+
+    Box: uniform in the box / a random vertex. Zonotope c + Gξ: ξ ~ U[−1, 1]^m / ξ ∈ {±1}^m.
+    Ellipsoid c + Lz: z uniform in the unit ball / on the unit sphere. Linear images and
+    Minkowski sums sample their parts. Every draw lies in W.
+    """
+    from .sets import Box, Ellipsoid, LinearImage, MinkowskiSum, Zonotope
+
+    if isinstance(W, Box):
+        xi = rng.choice([-1.0, 1.0], W.dim) if mode == "extreme" else rng.uniform(-1.0, 1.0, W.dim)
+        return W.center + W.radius * xi
+    if isinstance(W, Zonotope):
+        m = W.G.shape[1]
+        xi = rng.choice([-1.0, 1.0], m) if mode == "extreme" else rng.uniform(-1.0, 1.0, m)
+        return W.center + W.G @ xi
+    if isinstance(W, Ellipsoid):
+        z = rng.standard_normal(W.dim)
+        z /= max(np.linalg.norm(z), 1e-300)
+        if mode != "extreme":
+            z *= rng.uniform() ** (1.0 / W.dim)
+        return W.center + W.L @ z
+    if isinstance(W, LinearImage):
+        return W.M @ sample_set(W.base, rng, mode)
+    if isinstance(W, MinkowskiSum):
+        return W.offset + sum(sample_set(S, rng, mode) for S in W.sets)
+    raise ValueError(f"disturbance sampling: no sampler for a {type(W).__name__}; use "
+                     "disturbance_box instead")
+
+
+def _disturbance_sampler(scenario: Scenario, options: SimOptions):
+    """rng ↦ w_k for the run's additive disturbance, or None for none."""
+    s = options.disturbance_scale
+    if options.disturbance_box is not None:
+        from .sets import Box
+
+        W = Box.symmetric(np.array(options.disturbance_box))
+    elif options.disturbance is not None:
+        from .disturbances import disturbance_set
+
+        W = disturbance_set(options.disturbance, scenario).set
+    else:
+        return None
+    return lambda rng: s * sample_set(W, rng, options.disturbance_mode)
+
+
+def _assumed_delay(scenario: Scenario, options: SimOptions, schedule: str) -> int:
+    if options.predictor_delay is not None:
+        return int(options.predictor_delay)
+    if schedule == "constant":
+        return scenario.delay_constant
+    return 0 if schedule == "none" else math.ceil(scenario.delay_max / 2)
+
+
+def simulate(scenario: Scenario, options: SimOptions | None = None, **overrides: Any) -> SimResult:
+    """Run one closed loop from ``scenario.x0`` towards ``scenario.x_ref`` (see module docstring).
+
+    ``overrides`` are SimOptions fields, e.g. ``simulate(s, controller='tube')``.
+    """
+    from .linearize import nominal_model
+    from .metrics import compute_metrics
+    from .mpc import ancillary_gain, build_controller
+    from .synthesis import design
+
+    options = (options or SimOptions()).replace(**overrides) if overrides else (options or SimOptions())
+    T = int(options.steps or scenario.sim_steps)
+    schedule = options.delay_schedule or scenario.delay_schedule
+    channel = options.delay_channel or scenario.delay_channel
+    if channel not in ("actuator", "measurement"):
+        raise ValueError(f"SimOptions.delay_channel: {channel!r} is not 'actuator' or 'measurement'")
+    delays = delay_schedule(schedule, T, d_max=scenario.delay_max, d_const=scenario.delay_constant,
+                            seed=scenario.seed)
+    d = design(scenario)
+    tube = tube_setup(scenario, options)
+    K = ancillary_gain(d, options.ancillary_q_scale, options.ancillary_r_scale)
+    ctrl = build_controller(scenario, kind=options.controller, variant=options.tube_variant,
+                            solver=options.solver, K=K, bounds=tube.bounds if tube else None,
+                            tube_set=tube.E if tube else None,
+                            relinearize_every=options.relinearize_every,
+                            terminal_set=options.terminal_set)
+    plant = Plant.from_scenario(scenario)
+    model = nominal_model(scenario)
+    w_draw = _disturbance_sampler(scenario, options)
+    w_rng = np.random.default_rng([scenario.seed, 1])  # independent of the delay stream
+    act = ActuatorChannel(delays if channel == "actuator" else np.zeros(T, int))
+    meas = MeasurementChannel(delays if channel == "measurement" else np.zeros(T, int))
+    d_hat = _assumed_delay(scenario, options, schedule)
+    Ts = scenario.Ts
+
+    def propagate(x: np.ndarray, inputs: np.ndarray) -> np.ndarray:
+        for u in inputs:
+            if options.predictor == "nonlinear":
+                x = plant.step(x, u, Ts)
+            else:
+                x = model.A @ (x - model.x_op) + model.B @ (u - model.u_op) + model.x_next_op
+        return x
+
+    x = np.array(scenario.x0)
+    X = np.full((T + 1, NX), np.nan)
+    Xn, C, U, W = (np.full((T + 1, n), np.nan) for n in (NX, NU, NU, NX))
+    D = np.full(T + 1, -1, dtype=int)
+    A_idx, M_idx = np.full(T + 1, -1, dtype=int), np.full(T + 1, -1, dtype=int)
+    status, fallback = [""] * (T + 1), [""] * (T + 1)
+    solve_t, obj = np.full(T + 1, np.nan), np.full(T + 1, np.nan)
+    contained = np.full(T + 1, np.nan)
+    applied_hist: list[np.ndarray] = []
+    for k in range(T):
+        X[k] = x
+        y, m = meas.push(x)
+        x_hat = y
+        if options.predictor != "none":
+            if channel == "measurement":
+                x_hat = propagate(y, applied_hist[m:k])
+            else:
+                x_hat = propagate(y, act.pending_inputs(d_hat))
+        step = ctrl.command(x_hat)
+        u, a = act.push(step.u)
+        applied_hist.append(u)
+        if tube is not None and tube.E is not None:
+            contained[k] = float(bool(tube.E.contains(x - step.x_nom)))
+        w = np.zeros(NX) if w_draw is None else w_draw(w_rng)
+        Xn[k], C[k], U[k], W[k] = step.x_nom, step.u, u, w
+        D[k], A_idx[k], M_idx[k] = delays[k], a, m
+        status[k], fallback[k], solve_t[k], obj[k] = (step.status, step.fallback, step.solve_time,
+                                                       step.objective)
+        x = plant.step(x, u, Ts) + w
+        if not np.all(np.isfinite(x)):
+            status[k] += " | plant state not finite"
+            break
+    X[T] = x
+    status[T], fallback[T] = "end", ""
+    cols: dict[str, Any] = {"step": np.arange(T + 1), "time": np.arange(T + 1) * Ts}
+    cols.update({n: X[:, i] for i, n in enumerate(STATE_NAMES)})
+    cols.update({"nom_" + n: Xn[:, i] for i, n in enumerate(STATE_NAMES)})
+    cols.update({"cmd_" + n: C[:, i] for i, n in enumerate(INPUT_NAMES)})
+    cols.update({"u_" + n: U[:, i] for i, n in enumerate(INPUT_NAMES)})
+    cols.update({"w_" + n: W[:, i] for i, n in enumerate(STATE_NAMES)})
+    cols.update({"delay": D, "applied_index": A_idx, "measured_index": M_idx,
+                 "status": status, "fallback": fallback, "solve_time": solve_t,
+                 "objective": obj, "contained": contained})
+    frame = pd.DataFrame(cols)
+    notes = [f"tube: {tube.source}"] if tube else []
+    metrics = compute_metrics(frame, scenario)
+    return SimResult(frame=frame, metrics=metrics, scenario=scenario, options=options, tube=tube,
+                     notes=tuple(notes))
+
+
+__all__ = ["PREDICTORS", "SimOptions", "SimResult", "TubeSetup", "sample_set", "simulate", "tube_setup"]
