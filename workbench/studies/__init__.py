@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from .base import Study, StudyResult, execute, stored, sweep_name
+from .base import Study, StudyResult, execute, load_or_run, stored, sweep_name
 
 #: Study name → module (imported lazily: each pulls in the parts of the workbench it needs).
 MODULES = {
@@ -61,5 +61,5 @@ def run_study(name: str, quick: bool = False, workers: int = 1, scheduler: str |
     return 1 if res.failures else 0
 
 
-__all__ = ["MODULES", "Study", "StudyResult", "execute", "get_study", "run_study", "stored",
-           "sweep_name"]
+__all__ = ["MODULES", "Study", "StudyResult", "execute", "get_study", "load_or_run", "run_study",
+           "stored", "sweep_name"]

@@ -70,10 +70,28 @@ def execute(study: Study, *, quick: bool = False, workers: int = 1, scheduler: A
                        failures=failures)
 
 
-def stored(study: Study, out_dir: str | Path = "results") -> pd.DataFrame | None:
-    """The stored table of the full study, else of the quick one, else None (for notebooks)."""
+def stored(study: Study, out_dir: str | Path = "results") -> tuple[pd.DataFrame, str] | None:
+    """(table, 'full' | 'quick') of a stored, complete run of the study, preferring the full
+    one; None when neither is on disk. Complete means: every configuration of the current
+    spec has its row (a stale or partial table is not used)."""
     for quick in (False, True):
         path = Path(out_dir) / sweep_name(study, quick) / "table.parquet"
         if path.exists():
-            return pd.read_parquet(path)
+            table = pd.read_parquet(path)
+            keys = {c.key for c in study.spec(quick).configurations()}
+            if keys <= set(table["key"]):
+                return table[table["key"].isin(keys)].reset_index(drop=True), \
+                    ("quick" if quick else "full")
     return None
+
+
+def load_or_run(study: Study, out_dir: str | Path = "results", *, workers: int = 1,
+                progress: bool = False) -> tuple[pd.DataFrame, pd.DataFrame, str]:
+    """(table, summary, source) for notebooks: the stored study if present, else a quick run
+    now (stored too, so the next reader finds it). ``source`` says which it was."""
+    found = stored(study, out_dir)
+    if found is not None:
+        table, kind = found
+        return table, study.summarise(table), f"stored {kind} run in {out_dir}"
+    res = execute(study, quick=True, workers=workers, out_dir=out_dir, progress=progress)
+    return res.table, res.summary, f"quick run just now (stored in {res.directory})"

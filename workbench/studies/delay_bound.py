@@ -75,12 +75,12 @@ def figures(table: pd.DataFrame, summary: pd.DataFrame, where: Path) -> list[Pat
     for j, sched in enumerate(SCHEDULES):
         s = summary[summary["delay_schedule"] == sched]
         for (ctrl, pred), part in s.groupby(["controller", "predictor"]):
-            style = "-" if ctrl == "tube" else "--"
-            marker = "o" if pred == "none" else "s"
-            lab = f"{ctrl}, predictor {pred}"
-            ax[0, j].plot(part["delay_max"], np.degrees(part["rms_attitude_mean"]), style,
-                          marker=marker, label=lab)
-            ax[1, j].plot(part["delay_max"], part["rms_effort_mean"], style, marker=marker, label=lab)
+            # nominal wide and pale under a thin tube line: where they coincide, both stay visible
+            kw = dict(lw=5, alpha=0.35) if ctrl == "nominal" else dict(lw=1.5)
+            kw.update(marker="o" if pred == "none" else "s", ls="-" if pred == "none" else "--",
+                      label=f"{ctrl}, predictor {pred}")
+            ax[0, j].plot(part["delay_max"], np.degrees(part["rms_attitude_mean"]), **kw)
+            ax[1, j].plot(part["delay_max"], part["rms_effort_mean"], **kw)
         ax[0, j].set_title(f"{sched} delay")
         ax[0, j].set_ylabel("RMS attitude error (deg)")
         ax[1, j].set_ylabel("RMS control effort")
