@@ -1,0 +1,108 @@
+"""Certificate and Verification records shared by every RPI construction.
+
+A certificate claims that a set E satisfies A_cl E ⊕ W ⊆ E for e⁺ = A_cl e + w, w ∈ W. It carries
+the set, the parameters that made it, the solver status and compute time (s), and the result of
+an independent verification (``verify.verify_rpi``); ``verified`` is true only if both the
+support-function test and the worst-case simulation pass.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from ..sets import Box, ConvexSet, Ellipsoid, Zonotope
+
+
+@dataclass(frozen=True)
+class Verification:
+    """Two independent checks of A_cl E ⊕ W ⊆ E.
+
+    support: over ``directions`` unit directions η, excess(η) = h_E(A_clᵀη) + h_W(η) − h_E(η),
+    normalised by the width of E in η; a violation is an excess above ``tol``.
+    simulation: successors e⁺ = A_cl e + w from boundary points e of E under extreme w (support
+    points in adversarial directions, vertices, multi-step greedy sequences); a violation is a
+    gauge γ_E(e⁺) > 1 + tol. ``worst_excursion`` = max γ_E(e⁺) (≤ 1 for an RPI set).
+    """
+
+    directions: int
+    support_violation_fraction: float
+    support_worst_excess: float
+    points: int
+    simulation_violation_fraction: float
+    worst_excursion: float
+    tol: float
+    lmi_min_eigenvalue: float | None = None
+
+    @property
+    def support_ok(self) -> bool:
+        return self.support_violation_fraction == 0.0
+
+    @property
+    def simulation_ok(self) -> bool:
+        return self.simulation_violation_fraction == 0.0
+
+    @property
+    def passed(self) -> bool:
+        return self.support_ok and self.simulation_ok
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """An RPI claim for e⁺ = A_cl e + w, w ∈ W (``set`` is None when the method has no set)."""
+
+    name: str
+    set: ConvexSet | None
+    heuristic: bool
+    params: dict[str, Any] = field(default_factory=dict)
+    status: str = "ok"
+    compute_time: float = 0.0
+    verification: Verification | None = None
+    disturbance: str = ""
+
+    @property
+    def verified(self) -> bool:
+        return self.verification is not None and self.verification.passed
+
+    @property
+    def exists(self) -> bool:
+        return self.set is not None
+
+    def with_verification(self, v: Verification) -> "Certificate":
+        return replace(self, verification=v)
+
+
+def centred_generators(W: ConvexSet) -> tuple[np.ndarray, np.ndarray, str]:
+    """(c, G, norm): W = c + {Gξ : ‖ξ‖ ≤ 1} with ‖·‖ = ∞ ('inf', box/zonotope) or 2 ('l2', ellipsoid)."""
+    if isinstance(W, Box):
+        keep = W.radius > 0
+        return W.center, np.diag(W.radius)[:, keep], "inf"
+    if isinstance(W, Zonotope):
+        return W.center, W.G, "inf"
+    if isinstance(W, Ellipsoid):
+        keep = np.linalg.norm(W.L, axis=0) > 0
+        return W.center, W.L[:, keep], "l2"
+    raise ValueError(f"disturbance set must be a Box, Zonotope or Ellipsoid, got {type(W).__name__}")
+
+
+def fixed_point_shift(A_cl: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """z = (I − A_cl)⁻¹ c: an RPI set for W − c, translated by z, is RPI for W."""
+    return np.linalg.solve(np.eye(A_cl.shape[0]) - A_cl, c)
+
+
+def error_scale(A_cl: np.ndarray, wbar: np.ndarray) -> np.ndarray:
+    """Per-coordinate size of the error, √diag Σ with Σ = A_cl Σ A_clᵀ + diag(w̄²) (covariance form).
+
+    Used only to scale programs and to size stated lifts; never as a bound. Zero entries (a
+    coordinate no disturbance reaches) are replaced by the smallest positive one.
+    """
+    import scipy.linalg
+
+    S = scipy.linalg.solve_discrete_lyapunov(A_cl, np.diag(np.asarray(wbar, float) ** 2))
+    sig = np.sqrt(np.clip(np.diag(S), 0.0, None))
+    pos = sig[sig > 0]
+    if pos.size == 0:
+        return np.ones_like(sig)
+    return np.where(sig > 0, sig, pos.min())

@@ -1,0 +1,229 @@
+"""RPI ellipsoids from LMIs (S-procedure), minimum trace or minimum volume, posed in cvxpy.
+
+E = {e : eᵀX⁻¹e ≤ 1} = {e : eᵀPe ≤ 1} and W = {Gξ : ‖ξ‖ ≤ 1}. With a contraction multiplier
+λ ∈ (ρ(A_cl)², 1), A_cl E ⊕ W ⊆ E holds if, for multipliers μ ≥ 0 on ξ_i² ≤ 1 (‖·‖∞) or one μ
+on ‖ξ‖₂² ≤ 1, with Σμ ≤ 1 − λ,
+
+    X-form (min trace):   [[λX, 0, XAᵀ], [0, D_μ, Gᵀ], [AX, G, X]] ⪰ 0
+    P-form (min log det): [[λP − AᵀPA, −AᵀPG], [−GᵀPA, D_μ − GᵀPG]] ⪰ 0
+
+or, where W has few vertices, one LMI per vertex w (lossless S-procedure in e):
+[[λX, 0, XAᵀ], [0, 1 − λ, wᵀ], [AX, w, X]] ⪰ 0 (resp. its P-form). For λ ≤ ρ² no bounded
+ellipsoid exists (λX ⪰ AXAᵀ fails), so that is checked before any solve. λ is a cvxpy
+Parameter: the problem is compiled once and re-solved along a line search. Coordinates are
+scaled by the covariance-form error size before solving (the min-trace objective is the trace
+in those scaled coordinates); the result is mapped back and verified independently.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from dataclasses import dataclass
+
+import cvxpy as cp
+import numpy as np
+
+from ..sets import ConvexSet, Ellipsoid, Zonotope
+from ..synthesis import spectral_radius
+from .base import Certificate, centred_generators, error_scale, fixed_point_shift
+
+OBJECTIVES = ("trace", "logdet")
+SOLVERS = ("CLARABEL", "SCS")
+#: SCS at its default tolerances returns "optimal" matrices that are not PSD; these are honest.
+SCS_OPTIONS = {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 200000}
+MAX_VERTEX_LMIS = 8
+
+
+@dataclass(frozen=True)
+class LMIResult:
+    shape: np.ndarray  # X (E = {eᵀX⁻¹e ≤ 1}) in original coordinates
+    lam: float
+    objective: float
+    status: str
+    solves: int
+    lmi_min_eigenvalue: float
+
+
+class _Program:
+    """One cvxpy problem around the Parameter λ for a fixed (A, G, objective, formulation)."""
+
+    def __init__(self, A: np.ndarray, G: np.ndarray, norm: str, objective: str, vertices: np.ndarray | None):
+        n, m = A.shape[0], G.shape[1]
+        self.lam = cp.Parameter(nonneg=True)
+        lam = self.lam
+        one_minus = cp.reshape(1 - lam, (1, 1), order="C")
+        cons: list = []
+        self.blocks: list = []
+        if objective == "trace":
+            V = self.var = cp.Variable((n, n), symmetric=True)
+            if vertices is not None:
+                for w in vertices:
+                    w = w.reshape(n, 1)
+                    M = cp.bmat([[lam * V, np.zeros((n, 1)), V @ A.T],
+                                 [np.zeros((1, n)), one_minus, w.T],
+                                 [A @ V, w, V]])
+                    self.blocks.append(M)
+            else:
+                mu = cp.Variable(m if norm == "inf" else 1, nonneg=True)
+                Dmu = cp.diag(mu) if norm == "inf" else mu[0] * np.eye(m)
+                M = cp.bmat([[lam * V, np.zeros((n, m)), V @ A.T],
+                             [np.zeros((m, n)), Dmu, G.T],
+                             [A @ V, G, V]])
+                self.blocks.append(M)
+                cons.append(cp.sum(mu) <= 1 - lam)
+            obj = cp.Minimize(cp.trace(V))
+        else:
+            V = self.var = cp.Variable((n, n), symmetric=True)
+            lyap = lam * V - A.T @ V @ A
+            if vertices is not None:
+                for w in vertices:
+                    w = w.reshape(n, 1)
+                    M = cp.bmat([[lyap, -A.T @ V @ w],
+                                 [-(w.T @ V @ A), one_minus - w.T @ V @ w]])
+                    self.blocks.append(M)
+            else:
+                mu = cp.Variable(m if norm == "inf" else 1, nonneg=True)
+                Dmu = cp.diag(mu) if norm == "inf" else mu[0] * np.eye(m)
+                M = cp.bmat([[lyap, -A.T @ V @ G], [-(G.T @ V @ A), Dmu - G.T @ V @ G]])
+                self.blocks.append(M)
+                cons.append(cp.sum(mu) <= 1 - lam)
+            obj = cp.Maximize(cp.log_det(V))
+        cons += [0.5 * (M + M.T) >> 0 for M in self.blocks]
+        cons.append(V >> 1e-9 * np.eye(n))
+        self.objective = objective
+        self.problem = cp.Problem(obj, cons)
+
+    def solve(self, lam: float, solver: str) -> tuple[str, float]:
+        self.lam.value = lam
+        opts = SCS_OPTIONS if solver == "SCS" else {}
+        try:
+            with warnings.catch_warnings():  # the status is checked below instead
+                warnings.simplefilter("ignore", UserWarning)
+                self.problem.solve(solver=solver, **opts)
+        except cp.SolverError as exc:
+            return f"solver_error: {exc}", math.inf
+        st = self.problem.status
+        if st not in ("optimal", "optimal_inaccurate"):
+            return st, math.inf
+        val = float(self.problem.value)
+        return st, (val if self.objective == "trace" else -val)
+
+    def min_eigenvalue(self) -> float:
+        """min λ(LMI)/max|LMI| at the current solution (negative means the LMI is violated)."""
+        worst = math.inf
+        for M in self.blocks:
+            Mv = np.asarray(M.value)
+            Mv = 0.5 * (Mv + Mv.T)
+            worst = min(worst, float(np.linalg.eigvalsh(Mv).min() / max(np.abs(Mv).max(), 1e-300)))
+        return worst
+
+
+def _golden(f, a: float, b: float, iters: int) -> tuple[float, float]:
+    g = (math.sqrt(5) - 1) / 2
+    c, d = b - g * (b - a), a + g * (b - a)
+    fc, fd = f(c), f(d)
+    for _ in range(iters):
+        if fc <= fd:
+            b, d, fd = d, c, fc
+            c = b - g * (b - a)
+            fc = f(c)
+        else:
+            a, c, fc = c, d, fd
+            d = a + g * (b - a)
+            fd = f(d)
+    return (c, fc) if fc <= fd else (d, fd)
+
+
+def rpi_ellipsoid_lmi(A_cl: np.ndarray, W: ConvexSet, objective: str = "logdet", *,
+                      lam: float | None = None, solver: str = "CLARABEL", grid: int = 7,
+                      refine: int = 6, formulation: str = "auto") -> LMIResult:
+    """Minimum-trace or minimum-volume RPI ellipsoid for a centred box/zonotope/ellipsoid W.
+
+    ``lam`` fixes the multiplier (must exceed ρ(A_cl)²); otherwise a grid of ``grid`` values on
+    (ρ², 1) is followed by ``refine`` golden-section steps. ``formulation``: 'vertices',
+    'multipliers' or 'auto' (vertices when W has at most 2·MAX_VERTEX_LMIS vertices).
+    """
+    if objective not in OBJECTIVES:
+        raise ValueError(f"lmi objective must be one of {list(OBJECTIVES)}, got {objective!r}")
+    if solver not in SOLVERS:
+        raise ValueError(f"lmi solver must be one of {list(SOLVERS)}, got {solver!r}")
+    if formulation not in ("auto", "vertices", "multipliers"):
+        raise ValueError(f"lmi formulation must be 'auto', 'vertices' or 'multipliers', got {formulation!r}")
+    A = np.asarray(A_cl, float)
+    rho = spectral_radius(A)
+    if rho >= 1.0:
+        raise ValueError(f"lmi: A_cl is not Schur (rho = {rho:.6f} >= 1); no RPI ellipsoid exists")
+    rho2 = rho**2
+    if lam is not None and not rho2 < lam < 1.0:
+        raise ValueError(f"lmi: the multiplier lam = {lam:g} must lie in (rho(A_cl)^2, 1) = "
+                         f"({rho2:.6f}, 1); for lam <= rho^2 no bounded ellipsoid satisfies lam X >= A X A^T")
+    c, G, norm = centred_generators(W)
+    if G.shape[1] == 0:
+        raise ValueError("lmi: the disturbance set is a single point; the RPI set is that point's fixed point")
+    sig = error_scale(A, np.abs(G).sum(axis=1) if norm == "inf" else np.linalg.norm(G, axis=1))
+    T, Ti = np.diag(1.0 / sig), np.diag(sig)
+    As, Gs = T @ A @ Ti, T @ G
+    vertices = None
+    few = norm == "inf" and 2 ** (G.shape[1] - 1) <= MAX_VERTEX_LMIS
+    if formulation == "vertices" or (formulation == "auto" and few):
+        if norm != "inf":
+            raise ValueError("lmi: the vertex formulation needs a box or zonotope W")
+        V = Zonotope(G=Gs).vertices_of_generators(max_vertices=4 * MAX_VERTEX_LMIS)
+        vertices = V[: len(V) // 2]  # W symmetric and E centred: w and −w give the same LMI
+    prog = _Program(As, Gs, norm, objective, vertices)
+    solves = 0
+    statuses: dict[float, str] = {}
+
+    def f(l: float) -> float:
+        nonlocal solves
+        solves += 1
+        st, val = prog.solve(l, solver)
+        statuses[l] = st
+        return val
+
+    if lam is None:
+        ts = np.linspace(0.0, 1.0, grid + 2)[1:-1]
+        lams = rho2 + (1.0 - rho2) * ts
+        vals = [f(l) for l in lams]
+        k = int(np.argmin(vals))
+        if not math.isfinite(vals[k]):
+            raise RuntimeError(f"lmi: infeasible for every multiplier on the grid; statuses {set(statuses.values())}")
+        a = lams[k - 1] if k > 0 else rho2 + 1e-6 * (1 - rho2)
+        b = lams[k + 1] if k < len(lams) - 1 else 1.0 - 1e-6 * (1 - rho2)
+        best_l, best_v = _golden(f, a, b, refine)
+        if best_v > vals[k]:
+            best_l, best_v = lams[k], vals[k]
+    else:
+        best_l, best_v = lam, f(lam)
+        if not math.isfinite(best_v):
+            raise RuntimeError(f"lmi: infeasible at lam = {lam:g} (status {statuses[lam]})")
+    st, val = prog.solve(best_l, solver)  # leave the best solution in the variables
+    if not math.isfinite(val):
+        raise RuntimeError(f"lmi: re-solve at the best multiplier ended {st!r}")
+    Vs = np.asarray(prog.var.value)
+    Vs = 0.5 * (Vs + Vs.T)
+    X = Ti @ Vs @ Ti if objective == "trace" else np.linalg.inv(T @ Vs @ T)
+    return LMIResult(shape=0.5 * (X + X.T), lam=float(best_l), objective=float(val), status=st,
+                     solves=solves + 1, lmi_min_eigenvalue=prog.min_eigenvalue())
+
+
+def lmi_certificate(A_cl: np.ndarray, W: ConvexSet, objective: str = "logdet", *,
+                    disturbance: str = "", **kw) -> Certificate:
+    """Certificate wrapper of ``rpi_ellipsoid_lmi`` (centre shifted to (I − A_cl)⁻¹c)."""
+    t0 = time.perf_counter()
+    c, G, norm = centred_generators(W)
+    res = rpi_ellipsoid_lmi(A_cl, W, objective, **kw)
+    E = Ellipsoid(c=fixed_point_shift(np.asarray(A_cl, float), c), Q=res.shape)
+    few = norm == "inf" and 2 ** (G.shape[1] - 1) <= MAX_VERTEX_LMIS
+    form = kw.get("formulation", "auto")
+    form = ("vertices" if few else "multipliers") if form == "auto" else form
+    params = {"objective": objective, "lambda": res.lam, "rho2": spectral_radius(np.asarray(A_cl)) ** 2,
+              "solver": kw.get("solver", "CLARABEL"), "formulation": form, "solves": res.solves,
+              "objective_value": res.objective, "lmi_min_eigenvalue": res.lmi_min_eigenvalue,
+              "scaling": "covariance-form error size"}
+    if kw.get("solver") == "SCS":
+        params["solver_options"] = dict(SCS_OPTIONS)
+    return Certificate(f"lmi-{objective}", E, heuristic=False, params=params, status=res.status,
+                       compute_time=time.perf_counter() - t0, disturbance=disturbance)
