@@ -144,11 +144,13 @@ class FastMPC:
         accepted solution is exactly feasible, hence exactly optimal).
       ``fallback`` — 'daqp' (default) or 'none' (report ``status='bound_active'`` instead).
       ``daqp_settings`` — dict passed to DAQP (e.g. ``{'primal_tol': 1e-8}``).
+      ``prepare_fallback`` — condense and factorise the QP for DAQP at construction (default
+        True), so that the first step with an active bound pays no set-up; False defers it.
     """
 
     def __init__(self, data: MPCProblemData, *, bound_initial_state: bool = False,
                  feas_tol: float = 0.0, fallback: str = "daqp",
-                 daqp_settings: dict | None = None) -> None:
+                 daqp_settings: dict | None = None, prepare_fallback: bool = True) -> None:
         N = int(data.N)
         if N < 1 or N != data.N:
             raise ValueError(f"FastMPC: the horizon N must be an integer >= 1, got {data.N!r}")
@@ -193,6 +195,8 @@ class FastMPC:
         self.stats = {"solves": 0, "unconstrained": 0, "qp": 0, "qp_iterations": 0}
         self.update_bounds(x_min=data.x_min, x_max=data.x_max, u_min=data.u_min,
                            u_max=data.u_max)
+        if prepare_fallback and fallback == "daqp":
+            self._setup_qp(np.zeros(nx))
 
     # ------------------------------------------------------------------ bounds
     def update_bounds(self, *, x_min=None, x_max=None, u_min=None, u_max=None) -> None:
@@ -259,8 +263,8 @@ class FastMPC:
             return self._failed("bound_active", t0, "a bound is active and fallback='none'")
         return self._solve_qp(dx0, t0)
 
-    def _solve_qp(self, dx0: np.ndarray, t0: float) -> MPCResult:
-        """Warm-started DAQP on the condensed QP (module docstring)."""
+    def _setup_qp(self, dx0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+        """Condensed data at dx0 (condensing and DAQP set-up on first use); (free, lo, hi, flag)."""
         import daqp
 
         if self._cond is None:
@@ -277,23 +281,27 @@ class FastMPC:
         cd = self._cond
         free = cd["Phi"] @ dx0 + cd["C"]  # predictions with U = 0
         f = cd["F"] @ dx0 + cd["f0"]
-        nU = self._nU
-        hi = np.concatenate([self._U_hi, self._dx_hi - free])
-        lo = np.concatenate([self._U_lo, self._dx_lo - free])
-        hi, lo = np.minimum(hi, _DAQP_INF), np.maximum(lo, -_DAQP_INF)
+        hi = np.minimum(np.concatenate([self._U_hi, self._dx_hi - free]), _DAQP_INF)
+        lo = np.maximum(np.concatenate([self._U_lo, self._dx_lo - free]), -_DAQP_INF)
         if self._daqp is None:
             self._daqp = daqp.Model()
             flag, _ = self._daqp.setup(cd["H"], f, cd["Gamma"], hi, lo,
                                        np.zeros(hi.size, dtype=np.int32))
             if flag < 0:
                 self._daqp = None
-                return self._failed("setup_failed", t0, f"DAQP setup failed (exit flag {flag})")
-            if self._daqp_settings:
+            elif self._daqp_settings:
                 self._daqp.settings = self._daqp_settings
         else:
             flag = self._daqp.update(f=f, bupper=hi, blower=lo)
-            if flag < 0:
-                return self._failed("setup_failed", t0, f"DAQP update failed (exit flag {flag})")
+        return free, lo, hi, int(flag)
+
+    def _solve_qp(self, dx0: np.ndarray, t0: float) -> MPCResult:
+        """Warm-started DAQP on the condensed QP (module docstring)."""
+        free, lo, hi, flag = self._setup_qp(dx0)
+        if flag < 0:
+            self._daqp = None
+            return self._failed("setup_failed", t0, f"DAQP set-up/update failed (exit flag {flag})")
+        cd, nU = self._cond, self._nU
         U, _, exitflag, info = self._daqp.solve()
         self.stats["qp"] += 1
         self.stats["qp_iterations"] += int(info.get("iterations", 0))

@@ -1,0 +1,729 @@
+"""Benchmark suite (``workbench bench``): solve times, horizon scaling, certificates, loops.
+
+Every timing is wall-clock ``time.perf_counter`` around one call as a caller sees it (Python
+wrapper included). Sections:
+
+* ``solve`` — the QPs a closed loop of the paper's scenario visits (nominal and Tube-MPC, with
+  the tightened bounds the tube uses) are recorded once, then replayed in order on every solver
+  path, so every path solves the identical sequence of QPs with its own warm start. Each path's
+  first input is compared with a tight-tolerance cvxpy + Clarabel solve of the same QP:
+  rel_err = ‖u − u_ref‖∞ / max(‖u_ref‖∞, 1e-6·‖u_max‖∞), agreement means rel_err ≤ 1e-5.
+* ``scaling`` — the same replay for N ∈ {15, 30, 45, 90, 180} with the N = 45 weights; the
+  exponent p of median ∝ N^p is a least-squares fit in log–log.
+* ``certificates`` — each certificate of ``workbench.certificates`` (when present).
+* ``loop`` — the full closed loop (``workbench.simulate.simulate``) and its parts: plant step,
+  controller, the rest (delay channel, logging, metrics); the vectorised plant step per run.
+* ``montecarlo`` — closed-loop runs per second with 1 and 2 worker processes.
+
+Results: ``<out>/bench.csv`` and ``<out>/bench.md`` (with the targets of issue 6, met or missed
+by how much); ``--format json`` prints the rows on standard output.
+"""
+
+from __future__ import annotations
+
+import gc
+import math
+import os
+import time
+import warnings
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+import numpy as np
+import pandas as pd
+
+from .qp_types import MPCProblemData
+
+AGREE_TOL = 1e-5
+HORIZONS = (15, 30, 45, 90, 180)
+#: Tight Clarabel tolerances for the agreement reference: at the defaults (gap 1e-8) the first
+#: input is off by up to ~1e-2 relative when bounds are active (a flat objective direction).
+TIGHT_CLARABEL = dict(tol_gap_abs=1e-14, tol_gap_rel=1e-14, tol_feas=1e-14, tol_ktratio=1e-12,
+                      max_iter=400)
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    """What to run: ``quick`` shortens every section (fewer steps, horizons, runs)."""
+
+    quick: bool = False
+
+    @property
+    def steps(self) -> int | None:
+        return 40 if self.quick else None  # None: the scenario's 150
+
+    @property
+    def horizons(self) -> tuple[int, ...]:
+        return (15, 45, 90) if self.quick else HORIZONS
+
+    @property
+    def scaling_steps(self) -> int:
+        return 20 if self.quick else 60
+
+    @property
+    def mc_runs(self) -> int:
+        return 4 if self.quick else 24
+
+    @property
+    def loop_repeats(self) -> int:
+        return 1 if self.quick else 3
+
+
+# ---------------------------------------------------------------------- timing helpers
+def _stats_ms(times: list[float] | np.ndarray) -> dict[str, float]:
+    t = np.asarray(times, float) * 1e3
+    return {"n": int(t.size), "median_ms": float(np.median(t)), "p90_ms": float(np.percentile(t, 90)),
+            "max_ms": float(t.max())}
+
+
+def _quiet() -> Any:
+    ctx = warnings.catch_warnings()
+    ctx.__enter__()
+    warnings.simplefilter("ignore")
+    return ctx
+
+
+# ---------------------------------------------------------------------- direct solver paths
+class _SparseQP:
+    """The QP in its sparse form z = [x_0 … x_N, u_0 … u_{N−1}] (½zᵀPz + qᵀz, l ≤ Az ≤ u).
+
+    Rows: x_0 = x_init, x_{i+1} − A x_i − B u_i = 0, then the bounds on x_1…x_N and u.
+    """
+
+    def __init__(self, d: MPCProblemData) -> None:
+        import scipy.sparse as sp
+
+        N, nx, nu = d.N, d.nx, d.nu
+        self.N, self.nx, self.nu = N, nx, nu
+        self.nX = (N + 1) * nx
+        self.P = sp.block_diag([sp.kron(sp.eye(N), 2 * d.Q), 2 * d.P, sp.kron(sp.eye(N), 2 * d.R)],
+                               format="csc")
+        self.q = np.concatenate([np.tile(-2 * d.Q @ d.x_ref, N), -2 * d.P @ d.x_ref, np.zeros(N * nu)])
+        Ax = sp.kron(sp.eye(N + 1), -sp.eye(nx)) + sp.kron(sp.eye(N + 1, k=-1), d.A)
+        Bu = sp.kron(sp.vstack([sp.csc_matrix((1, N)), sp.eye(N)]), d.B)
+        self.Aeq = sp.hstack([Ax, Bu]).tocsc()  # rows: −x_0 = −x_init, A x_i + B u_i − x_{i+1} = 0
+        self.Aineq = sp.hstack([sp.csc_matrix((N * nx + N * nu, nx)),
+                                sp.eye(N * nx + N * nu)]).tocsc()
+        self.set_bounds(d.x_min, d.x_max, d.u_min, d.u_max)
+
+    def set_bounds(self, x_min, x_max, u_min, u_max) -> None:
+        big = 1e20
+        self.lo = np.clip(np.concatenate([np.tile(x_min, self.N), np.tile(u_min, self.N)]), -big, big)
+        self.hi = np.clip(np.concatenate([np.tile(x_max, self.N), np.tile(u_max, self.N)]), -big, big)
+
+    def beq(self, x_init: np.ndarray) -> np.ndarray:
+        b = np.zeros(self.nX)
+        b[: self.nx] = -x_init
+        return b
+
+    def first_input(self, z: np.ndarray) -> np.ndarray:
+        return np.asarray(z[self.nX: self.nX + self.nu])
+
+
+class DirectOSQP:
+    """OSQP on the sparse QP, set up once; each solve updates l, u and warm-starts."""
+
+    name = "osqp-direct"
+
+    def __init__(self, d: MPCProblemData) -> None:
+        import osqp
+        import scipy.sparse as sp
+
+        self.qp = _SparseQP(d)
+        self.A = sp.vstack([self.qp.Aeq, self.qp.Aineq]).tocsc()
+        self.m = osqp.OSQP()
+        self.m.setup(self.qp.P, self.qp.q, self.A, *self._lu(np.zeros(d.nx)), verbose=False,
+                     eps_abs=1e-9, eps_rel=1e-9, polish=True, warm_starting=True, max_iter=200000)
+
+    def _lu(self, x_init):
+        b = self.qp.beq(x_init)
+        return np.concatenate([b, self.qp.lo]), np.concatenate([b, self.qp.hi])
+
+    def set_bounds(self, **b) -> None:
+        self.qp.set_bounds(b["x_min"], b["x_max"], b["u_min"], b["u_max"])
+
+    def solve(self, x_init):
+        lo, hi = self._lu(x_init)
+        self.m.update(l=lo, u=hi)
+        r = self.m.solve()
+        status = str(getattr(r.info, "status", "")).lower()
+        return self.qp.first_input(r.x), ("solved" in status and "inaccurate" not in status)
+
+
+class DirectClarabel:
+    """Clarabel on the sparse QP (zero cone + two nonnegative cones); each solve updates b."""
+
+    name = "clarabel-direct"
+
+    def __init__(self, d: MPCProblemData) -> None:
+        import clarabel
+        import scipy.sparse as sp
+
+        self.clarabel = clarabel
+        self.qp = _SparseQP(d)
+        I = self.qp.Aineq
+        self.A = sp.vstack([self.qp.Aeq, I, -I]).tocsc()
+        self.cones = [clarabel.ZeroConeT(self.qp.nX), clarabel.NonnegativeConeT(2 * I.shape[0])]
+        self.settings = clarabel.DefaultSettings()
+        self.settings.verbose = False
+        self.solver = clarabel.DefaultSolver(sp.triu(self.qp.P).tocsc(), self.qp.q, self.A,
+                                             self._b(np.zeros(d.nx)), self.cones, self.settings)
+
+    def _b(self, x_init):
+        return np.concatenate([self.qp.beq(x_init), self.qp.hi, -self.qp.lo])
+
+    def set_bounds(self, **b) -> None:
+        self.qp.set_bounds(b["x_min"], b["x_max"], b["u_min"], b["u_max"])
+
+    def solve(self, x_init):
+        self.solver.update(b=self._b(x_init))
+        sol = self.solver.solve()
+        return self.qp.first_input(np.asarray(sol.x)), str(sol.status) == "Solved"
+
+
+class _Condensed:
+    """The condensed QP of ``fastmpc`` (H, f(x), Γ, bounds) shared by the dense solvers."""
+
+    def __init__(self, d: MPCProblemData) -> None:
+        from .fastmpc import condensed_matrices
+
+        self.d = d
+        c = d.A @ d.x_ref - d.x_ref
+        self.Phi, self.G, self.C = condensed_matrices(d.A, d.B, d.N, c)
+        W = [d.Q] * (d.N - 1) + [d.P]
+        QG = np.vstack([W[i] @ self.G[i * d.nx:(i + 1) * d.nx] for i in range(d.N)])
+        self.H = 2 * (self.G.T @ QG + np.kron(np.eye(d.N), d.R))
+        self.H = 0.5 * (self.H + self.H.T)
+        self.F = 2 * QG.T
+        self.set_bounds(d.x_min, d.x_max, d.u_min, d.u_max)
+
+    def set_bounds(self, x_min, x_max, u_min, u_max) -> None:
+        d = self.d
+        self.ulo, self.uhi = np.tile(u_min, d.N), np.tile(u_max, d.N)
+        self.xlo = np.tile(np.asarray(x_min) - d.x_ref, d.N)
+        self.xhi = np.tile(np.asarray(x_max) - d.x_ref, d.N)
+
+    def at(self, x_init):
+        free = self.Phi @ (np.asarray(x_init) - self.d.x_ref) + self.C
+        return self.F @ free, self.xlo - free, self.xhi - free
+
+
+class DirectDAQP:
+    """DAQP on the condensed QP, set up once, warm-started; no unconstrained short cut."""
+
+    name = "daqp-direct"
+
+    def __init__(self, d: MPCProblemData) -> None:
+        import daqp
+
+        self.c = _Condensed(d)
+        self.m = daqp.Model()
+        f, lo, hi = self.c.at(np.zeros(d.nx))
+        self.m.setup(self.c.H, f, self.c.G, *self._b(lo, hi), np.zeros(d.N * (d.nu + d.nx), np.int32))
+
+    def _b(self, lo, hi):
+        return (np.minimum(np.concatenate([self.c.uhi, hi]), 1e30),
+                np.maximum(np.concatenate([self.c.ulo, lo]), -1e30))
+
+    def set_bounds(self, **b) -> None:
+        self.c.set_bounds(b["x_min"], b["x_max"], b["u_min"], b["u_max"])
+
+    def solve(self, x_init):
+        f, lo, hi = self.c.at(x_init)
+        bu, bl = self._b(lo, hi)
+        self.m.update(f=f, bupper=bu, blower=bl)
+        U, _, flag, _ = self.m.solve()
+        return np.asarray(U[: self.c.d.nu]), flag in (1, 2)
+
+
+class DirectProxQP:
+    """proxsuite's dense ProxQP on the condensed QP (box inputs), warm-started."""
+
+    name = "proxsuite-direct"
+
+    def __init__(self, d: MPCProblemData) -> None:
+        import proxsuite
+
+        self.px = proxsuite
+        self.c = _Condensed(d)
+        n, m = d.N * d.nu, d.N * d.nx
+        self.qp = proxsuite.proxqp.dense.QP(n, 0, m, True)
+        self.qp.settings.eps_abs = 1e-9
+        self.qp.settings.eps_rel = 0.0
+        self.qp.settings.verbose = False
+        f, lo, hi = self.c.at(np.zeros(d.nx))
+        self.qp.init(H=self.c.H, g=f, C=self.c.G, l=lo, u=hi, l_box=self.c.ulo, u_box=self.c.uhi)
+        self.qp.solve()  # warm starting before a first result crashes proxsuite 0.8
+        self.qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+
+    def set_bounds(self, **b) -> None:
+        self.c.set_bounds(b["x_min"], b["x_max"], b["u_min"], b["u_max"])
+
+    def solve(self, x_init):
+        f, lo, hi = self.c.at(x_init)
+        self.qp.update(g=f, l=lo, u=hi, l_box=self.c.ulo, u_box=self.c.uhi)
+        self.qp.solve()
+        ok = self.qp.results.info.status == self.px.proxqp.PROXQP_SOLVED
+        return np.array(self.qp.results.x[: self.c.d.nu]), ok
+
+
+class DirectPIQP:
+    """PIQP's dense solver on the condensed QP (box inputs)."""
+
+    name = "piqp-direct"
+
+    def __init__(self, d: MPCProblemData) -> None:
+        import piqp
+
+        self.piqp = piqp
+        self.c = _Condensed(d)
+        f, lo, hi = self.c.at(np.zeros(d.nx))
+        self.s = piqp.DenseSolver()
+        self.s.settings.verbose = False
+        self.s.settings.eps_abs = 1e-9
+        self.s.settings.eps_rel = 1e-10
+        self.s.setup(P=np.asfortranarray(self.c.H), c=f, G=np.asfortranarray(self.c.G), h_l=lo, h_u=hi,
+                     x_l=self.c.ulo, x_u=self.c.uhi)
+
+    def set_bounds(self, **b) -> None:
+        self.c.set_bounds(b["x_min"], b["x_max"], b["u_min"], b["u_max"])
+
+    def solve(self, x_init):
+        f, lo, hi = self.c.at(x_init)
+        self.s.update(c=f, h_l=lo, h_u=hi, x_l=self.c.ulo, x_u=self.c.uhi)
+        status = self.s.solve()
+        return np.array(self.s.result.x[: self.c.d.nu]), status == self.piqp.PIQP_SOLVED
+
+
+class WorkbenchPath:
+    """A solver path of ``workbench.mpc.NominalMPC`` ('CLARABEL', 'OSQP', 'SCS', 'fast')."""
+
+    def __init__(self, d: MPCProblemData, solver: str, options: dict | None = None,
+                 name: str | None = None) -> None:
+        from .mpc import NominalMPC
+
+        self.name = name or ("fast" if solver == "fast" else f"cvxpy+{solver}")
+        self.qp = NominalMPC(d, solver=solver, solver_options=options)
+
+    def set_bounds(self, **b) -> None:
+        self.qp.set_bounds(**b)
+
+    def solve(self, x_init):
+        ctx = _quiet()
+        try:
+            r = self.qp.solve(x_init)
+        finally:
+            ctx.__exit__(None, None, None)
+        return np.asarray(r.u), r.ok
+
+
+DIRECT_PATHS: tuple[type, ...] = (DirectOSQP, DirectClarabel, DirectDAQP, DirectProxQP, DirectPIQP)
+
+
+# ---------------------------------------------------------------------- QP sequences
+@dataclass(frozen=True)
+class QPSequence:
+    """The QPs one closed loop solved: the data, the bounds used, and each step's x_init."""
+
+    case: str
+    data: MPCProblemData
+    bounds: dict[str, np.ndarray]
+    x_inits: np.ndarray
+    note: str
+
+
+def _tube_options(scenario) -> tuple[Any, str]:
+    """SimOptions of the Tube-MPC run: a certificate when the package has one, else margins."""
+    from .simulate import SimOptions, tube_setup
+
+    try:
+        for name in _certificate_names():
+            try:
+                opts = SimOptions(controller="tube", solver="fast", certificate=name)
+                tube_setup(scenario, opts)
+                return opts, f"tightened by certificate {name!r}"
+            except Exception:  # noqa: BLE001 - try the next certificate
+                continue
+    except ImportError:
+        pass
+    margins = (10.0, 10.0, 10.0, 2.5, 2.5, 2.5)
+    return (SimOptions(controller="tube", solver="fast", u_tighten=margins),
+            "input bounds tightened by explicit 50 % margins (no certificate available)")
+
+
+def closed_loop_sequences(scenario, steps: int | None) -> list[QPSequence]:
+    """Run nominal and Tube-MPC closed loops (fast path) and record the QPs they solved."""
+    from .mpc import problem_data
+    from .simulate import SimOptions, simulate, tube_setup
+    from .state import STATE_NAMES
+
+    out = []
+    data = problem_data(scenario)
+    base = {k: np.asarray(getattr(data, k)) for k in ("x_min", "x_max", "u_min", "u_max")}
+    nominal = simulate(scenario, SimOptions(controller="nominal", solver="fast", steps=steps))
+    X = nominal.frame[list(STATE_NAMES)].to_numpy()[:-1]
+    out.append(QPSequence("nominal", data, base, X, "x_init = measured state (actuator delay)"))
+    opts, note = _tube_options(scenario)
+    opts = opts.replace(steps=steps)
+    tube = simulate(scenario, opts)
+    Xn = tube.frame[["nom_" + n for n in STATE_NAMES]].to_numpy()[:-1]
+    bounds = tube_setup(scenario, opts).bounds
+    out.append(QPSequence("tube", replace(data, **bounds), dict(bounds), Xn,
+                          f"rigid tube, x_init = nominal state; {note}"))
+    return out
+
+
+def _reference_inputs(seq: QPSequence) -> np.ndarray:
+    path = WorkbenchPath(seq.data, "CLARABEL", TIGHT_CLARABEL, name="reference")
+    U = []
+    for x in seq.x_inits:
+        u, ok = path.solve(x)
+        U.append(u if ok else np.full(seq.data.nu, np.nan))
+    return np.array(U)
+
+
+def _rel_err(U: np.ndarray, U_ref: np.ndarray, u_max: np.ndarray) -> np.ndarray:
+    floor = 1e-6 * float(np.abs(u_max).max())
+    return np.abs(U - U_ref).max(axis=1) / np.maximum(np.abs(U_ref).max(axis=1), floor)
+
+
+def replay(seq: QPSequence, make: Callable[[MPCProblemData], Any],
+           U_ref: np.ndarray | None) -> dict[str, Any]:
+    """Build a path, warm it up once, then time every QP of the sequence in order.
+
+    The garbage collector is paused while timing (as ``timeit`` does): a full collection in a
+    process holding many cvxpy expression objects takes milliseconds and lands on whichever
+    solve happens to trigger it, which would measure the process, not the path.
+    """
+    t0 = time.perf_counter()
+    path = make(seq.data)
+    path.solve(seq.x_inits[0])  # compile / set up / first factorisation
+    setup = time.perf_counter() - t0
+    times, U, fails = [], [], 0
+    gc.collect()
+    gc.disable()
+    try:
+        for x in seq.x_inits:
+            t = time.perf_counter()
+            u, ok = path.solve(x)
+            times.append(time.perf_counter() - t)
+            U.append(u)
+            fails += not ok
+    finally:
+        gc.enable()
+    row = {"path": path.name, **_stats_ms(times), "setup_ms": setup * 1e3, "failed": fails}
+    if U_ref is not None:
+        err = _rel_err(np.array(U), U_ref, np.asarray(seq.data.u_max))
+        row["max_rel_err_u0"] = float(np.nanmax(err))
+        row["agrees_1e-5"] = bool(np.nanmax(err) <= AGREE_TOL)
+    return row
+
+
+def _path_factories(include_scs: bool) -> list[tuple[str, Callable]]:
+    fac: list[tuple[str, Callable]] = [
+        ("fast", lambda d: WorkbenchPath(d, "fast")),
+        ("cvxpy+CLARABEL", lambda d: WorkbenchPath(d, "CLARABEL")),
+        ("cvxpy+OSQP", lambda d: WorkbenchPath(d, "OSQP")),
+    ]
+    if include_scs:
+        fac.append(("cvxpy+SCS", lambda d: WorkbenchPath(d, "SCS")))
+    for cls in DIRECT_PATHS:
+        fac.append((cls.name, cls))
+    return fac
+
+
+def bench_solve(scenario, cfg: BenchConfig) -> tuple[pd.DataFrame, list[QPSequence]]:
+    rows = []
+    seqs = closed_loop_sequences(scenario, cfg.steps)
+    for seq in seqs:
+        U_ref = _reference_inputs(seq)
+        for name, make in _path_factories(include_scs=not cfg.quick):
+            try:
+                row = replay(seq, make, U_ref)
+            except ImportError as exc:
+                row = {"path": name, "note": f"skipped: {exc}"}
+            except Exception as exc:  # noqa: BLE001 - a failing path is a row, not a crash
+                row = {"path": name, "note": f"error: {type(exc).__name__}: {exc}"[:160]}
+            rows.append({"section": "solve", "case": seq.case, "N": seq.data.N, **row,
+                         "note": row.get("note", seq.note)})
+    return pd.DataFrame(rows), seqs
+
+
+def bench_scaling(seq: QPSequence, cfg: BenchConfig) -> pd.DataFrame:
+    """Median solve time against N on the first ``scaling_steps`` QPs of a sequence."""
+    names = ("fast", "cvxpy+CLARABEL", "osqp-direct", "daqp-direct")
+    fac = dict(_path_factories(include_scs=False))
+    sub = replace(seq, x_inits=seq.x_inits[: cfg.scaling_steps])
+    rows = []
+    for N in cfg.horizons:
+        s_N = replace(sub, data=replace(sub.data, N=N))
+        U_ref = _reference_inputs(s_N)
+        for name in names:
+            try:
+                row = replay(s_N, fac[name], U_ref)
+            except Exception as exc:  # noqa: BLE001
+                row = {"path": name, "note": f"error: {type(exc).__name__}: {exc}"[:160]}
+            rows.append({"section": "scaling", "case": seq.case, "N": N, **row})
+    df = pd.DataFrame(rows)
+    for name in names:
+        m = (df.path == name) & df.median_ms.notna()
+        if m.sum() >= 2:
+            p = np.polyfit(np.log(df.loc[m, "N"]), np.log(df.loc[m, "median_ms"]), 1)[0]
+            df.loc[m, "exponent"] = float(p)
+    return df
+
+
+def _certificate_names() -> list[str]:
+    from . import certificates
+
+    for attr in ("CERTIFICATES", "CERTIFICATE_NAMES", "NAMES", "KINDS"):
+        names = getattr(certificates, attr, None)
+        if names:
+            return list(names)
+    return []
+
+
+def bench_certificates(scenario) -> pd.DataFrame:
+    try:
+        from .certificates import compute_certificate
+        names = _certificate_names()
+    except ImportError as exc:
+        return pd.DataFrame([{"section": "certificates", "path": "-",
+                              "note": f"skipped: workbench.certificates not available ({exc})"}])
+    rows = []
+    fn = getattr(compute_certificate, "__wrapped__", compute_certificate)  # bypass any cache
+    for name in names:
+        t = time.perf_counter()
+        try:
+            ctx = _quiet()
+            try:
+                fn(scenario, name)
+            finally:
+                ctx.__exit__(None, None, None)
+            note = ""
+        except Exception as exc:  # noqa: BLE001
+            note = f"error: {type(exc).__name__}: {exc}"[:160]
+        rows.append({"section": "certificates", "case": name, "path": "compute_certificate",
+                     "n": 1, "median_ms": (time.perf_counter() - t) * 1e3, "note": note})
+    if not rows:
+        rows.append({"section": "certificates", "path": "-", "note": "no certificate names found"})
+    return pd.DataFrame(rows)
+
+
+# ---------------------------------------------------------------------- the closed loop
+@contextmanager
+def _instrumented() -> Iterator[dict[str, float]]:
+    """Accumulate wall-clock time of Plant.step and of the controllers' command()."""
+    from . import mpc, plant
+
+    acc = {"plant": 0.0, "controller": 0.0}
+    originals = [(plant.Plant, "step"), (mpc.NominalController, "command"),
+                 (mpc.TubeController, "command")]
+    saved = [(cls, name, cls.__dict__[name]) for cls, name in originals]
+
+    def wrap(fn, key):
+        def timed(*a, **kw):
+            t = time.perf_counter()
+            try:
+                return fn(*a, **kw)
+            finally:
+                acc[key] += time.perf_counter() - t
+        return timed
+
+    plant.Plant.step = wrap(saved[0][2], "plant")
+    mpc.NominalController.command = wrap(saved[1][2], "controller")
+    mpc.TubeController.command = wrap(saved[2][2], "controller")
+    try:
+        yield acc
+    finally:
+        for cls, name, fn in saved:
+            setattr(cls, name, fn)
+
+
+def bench_loop(scenario, cfg: BenchConfig) -> pd.DataFrame:
+    from .plant import Plant
+    from .simulate import SimOptions, simulate
+
+    tube_opts, note = _tube_options(scenario)
+    rows = []
+    for case, base in (("nominal", SimOptions(controller="nominal")), ("tube", tube_opts)):
+        for solver in ("fast", "CLARABEL"):
+            opts = base.replace(solver=solver)
+            simulate(scenario, opts, steps=2)  # imports and caches
+            totals, parts = [], []
+            for _ in range(cfg.loop_repeats):
+                with _instrumented() as acc:
+                    t = time.perf_counter()
+                    ctx = _quiet()
+                    try:
+                        simulate(scenario, opts)
+                    finally:
+                        ctx.__exit__(None, None, None)
+                    totals.append(time.perf_counter() - t)
+                parts.append(dict(acc))
+            i = int(np.argsort(totals)[len(totals) // 2])
+            tot, p = totals[i], parts[i]
+            rest = tot - p["plant"] - p["controller"]
+            rows.append({"section": "loop", "case": case, "path": solver, "n": scenario.sim_steps,
+                         "median_ms": tot * 1e3, "plant_ms": p["plant"] * 1e3,
+                         "controller_ms": p["controller"] * 1e3, "rest_ms": rest * 1e3,
+                         "note": f"full {scenario.sim_steps}-step simulate(); "
+                                 + (note if case == "tube" else "nominal MPC")})
+    plant = Plant.from_scenario(scenario)
+    x0, u = np.array(scenario.x0), np.ones(6)
+    for M in (1, 100, 1000):
+        X, U = np.tile(x0, (M, 1)), np.tile(u, (M, 1))
+        reps = 20 if M < 1000 else 5
+        t = time.perf_counter()
+        for _ in range(reps):
+            plant.step(X if M > 1 else x0, U if M > 1 else u, scenario.Ts)
+        dt = (time.perf_counter() - t) / reps
+        rows.append({"section": "loop", "case": f"plant step, {M} state(s) at once",
+                     "path": "Plant.step", "n": reps, "median_ms": dt * 1e3,
+                     "per_run_us": dt / M * 1e6,
+                     "note": f"RK4, {scenario.substeps} substeps; per_run_us = time per run-step"})
+    return pd.DataFrame(rows)
+
+
+def _one_run(args: tuple) -> float:
+    scenario, opts, seed = args
+    from .simulate import simulate
+
+    ctx = _quiet()
+    try:
+        t = time.perf_counter()
+        simulate(scenario.replace(seed=seed), opts)
+        return time.perf_counter() - t
+    finally:
+        ctx.__exit__(None, None, None)
+
+
+def bench_montecarlo(scenario, cfg: BenchConfig) -> pd.DataFrame:
+    """Closed-loop runs per second (random delays, fast path) with 1 and 2 worker processes."""
+    opts = _tube_options(scenario)[0]
+    rows = []
+    runs = cfg.mc_runs
+    for workers in (1, 2):
+        jobs = [(scenario, opts, seed) for seed in range(runs)]
+        with ProcessPoolExecutor(max_workers=workers) as ex:
+            list(ex.map(_one_run, jobs[:workers]))  # start-up and imports, not timed
+            t = time.perf_counter()
+            list(ex.map(_one_run, jobs))
+            wall = time.perf_counter() - t
+        rate = runs / wall
+        rows.append({"section": "montecarlo", "case": f"{runs} tube runs", "path": f"{workers} worker(s)",
+                     "n": runs, "median_ms": wall / runs * 1e3, "runs_per_s": rate,
+                     "projected_1000_s": 1000 / rate,
+                     "note": f"process pool on {os.cpu_count()} cores; fast path; random delay"})
+    return pd.DataFrame(rows)
+
+
+# ---------------------------------------------------------------------- targets and output
+def targets(df: pd.DataFrame) -> pd.DataFrame:
+    """Each target of issue 6 with the measured value, met or missed, and by what factor."""
+    rows = []
+
+    def add(name, value, limit, unit, better="lower", detail=""):
+        if value is None or (isinstance(value, float) and math.isnan(value)):
+            rows.append({"section": "targets", "case": name, "value": float("nan"), "target": limit,
+                         "unit": unit, "met": False, "factor": float("nan"),
+                         "note": detail or "not measured"})
+            return
+        met = value <= limit if better == "lower" else value >= limit
+        factor = value / limit if better == "lower" else limit / value
+        rows.append({"section": "targets", "case": name, "value": value, "target": limit,
+                     "unit": unit, "met": bool(met), "factor": factor,
+                     "note": detail or ("met" if met else f"missed by {factor:.2f}x")})
+
+    def get(section, case, path, col):
+        m = (df.section == section) & (df.case == case) & (df.path == path)
+        return float(df.loc[m, col].iloc[0]) if m.any() and col in df and df.loc[m, col].notna().any() else None
+
+    fast_med = get("solve", "tube", "fast", "median_ms")
+    add("Tube-MPC step median (fast)", fast_med, 0.5, "ms")
+    add("Tube-MPC step worst case (fast)", get("solve", "tube", "fast", "max_ms"), 3.0, "ms")
+    ref = get("solve", "tube", "cvxpy+CLARABEL", "median_ms")
+    add("speed-up vs cvxpy+Clarabel", ref / fast_med if ref and fast_med else None, 20.0, "x",
+        better="higher")
+    generic = df[(df.section == "solve") & (df.case == "tube") & df.path.str.endswith("-direct")]
+    if "median_ms" in generic and generic.median_ms.notna().any():
+        best = generic.loc[generic.median_ms.idxmin()]
+        add("speed-up vs best direct solver", float(best.median_ms) / fast_med if fast_med else None,
+            3.0, "x", better="higher", detail=f"best direct: {best.path} {best.median_ms:.3f} ms")
+    sc = df[(df.section == "scaling") & (df.path == "fast")]
+    add("growth exponent of fast solve in N", float(sc.exponent.iloc[0])
+        if "exponent" in sc and sc.exponent.notna().any() else None, 1.0, "-")
+    add("full closed loop, nonlinear plant (fast, tube)", (get("loop", "tube", "fast", "median_ms")
+                                                            or float("nan")) / 1e3, 0.3, "s")
+    cert = df[(df.section == "certificates") & df.case.astype(str).str.contains("lmi|ellips", case=False)]
+    add("LMI min-volume RPI ellipsoid", float(cert.median_ms.max()) / 1e3
+        if "median_ms" in cert and cert.median_ms.notna().any() else None, 1.0, "s")
+    mc = df[(df.section == "montecarlo") & (df.path == "2 worker(s)")]
+    add("1000-run Monte Carlo, 2 workers (projected)", float(mc.projected_1000_s.iloc[0])
+        if len(mc) else None, 180.0, "s")
+    return pd.DataFrame(rows)
+
+
+def to_markdown(df: pd.DataFrame) -> str:
+    """A GitHub-flavoured markdown table (no tabulate dependency)."""
+    def cell(v):
+        if isinstance(v, (float, np.floating)):
+            return "" if math.isnan(v) else f"{v:.4g}"
+        return str(v).replace("|", "\\|")
+    cols = [c for c in df.columns if df[c].notna().any()]
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(cell(r[c]) for c in cols) + " |" for _, r in df.iterrows()]
+    return "\n".join(lines)
+
+
+SECTION_TITLES = {"targets": "Targets of issue 6", "solve": "Per-step solve time over a closed loop",
+                  "scaling": "Horizon scaling", "certificates": "Certificates",
+                  "loop": "Closed loop and its parts", "montecarlo": "Monte Carlo throughput"}
+
+
+def run_benchmarks(quick: bool, out_dir: Path, fmt: str) -> int:
+    """Run every section, write ``bench.csv`` and ``bench.md`` to ``out_dir``, print ``fmt``."""
+    from .report import FORMATS, render
+    from .scenario import Scenario
+
+    if fmt not in FORMATS:
+        raise ValueError(f"run_benchmarks: fmt must be one of {list(FORMATS)}, got {fmt!r}")
+    cfg = BenchConfig(quick=bool(quick))
+    scenario = Scenario()
+    t_start = time.perf_counter()
+    solve, seqs = bench_solve(scenario, cfg)
+    parts = [solve, bench_scaling(seqs[1], cfg), bench_certificates(scenario),
+             bench_loop(scenario, cfg), bench_montecarlo(scenario, cfg)]
+    df = pd.concat(parts, ignore_index=True)
+    df = pd.concat([targets(df), df], ignore_index=True)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    df.to_csv(out_dir / "bench.csv", index=False)
+    load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
+    md = [f"# workbench bench{' --quick' if quick else ''}",
+          f"{os.cpu_count()} cores, load average at the end {load} (a shared machine: maxima "
+          f"are the most sensitive to other processes); total {time.perf_counter() - t_start:.0f} s; "
+          f"scenario defaults (N = {scenario.N}, {scenario.sim_steps} steps).", ""]
+    for sec, title in SECTION_TITLES.items():
+        part = df[df.section == sec].drop(columns="section")
+        if len(part):
+            md += [f"## {title}", "", to_markdown(part.reset_index(drop=True)), ""]
+    (out_dir / "bench.md").write_text("\n".join(md))
+    if fmt == "table":
+        for sec, title in SECTION_TITLES.items():
+            part = df[df.section == sec].drop(columns="section")
+            part = part[[c for c in part.columns if part[c].notna().any()]]
+            if len(part):
+                print(f"== {title}\n{render(part, 'table')}\n")
+    else:
+        print(render(df, fmt))
+    return 0
+
+
+__all__ = ["BenchConfig", "DirectClarabel", "DirectDAQP", "DirectOSQP", "DirectPIQP",
+           "DirectProxQP", "QPSequence", "WorkbenchPath", "bench_certificates", "bench_loop",
+           "bench_montecarlo", "bench_scaling", "bench_solve", "closed_loop_sequences", "replay",
+           "run_benchmarks", "targets", "to_markdown"]
