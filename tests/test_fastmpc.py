@@ -336,3 +336,21 @@ def test_bad_solve_input_and_options_raise_value_error():
         FastMPC(d, fallback="osqp")
     with pytest.raises(ValueError, match="u_min must have shape"):
         FastMPC(d).update_bounds(u_min=np.zeros((2, 2)))
+
+
+# ------------------------------------------------------------------ the benchmark's direct paths
+@pytest.mark.parametrize("cls_name", ["DirectOSQP", "DirectClarabel", "DirectDAQP"])
+def test_benchmark_direct_solver_paths_solve_the_identical_qp(cls_name):
+    """The direct solver calls of ``workbench bench`` encode the same QP: same first input."""
+    from workbench import bench
+
+    d = paper_data(N=10)
+    bounds = {"x_min": d.x_min, "x_max": d.x_max, "u_min": 0.05 * d.u_min, "u_max": 0.05 * d.u_max}
+    fast = FastMPC(MPCProblemData(**{**d.__dict__, **bounds}))
+    path = getattr(bench, cls_name)(d)
+    path.set_bounds(**bounds)
+    for x in (np.array(Scenario().x0), 0.3 * np.array(Scenario().x0)):
+        ref = fast.solve(x)
+        u, ok = path.solve(x)
+        assert ok and ref.ok
+        assert rel_err(u, ref.u) < 1e-5

@@ -574,6 +574,23 @@ def bench_loop(scenario, cfg: BenchConfig) -> pd.DataFrame:
                                  + (note if case == "tube" else "nominal MPC")})
     plant = Plant.from_scenario(scenario)
     x0, u = np.array(scenario.x0), np.ones(6)
+    scalar = _scalar_prototype()
+    if scalar is not None:
+        reps = 50
+        t = time.perf_counter()
+        for _ in range(reps):
+            y = scalar(plant, x0, u, scenario.Ts)
+        dt = (time.perf_counter() - t) / reps
+        diff = float(np.abs(y - plant.step(x0, u, scenario.Ts)).max())
+        rows.append({"section": "loop", "case": "plant step, 1 state, scalar prototype",
+                     "path": "benchmarks/prototypes/plant_scalar.py", "n": reps,
+                     "median_ms": dt * 1e3, "per_run_us": dt * 1e6,
+                     "note": f"same RK4 map on Python floats; max |Δx| vs Plant.step = {diff:.1e}"})
+        for r in [r for r in rows if r.get("path") == "fast" and "plant_ms" in r]:
+            proj = r["median_ms"] - r["plant_ms"] + scenario.sim_steps * dt * 1e3
+            rows.append({"section": "loop", "case": r["case"], "path": "fast + scalar plant (projected)",
+                         "n": scenario.sim_steps, "median_ms": proj,
+                         "note": "measured loop minus Plant.step time plus the scalar step's"})
     for M in (1, 100, 1000):
         X, U = np.tile(x0, (M, 1)), np.tile(u, (M, 1))
         reps = 20 if M < 1000 else 5
@@ -586,6 +603,19 @@ def bench_loop(scenario, cfg: BenchConfig) -> pd.DataFrame:
                      "per_run_us": dt / M * 1e6,
                      "note": f"RK4, {scenario.substeps} substeps; per_run_us = time per run-step"})
     return pd.DataFrame(rows)
+
+
+def _scalar_prototype() -> Callable | None:
+    """The scalar plant step of ``benchmarks/prototypes`` (a source checkout only)."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "prototypes" / "plant_scalar.py"
+    if not path.exists():
+        return None
+    spec = importlib.util.spec_from_file_location("plant_scalar", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.scalar_step
 
 
 def _one_run(args: tuple) -> float:
@@ -656,8 +686,14 @@ def targets(df: pd.DataFrame) -> pd.DataFrame:
     sc = df[(df.section == "scaling") & (df.path == "fast")]
     add("growth exponent of fast solve in N", float(sc.exponent.iloc[0])
         if "exponent" in sc and sc.exponent.notna().any() else None, 1.0, "-")
-    add("full closed loop, nonlinear plant (fast, tube)", (get("loop", "tube", "fast", "median_ms")
-                                                            or float("nan")) / 1e3, 0.3, "s")
+    loop = get("loop", "tube", "fast", "median_ms")
+    proj = get("loop", "tube", "fast + scalar plant (projected)", "median_ms")
+    detail = ""
+    if loop is not None and loop / 1e3 > 0.3:
+        detail = (f"missed by {loop / 300:.2f}x: Plant.step on one state dominates"
+                  + (f"; with the scalar prototype step {proj / 1e3:.3f} s (projected)" if proj else ""))
+    add("full closed loop, nonlinear plant (fast, tube)", None if loop is None else loop / 1e3,
+        0.3, "s", detail=detail)
     cert = df[(df.section == "certificates") & df.case.astype(str).str.contains("lmi|ellips", case=False)]
     add("LMI min-volume RPI ellipsoid", float(cert.median_ms.max()) / 1e3
         if "median_ms" in cert and cert.median_ms.notna().any() else None, 1.0, "s")
