@@ -52,6 +52,10 @@ def run_study(name: str, quick: bool = False, workers: int = 1, scheduler: str |
     res = execute(get_study(name), quick=quick, workers=workers, scheduler=scheduler,
                   out_dir=out_dir, progress=progress)
     print(render(res.summary, fmt))
+    for tname, df in res.tables.items():
+        if fmt == "table":
+            print(f"\n{tname}:")
+        print(render(df, fmt))
     print(f"# {name}: {len(res.table)} runs ({res.sweep.ran} run now, {res.sweep.skipped} "
           f"already done, {res.sweep.errors} errors) -> {res.directory}", file=sys.stderr)
     for p in res.figures:

@@ -8,7 +8,7 @@ A study module defines ``STUDY = Study(...)``; ``execute`` runs its sweep throug
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
@@ -31,6 +31,8 @@ class Study:
     figures: Figures | None = None
     check: Callable[[pd.DataFrame, pd.DataFrame], list[str]] | None = None
     """Claims the data must satisfy (e.g. zero exits from verified sets); returns failures."""
+    tables: dict[str, Callable[[pd.DataFrame], pd.DataFrame]] = field(default_factory=dict)
+    """Further named tables from the sweep table (each written as ``<name>.csv``)."""
 
 
 @dataclass(frozen=True)
@@ -40,6 +42,7 @@ class StudyResult:
     summary: pd.DataFrame
     figures: tuple[Path, ...]
     failures: tuple[str, ...]
+    tables: dict[str, pd.DataFrame] = field(default_factory=dict)
 
     @property
     def table(self) -> pd.DataFrame:
@@ -62,12 +65,15 @@ def execute(study: Study, *, quick: bool = False, workers: int = 1, scheduler: A
     summary = study.summarise(res.table)
     where = res.path.parent
     summary.to_csv(where / "summary.csv", index=False)
+    tables = {name: fn(res.table) for name, fn in study.tables.items()}
+    for name, df in tables.items():
+        df.to_csv(where / f"{name}.csv", index=False)
     paths: list[Path] = []
     if figures and study.figures is not None:
         paths = list(study.figures(res.table, summary, where))
     failures = tuple(study.check(res.table, summary)) if study.check else ()
     return StudyResult(name=study.name, sweep=res, summary=summary, figures=tuple(paths),
-                       failures=failures)
+                       failures=failures, tables=tables)
 
 
 def stored(study: Study, out_dir: str | Path = "results") -> tuple[pd.DataFrame, str] | None:
