@@ -136,7 +136,7 @@ class DirectOSQP:
         self.A = sp.vstack([self.qp.Aeq, self.qp.Aineq]).tocsc()
         self.m = osqp.OSQP()
         self.m.setup(self.qp.P, self.qp.q, self.A, *self._lu(np.zeros(d.nx)), verbose=False,
-                     eps_abs=1e-9, eps_rel=1e-9, polish=True, warm_starting=True, max_iter=200000)
+                     eps_abs=1e-9, eps_rel=1e-9, polishing=True, warm_starting=True, max_iter=200000)
 
     def _lu(self, x_init):
         b = self.qp.beq(x_init)
@@ -148,7 +148,7 @@ class DirectOSQP:
     def solve(self, x_init):
         lo, hi = self._lu(x_init)
         self.m.update(l=lo, u=hi)
-        r = self.m.solve()
+        r = self.m.solve(raise_error=False)
         status = str(getattr(r.info, "status", "")).lower()
         return self.qp.first_input(r.x), ("solved" in status and "inaccurate" not in status)
 
@@ -486,30 +486,53 @@ def _certificate_names() -> list[str]:
     return []
 
 
-def bench_certificates(scenario) -> pd.DataFrame:
+def _certificate_methods() -> list[tuple[str, Callable]]:
+    """(name, fn(A_cl, W)) for every certificate method of ``workbench.certificates``."""
+    from .certificates.box_iteration import box_iteration
+    from .certificates.lmi import lmi_certificate
+    from .certificates.lyapunov import lyapunov_ellipsoid
+    from .certificates.mrpi import mrpi_certificate
+
+    return [("box-iteration", lambda A, W: box_iteration(A, W)),
+            ("lyapunov-paper", lambda A, W: lyapunov_ellipsoid(A, W, "paper")),
+            ("lyapunov-covariance", lambda A, W: lyapunov_ellipsoid(A, W, "covariance")),
+            ("lmi-logdet (min volume)", lambda A, W: lmi_certificate(A, W, "logdet")),
+            ("lmi-trace", lambda A, W: lmi_certificate(A, W, "trace")),
+            ("mrpi-outer", lambda A, W: mrpi_certificate(A, W))]
+
+
+def bench_certificates(scenario, cfg: BenchConfig | None = None) -> pd.DataFrame:
+    """Wall-clock time of each certificate for the scenario's disturbance model (no cache)."""
     try:
-        from .certificates import compute_certificate
-        names = _certificate_names()
+        from .disturbances import disturbance_set
+        from .synthesis import design
+
+        methods = _certificate_methods()
     except ImportError as exc:
         return pd.DataFrame([{"section": "certificates", "path": "-",
-                              "note": f"skipped: workbench.certificates not available ({exc})"}])
+                              "note": f"skipped: certificate modules not available ({exc})"}])
+    A_cl = np.array(design(scenario).A_cl)
+    models = [scenario.disturbance_model]
+    if not (cfg and cfg.quick):
+        models.append("delay-induced")
     rows = []
-    fn = getattr(compute_certificate, "__wrapped__", compute_certificate)  # bypass any cache
-    for name in names:
-        t = time.perf_counter()
-        try:
+    for model in models:
+        W = disturbance_set(model, scenario).set
+        for name, fn in methods:
+            t = time.perf_counter()
             ctx = _quiet()
             try:
-                fn(scenario, name)
+                cert = fn(A_cl, W)
+                note = f"status {getattr(cert, 'status', '?')}"
+                params = getattr(cert, "params", {}) or {}
+                if "solves" in params:
+                    note += f"; {params['solves']} SDP solves (multiplier search), λ = {params.get('lambda', float('nan')):.4f}"
+            except Exception as exc:  # noqa: BLE001 - a failing certificate is a row
+                note = f"error: {type(exc).__name__}: {exc}"[:160]
             finally:
                 ctx.__exit__(None, None, None)
-            note = ""
-        except Exception as exc:  # noqa: BLE001
-            note = f"error: {type(exc).__name__}: {exc}"[:160]
-        rows.append({"section": "certificates", "case": name, "path": "compute_certificate",
-                     "n": 1, "median_ms": (time.perf_counter() - t) * 1e3, "note": note})
-    if not rows:
-        rows.append({"section": "certificates", "path": "-", "note": "no certificate names found"})
+            rows.append({"section": "certificates", "case": name, "path": f"W = {model}",
+                         "n": 1, "median_ms": (time.perf_counter() - t) * 1e3, "note": note})
     return pd.DataFrame(rows)
 
 
@@ -694,7 +717,8 @@ def targets(df: pd.DataFrame) -> pd.DataFrame:
                   + (f"; with the scalar prototype step {proj / 1e3:.3f} s (projected)" if proj else ""))
     add("full closed loop, nonlinear plant (fast, tube)", None if loop is None else loop / 1e3,
         0.3, "s", detail=detail)
-    cert = df[(df.section == "certificates") & df.case.astype(str).str.contains("lmi|ellips", case=False)]
+    cert = df[(df.section == "certificates") & df.case.astype(str).str.startswith("lmi-logdet")
+              & (df.path == "W = paper-box")]
     add("LMI min-volume RPI ellipsoid", float(cert.median_ms.max()) / 1e3
         if "median_ms" in cert and cert.median_ms.notna().any() else None, 1.0, "s")
     mc = df[(df.section == "montecarlo") & (df.path == "2 worker(s)")]
@@ -731,7 +755,7 @@ def run_benchmarks(quick: bool, out_dir: Path, fmt: str) -> int:
     scenario = Scenario()
     t_start = time.perf_counter()
     solve, seqs = bench_solve(scenario, cfg)
-    parts = [solve, bench_scaling(seqs[1], cfg), bench_certificates(scenario),
+    parts = [solve, bench_scaling(seqs[1], cfg), bench_certificates(scenario, cfg),
              bench_loop(scenario, cfg), bench_montecarlo(scenario, cfg)]
     df = pd.concat(parts, ignore_index=True)
     df = pd.concat([targets(df), df], ignore_index=True)
