@@ -32,8 +32,11 @@ from .scenario import Scenario
 
 #: Default tolerances per solver; OSQP and SCS are first-order, so they are set tight enough
 #: for the agreement tests and the post-solve verification below.
+#: Clarabel's default gap tolerance (1e-8), relative to an objective of ~1e5 on the paper's
+#: manoeuvre, leaves errors of ~1e-5 N·m in the torques of a constrained solve; 1e-10 brings
+#: them to ~5e-7 at no measurable extra cost.
 SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {
-    "CLARABEL": {},
+    "CLARABEL": {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10},
     "OSQP": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 200000, "polishing": True,
              "warm_start": False},
     "SCS": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 200000, "warm_start": False},
@@ -288,10 +291,13 @@ class _PlanFollower:
 
     def __init__(self, qp: NominalMPC, K: np.ndarray, u_min: np.ndarray, u_max: np.ndarray,
                  x_ref: np.ndarray, relinearize: Callable[[np.ndarray, np.ndarray], tuple] | None,
-                 relinearize_every: int) -> None:
+                 relinearize_every: int, relinearize_input: str = "zero") -> None:
         self.qp, self.K = qp, np.asarray(K, float)
         self.u_min, self.u_max, self.x_ref = np.asarray(u_min), np.asarray(u_max), np.asarray(x_ref)
         self.relinearize, self.every = relinearize, int(relinearize_every)
+        if relinearize_input not in ("zero", "last"):
+            raise ValueError(f"relinearize_input: {relinearize_input!r} is not 'zero' or 'last'")
+        self.relinearize_input = relinearize_input
         if self.every < 0:
             raise ValueError("relinearize_every must be >= 0 (0: fixed prediction model)")
         if self.every and relinearize is None:
@@ -305,8 +311,12 @@ class _PlanFollower:
         self.u_last = np.zeros(self.K.shape[0])
 
     def _maybe_relinearize(self, x: np.ndarray) -> None:
+        # About (x, 0) by default: with ū = u_last ≠ 0 the model gains the bilinear term
+        # ∂(R(Θ)F̄)/∂Θ, and the QP then tilts the craft to "buy" thrust far outside the
+        # model's validity (attitude swings of ~1 rad on the paper's manoeuvre; see cases).
         if self.every and self.k % self.every == 0:
-            A, B, c = self.relinearize(x, self.u_last)
+            u_bar = self.u_last if self.relinearize_input == "last" else np.zeros_like(self.u_last)
+            A, B, c = self.relinearize(x, u_bar)
             self.qp.set_model(A, B, c)
 
     def _solve(self, x_from: np.ndarray) -> tuple[MPCResult, str]:
@@ -402,12 +412,15 @@ def build_controller(scenario: Scenario, *, kind: str = "nominal", variant: str 
                      solver: str = "CLARABEL", solver_options: dict | None = None,
                      K: np.ndarray | None = None, bounds: dict[str, np.ndarray] | None = None,
                      tube_set: Any = None, relinearize_every: int = 0,
+                     relinearize_input: str = "zero",
                      terminal_set: bool = False) -> NominalController | TubeController:
     """A nominal or Tube-MPC controller for the scenario's nominal design.
 
     ``bounds``: tightened x_min/x_max/u_min/u_max for the QP (Tube-MPC); the fallback law is
     always clipped to the scenario's true input bounds. ``K``: ancillary gain (default LQR K).
     ``tube_set``: E for the MSR variant. ``terminal_set``: add the LQR level set of P.
+    ``relinearize_every``/``relinearize_input``: re-linearise the prediction model about
+    (x_k, 0) or (x_k, u_{k−1}) every k steps; K, P and the tightening stay on (A_nom, B_nom).
     """
     from .synthesis import design as _design
 
@@ -436,7 +449,7 @@ def build_controller(scenario: Scenario, *, kind: str = "nominal", variant: str 
                     initial_set=tube_set if (kind == "tube" and variant == "msr") else None)
     relin = relinearizer(scenario) if relinearize_every > 0 else None
     args = (qp, K, np.array(scenario.u_min), np.array(scenario.u_max), np.array(scenario.x_ref),
-            relin, relinearize_every)
+            relin, relinearize_every, relinearize_input)
     if kind == "nominal":
         return NominalController(*args)
     return TubeController(*args, variant=variant)

@@ -62,6 +62,8 @@ class SimOptions:
     """Ancillary gain: LQR of (A, B, q·Q, r·R); (1, 1) is the design's K."""
     relinearize_every: int = 0
     """Re-linearise the prediction model about the current state every k steps (0: never)."""
+    relinearize_input: str = "zero"
+    """Operating input of the re-linearisation: 'zero' (ū = 0) or 'last' (ū = u_{k−1})."""
     terminal_set: bool = False
     disturbance: str | None = None
     """Named disturbance model (``workbench.disturbances``) whose set W is sampled, or None."""
@@ -86,6 +88,11 @@ class SimOptions:
                 if arr.size != n or not np.all(np.isfinite(arr)) or arr.min() < 0:
                     raise ValueError(f"SimOptions.{name}: expected {n} finite entries >= 0")
                 object.__setattr__(self, name, tuple(float(a) for a in arr))
+        if self.relinearize_input not in ("zero", "last"):
+            raise ValueError(f"SimOptions.relinearize_input: {self.relinearize_input!r} is not "
+                             "'zero' or 'last'")
+        if int(self.relinearize_every) < 0:
+            raise ValueError("SimOptions.relinearize_every must be >= 0 (0: fixed model)")
         if self.disturbance_mode not in ("uniform", "extreme"):
             raise ValueError(f"SimOptions.disturbance_mode: {self.disturbance_mode!r} is not "
                              "'uniform' or 'extreme'")
@@ -240,6 +247,7 @@ def simulate(scenario: Scenario, options: SimOptions | None = None, **overrides:
                             solver=options.solver, K=K, bounds=tube.bounds if tube else None,
                             tube_set=tube.E if tube else None,
                             relinearize_every=options.relinearize_every,
+                            relinearize_input=options.relinearize_input,
                             terminal_set=options.terminal_set)
     plant = Plant.from_scenario(scenario)
     model = nominal_model(scenario)

@@ -1,0 +1,241 @@
+"""The paper's three benchmark cases (Sec. VIII-C), Table III beside the paper, and the ablation
+of PAPER_NOTES 6: what makes Tube-MPC and nominal MPC differ at all.
+
+Cases (all on the nonlinear plant from x0, actuator delay unless the scenario says otherwise):
+  baseline       nominal MPC, no delay                               (Fig. 2)
+  nominal_delay  nominal MPC, constant delay d = scenario.delay_constant (2)   (Fig. 3)
+  tube_random    Tube-MPC, random d_k ∈ [0, d̄] (seeded)              (Fig. 1)
+  nominal_random nominal MPC under the *same* random realisation — the like-for-like
+                 comparison the paper's bullet list describes ("the same delay realization")
+
+The paper's Table III compares a "Nominal" and a "Tube-MPC" column; we put its nominal column
+beside both of ours (constant 2-step delay, and the same random realisation) and compute the
+paper's improvement formula 100·(nominal − tube)/nominal on each.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import pandas as pd
+
+from .metrics import ATTITUDE_AXES, improvement
+from .scenario import Scenario
+from .simulate import SimOptions, SimResult, simulate
+from .state import INPUT_NAMES
+
+#: Table III as printed: metric -> (nominal, tube, improvement %).
+PAPER_TABLE3: dict[str, tuple[float, float, float]] = {
+    "rms_roll": (0.0306, 0.0234, 23.3), "rms_pitch": (0.0258, 0.0198, 23.4),
+    "rms_yaw": (0.0189, 0.0171, 9.2), "max_roll": (0.0761, 0.0647, 15.0),
+    "max_pitch": (0.0667, 0.0600, 10.0), "max_yaw": (0.0521, 0.0511, 1.9),
+}
+#: The control-effort trade-off table as printed: metric -> (nominal, tube).
+PAPER_EFFORT: dict[str, tuple[float, float]] = {
+    "rms_effort": (1.4157, 2.2030), "peak_effort": (6.3394, 10.5778),
+}
+#: Sec. VII peaks: |u_F|max = 7.58 N, |u_τ|max = 0.13 N·m (the paper does not say which case).
+PAPER_PEAKS: dict[str, float] = {"peak_force": 7.58, "peak_torque": 0.13}
+
+Progress = Callable[[str], None] | None
+
+
+@dataclass(frozen=True)
+class BenchmarkCase:
+    key: str
+    label: str
+    options: SimOptions
+
+
+def paper_cases(scenario: Scenario, tube: SimOptions | None = None) -> tuple[BenchmarkCase, ...]:
+    """The three cases of Sec. VIII-C plus the same-realisation nominal run.
+
+    ``tube`` overrides the Tube-MPC options (certificate, gain, variant …); its delay schedule
+    is always the seeded random one, shared by ``nominal_random``.
+    """
+    t = (tube or SimOptions(controller="tube")).replace(controller="tube", delay_schedule="random")
+    d, dbar = scenario.delay_constant, scenario.delay_max
+    return (
+        BenchmarkCase("baseline", "nominal MPC, no delay", SimOptions(delay_schedule="none")),
+        BenchmarkCase("nominal_delay", f"nominal MPC, constant {d}-step delay",
+                      SimOptions(delay_schedule="constant")),
+        BenchmarkCase("tube_random", f"Tube-MPC, random d_k in [0, {dbar}]", t),
+        BenchmarkCase("nominal_random", f"nominal MPC, same random d_k in [0, {dbar}]",
+                      t.replace(controller="nominal", certificate=None, x_tighten=None,
+                                u_tighten=None, ancillary_q_scale=1.0, ancillary_r_scale=1.0)),
+    )
+
+
+def run_cases(scenario: Scenario, cases: tuple[BenchmarkCase, ...] | None = None,
+              progress: Progress = None) -> dict[str, SimResult]:
+    """Simulate each case (sequentially; each run is deterministic for the scenario's seed)."""
+    out = {}
+    for case in cases or paper_cases(scenario):
+        out[case.key] = simulate(scenario, case.options)
+        if progress:
+            progress(case.key)
+    return out
+
+
+def _applied(r: SimResult) -> np.ndarray:
+    return r.frame[["u_" + n for n in INPUT_NAMES]].to_numpy()[:-1]
+
+
+def input_gap(a: SimResult, b: SimResult) -> float:
+    """max_k ‖u_a,k − u_b,k‖_∞ of the applied inputs (N or N·m): zero means identical loops."""
+    return float(np.max(np.abs(_applied(a) - _applied(b))))
+
+
+def table3(results: dict[str, SimResult]) -> pd.DataFrame:
+    """Table III and the effort table: paper | workbench (both nominal readings) | note."""
+    nd, tr, nr = results["nominal_delay"], results["tube_random"], results["nominal_random"]
+    gap = input_gap(tr, nr)
+    same = gap < 1e-6
+    rows = []
+    for key, (pn, pt, pi) in PAPER_TABLE3.items():
+        recomputed = improvement(pn, pt)
+        wn, wt, wr = nd.metrics[key], tr.metrics[key], nr.metrics[key]
+        note = []
+        if abs(recomputed - pi) > 0.05:
+            note.append(f"the paper's own columns give {recomputed:.1f} %, not {pi} %")
+        if same:
+            note.append("tube and nominal MPC apply identical inputs under the same delay "
+                        f"(max |du| = {gap:.1e}); the difference vs the 2-step column is the delay "
+                        "schedule, not the tube")
+        else:
+            note.append(f"tube and nominal differ under the same delay (max |du| = {gap:.3g})")
+        rows.append({"metric": f"{key.replace('_', ' ')} (rad)", "paper nominal": pn,
+                     "paper tube": pt, "paper impro %": pi, "paper impro % (recomputed)": recomputed,
+                     "wb nominal d=2": wn, "wb tube random": wt,
+                     "wb impro % vs d=2": improvement(wn, wt),
+                     "wb nominal same d_k": wr, "wb impro % same d_k": improvement(wr, wt),
+                     "note": "; ".join(note)})
+    for key, (pn, pt) in PAPER_EFFORT.items():
+        wn, wt, wr = nd.metrics[key], tr.metrics[key], nr.metrics[key]
+        rows.append({"metric": f"{key.replace('_', ' ')} (SI, 2-norm of u)", "paper nominal": pn,
+                     "paper tube": pt, "paper impro %": float("nan"),
+                     "paper impro % (recomputed)": improvement(pn, pt),
+                     "wb nominal d=2": wn, "wb tube random": wt,
+                     "wb impro % vs d=2": improvement(wn, wt), "wb nominal same d_k": wr,
+                     "wb impro % same d_k": improvement(wr, wt),
+                     "note": "paper's peak effort 6.34 is below its own |u_F|max 7.58 N in no norm "
+                             "that contains F; ours is max_k ||u_k||_2 over all six channels"})
+    for key, p in PAPER_PEAKS.items():
+        unit = "N" if key == "peak_force" else "N m"
+        rows.append({"metric": f"{key.replace('_', ' ')} ({unit})", "paper nominal": p,
+                     "paper tube": p, "paper impro %": float("nan"),
+                     "paper impro % (recomputed)": float("nan"),
+                     "wb nominal d=2": nd.metrics[key], "wb tube random": tr.metrics[key],
+                     "wb impro % vs d=2": float("nan"), "wb nominal same d_k": nr.metrics[key],
+                     "wb impro % same d_k": float("nan"),
+                     "note": "first-step LQR action on x0 (-K x0); the paper's value needs its "
+                             "unstated mass, offset and weights" if key == "peak_force" else
+                             "torque peak is set by r_off x F and the attitude transient; r_off is "
+                             "unstated (1 cm per axis here)"})
+    return pd.DataFrame(rows)
+
+
+def summary_table(results: dict[str, SimResult], labels: dict[str, str] | None = None) -> pd.DataFrame:
+    """Every metric of every case, one row per case (for the report and the studies)."""
+    rows = []
+    for key, r in results.items():
+        rows.append({"case": key, "label": (labels or {}).get(key, key), **r.metrics})
+    return pd.DataFrame(rows)
+
+
+# ---------------------------------------------------------------------- ablation (PAPER_NOTES 6)
+def ablation_variants(scenario: Scenario) -> tuple[tuple[str, SimOptions, SimOptions], ...]:
+    """(label, nominal options, tube options) pairs under the same random delay realisation.
+
+    Each pair changes one thing the paper does not state. Input margins below are explicit,
+    named numbers (not a certificate): they shrink the QP's input box until it is active.
+    """
+    base = SimOptions(delay_schedule="random")
+    tube = base.replace(controller="tube")
+    u_active = (15.0, 15.0, 15.0, 4.88, 4.88, 4.88)  # QP box: |F| <= 5 N, |tau| <= 0.12 N m
+    w = "paper-box"
+    return (
+        ("as stated: LQR ancillary gain, no active constraint", base, tube),
+        ("ancillary gain from 10 Q (stiffer error feedback)", base,
+         tube.replace(ancillary_q_scale=10.0)),
+        ("ancillary gain from 0.1 Q (softer; (cQ, R) and (Q, R/c) give one gain)", base,
+         tube.replace(ancillary_q_scale=0.1)),
+        ("tightened input box active (|F|<=5 N, |tau|<=0.12 N m in the QP)", base,
+         tube.replace(u_tighten=u_active)),
+        (f"additive disturbance '{w}', same realisation", base.replace(disturbance=w),
+         tube.replace(disturbance=w)),
+        (f"disturbance '{w}' + active tightened input box", base.replace(disturbance=w),
+         tube.replace(disturbance=w, u_tighten=u_active)),
+        ("linear predictor (d_hat = 2) on the tube only", base,
+         tube.replace(predictor="linear", predictor_delay=2)),
+        ("linear predictor (d_hat = 2) on both", base.replace(predictor="linear", predictor_delay=2),
+         tube.replace(predictor="linear", predictor_delay=2)),
+        ("constant d = 2: tube with linear predictor (d_hat = 2) vs nominal without",
+         base.replace(delay_schedule="constant"),
+         tube.replace(delay_schedule="constant", predictor="linear", predictor_delay=2)),
+    )
+
+
+def ablation(scenario: Scenario, variants=None, progress: Progress = None,
+             solver: str | None = None) -> pd.DataFrame:
+    """For each pair: how much the applied inputs differ and what it does to Table III's metrics.
+
+    ``solver`` overrides every variant's solver path (e.g. 'fast', tested against Clarabel).
+    """
+    rows = []
+    for label, nom_opts, tube_opts in variants or ablation_variants(scenario):
+        if solver is not None:
+            nom_opts, tube_opts = nom_opts.replace(solver=solver), tube_opts.replace(solver=solver)
+        nom, tube = simulate(scenario, nom_opts), simulate(scenario, tube_opts)
+        row = {"variant": label, "max |u_tube - u_nom|": input_gap(tube, nom)}
+        for axis in ATTITUDE_AXES:
+            row[f"rms {axis} nom"] = nom.metrics[f"rms_{axis}"]
+            row[f"rms {axis} tube"] = tube.metrics[f"rms_{axis}"]
+            row[f"impro rms {axis} %"] = improvement(nom.metrics[f"rms_{axis}"],
+                                                     tube.metrics[f"rms_{axis}"])
+        row["impro max roll %"] = improvement(nom.metrics["max_roll"], tube.metrics["max_roll"])
+        row["effort ratio tube/nom"] = tube.metrics["rms_effort"] / nom.metrics["rms_effort"]
+        row["tube failed solves"] = tube.metrics["failed_solves"]
+        rows.append(row)
+        if progress:
+            progress(label)
+    return pd.DataFrame(rows)
+
+
+RELINEARIZATION_VARIANTS: tuple[tuple[str, dict], ...] = (
+    ("fixed (A_nom, B_nom)", {}),
+    ("re-linearised about (x_k, 0) every step", {"relinearize_every": 1}),
+    ("re-linearised about (x_k, 0) every 5 steps", {"relinearize_every": 5}),
+    ("re-linearised about (x_k, u_k-1) every step", {"relinearize_every": 1,
+                                                      "relinearize_input": "last"}),
+)
+
+
+def relinearization_table(scenario: Scenario, controller: str = "tube",
+                          progress: Progress = None) -> pd.DataFrame:
+    """Fixed vs re-linearised prediction (Methodology step 4) under the seeded random delay.
+
+    The tube's K, P and tightening stay on (A_nom, B_nom) in every row; only the QP's
+    prediction model changes (A, B, c are Parameters, so nothing is recompiled).
+    """
+    rows = []
+    for label, kw in RELINEARIZATION_VARIANTS:
+        r = simulate(scenario, SimOptions(controller=controller, delay_schedule="random", **kw))
+        m = r.metrics
+        rows.append({"prediction model": label, **{f"rms {a}": m[f"rms_{a}"] for a in ATTITUDE_AXES},
+                     "max roll": m["max_roll"], "max pitch": m["max_pitch"],
+                     "rms effort": m["rms_effort"], "peak torque": m["peak_torque"],
+                     "ss pos error (m)": m["ss_pos_error"], "entry time (s)": m["entry_time"],
+                     "failed solves": m["failed_solves"]})
+        if progress:
+            progress(label)
+    return pd.DataFrame(rows)
+
+
+__all__ = [
+    "BenchmarkCase", "PAPER_EFFORT", "PAPER_PEAKS", "PAPER_TABLE3", "ablation",
+    "RELINEARIZATION_VARIANTS", "ablation_variants", "input_gap", "paper_cases",
+    "relinearization_table", "run_cases", "summary_table", "table3",
+]
