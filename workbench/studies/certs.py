@@ -111,6 +111,26 @@ def tightening(scenario: Scenario, E) -> Tightening:
     return Tightening(x_margin=x_m, u_margin=u_m, u_half=u_half, feasible=not bad, reason=reason)
 
 
+def position_radius(E) -> float:
+    """max_{e∈E} ‖e_p‖₂ (m), the quantity the paper's tube radius 3.0668 bounds (Fig. 1b).
+
+    Exact for an ellipsoid (√λ_max of the position block of its shape matrix, plus the centre);
+    otherwise the max of the support function over the position axes and 256 fixed random
+    directions of the position subspace, a lower bound.
+    """
+    Q = getattr(E, "Q", None)
+    c = np.asarray(E.center, float)[:3]
+    if Q is not None and np.ndim(Q) == 2:
+        return float(np.sqrt(max(np.linalg.eigvalsh(np.asarray(Q)[:3, :3])[-1], 0.0))
+                     + np.linalg.norm(c))
+    rng = np.random.default_rng(0)
+    D3 = np.vstack([np.eye(3), -np.eye(3), rng.standard_normal((256, 3))])
+    D3 /= np.linalg.norm(D3, axis=1, keepdims=True)
+    D = np.zeros((len(D3), NX))
+    D[:, :3] = D3
+    return float(np.max(np.asarray(E.support(D), float)))
+
+
 def certificate_columns(cert, scenario: Scenario) -> dict[str, Any]:
     """A certificate's size and validity as flat row columns (no wall-clock times)."""
     row: dict[str, Any] = {"cert_exists": cert.set is not None, "cert_heuristic": bool(cert.heuristic),
@@ -122,6 +142,7 @@ def certificate_columns(cert, scenario: Scenario) -> dict[str, Any]:
     ext = np.asarray(cert.set.extents(), float) if cert.set is not None else np.full(NX, np.nan)
     for group, sl in GROUPS.items():
         row[f"extent_{group}"] = float(np.max(ext[sl]) * GROUP_DISPLAY_SCALE[group])
+    row["radius_position"] = position_radius(cert.set) if cert.set is not None else float("nan")
     try:
         row["log_volume"] = float(cert.set.log_volume()) if cert.set is not None else float("nan")
     except (ValueError, NotImplementedError):
@@ -130,4 +151,4 @@ def certificate_columns(cert, scenario: Scenario) -> dict[str, Any]:
 
 
 __all__ = ["CERTIFICATES", "Tightening", "certificate", "certificate_columns", "disturbance",
-           "tightening"]
+           "position_radius", "tightening"]
