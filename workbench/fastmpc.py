@@ -18,7 +18,10 @@ condensed QP
     x_min − x_ref − Φ dx_0 − C ≤ ΓU ≤ x_max − x_ref − Φ dx_0 − C,
 
 with X = Φ dx_0 + ΓU + C the stacked predictions x_1…x_N and Q̄ = blkdiag(Q, …, Q, P), goes to
-DAQP, set up once (H factorised once) and warm-started from the previous active set.
+DAQP, set up once (H factorised once) and warm-started from the previous active set. It is
+solved first with the input bounds only (the state rows cost O(N²) per solve and are rarely
+active); that optimum is accepted when it satisfies the state bounds, since the optimum of a
+relaxation that is feasible for the full problem is its optimum; otherwise the full QP is solved.
 
 Bounds may be one vector per signal or one row per stage (Tube-MPC tightens stage-wise);
 ``update_bounds`` changes them without rebuilding anything.
@@ -190,13 +193,13 @@ class FastMPC:
         # one stacked map for inputs and states: a single matvec per solve
         self._M = np.vstack([policy.U, policy.X])
         self._nU = N * nu
-        self._daqp = None
+        self._daqp: dict = {}
         self._cond = None
         self.stats = {"solves": 0, "unconstrained": 0, "qp": 0, "qp_iterations": 0}
         self.update_bounds(x_min=data.x_min, x_max=data.x_max, u_min=data.u_min,
                            u_max=data.u_max)
         if prepare_fallback and fallback == "daqp":
-            self._setup_qp(np.zeros(nx))
+            self._prepare_fallback()
 
     # ------------------------------------------------------------------ bounds
     def update_bounds(self, *, x_min=None, x_max=None, u_min=None, u_max=None) -> None:
@@ -235,6 +238,7 @@ class FastMPC:
         self._U_lo, self._U_hi = self._u_lo.reshape(-1), self._u_hi.reshape(-1)
         self._lo = np.concatenate([self._U_lo, self._dx_lo])
         self._hi = np.concatenate([self._U_hi, self._dx_hi])
+        self._has_state_bounds = bool(np.isfinite(self._dx_lo).any() or np.isfinite(self._dx_hi).any())
 
     # ------------------------------------------------------------------ solve
     def solve(self, x_init: np.ndarray) -> MPCResult:
@@ -263,10 +267,8 @@ class FastMPC:
             return self._failed("bound_active", t0, "a bound is active and fallback='none'")
         return self._solve_qp(dx0, t0)
 
-    def _setup_qp(self, dx0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-        """Condensed data at dx0 (condensing and DAQP set-up on first use); (free, lo, hi, flag)."""
-        import daqp
-
+    def _condense(self) -> dict:
+        """Condensed H, Γ, Φ, C and the linear-term maps (computed once)."""
         if self._cond is None:
             Phi, Gamma, Cv = condensed_matrices(self._A, self._B, self.N, self._c)
             Qbar_G = np.empty_like(Gamma)
@@ -277,41 +279,78 @@ class FastMPC:
             H = 2.0 * (Gamma.T @ Qbar_G + np.kron(np.eye(self.N), self._R))
             GtQ = 2.0 * Qbar_G.T
             self._cond = {"Phi": Phi, "Gamma": Gamma, "C": Cv, "H": 0.5 * (H + H.T),
-                          "F": GtQ @ Phi, "f0": GtQ @ Cv}
-        cd = self._cond
-        free = cd["Phi"] @ dx0 + cd["C"]  # predictions with U = 0
-        f = cd["F"] @ dx0 + cd["f0"]
-        hi = np.minimum(np.concatenate([self._U_hi, self._dx_hi - free]), _DAQP_INF)
-        lo = np.maximum(np.concatenate([self._U_lo, self._dx_lo - free]), -_DAQP_INF)
-        if self._daqp is None:
-            self._daqp = daqp.Model()
-            flag, _ = self._daqp.setup(cd["H"], f, cd["Gamma"], hi, lo,
-                                       np.zeros(hi.size, dtype=np.int32))
-            if flag < 0:
-                self._daqp = None
-            elif self._daqp_settings:
-                self._daqp.settings = self._daqp_settings
-        else:
-            flag = self._daqp.update(f=f, bupper=hi, blower=lo)
-        return free, lo, hi, int(flag)
+                          "F": GtQ @ Phi, "f0": GtQ @ Cv,
+                          "none": np.zeros((0, self._nU))}
+        return self._cond
 
-    def _solve_qp(self, dx0: np.ndarray, t0: float) -> MPCResult:
-        """Warm-started DAQP on the condensed QP (module docstring)."""
-        free, lo, hi, flag = self._setup_qp(dx0)
+    def _daqp_solve(self, key: str, f: np.ndarray, A: np.ndarray, hi: np.ndarray,
+                    lo: np.ndarray) -> tuple[np.ndarray | None, int, dict]:
+        """Set up (first use) or update the DAQP workspace ``key`` and solve; (U, flag, info).
+
+        Each workspace keeps its active set between calls: the warm start.
+        """
+        import daqp
+
+        hi, lo = np.minimum(hi, _DAQP_INF), np.maximum(lo, -_DAQP_INF)
+        model = self._daqp.get(key)
+        if model is None:
+            model = daqp.Model()
+            flag, _ = model.setup(self._cond["H"], f, A, hi, lo, np.zeros(hi.size, dtype=np.int32))
+            if flag >= 0 and self._daqp_settings:
+                model.settings = self._daqp_settings
+        else:
+            flag = model.update(f=f, bupper=hi, blower=lo)
         if flag < 0:
-            self._daqp = None
-            return self._failed("setup_failed", t0, f"DAQP set-up/update failed (exit flag {flag})")
-        cd, nU = self._cond, self._nU
-        U, _, exitflag, info = self._daqp.solve()
+            self._daqp.pop(key, None)
+            return None, -7, {}
+        self._daqp[key] = model
+        U, _, exitflag, info = model.solve()
         self.stats["qp"] += 1
         self.stats["qp_iterations"] += int(info.get("iterations", 0))
         if exitflag not in _DAQP_OK:
-            self._daqp = None  # a failed workspace is not a warm start worth keeping
-            return self._failed(_DAQP_STATUS.get(exitflag, f"daqp_exit_{exitflag}"), t0,
-                                f"DAQP exit flag {exitflag}")
-        U = np.asarray(U, dtype=float)
-        DXs = free + cd["Gamma"] @ U
-        viol = max(float(np.max(lo[:nU] - U, initial=0.0)), float(np.max(U - hi[:nU], initial=0.0)),
+            self._daqp.pop(key, None)  # a failed workspace is not a warm start worth keeping
+            return None, int(exitflag), info
+        return np.asarray(U, dtype=float), int(exitflag), info
+
+    def _prepare_fallback(self) -> None:
+        """Condense and set up both DAQP workspaces at dx_0 = 0 (no online set-up later)."""
+        cd = self._condense()
+        f = cd["f0"]
+        self._daqp_solve("inputs", f, cd["none"], self._U_hi, self._U_lo)
+        if self._has_state_bounds:
+            free = cd["C"]
+            self._daqp_solve("full", f, cd["Gamma"], np.concatenate([self._U_hi, self._dx_hi - free]),
+                             np.concatenate([self._U_lo, self._dx_lo - free]))
+        self.stats.update(qp=0, qp_iterations=0)  # set-up solves are not online solves
+
+    def _solve_qp(self, dx0: np.ndarray, t0: float) -> MPCResult:
+        """Condensed QP by DAQP, state rows added only when needed (module docstring).
+
+        Stage 1 drops the state bounds (rarely active): its optimum, when it satisfies them, is
+        the optimum of the full QP (a relaxation's optimum that is feasible is optimal).
+        Stage 2 is the full QP. Both are warm-started from their own previous active set.
+        """
+        cd, nU = self._condense(), self._nU
+        free = cd["Phi"] @ dx0 + cd["C"]  # predictions with U = 0
+        f = cd["F"] @ dx0 + cd["f0"]
+        U, flag, info = self._daqp_solve("inputs", f, cd["none"], self._U_hi, self._U_lo)
+        stage = "qp-inputs"
+        if U is not None:
+            DXs = free + cd["Gamma"] @ U
+            if self._has_state_bounds and (np.any(DXs < self._dx_lo) or np.any(DXs > self._dx_hi)):
+                U = None
+        if U is None and self._has_state_bounds:
+            stage = "qp"
+            U, flag, info = self._daqp_solve("full", f, cd["Gamma"],
+                                             np.concatenate([self._U_hi, self._dx_hi - free]),
+                                             np.concatenate([self._U_lo, self._dx_lo - free]))
+            if U is not None:
+                DXs = free + cd["Gamma"] @ U
+        if U is None:
+            return self._failed(_DAQP_STATUS.get(flag, f"daqp_exit_{flag}"), t0,
+                                f"DAQP exit flag {flag}")
+        viol = max(float(np.max(self._U_lo - U, initial=0.0)),
+                   float(np.max(U - self._U_hi, initial=0.0)),
                    float(np.max(self._dx_lo - DXs, initial=0.0)),
                    float(np.max(DXs - self._dx_hi, initial=0.0)))
         scale = 1.0 + max(np.abs(U).max(initial=0.0), np.abs(DXs).max(initial=0.0))
@@ -320,7 +359,7 @@ class FastMPC:
         lam = np.asarray(info.get("lam", np.zeros(0)))
         DX = np.vstack([dx0, DXs.reshape(self.N, self.nx)])
         return self._result(U.reshape(self.N, self.nu), DX, "optimal", "fast-daqp", t0,
-                            {"path": "qp", "iterations": int(info.get("iterations", 0)),
+                            {"path": stage, "iterations": int(info.get("iterations", 0)),
                              "active_bounds": int(np.count_nonzero(np.abs(lam) > 0)),
                              "max_violation": viol})
 
