@@ -194,6 +194,28 @@ def test_condensed_predictions_match_simulation():
                                rtol=1e-12, atol=1e-12)
 
 
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 10_000), N=st.integers(1, 6), box=st.floats(0.05, 2.0),
+       xcap=st.floats(0.5, 5.0))
+def test_random_bounded_qps_agree_with_cvxpy_clarabel(seed, N, box, xcap):
+    """Random small systems with input and state boxes (often active): same optimum as cvxpy."""
+    d = small_data(N=N, seed=seed, box=box)
+    d = MPCProblemData(**{**d.__dict__, "x_min": np.full(3, -xcap), "x_max": np.full(3, xcap)})
+    x = np.random.default_rng(seed + 1).uniform(-0.9 * xcap, 0.9 * xcap, 3)
+    ref = CvxpyReference(d)
+    ref.x0.value = x
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref.problem.solve(solver=cp.CLARABEL, **TIGHT)
+    res = FastMPC(d).solve(x)
+    if ref.problem.status == "infeasible":
+        assert res.status == "infeasible" and not res.ok
+        return
+    assert ref.problem.status == "optimal" and res.ok
+    assert res.objective == pytest.approx(ref.problem.value, rel=1e-7, abs=1e-9)
+    assert np.abs(res.u - ref.u.value[0]).max() <= 1e-5 * max(1.0, np.abs(ref.u.value[0]).max())
+
+
 # ------------------------------------------------------------------ the paper's QP
 @pytest.fixture(scope="module")
 def paper():
