@@ -28,3 +28,20 @@ def test_paper_figures_are_written(tmp_path):
     levels = sorted(round(line.get_ydata()[0], 6) for line in fig.axes[0].lines
                     if len(set(line.get_ydata())) == 1)
     assert 5.0 in levels and 3.0668 in levels
+
+
+def test_reproduce_writes_figures_and_machine_readable_tables(tmp_path, capsys):
+    import json
+
+    from workbench.reproduce import reproduce
+
+    code = reproduce(Scenario(sim_steps=6), out_dir=tmp_path, fmt="json", progress=False)
+    doc = json.loads(capsys.readouterr().out)
+    assert any(k.startswith("Table III") for k in doc)
+    table3 = next(v for k, v in doc.items() if k.startswith("Table III"))
+    assert table3[0]["paper nominal"] == 0.0306
+    for stem in ("fig1a_tube_states", "fig1b_deviation_norms", "fig2_baseline", "fig3_nominal_delay2"):
+        assert (tmp_path / f"{stem}.png").stat().st_size > 0
+        assert (tmp_path / f"{stem}.pdf").stat().st_size > 0
+    failed = next(r["value"] for r in doc["Run"] if r["item"] == "failed parts")
+    assert code == (0 if failed == "none" else 1)

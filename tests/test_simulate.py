@@ -122,3 +122,18 @@ def test_bad_options_are_clear_errors():
         SimOptions(x_tighten=(1.0, 2.0))
     with pytest.raises(ValueError, match="exceeds"):
         simulate(Scenario(), controller="tube", u_tighten=(25.0,) * 6, steps=2)
+
+
+def test_lockstep_runs_equal_single_runs():
+    """simulate_many batches only the plant step; every run equals its own simulate()."""
+    from workbench.simulate import simulate_many
+
+    s = Scenario()
+    opts = [SimOptions(delay_schedule="random", steps=12),
+            SimOptions(controller="tube", ancillary_q_scale=5.0, delay_schedule="alternating",
+                       steps=12),
+            SimOptions(delay_schedule="constant", disturbance_box=(0.01,) * 12, steps=8)]
+    for many, o in zip(simulate_many(s, opts), opts):
+        single = simulate(s, o)
+        assert len(many.frame) == len(single.frame)
+        np.testing.assert_allclose(many.states(), single.states(), rtol=0, atol=1e-12)

@@ -23,7 +23,7 @@ import pandas as pd
 
 from .metrics import ATTITUDE_AXES, improvement
 from .scenario import Scenario
-from .simulate import SimOptions, SimResult, simulate
+from .simulate import SimOptions, SimResult, simulate_many
 from .state import INPUT_NAMES
 
 #: Table III as printed: metric -> (nominal, tube, improvement %).
@@ -70,13 +70,18 @@ def paper_cases(scenario: Scenario, tube: SimOptions | None = None) -> tuple[Ben
 
 def run_cases(scenario: Scenario, cases: tuple[BenchmarkCase, ...] | None = None,
               progress: Progress = None) -> dict[str, SimResult]:
-    """Simulate each case (sequentially; each run is deterministic for the scenario's seed)."""
-    out = {}
-    for case in cases or paper_cases(scenario):
-        out[case.key] = simulate(scenario, case.options)
-        if progress:
-            progress(case.key)
-    return out
+    """Simulate every case in lockstep (``simulate_many``); each is deterministic for the seed."""
+    cases = cases or paper_cases(scenario)
+    results = _run_unique(scenario, [c.options for c in cases])
+    if progress:
+        progress("cases")
+    return {c.key: results[c.options] for c in cases}
+
+
+def _run_unique(scenario: Scenario, options: list[SimOptions]) -> dict[SimOptions, SimResult]:
+    """Each distinct option set simulated once, all of them sharing the batched plant step."""
+    unique = list(dict.fromkeys(options))
+    return dict(zip(unique, simulate_many(scenario, unique)))
 
 
 def _applied(r: SimResult) -> np.ndarray:
@@ -184,11 +189,15 @@ def ablation(scenario: Scenario, variants=None, progress: Progress = None,
 
     ``solver`` overrides every variant's solver path (e.g. 'fast', tested against Clarabel).
     """
-    rows = []
+    pairs = []
     for label, nom_opts, tube_opts in variants or ablation_variants(scenario):
         if solver is not None:
             nom_opts, tube_opts = nom_opts.replace(solver=solver), tube_opts.replace(solver=solver)
-        nom, tube = simulate(scenario, nom_opts), simulate(scenario, tube_opts)
+        pairs.append((label, nom_opts, tube_opts))
+    runs = _run_unique(scenario, [o for _, n, t in pairs for o in (n, t)])
+    rows = []
+    for label, nom_opts, tube_opts in pairs:
+        nom, tube = runs[nom_opts], runs[tube_opts]
         row = {"variant": label, "max |u_tube - u_nom|": input_gap(tube, nom)}
         for axis in ATTITUDE_AXES:
             row[f"rms {axis} nom"] = nom.metrics[f"rms_{axis}"]
@@ -220,10 +229,12 @@ def relinearization_table(scenario: Scenario, controller: str = "tube",
     The tube's K, P and tightening stay on (A_nom, B_nom) in every row; only the QP's
     prediction model changes (A, B, c are Parameters, so nothing is recompiled).
     """
+    opts = [SimOptions(controller=controller, delay_schedule="random", **kw)
+            for _, kw in RELINEARIZATION_VARIANTS]
+    runs = _run_unique(scenario, opts)
     rows = []
-    for label, kw in RELINEARIZATION_VARIANTS:
-        r = simulate(scenario, SimOptions(controller=controller, delay_schedule="random", **kw))
-        m = r.metrics
+    for (label, _), o in zip(RELINEARIZATION_VARIANTS, opts):
+        m = runs[o].metrics
         rows.append({"prediction model": label, **{f"rms {a}": m[f"rms_{a}"] for a in ATTITUDE_AXES},
                      "max roll": m["max_roll"], "max pitch": m["max_pitch"],
                      "rms effort": m["rms_effort"], "peak torque": m["peak_torque"],

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 import pandas as pd
@@ -222,98 +222,153 @@ def _assumed_delay(scenario: Scenario, options: SimOptions, schedule: str) -> in
     return 0 if schedule == "none" else math.ceil(scenario.delay_max / 2)
 
 
+class _ClosedLoop:
+    """One run's state between plant steps, so that many runs can share one batched plant call."""
+
+    def __init__(self, scenario: Scenario, options: SimOptions, plant: Plant) -> None:
+        from .linearize import nominal_model
+        from .mpc import ancillary_gain, build_controller
+        from .synthesis import design
+
+        self.scenario, self.options, self.plant = scenario, options, plant
+        self.T = T = int(options.steps or scenario.sim_steps)
+        schedule = options.delay_schedule or scenario.delay_schedule
+        self.channel = options.delay_channel or scenario.delay_channel
+        if self.channel not in ("actuator", "measurement"):
+            raise ValueError(f"SimOptions.delay_channel: {self.channel!r} is not 'actuator' or "
+                             "'measurement'")
+        self.delays = delay_schedule(schedule, T, d_max=scenario.delay_max,
+                                     d_const=scenario.delay_constant, seed=scenario.seed)
+        d = design(scenario)
+        self.tube = tube_setup(scenario, options)
+        K = ancillary_gain(d, options.ancillary_q_scale, options.ancillary_r_scale)
+        tube = self.tube
+        self.ctrl = build_controller(scenario, kind=options.controller, variant=options.tube_variant,
+                                     solver=options.solver, K=K, bounds=tube.bounds if tube else None,
+                                     tube_set=tube.E if tube else None,
+                                     relinearize_every=options.relinearize_every,
+                                     relinearize_input=options.relinearize_input,
+                                     terminal_set=options.terminal_set)
+        self.model = nominal_model(scenario)
+        self.w_draw = _disturbance_sampler(scenario, options)
+        self.w_rng = np.random.default_rng([scenario.seed, 1])  # independent of the delay stream
+        zeros = np.zeros(T, int)
+        self.act = ActuatorChannel(self.delays if self.channel == "actuator" else zeros)
+        self.meas = MeasurementChannel(self.delays if self.channel == "measurement" else zeros)
+        self.d_hat = _assumed_delay(scenario, options, schedule)
+        self.x = np.array(scenario.x0)
+        self.X = np.full((T + 1, NX), np.nan)
+        self.Xn, self.C, self.U, self.W = (np.full((T + 1, n), np.nan) for n in (NX, NU, NU, NX))
+        self.A_idx, self.M_idx = np.full(T + 1, -1, dtype=int), np.full(T + 1, -1, dtype=int)
+        self.status, self.fallback = [""] * (T + 1), [""] * (T + 1)
+        self.solve_t, self.obj = np.full(T + 1, np.nan), np.full(T + 1, np.nan)
+        self.contained = np.full(T + 1, np.nan)
+        self.applied: list[np.ndarray] = []
+        self.done = False
+
+    def _propagate(self, x: np.ndarray, inputs: np.ndarray) -> np.ndarray:
+        m, Ts = self.model, self.scenario.Ts
+        for u in inputs:
+            if self.options.predictor == "nonlinear":
+                x = self.plant.step(x, u, Ts)
+            else:
+                x = m.A @ (x - m.x_op) + m.B @ (u - m.u_op) + m.x_next_op
+        return x
+
+    def command(self, k: int) -> np.ndarray:
+        """Measure, predict, solve, pass the delay channel; returns the input applied at step k."""
+        x = self.x
+        self.X[k] = x
+        y, m = self.meas.push(x)
+        x_hat = y
+        if self.options.predictor != "none":
+            pending = (self.applied[m:k] if self.channel == "measurement"
+                       else self.act.pending_inputs(self.d_hat))
+            x_hat = self._propagate(y, pending)
+        step = self.ctrl.command(x_hat)
+        u, a = self.act.push(step.u)
+        self.applied.append(u)
+        if self.tube is not None and self.tube.E is not None:
+            self.contained[k] = float(bool(self.tube.E.contains(x - step.x_nom)))
+        self.Xn[k], self.C[k], self.U[k] = step.x_nom, step.u, u
+        self.W[k] = np.zeros(NX) if self.w_draw is None else self.w_draw(self.w_rng)
+        self.A_idx[k], self.M_idx[k] = a, m
+        self.status[k], self.fallback[k] = step.status, step.fallback
+        self.solve_t[k], self.obj[k] = step.solve_time, step.objective
+        return u
+
+    def advance(self, k: int, x_next: np.ndarray) -> None:
+        """x_{k+1} = Φ(x_k, u_k) + w_k (``x_next`` is Φ(x_k, u_k) from the shared plant call)."""
+        self.x = x_next + self.W[k]
+        if not np.all(np.isfinite(self.x)):
+            self.status[k] += " | plant state not finite"
+            self.done = True
+
+    def result(self) -> SimResult:
+        from .metrics import compute_metrics
+
+        T = self.T
+        last = next((k for k in range(T) if self.status[k] == ""), T)  # steps actually run
+        self.X[last] = self.x
+        self.status[last], self.fallback[last] = "end", ""
+        cols: dict[str, Any] = {"step": np.arange(T + 1), "time": np.arange(T + 1) * self.scenario.Ts}
+        cols.update({n: self.X[:, i] for i, n in enumerate(STATE_NAMES)})
+        cols.update({"nom_" + n: self.Xn[:, i] for i, n in enumerate(STATE_NAMES)})
+        cols.update({"cmd_" + n: self.C[:, i] for i, n in enumerate(INPUT_NAMES)})
+        cols.update({"u_" + n: self.U[:, i] for i, n in enumerate(INPUT_NAMES)})
+        cols.update({"w_" + n: self.W[:, i] for i, n in enumerate(STATE_NAMES)})
+        d = np.r_[self.delays, -1]
+        cols.update({"delay": d, "applied_index": self.A_idx, "measured_index": self.M_idx,
+                     "status": self.status, "fallback": self.fallback, "solve_time": self.solve_t,
+                     "objective": self.obj, "contained": self.contained})
+        frame = pd.DataFrame(cols).iloc[:last + 1].reset_index(drop=True)
+        notes = [f"tube: {self.tube.source}"] if self.tube else []
+        return SimResult(frame=frame, metrics=compute_metrics(frame, self.scenario),
+                         scenario=self.scenario, options=self.options, tube=self.tube,
+                         notes=tuple(notes))
+
+
+def simulate_many(scenario: Scenario, options: Sequence[SimOptions]) -> list[SimResult]:
+    """Several closed loops of one scenario in lockstep, sharing one batched plant step per sample.
+
+    The RK4 step is vectorised over runs (``Plant.step`` on an (n, 12) batch), which costs about
+    as much as one run's step; every controller, delay channel and random stream stays per run,
+    so each result equals ``simulate(scenario, o)`` up to floating-point rounding of the batch.
+    """
+    plant = Plant.from_scenario(scenario)
+    loops = [_ClosedLoop(scenario, o, plant) for o in options]
+    T = max((lp.T for lp in loops), default=0)
+    for k in range(T):
+        live = [lp for lp in loops if k < lp.T and not lp.done]
+        if not live:
+            break
+        U = np.array([lp.command(k) for lp in live])
+        X = np.array([lp.x for lp in live])
+        X_next = plant.step(X, U, scenario.Ts)
+        for lp, xn in zip(live, X_next):
+            lp.advance(k, xn)
+    return [lp.result() for lp in loops]
+
+
 def simulate(scenario: Scenario, options: SimOptions | None = None, **overrides: Any) -> SimResult:
     """Run one closed loop from ``scenario.x0`` towards ``scenario.x_ref`` (see module docstring).
 
     ``overrides`` are SimOptions fields, e.g. ``simulate(s, controller='tube')``.
     """
-    from .linearize import nominal_model
-    from .metrics import compute_metrics
-    from .mpc import ancillary_gain, build_controller
-    from .synthesis import design
-
-    options = (options or SimOptions()).replace(**overrides) if overrides else (options or SimOptions())
-    T = int(options.steps or scenario.sim_steps)
-    schedule = options.delay_schedule or scenario.delay_schedule
-    channel = options.delay_channel or scenario.delay_channel
-    if channel not in ("actuator", "measurement"):
-        raise ValueError(f"SimOptions.delay_channel: {channel!r} is not 'actuator' or 'measurement'")
-    delays = delay_schedule(schedule, T, d_max=scenario.delay_max, d_const=scenario.delay_constant,
-                            seed=scenario.seed)
-    d = design(scenario)
-    tube = tube_setup(scenario, options)
-    K = ancillary_gain(d, options.ancillary_q_scale, options.ancillary_r_scale)
-    ctrl = build_controller(scenario, kind=options.controller, variant=options.tube_variant,
-                            solver=options.solver, K=K, bounds=tube.bounds if tube else None,
-                            tube_set=tube.E if tube else None,
-                            relinearize_every=options.relinearize_every,
-                            relinearize_input=options.relinearize_input,
-                            terminal_set=options.terminal_set)
+    options = options or SimOptions()
+    if overrides:
+        options = options.replace(**overrides)
     plant = Plant.from_scenario(scenario)
-    model = nominal_model(scenario)
-    w_draw = _disturbance_sampler(scenario, options)
-    w_rng = np.random.default_rng([scenario.seed, 1])  # independent of the delay stream
-    act = ActuatorChannel(delays if channel == "actuator" else np.zeros(T, int))
-    meas = MeasurementChannel(delays if channel == "measurement" else np.zeros(T, int))
-    d_hat = _assumed_delay(scenario, options, schedule)
-    Ts = scenario.Ts
-
-    def propagate(x: np.ndarray, inputs: np.ndarray) -> np.ndarray:
-        for u in inputs:
-            if options.predictor == "nonlinear":
-                x = plant.step(x, u, Ts)
-            else:
-                x = model.A @ (x - model.x_op) + model.B @ (u - model.u_op) + model.x_next_op
-        return x
-
-    x = np.array(scenario.x0)
-    X = np.full((T + 1, NX), np.nan)
-    Xn, C, U, W = (np.full((T + 1, n), np.nan) for n in (NX, NU, NU, NX))
-    D = np.full(T + 1, -1, dtype=int)
-    A_idx, M_idx = np.full(T + 1, -1, dtype=int), np.full(T + 1, -1, dtype=int)
-    status, fallback = [""] * (T + 1), [""] * (T + 1)
-    solve_t, obj = np.full(T + 1, np.nan), np.full(T + 1, np.nan)
-    contained = np.full(T + 1, np.nan)
-    applied_hist: list[np.ndarray] = []
-    for k in range(T):
-        X[k] = x
-        y, m = meas.push(x)
-        x_hat = y
-        if options.predictor != "none":
-            if channel == "measurement":
-                x_hat = propagate(y, applied_hist[m:k])
-            else:
-                x_hat = propagate(y, act.pending_inputs(d_hat))
-        step = ctrl.command(x_hat)
-        u, a = act.push(step.u)
-        applied_hist.append(u)
-        if tube is not None and tube.E is not None:
-            contained[k] = float(bool(tube.E.contains(x - step.x_nom)))
-        w = np.zeros(NX) if w_draw is None else w_draw(w_rng)
-        Xn[k], C[k], U[k], W[k] = step.x_nom, step.u, u, w
-        D[k], A_idx[k], M_idx[k] = delays[k], a, m
-        status[k], fallback[k], solve_t[k], obj[k] = (step.status, step.fallback, step.solve_time,
-                                                       step.objective)
-        x = plant.step(x, u, Ts) + w
-        if not np.all(np.isfinite(x)):
-            status[k] += " | plant state not finite"
+    loop = _ClosedLoop(scenario, options, plant)
+    for k in range(loop.T):
+        u = loop.command(k)
+        loop.advance(k, plant.step(loop.x, u, scenario.Ts))
+        if loop.done:
             break
-    X[T] = x
-    status[T], fallback[T] = "end", ""
-    cols: dict[str, Any] = {"step": np.arange(T + 1), "time": np.arange(T + 1) * Ts}
-    cols.update({n: X[:, i] for i, n in enumerate(STATE_NAMES)})
-    cols.update({"nom_" + n: Xn[:, i] for i, n in enumerate(STATE_NAMES)})
-    cols.update({"cmd_" + n: C[:, i] for i, n in enumerate(INPUT_NAMES)})
-    cols.update({"u_" + n: U[:, i] for i, n in enumerate(INPUT_NAMES)})
-    cols.update({"w_" + n: W[:, i] for i, n in enumerate(STATE_NAMES)})
-    cols.update({"delay": D, "applied_index": A_idx, "measured_index": M_idx,
-                 "status": status, "fallback": fallback, "solve_time": solve_t,
-                 "objective": obj, "contained": contained})
-    frame = pd.DataFrame(cols)
-    notes = [f"tube: {tube.source}"] if tube else []
-    metrics = compute_metrics(frame, scenario)
-    return SimResult(frame=frame, metrics=metrics, scenario=scenario, options=options, tube=tube,
-                     notes=tuple(notes))
+    return loop.result()
 
 
-__all__ = ["PREDICTORS", "SimOptions", "SimResult", "TubeSetup", "sample_set", "simulate", "tube_setup"]
+__all__ = [
+    "PREDICTORS", "SimOptions", "SimResult", "TubeSetup", "sample_set", "simulate", "simulate_many",
+    "tube_setup",
+]

@@ -1,0 +1,156 @@
+"""``workbench reproduce``: the paper end to end, each number beside the paper's.
+
+Runs, in order: the Sec. III-B/VII diagnostics (Table II), the certificates (Table I), the three
+benchmark cases of Sec. VIII-C (Table III and the effort table), the tube-vs-nominal ablation
+(PAPER_NOTES 6), fixed vs re-linearised prediction, and writes Figures 1a, 1b, 2, 3 as PNG and
+PDF into ``out_dir`` together with every table as CSV. A part whose module is missing, or which
+fails, prints a clear row saying so; the others still run, and the exit code is then 1.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+import traceback
+from pathlib import Path
+from typing import Any, Callable
+
+import pandas as pd
+
+from .report import render
+from .scenario import Scenario
+
+#: Certificate used for the Tube-MPC case when the certificates package offers it, in order of
+#: preference: verified LMI sets first, the paper's (heuristic) ellipsoid last.
+TUBE_CERTIFICATES = ("lmi-min-trace", "lmi-logdet", "mrpi", "lyapunov-paper")
+
+
+def _unavailable(what: str, exc: BaseException) -> pd.DataFrame:
+    kind = "not available yet" if isinstance(exc, ImportError) else "failed"
+    return pd.DataFrame([{"part": what, "status": kind,
+                          "detail": f"{type(exc).__name__}: {str(exc).splitlines()[0][:160]}"}])
+
+
+def _tube_set(scenario: Scenario) -> tuple[Any, str]:
+    """(E, note) for Tube-MPC from the certificates package, or (None, reason)."""
+    try:
+        from .simulate import certificate_set, tube_setup, SimOptions
+    except ImportError as exc:  # pragma: no cover - own package
+        return None, str(exc)
+    for name in TUBE_CERTIFICATES:
+        try:
+            E = certificate_set(scenario, name)
+            tube_setup(scenario, SimOptions(controller="tube", certificate=name))
+            return E, name
+        except ValueError as exc:
+            reason = str(exc)
+            if "not available" in reason:
+                return None, reason
+        except Exception as exc:  # noqa: BLE001 - try the next certificate, report the last
+            reason = f"{type(exc).__name__}: {exc}"
+    return None, f"no certificate gave a non-empty tightening ({reason})"
+
+
+def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), fmt: str = "table",
+              *, ablate: bool = True, stream=None, progress: bool = True) -> int:
+    """Run everything (module docstring); print tables in ``fmt``; return the exit code."""
+    from tqdm import tqdm
+
+    stream = stream or sys.stdout
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    tables: dict[str, pd.DataFrame] = {}
+    failures: list[str] = []
+    t_start = time.perf_counter()
+    n_parts = 8 if ablate else 6
+    bar = tqdm(total=n_parts, desc="reproduce", file=sys.stderr, disable=not progress,
+               bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}] {postfix}")
+
+    def part(name: str, fn: Callable[[], Any]) -> Any:
+        bar.set_postfix_str(name)
+        try:
+            return fn()
+        except Exception as exc:  # noqa: BLE001 - one failing part must not hide the others
+            failures.append(name)
+            tables[f"{name} (unavailable)"] = _unavailable(name, exc)
+            if not isinstance(exc, ImportError):
+                traceback.print_exc(file=sys.stderr)
+            return None
+        finally:
+            bar.update(1)
+
+    def diagnostics():
+        from .diagnostics import diagnostics_table
+
+        tables["Table II and Sec. III-B/VII diagnostics"] = diagnostics_table(scenario)
+
+    def table1():
+        from .certificates.report import table1 as t1
+
+        tables["Table I: disturbance bounds and RPI extents"] = t1(scenario)
+
+    part("diagnostics", diagnostics)
+    part("certificates", table1)
+    E, cert_note = part("tube certificate", lambda: _tube_set(scenario)) or (None, "failed")
+
+    from .cases import (ablation, paper_cases, relinearization_table, run_cases, summary_table,
+                        table3)
+    from .simulate import SimOptions
+
+    tube_opts = SimOptions(controller="tube", certificate=cert_note if E is not None else None)
+    cases = paper_cases(scenario, tube_opts)
+    results = part("benchmark cases", lambda: run_cases(scenario, cases))
+    if results:
+        tables["Table III: attitude tracking and control effort"] = table3(results)
+        tables["All metrics per case"] = summary_table(results, {c.key: c.label for c in cases})
+    if ablate:
+        def _ablation():
+            try:
+                import workbench.fastmpc  # noqa: F401  (exact pre-factored path, tested vs Clarabel)
+                solver = "fast"
+            except ImportError:
+                solver = None
+            tables["Ablation: what makes Tube-MPC differ from nominal MPC (same delays)"] = \
+                ablation(scenario, solver=solver)
+
+        part("ablation", _ablation)
+        part("re-linearisation", lambda: tables.__setitem__(
+            "Fixed vs re-linearised prediction (Tube-MPC, random delay)",
+            relinearization_table(scenario)))
+    written: list[Path] = []
+    if results:
+        from .figures import write_paper_figures
+
+        written = part("figures", lambda: write_paper_figures(results, out_dir, E)) or []
+    else:
+        part("figures", lambda: (_ for _ in ()).throw(RuntimeError("no case results")))
+    bar.close()
+    elapsed = time.perf_counter() - t_start
+    tube_line = (f"Tube-MPC tightening: certificate {cert_note!r}" if E is not None else
+                 f"Tube-MPC tightening: none (untightened QP); reason: {cert_note}")
+    tables["Run"] = pd.DataFrame([
+        {"item": "tube set", "value": tube_line},
+        {"item": "figures", "value": ", ".join(p.name for p in written) or "none"},
+        {"item": "out_dir", "value": str(out_dir)},
+        {"item": "elapsed (s)", "value": f"{elapsed:.1f}"},
+        {"item": "failed parts", "value": ", ".join(failures) or "none"},
+    ])
+    for title, df in tables.items():
+        slug = "".join(ch if ch.isalnum() else "_" for ch in title.lower()).strip("_")[:60]
+        df.to_csv(out_dir / f"{slug}.csv", index=False)
+    _print(tables, fmt, stream)
+    return 1 if failures else 0
+
+
+def _print(tables: dict[str, pd.DataFrame], fmt: str, stream) -> None:
+    if fmt == "json":
+        doc = {title: json.loads(render(df, "json")) for title, df in tables.items()}
+        print(json.dumps(doc, indent=2), file=stream)
+        return
+    for title, df in tables.items():
+        print(f"\n# {title}", file=stream)
+        print(render(df, fmt), file=stream)
+
+
+__all__ = ["TUBE_CERTIFICATES", "reproduce"]
