@@ -64,6 +64,11 @@ class BenchConfig:
         return 20 if self.quick else 60
 
     @property
+    def repeats(self) -> int:
+        """Replays per solver path (per-step minimum kept)."""
+        return 1 if self.quick else 3
+
+    @property
     def mc_runs(self) -> int:
         return 4 if self.quick else 24
 
@@ -390,31 +395,40 @@ def _rel_err(U: np.ndarray, U_ref: np.ndarray, u_max: np.ndarray) -> np.ndarray:
     return np.abs(U - U_ref).max(axis=1) / np.maximum(np.abs(U_ref).max(axis=1), floor)
 
 
-def replay(seq: QPSequence, make: Callable[[MPCProblemData], Any],
-           U_ref: np.ndarray | None) -> dict[str, Any]:
+def replay(seq: QPSequence, make: Callable[[MPCProblemData], Any], U_ref: np.ndarray | None,
+           repeats: int = 1) -> dict[str, Any]:
     """Build a path, warm it up once, then time every QP of the sequence in order.
 
-    The garbage collector is paused while timing (as ``timeit`` does): a full collection in a
-    process holding many cvxpy expression objects takes milliseconds and lands on whichever
-    solve happens to trigger it, which would measure the process, not the path.
+    With ``repeats`` > 1 the whole replay is repeated on a fresh path and each step keeps its
+    fastest time (the per-step minimum, as ``timeit`` advises): the statistics then describe
+    the algorithm rather than the other processes of a shared machine; ``max_raw_ms`` is the
+    largest single time seen. The garbage collector is paused while timing (as ``timeit``
+    does): a full collection in a process holding many cvxpy objects takes milliseconds and
+    lands on whichever solve happens to trigger it.
     """
-    t0 = time.perf_counter()
-    path = make(seq.data)
-    path.solve(seq.x_inits[0])  # compile / set up / first factorisation
-    setup = time.perf_counter() - t0
-    times, U, fails = [], [], 0
-    gc.collect()
-    gc.disable()
-    try:
-        for x in seq.x_inits:
-            t = time.perf_counter()
-            u, ok = path.solve(x)
-            times.append(time.perf_counter() - t)
-            U.append(u)
-            fails += not ok
-    finally:
-        gc.enable()
-    row = {"path": path.name, **_stats_ms(times), "setup_ms": setup * 1e3, "failed": fails}
+    T = np.full((max(1, int(repeats)), len(seq.x_inits)), np.nan)
+    for r in range(T.shape[0]):
+        t0 = time.perf_counter()
+        path = make(seq.data)
+        path.solve(seq.x_inits[0])  # compile / set up / first factorisation
+        if r == 0:
+            setup, name = time.perf_counter() - t0, path.name
+        U, fails = [], 0
+        gc.collect()
+        gc.disable()
+        try:
+            for k, x in enumerate(seq.x_inits):
+                t = time.perf_counter()
+                u, ok = path.solve(x)
+                T[r, k] = time.perf_counter() - t
+                U.append(u)
+                fails += not ok
+        finally:
+            gc.enable()
+        del path
+    row = {"path": name, **_stats_ms(T.min(axis=0)),
+           "max_raw_ms": float(T.max()) * 1e3, "repeats": T.shape[0],
+           "setup_ms": setup * 1e3, "failed": fails}
     if U_ref is not None:
         err = _rel_err(np.array(U), U_ref, np.asarray(seq.data.u_max))
         row["max_rel_err_u0"] = float(np.nanmax(err))
@@ -442,7 +456,7 @@ def bench_solve(scenario, cfg: BenchConfig) -> tuple[pd.DataFrame, list[QPSequen
         U_ref = _reference_inputs(seq)
         for name, make in _path_factories(include_scs=not cfg.quick):
             try:
-                row = replay(seq, make, U_ref)
+                row = replay(seq, make, U_ref, cfg.repeats)
             except ImportError as exc:
                 row = {"path": name, "note": f"skipped: {exc}"}
             except Exception as exc:  # noqa: BLE001 - a failing path is a row, not a crash
@@ -463,7 +477,7 @@ def bench_scaling(seq: QPSequence, cfg: BenchConfig) -> pd.DataFrame:
         U_ref = _reference_inputs(s_N)
         for name in names:
             try:
-                row = replay(s_N, fac[name], U_ref)
+                row = replay(s_N, fac[name], U_ref, cfg.repeats)
             except Exception as exc:  # noqa: BLE001
                 row = {"path": name, "note": f"error: {type(exc).__name__}: {exc}"[:160]}
             rows.append({"section": "scaling", "case": seq.case, "N": N, **row})
@@ -641,10 +655,37 @@ def _scalar_prototype() -> Callable | None:
     return mod.scalar_step
 
 
+_PATCHED = False
+
+
+def _apply_proposals() -> None:
+    """In this (worker) process: the scalar plant step for one state, and a design cache that
+    ignores the seed (synthesis does not depend on it). Proposals for plant.py / synthesis.py,
+    applied only to measure what they would give."""
+    global _PATCHED
+    if _PATCHED:
+        return
+    from . import plant, synthesis
+
+    scalar = _scalar_prototype()
+    step = plant.Plant.step
+    if scalar is not None:
+        def fast_step(self, x, u, Ts, substeps=None):
+            if np.ndim(x) == 1 and np.ndim(u) == 1:
+                return scalar(self, x, u, Ts, substeps)
+            return step(self, x, u, Ts, substeps)
+        plant.Plant.step = fast_step
+    design = synthesis.design
+    synthesis.design = lambda scenario: design(scenario.replace(seed=0))
+    _PATCHED = True
+
+
 def _one_run(args: tuple) -> float:
-    scenario, opts, seed = args
+    scenario, opts, seed, proposals = args
     from .simulate import simulate
 
+    if proposals:
+        _apply_proposals()
     ctx = _quiet()
     try:
         t = time.perf_counter()
@@ -655,22 +696,30 @@ def _one_run(args: tuple) -> float:
 
 
 def bench_montecarlo(scenario, cfg: BenchConfig) -> pd.DataFrame:
-    """Closed-loop runs per second (random delays, fast path) with 1 and 2 worker processes."""
+    """Closed-loop runs per second (random delays, fast path) with 1 and 2 worker processes.
+
+    Each run is a new seed, as in a Monte Carlo study. The 'proposals' rows repeat the 2-worker
+    measurement with the scalar plant step and a seed-independent design cache (see
+    ``_apply_proposals``): what the two proposed changes would give, measured, not modelled.
+    """
     opts = _tube_options(scenario)[0]
     rows = []
     runs = cfg.mc_runs
-    for workers in (1, 2):
-        jobs = [(scenario, opts, seed) for seed in range(runs)]
+    for workers, proposals in ((1, False), (2, False), (2, True)):
+        jobs = [(scenario, opts, 1000 + seed, proposals) for seed in range(runs)]
         with ProcessPoolExecutor(max_workers=workers) as ex:
-            list(ex.map(_one_run, jobs[:workers]))  # start-up and imports, not timed
+            list(ex.map(_one_run, [(scenario, opts, 0, proposals)] * (2 * workers)))  # imports
             t = time.perf_counter()
             list(ex.map(_one_run, jobs))
             wall = time.perf_counter() - t
         rate = runs / wall
-        rows.append({"section": "montecarlo", "case": f"{runs} tube runs", "path": f"{workers} worker(s)",
+        label = f"{workers} worker(s)" + (" + proposals" if proposals else "")
+        note = (f"process pool on {os.cpu_count()} cores; fast path; random delay; a new seed per run"
+                + ("; scalar plant step + seed-independent design cache (proposed)" if proposals
+                   else "; design() recalibrates for every seed (its cache key includes the seed)"))
+        rows.append({"section": "montecarlo", "case": f"{runs} tube runs", "path": label,
                      "n": runs, "median_ms": wall / runs * 1e3, "runs_per_s": rate,
-                     "projected_1000_s": 1000 / rate,
-                     "note": f"process pool on {os.cpu_count()} cores; fast path; random delay"})
+                     "projected_1000_s": 1000 / rate, "note": note})
     return pd.DataFrame(rows)
 
 
@@ -722,8 +771,14 @@ def targets(df: pd.DataFrame) -> pd.DataFrame:
     add("LMI min-volume RPI ellipsoid", float(cert.median_ms.max()) / 1e3
         if "median_ms" in cert and cert.median_ms.notna().any() else None, 1.0, "s")
     mc = df[(df.section == "montecarlo") & (df.path == "2 worker(s)")]
-    add("1000-run Monte Carlo, 2 workers (projected)", float(mc.projected_1000_s.iloc[0])
-        if len(mc) else None, 180.0, "s")
+    mcp = df[(df.section == "montecarlo") & (df.path == "2 worker(s) + proposals")]
+    mc_v = float(mc.projected_1000_s.iloc[0]) if len(mc) else None
+    detail = ""
+    if mc_v is not None and mc_v > 180.0:
+        detail = (f"missed by {mc_v / 180:.2f}x: Plant.step and per-seed recalibration dominate"
+                  + (f"; with both proposals {float(mcp.projected_1000_s.iloc[0]):.0f} s"
+                     if len(mcp) else ""))
+    add("1000-run Monte Carlo, 2 workers (projected)", mc_v, 180.0, "s", detail=detail)
     return pd.DataFrame(rows)
 
 
