@@ -82,3 +82,113 @@ def test_unknown_study_names_the_choices():
         get_study("delay")
     with pytest.raises(ValueError, match="does not exist"):
         run_study("missing.toml")
+
+
+# ----------------------------------------------------------------- tightening and sizes
+
+def test_support_function_tightening_matches_the_ellipsoid_closed_form():
+    from workbench.scenario import Scenario
+    from workbench.studies.certs import position_radius, tightening
+    from workbench.synthesis import design
+
+    s = Scenario()
+    K = np.asarray(design(s).K)
+    rng = np.random.default_rng(3)
+    M = rng.standard_normal((12, 12)) * 0.01
+    Q = M @ M.T + 1e-6 * np.eye(12)
+    t = tightening(s, Ellipsoid(Q=Q))
+    # h_E(±e_i) = √Q_ii and h_E(±Kᵀe_j) = √(k_jᵀ Q k_j) for a centred ellipsoid
+    assert np.allclose(t.x_margin, np.sqrt(np.diag(Q)), rtol=1e-12)
+    assert np.allclose(t.u_margin, np.sqrt(np.einsum("ji,ik,jk->j", K, Q, K)), rtol=1e-12)
+    assert t.feasible and t.reason == ""
+    assert position_radius(Ellipsoid(Q=np.diag([4.0, 9.0, 1.0] + [1e-4] * 9))) == pytest.approx(3.0)
+    # a tube wider than the actuator box is reported, not raised
+    big = tightening(s, Ellipsoid(Q=1e6 * np.eye(12)))
+    assert not big.feasible and "Fx" in big.reason and np.all(big.u_consumed > 1)
+
+
+def test_position_radius_of_a_box_is_its_corner_norm_bound():
+    from workbench.studies.certs import position_radius
+
+    r = position_radius(Box.symmetric(np.array([1.0, 2.0, 2.0] + [5.0] * 9)))
+    # the support over sampled directions is a lower bound of the exact value 3, attained on an axis-free corner
+    assert 2.0 <= r <= 3.0 + 1e-12 and r > 2.9
+
+
+# ----------------------------------------------------------------- studies on tiny grids
+
+def _tiny(spec, **kw):
+    from workbench.sweep import SweepSpec
+
+    d = spec.to_dict()
+    d.update(kw)
+    return SweepSpec.from_dict(d)
+
+
+def test_untightened_tube_equals_nominal_mpc_and_zero_delay_schedules_agree(tmp_path):
+    # PAPER_NOTES 6: with the LQR K as ancillary gain and no active constraint both laws are
+    # u = −Kx, so every metric of the two controllers coincides, with or without delay
+    from workbench.studies import delay_bound
+    from workbench.sweep import run_sweep
+
+    spec = _tiny(delay_bound.spec(True), name="db-tiny", scenario={"sim_steps": 12},
+                 option_grid={"controller": ["nominal", "tube"], "predictor": ["none"]},
+                 points=[{"scenario": {"delay_max": d, "delay_schedule": s, "delay_constant": d}}
+                         for d in (0, 2) for s in ("constant", "random")])
+    t = run_sweep(spec, tmp_path, progress=False).table
+    assert (t["status"] == "ok").all()
+    metrics = ["rms_roll", "rms_pitch", "rms_yaw", "max_roll", "rms_effort", "peak_effort"]
+    nom = t[t["option.controller"] == "nominal"].reset_index(drop=True)
+    tube = t[t["option.controller"] == "tube"].reset_index(drop=True)
+    np.testing.assert_allclose(nom[metrics], tube[metrics], rtol=1e-6, atol=1e-9)
+    zero = t[t["scenario.delay_max"] == 0]
+    first = zero[zero["scenario.delay_schedule"] == "constant"][metrics].to_numpy()
+    np.testing.assert_allclose(first, zero[zero["scenario.delay_schedule"] == "random"][metrics],
+                               rtol=1e-12)
+    summary = delay_bound.summarise(t)
+    assert set(summary["delay_max"]) == {0, 2} and (summary["runs"] == 1).all()
+
+
+@pytest.mark.slow
+def test_monte_carlo_verified_sets_are_never_left_and_heuristic_ones_are(tmp_path):
+    from workbench.studies import monte_carlo
+    from workbench.sweep import run_sweep
+
+    spec = _tiny(monte_carlo.spec(True), name="mc-tiny", seeds=[0, 1, 2],
+                 scenario={"sim_steps": 25}, points=[monte_carlo.SETTINGS[1]])
+    t = run_sweep(spec, tmp_path, progress=False).table
+    assert (t["status"] == "ok").all(), t["error"].tolist()
+    c = monte_carlo.containment_table(t)
+    verified = c[c["verified"]]
+    assert len(verified) >= 1
+    assert (verified["model_exit_steps"] == 0).all() and (verified["model_worst_gauge"] <= 1).all()
+    paper = c[c["certificate"] == "lyapunov-paper"].iloc[0]
+    assert not paper["verified"] and paper["model_exit_steps"] > 0
+    assert monte_carlo.check(t, monte_carlo.summarise(t)) == []
+    # the tube is tightened by a verified certificate in this setting, and says so
+    assert set(t["tube_certificate"]) <= set(monte_carlo.TUBE_PREFERENCE)
+
+
+def test_monte_carlo_check_flags_a_verified_set_that_was_left():
+    import pandas as pd
+
+    from workbench.studies import monte_carlo
+
+    row = {"status": "ok", "label": "x", "scenario.sim_steps": 10, "tube_certificate": "none"}
+    for name in monte_carlo.CERTIFICATES:
+        row.update({f"verified[{name}]": name == "lmi-trace", f"model_exits[{name}]": 0,
+                    f"model_gauge[{name}]": 0.5, f"loop_exits[{name}]": 0,
+                    f"loop_gauge[{name}]": 0.5})
+    row["model_exits[lmi-trace]"], row["model_gauge[lmi-trace]"] = 3, 1.2
+    failures = monte_carlo.check(pd.DataFrame([row]), None)
+    assert len(failures) == 1 and "lmi-trace" in failures[0]
+
+
+def test_a_sweep_toml_runs_through_run_study(tmp_path, capsys):
+    spec = tmp_path / "s.toml"
+    spec.write_text('name = "t"\njob = "sweep_jobs:scalar_loop"\nseeds = [0, 1]\n'
+                    '[options]\na = 0.5\n')
+    assert run_study(str(spec), out_dir=tmp_path, fmt="csv", progress=False) == 0
+    out = capsys.readouterr().out
+    lines = [ln for ln in out.splitlines() if ln]
+    assert len(lines) == 3 and "peak" in lines[0]  # header + one row per seed
