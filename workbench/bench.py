@@ -609,6 +609,23 @@ def bench_loop(scenario, cfg: BenchConfig) -> pd.DataFrame:
                          "controller_ms": p["controller"] * 1e3, "rest_ms": rest * 1e3,
                          "note": f"full {scenario.sim_steps}-step simulate(); "
                                  + (note if case == "tube" else "nominal MPC")})
+    try:
+        from .simulate import simulate_many
+    except ImportError:
+        simulate_many = None
+    if simulate_many is not None:
+        runs = 4 if cfg.quick else 8
+        ctx = _quiet()
+        try:
+            t = time.perf_counter()
+            simulate_many(scenario, [tube_opts.replace(solver="fast")] * runs)
+            wall = time.perf_counter() - t
+        finally:
+            ctx.__exit__(None, None, None)
+        rows.append({"section": "loop", "case": f"tube, {runs} runs in lockstep", "path": "simulate_many",
+                     "n": runs, "median_ms": wall / runs * 1e3,
+                     "note": "time per run; one batched plant step per sample for all runs "
+                             "(one scenario, so one seed)"})
     plant = Plant.from_scenario(scenario)
     x0, u = np.array(scenario.x0), np.ones(6)
     scalar = _scalar_prototype()
