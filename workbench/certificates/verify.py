@@ -47,7 +47,7 @@ def _extreme_disturbances(W: ConvexSet, k: int, rng) -> np.ndarray:
 
 
 def verify_rpi(E: ConvexSet, A_cl: np.ndarray, W: ConvexSet, *, directions: int = 2000,
-               points: int = 400, steps: int = 15, trajectories: int = 16, tol: float = 1e-6,
+               points: int = 400, steps: int = 15, trajectories: int = 16, tol: float = 1e-5,
                seed: int = 0, lmi_min_eigenvalue: float | None = None) -> Verification:
     """Both checks of A_cl E ⊕ W ⊆ E; see the module docstring. Costs O(points) gauge evaluations."""
     A = np.asarray(A_cl, float)

@@ -12,7 +12,6 @@ from itertools import combinations
 import cvxpy as cp
 import numpy as np
 import scipy.optimize
-import scipy.sparse as sp
 
 from .base import ConvexSet
 from .box import Box
@@ -63,22 +62,23 @@ class Zonotope(ConvexSet):
         out = np.empty(len(X))
         if m == 0:
             return np.where(np.all(np.isclose(X, self.center, atol=1e-12), axis=1), 0.0, np.inf)
-        # variables [ξ (m), t]: min t s.t. Gξ = x − c, −t ≤ ξ_j ≤ t
-        I = sp.identity(m, format="csr")
-        ones = sp.csr_matrix(np.ones((m, 1)))
-        A_ub = sp.vstack([sp.hstack([I, -ones]), sp.hstack([-I, -ones])], format="csr")
-        b_ub = np.zeros(2 * m)
-        A_eq = sp.hstack([sp.csr_matrix(self.G), sp.csr_matrix((n, 1))], format="csr")
+        # γ = 1/y* with y* = max{y : Gξ = y(x − c), ‖ξ‖∞ ≤ 1}: only n equality rows, so the
+        # simplex basis stays n×n however many generators there are (the min-t form needs 2m rows)
         cost = np.zeros(m + 1)
-        cost[-1] = 1.0
-        bounds = [(None, None)] * m + [(0, None)]
+        cost[-1] = -1.0
+        bounds = [(-1.0, 1.0)] * m + [(0.0, None)]
         for k, x in enumerate(X):
-            res = scipy.optimize.linprog(cost, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=x - self.center,
+            d = x - self.center
+            if not np.any(d):
+                out[k] = 0.0
+                continue
+            res = scipy.optimize.linprog(cost, A_eq=np.hstack([self.G, -d[:, None]]), b_eq=np.zeros(n),
                                          bounds=bounds, method="highs")
-            if res.status == 2:
-                out[k] = math.inf
+            if res.status == 3:
+                out[k] = 0.0
             elif res.status == 0:
-                out[k] = float(res.x[-1])
+                y = float(res.x[-1])
+                out[k] = 1.0 / y if y > 0 else math.inf
             else:
                 raise RuntimeError(f"Zonotope.gauge: LP ended with status {res.status}: {res.message}")
         return out

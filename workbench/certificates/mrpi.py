@@ -1,0 +1,116 @@
+"""Outer ε-approximation of the minimal RPI set (Raković, Kerrigan, Kouramas, Mayne 2005).
+
+F_s = ⊕_{i<s} A^i W. If A^s W ⊆ αW with α ∈ [0, 1), then F(α, s) = (1 − α)⁻¹ F_s is RPI and
+F_s ⊆ F_∞ ⊆ F(α, s). Algorithm 1: the smallest s with α°(s) ≤ ε / (ε + M(s)), where
+α°(s) = min{α : A^s W ⊆ αW} and M(s) = max_j max(Σ_{i<s} h_W(A^{iᵀ}e_j), Σ_{i<s} h_W(−A^{iᵀ}e_j));
+then F(α, s) ⊆ F_∞ ⊕ εB∞ (and F(α,s) ⊆ F_s ⊕ εB∞). The result stays implicit: a zonotope
+with s·m generators for a box/zonotope W, a Minkowski sum of s ellipsoids for an ellipsoidal W.
+
+α°(s) in closed form: box W = {|w| ≤ r}: max_i h_W(A^{sᵀ}e_i)/r_i; ellipsoid W = E(0, LLᵀ):
+‖L⁻¹A^sL‖₂. W without interior (a zonotope B·box, rank 6 in R¹², or a box with a zero width) has
+no α < 1 for any s; it is lifted to W ⊕ δB (δ_i = ``lift`` × the covariance-form error size), an
+RPI set for the lifted W being RPI for W; for zonotopes the inner box δB is the absorbing set,
+α = max_i h_{W⊕δB}(A^{sᵀ}e_i)/δ_i (sufficient). The lift is reported.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ..sets import Box, ConvexSet, Ellipsoid, MinkowskiSum, Zonotope
+from ..synthesis import spectral_radius
+from .base import Certificate, centred_generators, error_scale, fixed_point_shift
+
+S_CAP = 20000
+
+
+def mrpi_outer(A_cl: np.ndarray, W: ConvexSet, eps: float = 1e-3, *, s_max: int = S_CAP,
+               lift: float = 1e-3) -> tuple[ConvexSet, dict]:
+    """(F(α, s) about the origin for W − c, report) — raises ValueError when s_max is hit."""
+    A = np.asarray(A_cl, float)
+    n = A.shape[0]
+    if not eps > 0:
+        raise ValueError(f"mrpi: eps must be > 0, got {eps!r}")
+    rho = spectral_radius(A)
+    if rho >= 1.0:
+        raise ValueError(f"mrpi: A_cl is not Schur (rho = {rho:.6f} >= 1); the minimal RPI set is unbounded")
+    c, G, norm = centred_generators(W)
+    wbar = np.abs(G).sum(axis=1) if norm == "inf" else np.linalg.norm(G, axis=1)
+    sig = error_scale(A, wbar)
+    report: dict = {"eps": eps, "lift": None, "absorbing_set": None}
+    if norm == "l2":
+        Q = G @ G.T
+        if np.linalg.matrix_rank(Q) < n:
+            Q = Q + np.diag((lift * sig) ** 2)
+            report["lift"] = (lift * sig).tolist()
+        L = np.linalg.cholesky(Q)
+        Linv = np.linalg.inv(L)
+        report["absorbing_set"] = "W (ellipsoid, exact alpha)"
+        h_axes = lambda Mt: np.sqrt(np.einsum("ki,ij,kj->k", Mt, Q, Mt))  # noqa: E731
+        alpha_of = lambda As: float(np.linalg.norm(Linv @ As @ L, 2))  # noqa: E731
+        Gs = None
+    else:
+        is_box = isinstance(W, Box) and np.all(W.radius >= lift * sig)
+        if is_box:
+            Gs = np.diag(W.radius)
+            absorb = W.radius
+            report["absorbing_set"] = "W (box, exact alpha)"
+        else:
+            delta = lift * sig
+            Gs = np.hstack([G, np.diag(delta)])
+            absorb = delta
+            report["lift"] = delta.tolist()
+            report["absorbing_set"] = "delta-box inside W + delta-box (sufficient alpha)"
+        h_axes = lambda Mt: np.abs(Mt @ Gs).sum(axis=1)  # noqa: E731
+        alpha_of = lambda As: float(np.max(h_axes(As.T) / absorb))  # noqa: E731
+    I = np.eye(n)
+    Ai = np.eye(n)  # A^i
+    powers = []
+    sums = np.zeros(n)  # Σ_{i<s} h_W(A^{iᵀ} e_j) (W symmetric: the same for −e_j)
+    for s in range(1, s_max + 1):
+        powers.append(Ai)
+        sums += h_axes(Ai.T @ I)
+        Ai = A @ Ai
+        alpha = alpha_of(Ai)
+        M = float(sums.max())
+        if alpha <= eps / (eps + M):
+            break
+    else:
+        raise ValueError(f"mrpi: the cap s_max = {s_max} was reached before alpha <= eps/(eps + M(s)) "
+                         f"(alpha = {alpha:.3e}, rho(A_cl) = {rho:.5f}); raise s_max or eps")
+    scale = 1.0 / (1.0 - alpha)
+    stack = np.stack(powers)  # (s, n, n)
+    if Gs is not None:
+        gens = np.einsum("sij,jm->ism", stack, Gs).reshape(n, -1) * scale
+        F = Zonotope(G=gens)
+    else:
+        F = MinkowskiSum([Ellipsoid(Q=scale**2 * P @ Q @ P.T) for P in stack])
+    report.update(s=s, alpha=alpha, M=M, generators=(F.n_generators if isinstance(F, Zonotope) else None),
+                  terms=s, rho=rho)
+    return F, report
+
+
+def truncated_sum(A_cl: np.ndarray, W: ConvexSet, s: int) -> ConvexSet:
+    """F_s = ⊕_{i<s} A^i (W − c) (inner approximation of the minimal RPI set of W − c)."""
+    A = np.asarray(A_cl, float)
+    c, G, norm = centred_generators(W)
+    powers = [np.linalg.matrix_power(A, i) for i in range(s)]
+    if norm == "inf":
+        return Zonotope(G=np.hstack([P @ G for P in powers]))
+    return MinkowskiSum([Ellipsoid(Q=P @ G @ G.T @ P.T) for P in powers])
+
+
+def mrpi_certificate(A_cl: np.ndarray, W: ConvexSet, eps: float = 1e-3, *, disturbance: str = "",
+                     **kw) -> Certificate:
+    """Certificate wrapper of ``mrpi_outer`` (centre shifted to (I − A_cl)⁻¹c)."""
+    t0 = time.perf_counter()
+    F, report = mrpi_outer(A_cl, W, eps, **kw)
+    c = W.center
+    if np.any(c):
+        F = F.translate(fixed_point_shift(np.asarray(A_cl, float), c))
+    return Certificate("mrpi-eps", F, heuristic=False, params=report,
+                       status=f"s = {report['s']}, alpha = {report['alpha']:.3e}",
+                       compute_time=time.perf_counter() - t0, disturbance=disturbance)
