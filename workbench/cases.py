@@ -139,6 +139,15 @@ def table3(results: dict[str, SimResult]) -> pd.DataFrame:
                              "unstated mass, offset and weights" if key == "peak_force" else
                              "torque peak is set by r_off x F and the attitude transient; r_off is "
                              "unstated (1 cm per axis here)"})
+    c = tr.metrics["contained_fraction"]
+    rows.append({"metric": "fraction of steps with x - x_nom in E", "paper nominal": float("nan"),
+                 "paper tube": 1.0, "paper impro %": float("nan"),
+                 "paper impro % (recomputed)": float("nan"), "wb nominal d=2": float("nan"),
+                 "wb tube random": c, "wb impro % vs d=2": float("nan"),
+                 "wb nominal same d_k": float("nan"), "wb impro % same d_k": float("nan"),
+                 "note": ("paper: 'remain confined within the certified ellipsoidal tube'; "
+                          + (tr.notes[0] if tr.notes else "") if np.isfinite(c) else
+                          "no certified set was used for the tube case")})
     return pd.DataFrame(rows)
 
 

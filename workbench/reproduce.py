@@ -21,9 +21,10 @@ import pandas as pd
 from .report import render
 from .scenario import Scenario
 
-#: Certificate used for the Tube-MPC case when the certificates package offers it, in order of
-#: preference: verified LMI sets first, the paper's (heuristic) ellipsoid last.
-TUBE_CERTIFICATES = ("lmi-min-trace", "lmi-logdet", "mrpi", "lyapunov-paper")
+#: Certificates tried for the Tube-MPC case, in order: the verified LMI sets for the scenario's
+#: disturbance model, then for the delay-induced model (the one that describes a delay).
+TUBE_CERTIFICATES = ("lmi-logdet", "lmi-trace")
+FALLBACK_DISTURBANCE = "delay-induced"
 
 
 def _unavailable(what: str, exc: BaseException) -> pd.DataFrame:
@@ -32,24 +33,38 @@ def _unavailable(what: str, exc: BaseException) -> pd.DataFrame:
                           "detail": f"{type(exc).__name__}: {str(exc).splitlines()[0][:160]}"}])
 
 
-def _tube_set(scenario: Scenario) -> tuple[Any, str]:
-    """(E, note) for Tube-MPC from the certificates package, or (None, reason)."""
-    try:
-        from .simulate import certificate_set, tube_setup, SimOptions
-    except ImportError as exc:  # pragma: no cover - own package
-        return None, str(exc)
-    for name in TUBE_CERTIFICATES:
-        try:
-            E = certificate_set(scenario, name)
-            tube_setup(scenario, SimOptions(controller="tube", certificate=name))
-            return E, name
-        except ValueError as exc:
-            reason = str(exc)
-            if "not available" in reason:
-                return None, reason
-        except Exception as exc:  # noqa: BLE001 - try the next certificate, report the last
-            reason = f"{type(exc).__name__}: {exc}"
-    return None, f"no certificate gave a non-empty tightening ({reason})"
+def select_tube_certificate(scenario: Scenario) -> tuple[dict[str, Any] | None, Any, pd.DataFrame]:
+    """First verified certificate whose tightening X ⊖ E, U ⊖ KE is non-empty.
+
+    Returns (SimOptions fields for it or None, its set E or None, a table of every candidate
+    with the reason it was taken or rejected).
+    """
+    from .simulate import SimOptions, tube_certificate, tube_setup
+
+    models = list(dict.fromkeys([scenario.disturbance_model, FALLBACK_DISTURBANCE]))
+    rows, chosen, E = [], None, None
+    for model in models:
+        for name in TUBE_CERTIFICATES:
+            row = {"disturbance model": model, "certificate": name}
+            if chosen is not None:
+                rows.append({**row, "verified": None, "outcome": "not needed"})
+                continue
+            try:
+                cert = tube_certificate(scenario, name, model)
+                row["verified"] = bool(cert.verified)
+                if cert.set is None or not cert.verified:
+                    row["outcome"] = f"rejected: {'no set' if cert.set is None else 'not verified'}"
+                else:
+                    opts = {"certificate": name, "certificate_disturbance": model}
+                    tube_setup(scenario, SimOptions(controller="tube", **opts))
+                    chosen, E = opts, cert.set
+                    row["outcome"] = "used for the Tube-MPC case"
+            except ValueError as exc:
+                row["outcome"] = f"rejected: {exc}"
+            rows.append(row)
+        if chosen is not None:
+            break
+    return chosen, E, pd.DataFrame(rows)
 
 
 def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), fmt: str = "table",
@@ -92,13 +107,16 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
 
     part("diagnostics", diagnostics)
     part("certificates", table1)
-    E, cert_note = part("tube certificate", lambda: _tube_set(scenario)) or (None, "failed")
+    chosen, E, candidates = part("tube certificate", lambda: select_tube_certificate(scenario)) \
+        or (None, None, pd.DataFrame())
+    if len(candidates):
+        tables["Tube-MPC certificate: candidates"] = candidates
 
     from .cases import (ablation, paper_cases, relinearization_table, run_cases, summary_table,
                         table3)
     from .simulate import SimOptions
 
-    tube_opts = SimOptions(controller="tube", certificate=cert_note if E is not None else None)
+    tube_opts = SimOptions(controller="tube", **(chosen or {}))
     cases = paper_cases(scenario, tube_opts)
     results = part("benchmark cases", lambda: run_cases(scenario, cases))
     if results:
@@ -127,8 +145,9 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
         part("figures", lambda: (_ for _ in ()).throw(RuntimeError("no case results")))
     bar.close()
     elapsed = time.perf_counter() - t_start
-    tube_line = (f"Tube-MPC tightening: certificate {cert_note!r}" if E is not None else
-                 f"Tube-MPC tightening: none (untightened QP); reason: {cert_note}")
+    tube_line = (f"Tube-MPC tightened by {chosen['certificate']!r} for W = "
+                 f"{chosen['certificate_disturbance']!r} (verified)" if chosen else
+                 "Tube-MPC untightened: no verified certificate with a non-empty tightening")
     tables["Run"] = pd.DataFrame([
         {"item": "tube set", "value": tube_line},
         {"item": "figures", "value": ", ".join(p.name for p in written) or "none"},
@@ -153,4 +172,4 @@ def _print(tables: dict[str, pd.DataFrame], fmt: str, stream) -> None:
         print(render(df, fmt), file=stream)
 
 
-__all__ = ["TUBE_CERTIFICATES", "reproduce"]
+__all__ = ["FALLBACK_DISTURBANCE", "TUBE_CERTIFICATES", "reproduce", "select_tube_certificate"]

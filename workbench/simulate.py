@@ -22,6 +22,7 @@ the last row, which only carries x_T).
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 from dataclasses import asdict, dataclass, field
 from typing import Any, Sequence
 
@@ -52,7 +53,9 @@ class SimOptions:
     predictor_delay: int | None = None
     """Assumed actuator delay d̂ of the predictor; None: d for 'constant', else ⌈d̄/2⌉."""
     certificate: str | None = None
-    """Name passed to ``workbench.certificates.compute_certificate``: E for tightening and containment."""
+    """A ``CERTIFICATE_NAMES`` entry: its set E tightens the QP and measures containment."""
+    certificate_disturbance: str | None = None
+    """Disturbance model the certificate is built for (None: ``scenario.disturbance_model``)."""
     x_tighten: tuple[float, ...] | None = None
     """Explicit state-bound margins (12): the QP uses [x_min + m, x_max − m]."""
     u_tighten: tuple[float, ...] | None = None
@@ -130,42 +133,109 @@ class SimResult:
         return self.frame[[prefix + n for n in STATE_NAMES]].to_numpy()
 
 
-def certificate_set(scenario: Scenario, name: str) -> Any:
-    """E from the certificates package (imported lazily; a clear error until it exists)."""
+#: Certificate names Tube-MPC accepts (the certificates package's constructions).
+CERTIFICATE_NAMES = ("box-iteration", "lyapunov-paper", "lyapunov-covariance", "lmi-trace",
+                     "lmi-logdet")
+
+
+@lru_cache(maxsize=64)
+def tube_certificate(scenario: Scenario, name: str, disturbance: str | None = None,
+                     q_scale: float = 1.0, r_scale: float = 1.0) -> Any:
+    """The named certificate for e⁺ = (A − BK)e + w, w ∈ W, with K the *ancillary* gain in use.
+
+    W is the disturbance model ``disturbance`` (default: the scenario's). Cached per process:
+    it depends on the design and W only, so the seed is dropped from the key. The result
+    carries its independent verification (``Certificate.verified``).
+    """
+    if scenario.seed != 0:
+        return tube_certificate(scenario.replace(seed=0), name, disturbance, q_scale, r_scale)
+    if name not in CERTIFICATE_NAMES:
+        raise ValueError(f"SimOptions.certificate: {name!r} is not one of {list(CERTIFICATE_NAMES)}")
     try:
-        from .certificates import compute_certificate
+        from .certificates.box_iteration import box_iteration
+        from .certificates.lmi import lmi_certificate
+        from .certificates.lyapunov import lyapunov_ellipsoid
+        from .certificates.verify import verify_rpi
+        from .disturbances import disturbance_set
     except ImportError as exc:
-        raise ValueError("SimOptions.certificate needs workbench.certificates.compute_certificate, "
-                         "which is not available in this checkout; pass x_tighten/u_tighten "
-                         "instead") from exc
-    cert = compute_certificate(scenario, name)
-    return getattr(cert, "set", cert)
+        raise ValueError("SimOptions.certificate needs the certificates package, which is not "
+                         "available in this checkout; pass x_tighten/u_tighten instead") from exc
+    from .mpc import ancillary_gain
+    from .synthesis import design
+
+    d = design(scenario)
+    A_cl = np.asarray(d.A) - np.asarray(d.B) @ ancillary_gain(d, q_scale, r_scale)
+    model = disturbance or scenario.disturbance_model
+    W = disturbance_set(model, scenario, d).set
+    build = {
+        "box-iteration": lambda: box_iteration(A_cl, W, disturbance=model),
+        "lyapunov-paper": lambda: lyapunov_ellipsoid(A_cl, W, "paper", disturbance=model),
+        "lyapunov-covariance": lambda: lyapunov_ellipsoid(A_cl, W, "covariance", disturbance=model),
+        "lmi-trace": lambda: lmi_certificate(A_cl, W, "trace", disturbance=model),
+        "lmi-logdet": lambda: lmi_certificate(A_cl, W, "logdet", disturbance=model),
+    }[name]
+    cert = build()
+    if cert.set is not None and cert.verification is None:
+        cert = cert.with_verification(verify_rpi(cert.set, A_cl, W))
+    return cert
+
+
+def tightened_bounds(scenario: Scenario, E: Any, K: np.ndarray) -> dict[str, np.ndarray]:
+    """X ⊖ E and U ⊖ KE for the scenario's boxes, by support functions (exact for boxes):
+
+        x_max,i − h_E(e_i),  x_min,i + h_E(−e_i),  u_max,j − h_E(Kᵀe_j),  u_min,j + h_E(−Kᵀe_j).
+
+    Raises ``ValueError`` naming the first emptied constraint (the tube does not fit).
+    """
+    from .state import INPUT_NAMES
+
+    K = np.asarray(K, float)
+    eye = np.eye(NX)
+    hx = np.asarray(E.support(np.vstack([eye, -eye])), float)
+    hu = np.asarray(E.support(np.vstack([K, -K])), float)
+    b = {"x_min": np.array(scenario.x_min) + hx[NX:], "x_max": np.array(scenario.x_max) - hx[:NX],
+         "u_min": np.array(scenario.u_min) + hu[NU:], "u_max": np.array(scenario.u_max) - hu[:NU]}
+    for lo, hi, names in (("u_min", "u_max", INPUT_NAMES), ("x_min", "x_max", STATE_NAMES)):
+        bad = np.flatnonzero(~(b[lo] < b[hi]))
+        if bad.size:
+            i = int(bad[0])
+            raise ValueError(f"tightening: the tube leaves nothing of {names[i]} "
+                             f"([{b[lo][i]:.4g}, {b[hi][i]:.4g}] after X ⊖ E, U ⊖ KE); choose a "
+                             "smaller certificate or disturbance model, or shrink the delay bound")
+    return b
 
 
 def tube_setup(scenario: Scenario, options: SimOptions) -> TubeSetup | None:
-    """Tightened QP bounds for Tube-MPC: from a certificate (X ⊖ E, U ⊖ KE) or explicit margins."""
+    """Tightened QP bounds for Tube-MPC: from a certificate (X ⊖ E, U ⊖ KE) and/or explicit margins."""
     if options.controller != "tube":
         return None
-    x_lo, x_hi = np.array(scenario.x_min), np.array(scenario.x_max)
-    u_lo, u_hi = np.array(scenario.u_min), np.array(scenario.u_max)
+    bounds = {"x_min": np.array(scenario.x_min), "x_max": np.array(scenario.x_max),
+              "u_min": np.array(scenario.u_min), "u_max": np.array(scenario.u_max)}
     E, source = None, "none (untightened)"
     if options.certificate is not None:
-        E = certificate_set(scenario, options.certificate)
+        from .mpc import ancillary_gain
         from .synthesis import design
-        from .tightening import tighten
 
-        t = tighten(scenario, design(scenario), E)
-        x_lo, x_hi = np.asarray(t.x_min, float), np.asarray(t.x_max, float)
-        u_lo, u_hi = np.asarray(t.u_min, float), np.asarray(t.u_max, float)
-        source = f"certificate {options.certificate!r}"
+        cert = tube_certificate(scenario, options.certificate, options.certificate_disturbance,
+                                options.ancillary_q_scale, options.ancillary_r_scale)
+        if cert.set is None:
+            raise ValueError(f"SimOptions.certificate: {options.certificate!r} produced no set "
+                             f"({cert.status})")
+        E = cert.set
+        K = ancillary_gain(design(scenario), options.ancillary_q_scale, options.ancillary_r_scale)
+        bounds = tightened_bounds(scenario, E, K)
+        model = options.certificate_disturbance or scenario.disturbance_model
+        source = (f"certificate {options.certificate!r} for W = {model!r} "
+                  f"({'verified' if cert.verified else 'NOT verified'})")
     if options.x_tighten is not None:
-        x_lo, x_hi = x_lo + np.array(options.x_tighten), x_hi - np.array(options.x_tighten)
+        m = np.array(options.x_tighten)
+        bounds["x_min"], bounds["x_max"] = bounds["x_min"] + m, bounds["x_max"] - m
         source += " + explicit x margins"
     if options.u_tighten is not None:
-        u_lo, u_hi = u_lo + np.array(options.u_tighten), u_hi - np.array(options.u_tighten)
+        m = np.array(options.u_tighten)
+        bounds["u_min"], bounds["u_max"] = bounds["u_min"] + m, bounds["u_max"] - m
         source += " + explicit u margins"
-    return TubeSetup(E=E, bounds={"x_min": x_lo, "x_max": x_hi, "u_min": u_lo, "u_max": u_hi},
-                     source=source)
+    return TubeSetup(E=E, bounds=bounds, source=source)
 
 
 def sample_set(W: Any, rng: np.random.Generator, mode: str = "uniform") -> np.ndarray:
@@ -369,6 +439,6 @@ def simulate(scenario: Scenario, options: SimOptions | None = None, **overrides:
 
 
 __all__ = [
-    "PREDICTORS", "SimOptions", "SimResult", "TubeSetup", "sample_set", "simulate", "simulate_many",
-    "tube_setup",
+    "CERTIFICATE_NAMES", "PREDICTORS", "SimOptions", "SimResult", "TubeSetup", "sample_set",
+    "simulate", "simulate_many", "tightened_bounds", "tube_certificate", "tube_setup",
 ]
