@@ -1,0 +1,102 @@
+"""Support-function constraint tightening for Tube MPC: X ⊖ E and U ⊖ (−K)E for box X and U.
+
+With the law u = u_nom − K(x − x_nom) and e = x − x_nom ∈ E, the nominal bounds are
+
+    x_max,i − h_E(e_i),  x_min,i + h_E(−e_i);   u_max,j − h_E(−K_jᵀ),  u_min,j + h_E(K_jᵀ)
+
+(exact Pontryagin differences of boxes by any convex set; no vertex is needed). A constraint whose
+tightened interval is empty raises ``TighteningError`` naming it: the tube is too big for it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .scenario import Scenario
+from .sets import ConvexSet
+from .state import INPUT_NAMES, STATE_NAMES
+
+
+class TighteningError(ValueError):
+    """A tightened constraint set is empty (the tube does not fit inside the constraint)."""
+
+
+@dataclass(frozen=True)
+class TightenedConstraints:
+    """Nominal bounds after tightening, and what the tube consumed per constraint.
+
+    ``*_consumed`` is the support of E (resp. −KE) in each bound's direction (units of the
+    constraint); ``*_margin`` is the remaining width as a fraction of the original width.
+    """
+
+    x_min: np.ndarray
+    x_max: np.ndarray
+    u_min: np.ndarray
+    u_max: np.ndarray
+    x_consumed_lo: np.ndarray
+    x_consumed_hi: np.ndarray
+    u_consumed_lo: np.ndarray
+    u_consumed_hi: np.ndarray
+    x_margin: np.ndarray
+    u_margin: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in self.__dataclass_fields__:
+            arr = np.array(getattr(self, name), dtype=float)
+            arr.flags.writeable = False
+            object.__setattr__(self, name, arr)
+
+    def as_rows(self) -> list[dict]:
+        """One record per constraint (for tables)."""
+        rows = []
+        for names, kind, lo, hi, clo, chi, m in (
+                (STATE_NAMES, "state", self.x_min, self.x_max, self.x_consumed_lo, self.x_consumed_hi, self.x_margin),
+                (INPUT_NAMES, "input", self.u_min, self.u_max, self.u_consumed_lo, self.u_consumed_hi, self.u_margin)):
+            for i, nm in enumerate(names):
+                rows.append({"constraint": nm, "kind": kind, "tightened_min": lo[i], "tightened_max": hi[i],
+                             "consumed_lo": clo[i], "consumed_hi": chi[i], "margin_fraction": m[i]})
+        return rows
+
+
+def _tighten_box(lo, hi, S: ConvexSet, M: np.ndarray, names, kind: str, fix: str):
+    h_pos = np.asarray(S.support(M), float)   # h(M_i) : largest increase of row i
+    h_neg = np.asarray(S.support(-M), float)  # h(−M_i): largest decrease
+    new_hi, new_lo = hi - h_pos, lo + h_neg
+    margin = (new_hi - new_lo) / (hi - lo)
+    bad = np.flatnonzero(new_hi < new_lo)
+    if bad.size:
+        i = int(bad[np.argmin(margin[bad])])
+        raise TighteningError(
+            f"tightening: {kind} constraint {names[i]} is empty after tightening: the tube needs "
+            f"[-{h_neg[i]:.4g}, +{h_pos[i]:.4g}] but the bounds are [{lo[i]:.4g}, {hi[i]:.4g}]; {fix}")
+    return new_lo, new_hi, h_neg, h_pos, margin
+
+
+def tighten(scenario: Scenario, design, E: ConvexSet) -> TightenedConstraints:
+    """X ⊖ E and U ⊖ (−K)E for the scenario's boxes, with E the error set (e = x − x_nom)."""
+    if E is None:
+        raise ValueError("tighten: the certificate has no set (e.g. a box iteration that does not converge)")
+    K = np.asarray(design.K, float)
+    if E.dim != K.shape[1]:
+        raise ValueError(f"tighten: E has dimension {E.dim}, expected {K.shape[1]}")
+    fix = "use a smaller disturbance model or certificate, or wider bounds"
+    xlo, xhi, xcl, xch, xm = _tighten_box(np.asarray(scenario.x_min), np.asarray(scenario.x_max), E,
+                                          np.eye(E.dim), STATE_NAMES, "state", fix)
+    # rows of −K: the input deviation is −K e
+    ulo, uhi, ucl, uch, um = _tighten_box(np.asarray(scenario.u_min), np.asarray(scenario.u_max), E,
+                                          -K, INPUT_NAMES, "input", fix + " (larger u_max)")
+    return TightenedConstraints(x_min=xlo, x_max=xhi, u_min=ulo, u_max=uhi, x_consumed_lo=xcl,
+                                x_consumed_hi=xch, u_consumed_lo=ucl, u_consumed_hi=uch, x_margin=xm,
+                                u_margin=um)
+
+
+def input_consumption(design, E: ConvexSet, scenario: Scenario) -> np.ndarray:
+    """Fraction of each input's half-range consumed by −KE, max(h(−K_j), h(K_j)) / ((u_max − u_min)/2)."""
+    K = np.asarray(design.K, float)
+    half = 0.5 * (np.asarray(scenario.u_max) - np.asarray(scenario.u_min))
+    return np.maximum(E.support(-K), E.support(K)) / half
+
+
+__all__ = ["TightenedConstraints", "TighteningError", "input_consumption", "tighten"]
