@@ -1,0 +1,178 @@
+"""Tables for ``workbench certificates``: the conservatism table and the Table I reproduction.
+
+``certificates_table``: one row per certificate × disturbance model, extents per state group in
+display units (m, m/s, deg, deg/s: the largest per-coordinate half-width in the group), log-volume,
+input range consumed by −KE per channel, verification figures and compute time.
+``table1``: w̄ and s̄ by subsystem, paper | workbench | note, for every reading of the paper's
+ambiguous Table I (which end of the w̄ ranges, angle units, equation form, semi-axis reading).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pandas as pd
+
+from ..disturbances import DISTURBANCE_MODELS, PAPER_WBAR_RANGES, disturbance_set, paper_wbar
+from ..scenario import Scenario
+from ..state import GROUP_DISPLAY_SCALE, GROUP_UNITS, GROUPS, INPUT_NAMES
+from ..tightening import input_consumption
+from . import CERTIFICATE_NAMES, certify
+from .lyapunov import lyapunov_matrix
+
+GROUP_COLUMNS = {"position": "position_m", "velocity": "velocity_m_s", "attitude": "attitude_deg",
+                 "rate": "rate_deg_s"}
+#: Table I s̄ as printed (display units).
+PAPER_SBAR = {"position": 0.16, "velocity": 6.67, "attitude": 0.09, "rate": 0.74}
+
+
+def group_extents(extents: np.ndarray) -> dict[str, float]:
+    """Largest half-width per state group, in display units."""
+    return {GROUP_COLUMNS[g]: float(np.max(extents[sl]) * GROUP_DISPLAY_SCALE[g]) for g, sl in GROUPS.items()}
+
+
+def _summary(params: dict) -> str:
+    keys = ("lambda", "s", "alpha", "eps", "rho_abs_Acl", "inf_norm_abs_Acl", "form", "formulation",
+            "heuristic_radius", "mrpi_upper", "transient_factor")
+    out = []
+    for k in keys:
+        if k in params and params[k] is not None:
+            v = params[k]
+            out.append(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}")
+    return ", ".join(out)
+
+
+def certificates_table(scenario: Scenario, certificates=CERTIFICATE_NAMES, disturbances=DISTURBANCE_MODELS,
+                       design=None, verify: bool = True) -> pd.DataFrame:
+    """One row per certificate × disturbance model (see the module docstring)."""
+    from ..synthesis import design as _design
+
+    design = design or _design(scenario)
+    rows = []
+    for dname in disturbances:
+        model = disturbance_set(dname, scenario, design)
+        for cname in certificates:
+            t0 = time.perf_counter()
+            row: dict = {"certificate": cname, "disturbance": dname}
+            try:
+                cert = certify(cname, design.A_cl, model.set, disturbance=dname, verify=verify)
+            except (ValueError, RuntimeError) as exc:
+                row.update(exists=False, label="error", verified=False, status=str(exc))
+                rows.append(row)
+                continue
+            v = cert.verification
+            row.update(exists=cert.exists,
+                       label=("heuristic" if cert.heuristic else "rigorous") + (", verified RPI" if cert.verified else ""),
+                       verified=cert.verified, status=cert.status)
+            if cert.set is not None:
+                row.update(group_extents(cert.set.extents()))
+                row["log_volume"] = cert.set.log_volume()
+                cons = input_consumption(design, cert.set, scenario)
+                row.update({f"u_{nm}_consumed": float(c) for nm, c in zip(INPUT_NAMES, cons)})
+                row["inputs_fit"] = bool(np.all(cons < 1.0))
+            if v is not None:
+                row.update(support_violation=v.support_violation_fraction,
+                           simulation_violation=v.simulation_violation_fraction,
+                           worst_excursion=v.worst_excursion)
+            row["compute_time_s"] = cert.compute_time
+            row["total_time_s"] = time.perf_counter() - t0
+            row["params"] = _summary(cert.params)
+            rows.append(row)
+    cols = ["certificate", "disturbance", "exists", "label", "verified", *GROUP_COLUMNS.values(), "log_volume",
+            *[f"u_{n}_consumed" for n in INPUT_NAMES], "inputs_fit", "support_violation",
+            "simulation_violation", "worst_excursion", "compute_time_s", "total_time_s", "status", "params"]
+    df = pd.DataFrame(rows)
+    return df.reindex(columns=[c for c in cols if c in df.columns])
+
+
+def lyapunov_readings(A_cl: np.ndarray, wbar: np.ndarray, form: str) -> dict[str, np.ndarray]:
+    """s̄ per group (internal units) under two readings of "semi-axes √λ_i(P)".
+
+    'extent': √P_ii, the half-width of the ellipsoid along each coordinate (max over the group);
+    'axis': the principal semi-axes √λ_i(P), each assigned to the state group holding most of
+    its eigenvector (max over the group).
+    """
+    P = lyapunov_matrix(A_cl, wbar, form)
+    ext = np.sqrt(np.clip(np.diag(P), 0, None))
+    lam, V = np.linalg.eigh(P)
+    share = np.stack([np.sum(V[sl] ** 2, axis=0) for sl in GROUPS.values()])
+    owner = np.argmax(share, axis=0)
+    axis = np.array([np.sqrt(max(lam[owner == g].max(), 0.0)) if np.any(owner == g) else math.nan
+                     for g in range(len(GROUPS))])
+    return {"extent": np.array([ext[sl].max() for sl in GROUPS.values()]), "axis": axis}
+
+
+def _fmt_range(a: float, b: float) -> str:
+    lo, hi = min(a, b), max(a, b)
+    return f"{lo:.3g}" if math.isclose(lo, hi, rel_tol=5e-3) else f"{lo:.3g}–{hi:.3g}"
+
+
+def table1(scenario: Scenario, design=None) -> pd.DataFrame:
+    """Table I: w̄ and s̄ by subsystem, paper | workbench | note, for every reading."""
+    from ..synthesis import design as _design
+
+    design = design or _design(scenario)
+    A = np.asarray(design.A_cl)
+    rows = []
+    groups = list(GROUPS)
+    for g in groups:
+        lo, hi = PAPER_WBAR_RANGES[g]
+        rows.append({"quantity": "wbar", "subsystem": g, "units": GROUP_UNITS[g] if g in ("position", "velocity")
+                     else ("deg or rad" if g == "attitude" else "deg/s or rad/s"),
+                     "paper": f"{lo:g}–{hi:g}", "workbench": f"{lo:g}–{hi:g}", "workbench_lower": lo,
+                     "workbench_upper": hi,
+                     "note": "as printed; per-axis values and units of the angular rows are not given: "
+                             "both ends and both unit readings are evaluated below"})
+    best = None
+    for form in ("paper", "covariance"):
+        for unit in ("deg", "rad"):
+            lo_r = lyapunov_readings(A, paper_wbar("lower", unit), form)
+            hi_r = lyapunov_readings(A, paper_wbar("upper", unit), form)
+            for reading in ("axis", "extent"):
+                for k, g in enumerate(groups):
+                    scale = GROUP_DISPLAY_SCALE[g]
+                    a, b = lo_r[reading][k] * scale, hi_r[reading][k] * scale
+                    err = max(abs(math.log(a / PAPER_SBAR[g])), abs(math.log(b / PAPER_SBAR[g]))) \
+                        if a > 0 and b > 0 else math.inf
+                    rows.append({"quantity": f"sbar [{form} form, {reading}, angles in {unit}]", "subsystem": g,
+                                 "units": GROUP_UNITS[g], "paper": PAPER_SBAR[g], "workbench": _fmt_range(a, b),
+                                 "workbench_lower": min(a, b), "workbench_upper": max(a, b), "note": "",
+                                 "_key": (form, unit, reading), "_err": min(
+                                     abs(math.log(a / PAPER_SBAR[g])) if a > 0 else math.inf,
+                                     abs(math.log(b / PAPER_SBAR[g])) if b > 0 else math.inf)})
+    df = pd.DataFrame(rows)
+    sb = df[df["_key"].notna()]
+    worst = sb.groupby("_key")["_err"].max()
+    best = worst.idxmin()
+    for key, err in worst.items():
+        form, unit, reading = key
+        what = ("P = A_cl^T P A_cl + W (as printed)" if form == "paper" else "P = A_cl P A_cl^T + W (covariance)")
+        how = ("principal semi-axes sqrt(lambda_i(P)) grouped by eigenvector" if reading == "axis"
+               else "per-coordinate half-widths sqrt(P_ii)")
+        tag = "closest reading" if key == best else "alternative reading"
+        note = (f"{tag}: {what}, {how}, wbar at both ends of the printed ranges; worst factor to the paper "
+                f"exp(|log ratio|) = {math.exp(err):.3g}. A heuristic (not RPI, see certificates); residual "
+                "differences come from the unstated Q (our A_cl is calibrated to the poles only)")
+        df.loc[df["_key"] == key, "note"] = note
+    # the rigorous extent for the same (upper, deg) box, beside the printed numbers
+    from . import certify as _certify
+
+    W = disturbance_set("paper-box", scenario, design).set
+    for cname in ("mrpi-eps", "lmi-logdet"):
+        cert = _certify(cname, A, W, disturbance="paper-box", verify=False)
+        ext = group_extents(cert.set.extents())
+        for g in groups:
+            v = ext[GROUP_COLUMNS[g]]
+            df.loc[len(df)] = {"quantity": f"sbar [true RPI: {cname}]", "subsystem": g, "units": GROUP_UNITS[g],
+                               "paper": PAPER_SBAR[g], "workbench": f"{v:.3g}", "workbench_lower": v,
+                               "workbench_upper": v, "_key": None, "_err": None,
+                               "note": "rigorous RPI set for the paper box (upper ends, angles in deg): what a "
+                                       "tube must actually cover; "
+                                       + ("outer eps-approximation of the minimal RPI set" if cname == "mrpi-eps"
+                                          else "minimum-volume LMI ellipsoid")}
+    return df.drop(columns=["_key", "_err"])
+
+
+__all__ = ["PAPER_SBAR", "certificates_table", "group_extents", "lyapunov_readings", "table1"]
