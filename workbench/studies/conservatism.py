@@ -114,9 +114,14 @@ def summarise(table: pd.DataFrame, by: tuple[str, ...] = ("option.certificate",)
         for c in SUMMARY_COLUMNS:
             if c not in part:
                 continue
-            col = part[c]
-            num = pd.to_numeric(col, errors="coerce")
-            row[c] = col.iloc[0] if num.isna().all() else float(num.mean())
+            col = part[c].dropna()
+            if col.empty:
+                row[c] = np.nan
+            elif all(isinstance(v, (bool, np.bool_)) for v in col) or col.dtype == bool:
+                row[c] = bool(col.iloc[0]) if col.nunique() == 1 else float(col.astype(float).mean())
+            else:
+                num = pd.to_numeric(col, errors="coerce")
+                row[c] = col.iloc[0] if num.isna().all() else float(num.mean())
         rows.append(row)
     out = pd.DataFrame(rows)
     out.insert(len(by) + 1, "paper_radius", PAPER_TUBE_RADIUS)
