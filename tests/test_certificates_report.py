@@ -1,0 +1,43 @@
+"""The conservatism table and the Table I reproduction."""
+
+import numpy as np
+import pytest
+
+from workbench.certificates.report import PAPER_SBAR, certificates_table, lyapunov_readings, table1
+from workbench.disturbances import paper_wbar
+from workbench.report import render
+
+
+def test_certificates_table_rows_and_columns(scenario, paper_design):
+    df = certificates_table(scenario, certificates=("box-iteration", "lyapunov-paper", "tube-radius"),
+                            disturbances=("paper-box", "delay-induced"), design=paper_design)
+    assert len(df) == 6
+    for col in ("position_m", "velocity_m_s", "attitude_deg", "rate_deg_s", "log_volume", "u_Fx_consumed",
+                "verified", "worst_excursion", "compute_time_s"):
+        assert col in df.columns
+    box = df[df.certificate == "box-iteration"]
+    assert not box.exists.any() and box.status.str.contains("does not converge").all()
+    assert not df.verified.any()
+    assert render(df, "json").startswith("[")
+
+
+def test_table1_closest_reading_is_the_paper_form_with_principal_axes(scenario, paper_design):
+    df = table1(scenario, paper_design)
+    assert {"quantity", "subsystem", "paper", "workbench", "note"} <= set(df.columns)
+    closest = df[df.note.str.startswith("closest reading")]
+    assert set(closest.quantity) == {"sbar [paper form, axis, angles in deg]"}
+    # velocity reproduces within 3 %; the ellipsoid is not RPI, and the true RPI extents are far larger
+    vel = closest[closest.subsystem == "velocity"].iloc[0]
+    assert vel.workbench_lower <= PAPER_SBAR["velocity"] * 1.03 and vel.workbench_upper >= PAPER_SBAR["velocity"] * 0.97
+    true = df[df.quantity == "sbar [true RPI: mrpi-eps]"].set_index("subsystem")
+    assert true.loc["position", "workbench_lower"] > 100 * PAPER_SBAR["position"]
+
+
+def test_covariance_form_swaps_the_groups_of_the_paper_form(paper_design):
+    """Same spectrum, different owners: the transposed equation misplaces position and velocity."""
+    w = paper_wbar("upper", "deg")
+    paper = lyapunov_readings(paper_design.A_cl, w, "paper")["axis"]
+    cov = lyapunov_readings(paper_design.A_cl, w, "covariance")["axis"]
+    assert paper[0] == pytest.approx(cov[1], rel=1e-3) and paper[1] == pytest.approx(cov[0], rel=1e-3)
+    assert paper[2] == pytest.approx(cov[3], rel=1e-2) and paper[3] == pytest.approx(cov[2], rel=1e-2)
+    assert np.all(np.isfinite(paper))
