@@ -104,7 +104,7 @@ def test_support_function_tightening_matches_the_ellipsoid_closed_form():
     assert position_radius(Ellipsoid(Q=np.diag([4.0, 9.0, 1.0] + [1e-4] * 9))) == pytest.approx(3.0)
     # a tube wider than the actuator box is reported, not raised
     big = tightening(s, Ellipsoid(Q=1e6 * np.eye(12)))
-    assert not big.feasible and "Fx" in big.reason and np.all(big.u_consumed > 1)
+    assert not big.feasible and "empty" in big.reason and np.all(big.u_consumed > 1)
 
 
 def test_position_radius_of_a_box_is_its_corner_norm_bound():
@@ -166,7 +166,7 @@ def test_monte_carlo_verified_sets_are_never_left_and_heuristic_ones_are(tmp_pat
     assert not paper["verified"] and paper["model_exit_steps"] > 0
     assert monte_carlo.check(t, monte_carlo.summarise(t)) == []
     # the tube is tightened by a verified certificate in this setting, and says so
-    assert set(t["tube_certificate"]) <= set(monte_carlo.TUBE_PREFERENCE)
+    assert set(t["tube_certificate"]) <= set(monte_carlo.TUBE_CANDIDATES)
 
 
 def test_monte_carlo_check_flags_a_verified_set_that_was_left():

@@ -1,9 +1,10 @@
 """Certificates as the studies use them: computed once per worker process and scenario.
 
-A certificate depends on the scenario's design and disturbance model, not on a run's seed, so it
-is computed for ``scenario.replace(seed=0)`` and cached: 500 Monte Carlo runs of one scenario
-share one LMI solve per worker. Its effect on the QP is the support-function tightening of the
-box constraints (exact for boxes):
+A certificate (``workbench.certificates.compute_certificate``, verified) depends on the
+scenario's design and disturbance model, not on a run's seed, so it is computed for
+``scenario.replace(seed=0)`` and cached: 500 Monte Carlo runs of one scenario share one LMI
+solve per worker. Its effect on the QP is the support-function tightening of the box constraints
+(``workbench.tightening``; exact for boxes):
 
     X ⊖ E:   x_max,i − h_E(e_i),   x_min,i + h_E(−e_i)
     U ⊖ KE:  u_max,j − h_E(Kᵀe_j), u_min,j + h_E(−Kᵀe_j)
@@ -23,8 +24,12 @@ import numpy as np
 from ..scenario import Scenario
 from ..state import GROUP_DISPLAY_SCALE, GROUPS, INPUT_NAMES, NU, NX
 
-#: Certificate names the studies compare, heuristic ones included.
-CERTIFICATES = ("box-iteration", "lyapunov-paper", "lyapunov-covariance", "lmi-trace", "lmi-logdet")
+#: Certificate names the studies compare, heuristic ones included (``CERTIFICATE_NAMES``).
+CERTIFICATES = ("box-iteration", "lyapunov-paper", "lyapunov-covariance", "lmi-trace", "lmi-logdet",
+                "mrpi-eps", "tube-radius")
+#: Certificates whose membership test is one LP per point (implicit zonotopes with thousands of
+#: generators): studies evaluate their containment on a documented subsample only.
+EXPENSIVE_MEMBERSHIP = ("mrpi-eps",)
 
 
 def _seedless(scenario: Scenario) -> Scenario:
@@ -46,31 +51,16 @@ def disturbance(scenario: Scenario):
 
 @lru_cache(maxsize=128)
 def _certificate(scenario: Scenario, name: str):
-    from ..certificates.box_iteration import box_iteration
-    from ..certificates.lmi import lmi_certificate
-    from ..certificates.lyapunov import lyapunov_ellipsoid
-    from ..certificates.verify import verify_rpi
+    from ..certificates import compute_certificate
     from ..synthesis import design
 
-    A_cl, W = design(scenario).A_cl, _disturbance(scenario).set
-    model = scenario.disturbance_model
-    builders = {
-        "box-iteration": lambda: box_iteration(A_cl, W, disturbance=model),
-        "lyapunov-paper": lambda: lyapunov_ellipsoid(A_cl, W, "paper", disturbance=model),
-        "lyapunov-covariance": lambda: lyapunov_ellipsoid(A_cl, W, "covariance", disturbance=model),
-        "lmi-trace": lambda: lmi_certificate(A_cl, W, "trace", disturbance=model),
-        "lmi-logdet": lambda: lmi_certificate(A_cl, W, "logdet", disturbance=model),
-    }
-    if name not in builders:
-        raise ValueError(f"certificate {name!r} is not one of {list(builders)}")
-    cert = builders[name]()
-    if cert.set is not None and cert.verification is None:
-        cert = cert.with_verification(verify_rpi(cert.set, A_cl, W))
-    return cert
+    return compute_certificate(name, scenario, _disturbance(scenario), design(scenario))
 
 
 def certificate(scenario: Scenario, name: str):
     """The named certificate for the scenario's A_cl and disturbance model, verified."""
+    if name not in CERTIFICATES:
+        raise ValueError(f"certificate {name!r} is not one of {list(CERTIFICATES)}")
     return _certificate(_seedless(scenario), name)
 
 
@@ -92,23 +82,22 @@ class Tightening:
 
 
 def tightening(scenario: Scenario, E) -> Tightening:
-    """Support-function margins of the scenario's boxes for the tube E (see module docstring)."""
+    """``workbench.tightening.tighten`` as symmetric margins; an empty tightened set is reported
+    (``feasible=False`` with the constraint named), not raised."""
     from ..synthesis import design
+    from ..tightening import TighteningError, input_consumption, tighten
 
-    K = np.asarray(design(scenario).K)
-    eye = np.eye(NX)
-    hx = np.asarray(E.support(np.vstack([eye, -eye])), float)
-    x_m = np.maximum(hx[:NX], hx[NX:])
-    hu = np.asarray(E.support(np.vstack([K, -K])), float)
-    u_m = np.maximum(hu[:NU], hu[NU:])
-    x_half = 0.5 * (np.array(scenario.x_max) - np.array(scenario.x_min))
+    d = design(scenario)
     u_half = 0.5 * (np.array(scenario.u_max) - np.array(scenario.u_min))
-    bad = [f"{INPUT_NAMES[j]} (needs {u_m[j]:.3g}, has {u_half[j]:.3g})"
-           for j in range(NU) if not u_m[j] < u_half[j]]
-    bad += [f"x[{i}] (needs {x_m[i]:.3g}, has {x_half[i]:.3g})"
-            for i in range(NX) if not x_m[i] < x_half[i]]
-    reason = "" if not bad else "tube larger than the constraint box in " + ", ".join(bad)
-    return Tightening(x_margin=x_m, u_margin=u_m, u_half=u_half, feasible=not bad, reason=reason)
+    try:
+        t = tighten(scenario, d, E)
+    except TighteningError as exc:
+        cons = np.asarray(input_consumption(d, E, scenario), float)
+        return Tightening(x_margin=np.full(NX, np.nan), u_margin=cons * u_half, u_half=u_half,
+                          feasible=False, reason=str(exc))
+    return Tightening(x_margin=np.maximum(t.x_consumed_lo, t.x_consumed_hi),
+                      u_margin=np.maximum(t.u_consumed_lo, t.u_consumed_hi), u_half=u_half,
+                      feasible=True, reason="")
 
 
 def position_radius(E) -> float:

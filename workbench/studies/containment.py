@@ -34,6 +34,8 @@ class ExitStats:
     runs_with_exit: int
     worst_gauge: float
     """max_k γ_E(e_k): > 1 means the set was left; ≤ 1 means every sample stayed inside."""
+    undecided: int = 0
+    """Samples whose membership program failed (not counted as exits or as inside)."""
 
     @property
     def exit_rate(self) -> float:
@@ -47,6 +49,22 @@ def _outward(E, Y: np.ndarray) -> np.ndarray:
     if Q is None or np.ndim(Q) != 2:
         return Y - E.center
     return (Y - E.center) @ np.linalg.pinv(np.asarray(Q, float)).T
+
+
+def gauges(E, X: np.ndarray) -> np.ndarray:
+    """γ_E at the rows of X; NaN where E's membership program fails on a point (e.g. an LP
+    ending 'unknown' right on the boundary of a large zonotope) instead of losing the batch."""
+    X = np.atleast_2d(X)
+    try:
+        return np.atleast_1d(np.asarray(E.gauge(X), float))
+    except RuntimeError:
+        out = np.full(len(X), np.nan)
+        for i, x in enumerate(X):
+            try:
+                out[i] = float(E.gauge(x))
+            except RuntimeError:
+                pass
+        return out
 
 
 def disturbance_directions(mode: str, rng: np.random.Generator, E, A_cl: np.ndarray,
@@ -78,21 +96,25 @@ def exit_statistics(A_cl: np.ndarray, W, E, *, runs: int, steps: int, seed: int,
     rng = np.random.default_rng(seed)
     e = np.tile(np.asarray(E.center, float), (runs, 1))
     exits = np.zeros(runs, dtype=int)
-    worst = 0.0
+    worst, undecided = 0.0, 0
     for _ in range(steps):
         w = np.atleast_2d(W.support_point(disturbance_directions(mode, rng, E, A_cl, e)))
         e = e @ A_cl.T + w
-        g = np.atleast_1d(np.asarray(E.gauge(e), float))
+        g = gauges(E, e)
         exits += g > 1.0 + tol
-        worst = max(worst, float(np.max(g)))
+        undecided += int(np.isnan(g).sum())
+        worst = max(worst, float(np.nanmax(g)) if np.isfinite(g).any() else worst)
     return ExitStats(mode=mode, runs=runs, steps=steps, exit_steps=int(exits.sum()),
-                     runs_with_exit=int((exits > 0).sum()), worst_gauge=worst)
+                     runs_with_exit=int((exits > 0).sum()), worst_gauge=worst, undecided=undecided)
 
 
 def deviation_exits(E, deviations: np.ndarray, tol: float = 1e-7) -> tuple[int, float]:
-    """(number of rows of ``deviations`` outside E, max gauge) for a logged x − x_nom series."""
-    g = np.atleast_1d(np.asarray(E.gauge(np.atleast_2d(deviations)), float))
-    return int((g > 1.0 + tol).sum()), float(np.max(g)) if g.size else 0.0
+    """(number of rows of ``deviations`` outside E, max gauge) for a logged x − x_nom series
+    (rows whose membership program fails count as neither)."""
+    g = gauges(E, deviations)
+    finite = g[np.isfinite(g) | np.isinf(g)]
+    return int((g > 1.0 + tol).sum()), float(np.max(finite)) if finite.size else float("nan")
 
 
-__all__ = ["ExitStats", "MODES", "deviation_exits", "disturbance_directions", "exit_statistics"]
+__all__ = ["ExitStats", "MODES", "deviation_exits", "disturbance_directions", "exit_statistics",
+           "gauges"]

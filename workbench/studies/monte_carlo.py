@@ -8,8 +8,9 @@ Each run (one seed) draws, from its own seeded streams:
     the model, since W is that box (Table I w̄ as printed).
 Settings (points): 'paper-box' with additive disturbances, and 'delay-induced' (the delay itself
 is the modelled disturbance, w = B(u_{k−d} − u_k)); the Tube-MPC is tightened by the smallest
-verified certificate whose tightened sets are non-empty (``TUBE_PREFERENCE``), otherwise run
-untightened, and the row says which.
+verified certificate of ``TUBE_CANDIDATES`` whose tightened sets are non-empty and that leaves
+the most input authority (smallest max_j of U ⊖ KE consumed), otherwise run untightened; the
+row says which.
 
 Containment, per certificate E (columns ``<what>[<certificate>]``):
   * ``model_exits``: steps at which e_k ∉ E for the certified error dynamics e⁺ = A_cl e + w
@@ -19,6 +20,9 @@ Containment, per certificate E (columns ``<what>[<certificate>]``):
     plant, the actual input increments (against the model's Δu bound) and the linearisation are
     outside what a certificate covers, so non-zero values here are findings, not failures;
     ``du_exceed`` counts steps where |u_k − u_{k−1}| > Δu_max (the delay-induced model's premise).
+Membership in the implicit mRPI zonotope (thousands of generators) is one LP per point, so its
+two columns are evaluated for seeds < ``EXPENSIVE_SEEDS`` only (NaN elsewhere; the containment
+table reports how many runs each figure rests on).
 """
 
 from __future__ import annotations
@@ -33,20 +37,24 @@ from ..scenario import Scenario
 from ..state import INPUT_NAMES, STATE_NAMES
 from ..sweep import SweepSpec
 from .base import Study
-from .certs import CERTIFICATES, certificate, disturbance, tightening
+from .certs import CERTIFICATES, EXPENSIVE_MEMBERSHIP, certificate, disturbance, tightening
 from .common import TABLE3, TIMING_METRICS, new_figure, ok_rows, quantiles, save, sim_options
 from .containment import MODES, deviation_exits, exit_statistics
 
 X0_SPREAD = (5.0,) * 3 + (0.01,) * 3 + (0.02,) * 3 + (0.002,) * 3
-#: Tube tightening: the first of these that is verified and leaves non-empty tightened sets.
-TUBE_PREFERENCE = ("lmi-trace", "lmi-logdet")
+#: Tube tightening candidates (verified ones only; see the module docstring).
+TUBE_CANDIDATES = ("lmi-trace", "lmi-logdet", "mrpi-eps")
+EXPENSIVE_SEEDS = {False: 25, True: 1}
 SETTINGS = (
     {"label": "paper-box + additive w", "scenario": {"disturbance_model": "paper-box"},
      "options": {"additive": True}},
     {"label": "delay-induced", "scenario": {"disturbance_model": "delay-induced"},
      "options": {"additive": False}},
 )
-RUNS_FULL, RUNS_QUICK = 500, 6
+RUNS_FULL, RUNS_QUICK = 500, 4
+#: The quick version: the delay-induced setting only, 40 steps (its cost is mostly the one-off
+#: certificate solves, ~15 s).
+QUICK_SETTINGS = SETTINGS[1:]
 DISTRIBUTION_METRICS = TABLE3 + ("rms_attitude", "max_attitude", "peak_force", "peak_torque",
                                  "ss_pos_error", "input_violations", "state_violations",
                                  "failed_solves", "du_exceed")
@@ -54,16 +62,20 @@ DISTRIBUTION_METRICS = TABLE3 + ("rms_attitude", "max_attitude", "peak_force", "
 
 def _tube(scenario: Scenario) -> tuple[str, Any]:
     """(name, Tightening) of the tube certificate, or ('none', reason) when none fits."""
-    reasons = []
-    for name in TUBE_PREFERENCE:
+    reasons, fits = [], []
+    for name in TUBE_CANDIDATES:
         cert = certificate(scenario, name)
         if not (cert.verified and cert.set is not None):
             reasons.append(f"{name} not verified")
             continue
         t = tightening(scenario, cert.set)
         if t.feasible:
-            return name, t
-        reasons.append(f"{name}: {t.reason}")
+            fits.append((float(np.max(t.u_consumed)), name, t))
+        else:
+            reasons.append(f"{name}: {t.reason}")
+    if fits:
+        _, name, t = min(fits, key=lambda f: f[0])
+        return name, t
     return "none", "; ".join(reasons)
 
 
@@ -97,7 +109,8 @@ def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
     for name in CERTIFICATES:
         cert = certificate(scenario, name)
         row[f"verified[{name}]"] = bool(cert.verified)
-        if cert.set is None:
+        skip = name in EXPENSIVE_MEMBERSHIP and scenario.seed >= options.get("expensive_seeds", 0)
+        if cert.set is None or skip:
             for what in ("model_exits", "model_gauge", "loop_exits", "loop_gauge"):
                 row[f"{what}[{name}]"] = float("nan")
             continue
@@ -113,8 +126,9 @@ def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
 def spec(quick: bool) -> SweepSpec:
     runs = RUNS_QUICK if quick else RUNS_FULL
     return SweepSpec(name="monte-carlo-quick" if quick else "monte-carlo", job=f"{__name__}:job",
-                     seeds=tuple(range(runs)), points=SETTINGS,
-                     scenario={"sim_steps": 60} if quick else {})
+                     seeds=tuple(range(runs)), points=QUICK_SETTINGS if quick else SETTINGS,
+                     options={"expensive_seeds": EXPENSIVE_SEEDS[quick]},
+                     scenario={"sim_steps": 40} if quick else {})
 
 
 def summarise(table: pd.DataFrame) -> pd.DataFrame:
@@ -138,15 +152,16 @@ def containment_table(table: pd.DataFrame) -> pd.DataFrame:
             me = pd.to_numeric(part[f"model_exits[{name}]"], errors="coerce")
             le = pd.to_numeric(part[f"loop_exits[{name}]"], errors="coerce")
             exists = bool(me.notna().any())
+            n = int(me.notna().sum())
             rows.append({
                 "setting": label, "certificate": name,
                 "verified": bool(part[f"verified[{name}]"].all()), "has_set": exists,
-                "runs": len(part),
+                "runs": n,
                 "model_exit_steps": int(me.sum()) if exists else np.nan,
-                "model_exit_rate": float(me.sum() / (len(part) * steps)) if exists else np.nan,
+                "model_exit_rate": float(me.sum() / (n * steps)) if exists else np.nan,
                 "model_runs_with_exit": int((me > 0).sum()) if exists else np.nan,
                 "model_worst_gauge": float(part[f"model_gauge[{name}]"].max()) if exists else np.nan,
-                "loop_exit_rate": float(le.sum() / (len(part) * steps)) if exists else np.nan,
+                "loop_exit_rate": float(le.sum() / (n * steps)) if exists else np.nan,
                 "loop_runs_with_exit": int((le > 0).sum()) if exists else np.nan,
                 "loop_worst_gauge": float(part[f"loop_gauge[{name}]"].max()) if exists else np.nan,
                 "tube": ", ".join(sorted(set(part["tube_certificate"]))),
