@@ -45,6 +45,7 @@ def test_table3_carries_paper_values_and_the_improvement_formula(results):
         improvement(row["wb nominal d=2"], row["wb tube random"]))
     assert abs(row["wb impro % same d_k"]) < 1e-3
     assert "identical inputs" in row["note"] and "23.5" in row["note"]
+    assert "initial |pitch_0| = 0.06" in t.loc["max pitch (rad)", "note"]
     assert summary_table(results).shape[0] == 4
 
 

@@ -151,7 +151,7 @@ def test_tightened_bounds_closed_form_for_a_box():
     # h_E(K^T e_j) for a box of radius r is Σ_i |K_ji| r_i
     np.testing.assert_allclose(b["u_max"], np.array(s.u_max) - np.abs(K) @ r)
     np.testing.assert_allclose(b["u_min"], np.array(s.u_min) + np.abs(K) @ r)
-    with pytest.raises(ValueError, match="leaves nothing of Fx"):
+    with pytest.raises(ValueError, match="empty after tightening"):
         tightened_bounds(s, Box.symmetric(np.full(12, 100.0)), K)
 
 

@@ -93,30 +93,58 @@ def input_gap(a: SimResult, b: SimResult) -> float:
     return float(np.max(np.abs(_applied(a) - _applied(b))))
 
 
+def _tube_reason(tr: SimResult, nr: SimResult) -> str:
+    """Why tube and nominal MPC differ (or not) under the same delay realisation, from the data."""
+    gap = input_gap(tr, nr)
+    if gap < 1e-6:
+        return ("tube and nominal MPC apply identical inputs under the same delays (max |du| = "
+                f"{gap:.1e}): LQR ancillary gain, DARE terminal cost and no active bound give "
+                "u = -Kx for both (PAPER_NOTES 6); the gap to the d = 2 column is the delay schedule")
+    b = tr.tube.bounds if tr.tube else None
+    box = (f"; the tightened QP box is |F| <= {np.min(b['u_max'][:3]):.3g} N, "
+           f"|tau| <= {np.min(b['u_max'][3:]):.3g} N m against an unconstrained LQR peak of "
+           f"{nr.metrics['peak_force']:.3g} N") if b is not None else ""
+    return (f"tube and nominal MPC differ under the same delays (max |du| = {gap:.3g}) because "
+            f"the tube's tightening is active ({tr.tube.source if tr.tube else 'explicit'}){box}")
+
+
+def _row_note(key: str, pi: float, recomputed: float, results: dict[str, SimResult]) -> list[str]:
+    note = []
+    if abs(recomputed - pi) > 0.05:
+        note.append(f"the paper's own columns give {recomputed:.1f} %, not {pi} %")
+    if key.startswith("max_"):
+        axis = key[4:]
+        x0 = abs(results["baseline"].states()[0, 6 + ATTITUDE_AXES.index(axis)])
+        if all(abs(r.metrics[key] - x0) < 1e-12 for r in results.values()):
+            note.append(f"the maximum is the initial |{axis}_0| = {x0:g} rad in every case: no "
+                        "controller can change it")
+    return note
+
+
 def table3(results: dict[str, SimResult]) -> pd.DataFrame:
     """Table III and the effort table: paper | workbench (both nominal readings) | note."""
     nd, tr, nr = results["nominal_delay"], results["tube_random"], results["nominal_random"]
-    gap = input_gap(tr, nr)
-    same = gap < 1e-6
+    why = _tube_reason(tr, nr)
     rows = []
     for key, (pn, pt, pi) in PAPER_TABLE3.items():
         recomputed = improvement(pn, pt)
         wn, wt, wr = nd.metrics[key], tr.metrics[key], nr.metrics[key]
-        note = []
-        if abs(recomputed - pi) > 0.05:
-            note.append(f"the paper's own columns give {recomputed:.1f} %, not {pi} %")
-        if same:
-            note.append("tube and nominal MPC apply identical inputs under the same delay "
-                        f"(max |du| = {gap:.1e}); the difference vs the 2-step column is the delay "
-                        "schedule, not the tube")
-        else:
-            note.append(f"tube and nominal differ under the same delay (max |du| = {gap:.3g})")
+        note = _row_note(key, pi, recomputed, results) + [why]
         rows.append({"metric": f"{key.replace('_', ' ')} (rad)", "paper nominal": pn,
                      "paper tube": pt, "paper impro %": pi, "paper impro % (recomputed)": recomputed,
                      "wb nominal d=2": wn, "wb tube random": wt,
                      "wb impro % vs d=2": improvement(wn, wt),
                      "wb nominal same d_k": wr, "wb impro % same d_k": improvement(wr, wt),
                      "note": "; ".join(note)})
+    effort_notes = {
+        "rms_effort": ("RMS over the run of ||u_k||_2 (all six channels; the paper defines no "
+                       "metric). " + ("The tube uses less effort: its tightened box caps the "
+                                      "nominal plan, the opposite of the paper's trade-off"
+                                      if tr.metrics["rms_effort"] < nr.metrics["rms_effort"] else
+                                      "The tube uses at least as much effort as nominal MPC")),
+        "peak_effort": ("max_k ||u_k||_2; the paper's 6.34 is below its own |u_F|max = 7.58 N, "
+                        "impossible for any norm over channels that include F (PAPER_NOTES 8)"),
+    }
     for key, (pn, pt) in PAPER_EFFORT.items():
         wn, wt, wr = nd.metrics[key], tr.metrics[key], nr.metrics[key]
         rows.append({"metric": f"{key.replace('_', ' ')} (SI, 2-norm of u)", "paper nominal": pn,
@@ -124,9 +152,16 @@ def table3(results: dict[str, SimResult]) -> pd.DataFrame:
                      "paper impro % (recomputed)": improvement(pn, pt),
                      "wb nominal d=2": wn, "wb tube random": wt,
                      "wb impro % vs d=2": improvement(wn, wt), "wb nominal same d_k": wr,
-                     "wb impro % same d_k": improvement(wr, wt),
-                     "note": "paper's peak effort 6.34 is below its own |u_F|max 7.58 N in no norm "
-                             "that contains F; ours is max_k ||u_k||_2 over all six channels"})
+                     "wb impro % same d_k": improvement(wr, wt), "note": effort_notes[key]})
+    first = np.abs(results["baseline"].frame[["u_Fx", "u_Fy", "u_Fz"]].to_numpy()[0]).max()
+    peak_notes = {
+        "peak_force": (f"max_k max_i |F_i,k|; nominal MPC's peak is its first input -K x0 "
+                       f"({first:.3g} N): it scales with the unstated mass and weights"
+                       + ("; the tube's is capped by its tightened box" if tr.tube and
+                          tr.metrics["peak_force"] < nr.metrics["peak_force"] - 1e-6 else "")),
+        "peak_torque": ("max_k max_i |tau_i,k|; set by r_off x F and the attitude transient, "
+                        "with r_off unstated (1 cm per axis here)"),
+    }
     for key, p in PAPER_PEAKS.items():
         unit = "N" if key == "peak_force" else "N m"
         rows.append({"metric": f"{key.replace('_', ' ')} ({unit})", "paper nominal": p,
@@ -134,11 +169,7 @@ def table3(results: dict[str, SimResult]) -> pd.DataFrame:
                      "paper impro % (recomputed)": float("nan"),
                      "wb nominal d=2": nd.metrics[key], "wb tube random": tr.metrics[key],
                      "wb impro % vs d=2": float("nan"), "wb nominal same d_k": nr.metrics[key],
-                     "wb impro % same d_k": float("nan"),
-                     "note": "first-step LQR action on x0 (-K x0); the paper's value needs its "
-                             "unstated mass, offset and weights" if key == "peak_force" else
-                             "torque peak is set by r_off x F and the attitude transient; r_off is "
-                             "unstated (1 cm per axis here)"})
+                     "wb impro % same d_k": float("nan"), "note": peak_notes[key]})
     c = tr.metrics["contained_fraction"]
     rows.append({"metric": "fraction of steps with x - x_nom in E", "paper nominal": float("nan"),
                  "paper tube": 1.0, "paper impro %": float("nan"),
@@ -146,8 +177,8 @@ def table3(results: dict[str, SimResult]) -> pd.DataFrame:
                  "wb tube random": c, "wb impro % vs d=2": float("nan"),
                  "wb nominal same d_k": float("nan"), "wb impro % same d_k": float("nan"),
                  "note": ("paper: 'remain confined within the certified ellipsoidal tube'; "
-                          + (tr.notes[0] if tr.notes else "") if np.isfinite(c) else
-                          "no certified set was used for the tube case")})
+                          + (tr.notes[0] if tr.notes else "")) if np.isfinite(c) else
+                         "no certified set was used for the tube case"})
     return pd.DataFrame(rows)
 
 
@@ -160,17 +191,24 @@ def summary_table(results: dict[str, SimResult], labels: dict[str, str] | None =
 
 
 # ---------------------------------------------------------------------- ablation (PAPER_NOTES 6)
-def ablation_variants(scenario: Scenario) -> tuple[tuple[str, SimOptions, SimOptions], ...]:
+def ablation_variants(scenario: Scenario, certified: dict | None = None
+                      ) -> tuple[tuple[str, SimOptions, SimOptions], ...]:
     """(label, nominal options, tube options) pairs under the same random delay realisation.
 
     Each pair changes one thing the paper does not state. Input margins below are explicit,
     named numbers (not a certificate): they shrink the QP's input box until it is active.
+    ``certified`` (SimOptions fields naming a certificate) adds the certified-tube pair.
     """
     base = SimOptions(delay_schedule="random")
     tube = base.replace(controller="tube")
     u_active = (15.0, 15.0, 15.0, 4.88, 4.88, 4.88)  # QP box: |F| <= 5 N, |tau| <= 0.12 N m
     w = "paper-box"
-    return (
+    extra = ()
+    if certified:
+        label = (f"certified tube: {certified.get('certificate')} for W = "
+                 f"{certified.get('certificate_disturbance') or scenario.disturbance_model}")
+        extra = ((label, base, tube.replace(**certified)),)
+    return extra + (
         ("as stated: LQR ancillary gain, no active constraint", base, tube),
         ("ancillary gain from 10 Q (stiffer error feedback)", base,
          tube.replace(ancillary_q_scale=10.0)),
@@ -193,13 +231,13 @@ def ablation_variants(scenario: Scenario) -> tuple[tuple[str, SimOptions, SimOpt
 
 
 def ablation(scenario: Scenario, variants=None, progress: Progress = None,
-             solver: str | None = None) -> pd.DataFrame:
+             solver: str | None = None, certified: dict | None = None) -> pd.DataFrame:
     """For each pair: how much the applied inputs differ and what it does to Table III's metrics.
 
     ``solver`` overrides every variant's solver path (e.g. 'fast', tested against Clarabel).
     """
     pairs = []
-    for label, nom_opts, tube_opts in variants or ablation_variants(scenario):
+    for label, nom_opts, tube_opts in variants or ablation_variants(scenario, certified):
         if solver is not None:
             nom_opts, tube_opts = nom_opts.replace(solver=solver), tube_opts.replace(solver=solver)
         pairs.append((label, nom_opts, tube_opts))

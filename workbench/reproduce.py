@@ -21,9 +21,10 @@ import pandas as pd
 from .report import render
 from .scenario import Scenario
 
-#: Certificates tried for the Tube-MPC case, in order: the verified LMI sets for the scenario's
-#: disturbance model, then for the delay-induced model (the one that describes a delay).
-TUBE_CERTIFICATES = ("lmi-logdet", "lmi-trace")
+#: Certificates tried for the Tube-MPC case, in order, for the scenario's disturbance model and
+#: then for the delay-induced one: the outer ε-approximation of the minimal RPI set first (the
+#: least conservative verified tube, so the least tightening), then the LMI ellipsoids.
+TUBE_CERTIFICATES = ("mrpi-eps", "lmi-logdet", "lmi-trace")
 FALLBACK_DISTURBANCE = "delay-induced"
 
 
@@ -44,6 +45,11 @@ def select_tube_certificate(scenario: Scenario) -> tuple[dict[str, Any] | None, 
     models = list(dict.fromkeys([scenario.disturbance_model, FALLBACK_DISTURBANCE]))
     rows, chosen, E = [], None, None
     for model in models:
+        too_big = _minimal_rpi_does_not_fit(scenario, model)
+        if too_big:
+            rows.append({"disturbance model": model, "certificate": "every RPI set",
+                         "verified": None, "outcome": f"rejected: {too_big}"})
+            continue
         for name in TUBE_CERTIFICATES:
             row = {"disturbance model": model, "certificate": name}
             if chosen is not None:
@@ -65,6 +71,28 @@ def select_tube_certificate(scenario: Scenario) -> tuple[dict[str, Any] | None, 
         if chosen is not None:
             break
     return chosen, E, pd.DataFrame(rows)
+
+
+def _minimal_rpi_does_not_fit(scenario: Scenario, model: str, terms: int = 100) -> str:
+    """Reason why *no* RPI set for W can be tightened into the boxes, or '' if that may work.
+
+    Every closed RPI set contains F_s = W ⊕ A_cl W ⊕ … ⊕ A_cl^{s−1} W for every s (e_0 = 0
+    reaches each point of F_s), so the tightening by F_s is a lower bound for all of them:
+    if it empties a constraint, no certificate can fit and the LMIs need not be solved.
+    """
+    from .certificates import truncated_sum
+    from .disturbances import disturbance_set
+    from .simulate import tightened_bounds
+    from .synthesis import design
+
+    d = design(scenario)
+    F = truncated_sum(d.A_cl, disturbance_set(model, scenario, d).set, terms)
+    try:
+        tightened_bounds(scenario, F, d.K)
+    except ValueError as exc:
+        return (f"even the minimal RPI set (its {terms}-term inner truncation) does not fit: "
+                f"{exc}")
+    return ""
 
 
 def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), fmt: str = "table",
@@ -130,7 +158,7 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
             except ImportError:
                 solver = None
             tables["Ablation: what makes Tube-MPC differ from nominal MPC (same delays)"] = \
-                ablation(scenario, solver=solver)
+                ablation(scenario, solver=solver, certified=chosen)
 
         part("ablation", _ablation)
         part("re-linearisation", lambda: tables.__setitem__(

@@ -53,7 +53,7 @@ class SimOptions:
     predictor_delay: int | None = None
     """Assumed actuator delay d̂ of the predictor; None: d for 'constant', else ⌈d̄/2⌉."""
     certificate: str | None = None
-    """A ``CERTIFICATE_NAMES`` entry: its set E tightens the QP and measures containment."""
+    """A ``workbench.certificates.CERTIFICATE_NAMES`` entry: E tightens the QP, measures containment."""
     certificate_disturbance: str | None = None
     """Disturbance model the certificate is built for (None: ``scenario.disturbance_model``)."""
     x_tighten: tuple[float, ...] | None = None
@@ -133,29 +133,19 @@ class SimResult:
         return self.frame[[prefix + n for n in STATE_NAMES]].to_numpy()
 
 
-#: Certificate names Tube-MPC accepts (the certificates package's constructions).
-CERTIFICATE_NAMES = ("box-iteration", "lyapunov-paper", "lyapunov-covariance", "lmi-trace",
-                     "lmi-logdet")
-
-
 @lru_cache(maxsize=64)
 def tube_certificate(scenario: Scenario, name: str, disturbance: str | None = None,
                      q_scale: float = 1.0, r_scale: float = 1.0) -> Any:
-    """The named certificate for e⁺ = (A − BK)e + w, w ∈ W, with K the *ancillary* gain in use.
+    """The named, independently verified certificate (``workbench.certificates.certify``) for
+    e⁺ = (A − BK)e + w, w ∈ W, with K the *ancillary* gain in use (the design's K by default).
 
     W is the disturbance model ``disturbance`` (default: the scenario's). Cached per process:
-    it depends on the design and W only, so the seed is dropped from the key. The result
-    carries its independent verification (``Certificate.verified``).
+    it depends on the design and W only, so the seed is dropped from the key.
     """
     if scenario.seed != 0:
         return tube_certificate(scenario.replace(seed=0), name, disturbance, q_scale, r_scale)
-    if name not in CERTIFICATE_NAMES:
-        raise ValueError(f"SimOptions.certificate: {name!r} is not one of {list(CERTIFICATE_NAMES)}")
     try:
-        from .certificates.box_iteration import box_iteration
-        from .certificates.lmi import lmi_certificate
-        from .certificates.lyapunov import lyapunov_ellipsoid
-        from .certificates.verify import verify_rpi
+        from .certificates import CERTIFICATE_NAMES, certify
         from .disturbances import disturbance_set
     except ImportError as exc:
         raise ValueError("SimOptions.certificate needs the certificates package, which is not "
@@ -163,46 +153,28 @@ def tube_certificate(scenario: Scenario, name: str, disturbance: str | None = No
     from .mpc import ancillary_gain
     from .synthesis import design
 
+    if name not in CERTIFICATE_NAMES:
+        raise ValueError(f"SimOptions.certificate: {name!r} is not one of {list(CERTIFICATE_NAMES)}")
     d = design(scenario)
     A_cl = np.asarray(d.A) - np.asarray(d.B) @ ancillary_gain(d, q_scale, r_scale)
-    model = disturbance or scenario.disturbance_model
-    W = disturbance_set(model, scenario, d).set
-    build = {
-        "box-iteration": lambda: box_iteration(A_cl, W, disturbance=model),
-        "lyapunov-paper": lambda: lyapunov_ellipsoid(A_cl, W, "paper", disturbance=model),
-        "lyapunov-covariance": lambda: lyapunov_ellipsoid(A_cl, W, "covariance", disturbance=model),
-        "lmi-trace": lambda: lmi_certificate(A_cl, W, "trace", disturbance=model),
-        "lmi-logdet": lambda: lmi_certificate(A_cl, W, "logdet", disturbance=model),
-    }[name]
-    cert = build()
-    if cert.set is not None and cert.verification is None:
-        cert = cert.with_verification(verify_rpi(cert.set, A_cl, W))
-    return cert
+    model = disturbance_set(disturbance or scenario.disturbance_model, scenario, d)
+    return certify(name, A_cl, model.set, disturbance=model.name)
 
 
 def tightened_bounds(scenario: Scenario, E: Any, K: np.ndarray) -> dict[str, np.ndarray]:
-    """X ⊖ E and U ⊖ KE for the scenario's boxes, by support functions (exact for boxes):
+    """X ⊖ E and U ⊖ (−K)E for the scenario's boxes (``workbench.tightening.tighten``, support
+    functions: x_max,i − h_E(e_i), x_min,i + h_E(−e_i), u_max,j − h_E(−Kᵀe_j), u_min,j + h_E(Kᵀe_j)).
 
-        x_max,i − h_E(e_i),  x_min,i + h_E(−e_i),  u_max,j − h_E(Kᵀe_j),  u_min,j + h_E(−Kᵀe_j).
-
-    Raises ``ValueError`` naming the first emptied constraint (the tube does not fit).
+    ``K`` is the ancillary gain actually applied. Raises a ``ValueError`` (``TighteningError``)
+    naming the first constraint the tube empties.
     """
-    from .state import INPUT_NAMES
+    from types import SimpleNamespace
 
-    K = np.asarray(K, float)
-    eye = np.eye(NX)
-    hx = np.asarray(E.support(np.vstack([eye, -eye])), float)
-    hu = np.asarray(E.support(np.vstack([K, -K])), float)
-    b = {"x_min": np.array(scenario.x_min) + hx[NX:], "x_max": np.array(scenario.x_max) - hx[:NX],
-         "u_min": np.array(scenario.u_min) + hu[NU:], "u_max": np.array(scenario.u_max) - hu[:NU]}
-    for lo, hi, names in (("u_min", "u_max", INPUT_NAMES), ("x_min", "x_max", STATE_NAMES)):
-        bad = np.flatnonzero(~(b[lo] < b[hi]))
-        if bad.size:
-            i = int(bad[0])
-            raise ValueError(f"tightening: the tube leaves nothing of {names[i]} "
-                             f"([{b[lo][i]:.4g}, {b[hi][i]:.4g}] after X ⊖ E, U ⊖ KE); choose a "
-                             "smaller certificate or disturbance model, or shrink the delay bound")
-    return b
+    from .tightening import tighten
+
+    t = tighten(scenario, SimpleNamespace(K=np.asarray(K, float)), E)
+    return {"x_min": np.array(t.x_min), "x_max": np.array(t.x_max),
+            "u_min": np.array(t.u_min), "u_max": np.array(t.u_max)}
 
 
 def tube_setup(scenario: Scenario, options: SimOptions) -> TubeSetup | None:
@@ -439,6 +411,6 @@ def simulate(scenario: Scenario, options: SimOptions | None = None, **overrides:
 
 
 __all__ = [
-    "CERTIFICATE_NAMES", "PREDICTORS", "SimOptions", "SimResult", "TubeSetup", "sample_set",
+    "PREDICTORS", "SimOptions", "SimResult", "TubeSetup", "sample_set",
     "simulate", "simulate_many", "tightened_bounds", "tube_certificate", "tube_setup",
 ]
