@@ -82,6 +82,8 @@ def test_rakovic_2005_example_eq15(eps, s_expected):
     assert np.all(hF >= hFs - 1e-12)
     assert np.allclose(hF, hFs / (1 - alpha))
     assert np.all(hF <= hFs + eps * np.abs(D).sum(axis=1) + 1e-12)
+    assert np.all(hF <= rep["relative_bound"] * hFs + 1e-12)  # F ⊆ (1 + ε/M)·F_s ⊆ (1 + ε/M)·F∞
+    print(f"Rakovic eq. (15): eps = {eps:g}: s = {s}, alpha = {alpha:.4e}, M(s) = {M:.4f}")
     # boundary points of F under every vertex of W stay in F (judged by the zonotope LP gauge)
     P = F.support_point(np.random.default_rng(1).standard_normal((50, 2)))
     succ = (P @ RAKOVIC_A.T)[:, None, :] + RAKOVIC_W.vertices()[None, :, :]

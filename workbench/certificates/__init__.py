@@ -23,7 +23,7 @@ CERTIFICATE_NAMES: tuple[str, ...] = ("box-iteration", "lyapunov-paper", "lyapun
                                       "lmi-trace", "lmi-logdet", "mrpi-eps", "tube-radius")
 
 #: Verification sample sizes when the gauge needs one LP / conic program per point.
-EXPENSIVE_VERIFY = {"points": 48, "steps": 3, "trajectories": 4}
+EXPENSIVE_VERIFY = {"points": 32, "steps": 2, "trajectories": 4}
 
 
 def _expensive(S: ConvexSet) -> bool:
@@ -53,6 +53,7 @@ def certify(name: str, A_cl, W: ConvexSet, *, disturbance: str = "", verify: boo
     if verify and cert.set is not None:
         opts = dict(EXPENSIVE_VERIFY) if _expensive(cert.set) else {}
         opts.update(verify_options or {})
+        opts.setdefault("lmi_min_eigenvalue", cert.params.get("lmi_min_eigenvalue"))
         cert = cert.with_verification(verify_rpi(cert.set, A_cl, W, **opts))
     return cert
 

@@ -223,7 +223,8 @@ def lmi_certificate(A_cl: np.ndarray, W: ConvexSet, objective: str = "logdet", *
               "solver": kw.get("solver", "CLARABEL"), "formulation": form, "solves": res.solves,
               "objective_value": res.objective, "lmi_min_eigenvalue": res.lmi_min_eigenvalue,
               "scaling": "covariance-form error size"}
-    if kw.get("solver") == "SCS":
-        params["solver_options"] = dict(SCS_OPTIONS)
+    params["solver_options"] = dict(SCS_OPTIONS) if kw.get("solver") == "SCS" else "Clarabel defaults"
+    params["line_search"] = "fixed" if kw.get("lam") is not None else \
+        f"grid {kw.get('grid', 7)} on (rho^2, 1) + {kw.get('refine', 6)} golden-section steps"
     return Certificate(f"lmi-{objective}", E, heuristic=False, params=params, status=res.status,
                        compute_time=time.perf_counter() - t0, disturbance=disturbance)

@@ -88,7 +88,8 @@ def mrpi_outer(A_cl: np.ndarray, W: ConvexSet, eps: float = 1e-3, *, s_max: int 
         F = Zonotope(G=gens)
     else:
         F = MinkowskiSum([Ellipsoid(Q=scale**2 * P @ Q @ P.T) for P in stack])
-    report.update(s=s, alpha=alpha, M=M, generators=(F.n_generators if isinstance(F, Zonotope) else None),
+    # F ⊆ F_s ⊕ εB∞ and F = F_s/(1 − α) ⊆ (1 + ε/M)·F_s ⊆ (1 + ε/M)·F∞ (α ≤ ε/(ε + M))
+    report.update(s=s, alpha=alpha, M=M, scale=scale, relative_bound=1.0 + eps / M, generators=(F.n_generators if isinstance(F, Zonotope) else None),
                   terms=s, rho=rho)
     return F, report
 

@@ -64,7 +64,8 @@ def certificates_table(scenario: Scenario, certificates=CERTIFICATE_NAMES, distu
                 continue
             v = cert.verification
             row.update(exists=cert.exists,
-                       label=("heuristic" if cert.heuristic else "rigorous") + (", verified RPI" if cert.verified else ""),
+                       label=("no set" if not cert.exists else
+                              ("heuristic" if cert.heuristic else "rigorous") + (", verified RPI" if cert.verified else "")),
                        verified=cert.verified, status=cert.status)
             if cert.set is not None:
                 row.update(group_extents(cert.set.extents()))
