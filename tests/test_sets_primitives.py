@@ -154,3 +154,25 @@ def test_bad_input_raises_value_errors():
         Ellipsoid(Q=[[1.0, 0.0], [0.0, -1.0]])
     with pytest.raises(ValueError, match="directions"):
         Box.symmetric([1.0, 1.0]).support(np.ones(3))
+
+
+@settings(max_examples=15, deadline=None)
+@given(S=sets(), eta=vec(3))
+def test_cvxpy_constraints_reproduce_the_support_function(S, eta):
+    """max ηᵀx over the cvxpy constraints equals the closed-form support (an independent solver path)."""
+    x = cp.Variable(3)
+    prob = cp.Problem(cp.Maximize(eta @ x), S.constraints(x))
+    prob.solve(solver=cp.CLARABEL)
+    assert prob.status == "optimal"
+    assert prob.value == pytest.approx(S.support(eta), rel=1e-6, abs=1e-6)
+
+
+def test_scaled_and_translated_sets_keep_their_type_and_support():
+    rng = np.random.default_rng(7)
+    D = rng.standard_normal((20, 2))
+    for S in (Box.symmetric([1.0, 2.0], [0.5, 0.0]), Ellipsoid(c=[1.0, 1.0], Q=np.diag([1.0, 3.0])),
+              Zonotope(c=[0.0, 1.0], G=[[1.0, 0.3], [0.2, 1.0]])):
+        T = S.scaled(2.0).translate([1.0, -1.0])
+        assert type(T) is type(S)
+        expected = 2.0 * (S.support(D) - D @ S.center) + D @ (S.center + np.array([1.0, -1.0]))
+        assert np.allclose(T.support(D), expected)
