@@ -27,7 +27,8 @@ def as_directions(directions: np.ndarray, dim: int) -> tuple[np.ndarray, bool]:
 
 
 def _unsqueeze(values: np.ndarray, single: bool):
-    return values[0].item() if single and values.ndim == 1 else (values[0] if single else values)
+    """(k,) values, or a float when a single direction / point was given."""
+    return float(values[0]) if single else values
 
 
 class ConvexSet(ABC):
@@ -128,7 +129,7 @@ class ConvexSet(ABC):
 
 
 class LinearImage(ConvexSet):
-    """M·S for an m×n matrix M: h(η) = h_S(Mᵀη); membership by a cvxpy feasibility problem."""
+    """M·S for an m×n matrix M: h(η) = h_S(Mᵀη); gauge by the generic conic program."""
 
     def __init__(self, base: ConvexSet, M: np.ndarray):
         M = np.atleast_2d(np.asarray(M, dtype=float))
