@@ -146,3 +146,16 @@ def test_every_verified_certificate_passes_an_independent_interior_sampling_chec
         X = np.vstack([X, P[:100]])
         Wv = RAKOVIC_W.vertices()[rng.integers(0, 4, len(X))]
         assert np.all(cert.set.contains(X @ RAKOVIC_A.T + Wv, tol=1e-6)), name
+
+
+def test_bad_inputs_raise_clear_value_errors():
+    with pytest.raises(ValueError, match="dimension"):
+        certify("mrpi-eps", RAKOVIC_A, Box.symmetric([1.0, 1.0, 1.0]))
+    with pytest.raises(ValueError, match="not one of"):
+        certify("polytope-magic", RAKOVIC_A, RAKOVIC_W)
+    with pytest.raises(ValueError, match="Schur"):
+        tube_radius(np.array([[1.5]]), Box.symmetric([1.0]))
+    with pytest.raises(ValueError, match="eps"):
+        mrpi_outer(RAKOVIC_A, RAKOVIC_W, eps=0.0)
+    unstable = box_iteration(np.array([[1.5]]), Box.symmetric([1.0]))
+    assert unstable.set is None and "does not converge" in unstable.status

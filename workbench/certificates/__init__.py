@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from ..disturbances import DisturbanceModel, disturbance_set
 from ..scenario import Scenario
 from ..sets import ConvexSet, Ellipsoid, Zonotope
@@ -33,6 +35,11 @@ def _expensive(S: ConvexSet) -> bool:
 
 def build(name: str, A_cl, W: ConvexSet, *, disturbance: str = "", **options: Any) -> Certificate:
     """The named construction for an explicit A_cl and W (no verification)."""
+    shape = np.shape(A_cl)
+    if len(shape) != 2 or shape[0] != shape[1]:
+        raise ValueError(f"A_cl must be a square matrix, got shape {shape}")
+    if W.dim != shape[0]:
+        raise ValueError(f"the disturbance set has dimension {W.dim} but A_cl is {shape[0]}x{shape[0]}")
     if name == "box-iteration":
         return box_iteration(A_cl, W, disturbance=disturbance, **options)
     if name in ("lyapunov-paper", "lyapunov-covariance"):

@@ -38,6 +38,8 @@ def tube_radius(A_cl: np.ndarray, W: ConvexSet, *, eps: float = 1e-3, disturbanc
     t0 = time.perf_counter()
     A = np.asarray(A_cl, float)
     rho = spectral_radius(A)
+    if rho >= 1.0:
+        raise ValueError(f"tube_radius: A_cl is not Schur (rho = {rho:.6f} >= 1); no finite tube exists")
     w_inf = float(np.max(np.abs(np.vstack(W.interval_hull()))))
     heuristic = w_inf / (1.0 - rho)
     total, peak = power_norm_sums(A)
