@@ -176,3 +176,17 @@ def test_scaled_and_translated_sets_keep_their_type_and_support():
         assert type(T) is type(S)
         expected = 2.0 * (S.support(D) - D @ S.center) + D @ (S.center + np.array([1.0, -1.0]))
         assert np.allclose(T.support(D), expected)
+
+
+def test_projection_and_outline_for_plots():
+    E = Ellipsoid(Q=np.diag([1.0, 4.0, 9.0]))
+    P = E.project((0, 2))
+    assert isinstance(P, Ellipsoid) and np.allclose(P.Q, np.diag([1.0, 9.0]))
+    pts = P.outline(64)
+    assert pts.shape == (64, 2) and np.allclose(P.gauge(pts), 1.0)
+    Z = Zonotope(G=np.random.default_rng(0).standard_normal((12, 30))).project((0, 1))
+    ang = np.linspace(0, 2 * np.pi, 16, endpoint=False)
+    outer = HPolytope.outer_from_support(Z, np.c_[np.cos(ang), np.sin(ang)])
+    assert np.all(outer.contains(Z.outline(32), tol=1e-9))
+    with pytest.raises(ValueError, match="2-D"):
+        E.outline()

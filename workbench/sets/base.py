@@ -123,6 +123,24 @@ class ConvexSet(ABC):
         """S + t."""
         return MinkowskiSum([self], offset=t)
 
+    def project(self, coords: Sequence[int]) -> "ConvexSet":
+        """The projection onto the given coordinates (a linear image by a selector matrix)."""
+        idx = list(coords)
+        if not idx or min(idx) < 0 or max(idx) >= self.dim:
+            raise ValueError(f"project: coordinates must lie in [0, {self.dim}), got {idx}")
+        return self.linear_map(np.eye(self.dim)[idx])
+
+    def outline(self, k: int = 256) -> np.ndarray:
+        """Boundary points of a 2-D set in k evenly spaced directions, in angular order (for plots).
+
+        Their convex hull is an inner approximation; ``HPolytope.outer_from_support`` with the
+        same directions is the matching outer one.
+        """
+        if self.dim != 2:
+            raise ValueError(f"outline: needs a 2-D set (use project((i, j)) first), got dimension {self.dim}")
+        ang = np.linspace(0.0, 2.0 * np.pi, k, endpoint=False)
+        return self.support_point(np.c_[np.cos(ang), np.sin(ang)])
+
     def _check_dim(self, other: "ConvexSet") -> None:
         if other.dim != self.dim:
             raise ValueError(f"dimension mismatch: {self.dim} vs {other.dim}")
