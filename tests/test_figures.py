@@ -5,6 +5,7 @@ import matplotlib
 matplotlib.use("Agg")
 
 import numpy as np  # noqa: E402
+import pytest  # noqa: E402
 
 from workbench.cases import run_cases  # noqa: E402
 from workbench.figures import fig1b, position_bound, write_paper_figures  # noqa: E402
@@ -27,9 +28,10 @@ def test_paper_figures_are_written(tmp_path):
     fig = fig1b(results["tube_random"], E)
     levels = sorted(round(line.get_ydata()[0], 6) for line in fig.axes[0].lines
                     if len(set(line.get_ydata())) == 1)
-    assert 5.0 in levels and 3.0668 in levels
+    assert 5.0 in levels and 3.0668 in levels and round(np.sqrt(3.0), 6) in levels
 
 
+@pytest.mark.slow  # computes the real certificates (mRPI, verification): ~13 s on 2 cores
 def test_reproduce_writes_figures_and_machine_readable_tables(tmp_path, capsys):
     import json
 

@@ -207,7 +207,9 @@ def ablation_variants(scenario: Scenario, certified: dict | None = None
     if certified:
         label = (f"certified tube: {certified.get('certificate')} for W = "
                  f"{certified.get('certificate_disturbance') or scenario.disturbance_model}")
-        extra = ((label, base, tube.replace(**certified)),)
+        extra = ((label, base, tube.replace(**certified)),
+                 (label + f", with additive '{w}' disturbance", base.replace(disturbance=w),
+                  tube.replace(disturbance=w, **certified)))
     return extra + (
         ("as stated: LQR ancillary gain, no active constraint", base, tube),
         ("ancillary gain from 10 Q (stiffer error feedback)", base,
@@ -254,6 +256,7 @@ def ablation(scenario: Scenario, variants=None, progress: Progress = None,
         row["impro max roll %"] = improvement(nom.metrics["max_roll"], tube.metrics["max_roll"])
         row["effort ratio tube/nom"] = tube.metrics["rms_effort"] / nom.metrics["rms_effort"]
         row["tube failed solves"] = tube.metrics["failed_solves"]
+        row["tube steps with x - x_nom in E"] = tube.metrics["contained_fraction"]
         rows.append(row)
         if progress:
             progress(label)

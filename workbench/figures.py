@@ -4,8 +4,8 @@ Fig. 1a  Tube-MPC under random delay: positions (solid) and velocities (dashed) 
          angles and rates on the right (deg, deg/s), nominal trajectory dotted.
 Fig. 1b  Deviation norms against the bounds: ‖p − p_ref‖₂ and ‖Θ − Θ_ref‖₂ (the paper's
          "translational/rotational error"), the deviation ‖e_p‖₂, ‖e_Θ‖₂ of e = x − x_nom,
-         the paper's heuristic radius 3.0668 and, when a certified set E is given, its bound
-         max_{e∈E} ‖e_p‖₂ ≤ ‖interval-hull half-widths of E on p‖₂.
+         the paper's heuristic radius 3.0668 and, when a certified set E is given, its bounds
+         max_{e∈E} ‖e_p‖₂ ≤ ‖half-widths of E on p‖₂ and the same on Θ.
 Fig. 2   Delay-free nominal MPC (the baseline).
 Fig. 3   Nominal MPC under the constant two-step delay, with the baseline dashed for contrast.
 """
@@ -77,6 +77,11 @@ def position_bound(E: Any) -> float:
     return float(np.linalg.norm(np.asarray(E.extents())[POS]))
 
 
+def attitude_bound(E: Any) -> float:
+    """An upper bound on max_{e ∈ E} ‖e_Θ‖₂: the 2-norm of E's half-widths on Θ (rad)."""
+    return float(np.linalg.norm(np.asarray(E.extents())[ATT]))
+
+
 def fig1b(tube: SimResult, E: Any = None, radius: float = PAPER_TUBE_RADIUS) -> plt.Figure:
     t = tube.frame["time"].to_numpy()
     X, Xn = tube.states(), tube.states("nom_")
@@ -93,7 +98,9 @@ def fig1b(tube: SimResult, E: Any = None, radius: float = PAPER_TUBE_RADIUS) -> 
                 ls=":", label="‖Θ − Θ_nom‖ (rad)")
     ax.axhline(radius, color="red", ls="--", label=f"paper's heuristic radius {radius:g}")
     if E is not None:
-        ax.axhline(position_bound(E), color="darkred", ls="-.", label="certified bound on ‖e_p‖")
+        ax.axhline(position_bound(E), color="darkred", ls="-.", label="certified bound on ‖e_p‖ (m)")
+        ax.axhline(attitude_bound(E), color="saddlebrown", ls="-.",
+                   label="certified bound on ‖e_Θ‖ (rad)")
     entry = tube.metrics.get("entry_time", float("nan"))
     if np.isfinite(entry):
         ax.axvline(entry, color="gray", lw=0.8)
@@ -145,4 +152,5 @@ def write_paper_figures(results: dict[str, SimResult], out_dir: Path, E: Any = N
     return paths
 
 
-__all__ = ["fig1a", "fig1b", "fig2", "fig3", "position_bound", "save", "write_paper_figures"]
+__all__ = ["attitude_bound", "fig1a", "fig1b", "fig2", "fig3", "position_bound", "save",
+           "write_paper_figures"]
