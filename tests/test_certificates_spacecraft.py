@@ -12,7 +12,7 @@ Findings stated as tests (paper box W, upper ends of the printed ranges, angles 
 import numpy as np
 import pytest
 
-from workbench.certificates import CERTIFICATE_NAMES, compute_certificate, verify_rpi
+from workbench.certificates import CERTIFICATE_NAMES, compute_certificate
 from workbench.disturbances import disturbance_set
 
 

@@ -13,6 +13,7 @@ import numpy as np
 from ..disturbances import DisturbanceModel, disturbance_set
 from ..scenario import Scenario
 from ..sets import ConvexSet, Ellipsoid, Zonotope
+from ..synthesis import spectral_radius
 from .base import Certificate, Verification
 from .box_iteration import box_iteration
 from .lmi import lmi_certificate, rpi_ellipsoid_lmi
@@ -57,6 +58,7 @@ def certify(name: str, A_cl, W: ConvexSet, *, disturbance: str = "", verify: boo
             verify_options: dict | None = None, **options: Any) -> Certificate:
     """Build the named certificate and, when it has a set, verify it independently."""
     cert = build(name, A_cl, W, disturbance=disturbance, **options)
+    cert.params.setdefault("rho", spectral_radius(np.asarray(A_cl, float)))
     if verify and cert.set is not None:
         opts = dict(EXPENSIVE_VERIFY) if _expensive(cert.set) else {}
         opts.update(verify_options or {})

@@ -15,7 +15,6 @@ RPI set for the lifted W being RPI for W; for zonotopes the inner box δB is the
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np

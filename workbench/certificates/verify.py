@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..sets import Box, ConvexSet, Ellipsoid, Zonotope
+from ..sets import Box, ConvexSet, Zonotope
 from .base import Verification
 
 

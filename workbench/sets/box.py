@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import math
 
-import cvxpy as cp
 import numpy as np
 
 from .base import ConvexSet

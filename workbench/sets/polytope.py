@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import math
 
-import cvxpy as cp
 import numpy as np
 import scipy.optimize
 import scipy.spatial
