@@ -66,14 +66,14 @@ class Zonotope(ConvexSet):
         # simplex basis stays n×n however many generators there are (the min-t form needs 2m rows)
         cost = np.zeros(m + 1)
         cost[-1] = -1.0
-        bounds = [(-1.0, 1.0)] * m + [(0.0, None)]
+        bounds = np.vstack([np.tile([-1.0, 1.0], (m, 1)), [0.0, np.inf]])
         for k, x in enumerate(X):
             d = x - self.center
             if not np.any(d):
                 out[k] = 0.0
                 continue
             res = scipy.optimize.linprog(cost, A_eq=np.hstack([self.G, -d[:, None]]), b_eq=np.zeros(n),
-                                         bounds=bounds, method="highs")
+                                         bounds=bounds, method="highs-ds", options={"presolve": False})
             if res.status == 3:
                 out[k] = 0.0
             elif res.status == 0:
