@@ -178,3 +178,19 @@ def test_bad_input_is_a_clear_error(paper):
     with pytest.raises(ValueError, match="variant"):
         TubeController(None, np.zeros((6, 12)), np.zeros(6), np.zeros(6), np.zeros(12), None, 0,
                        variant="loose")
+
+
+def test_msr_tube_with_a_sets_ellipsoid_in_closed_loop():
+    """The sets package's Ellipsoid plugs into the MSR QP; unconstrained it is still u = −Kx."""
+    from workbench.sets import Ellipsoid
+
+    s = Scenario(N=15)
+    d = design(s)
+    E = Ellipsoid(Q=np.diag([0.5] * 6 + [1e-3] * 6))
+    ctrl = build_controller(s, kind="tube", variant="msr", tube_set=E)
+    x = np.array(s.x0)
+    for _ in range(3):
+        out = ctrl.command(x)
+        assert out.status == "optimal" and E.contains(x - out.x_nom, tol=1e-7)
+        np.testing.assert_allclose(out.u, -d.K @ x, rtol=1e-4, atol=1e-5)
+        x = d.A @ x + d.B @ out.u
