@@ -105,6 +105,12 @@ def lyapunov_readings(A_cl: np.ndarray, wbar: np.ndarray, form: str) -> dict[str
     return {"extent": np.array([ext[sl].max() for sl in GROUPS.values()]), "axis": axis}
 
 
+def _best_ratio(row) -> float:
+    """workbench/paper at whichever end of the w̄ range is closer to the printed value."""
+    lo, hi = row.workbench_lower / row.paper, row.workbench_upper / row.paper
+    return lo if abs(math.log(lo)) <= abs(math.log(hi)) else hi
+
+
 def _fmt_range(a: float, b: float) -> str:
     lo, hi = min(a, b), max(a, b)
     return f"{lo:.3g}" if math.isclose(lo, hi, rel_tol=5e-3) else f"{lo:.3g}–{hi:.3g}"
@@ -146,16 +152,22 @@ def table1(scenario: Scenario, design=None) -> pd.DataFrame:
     df = pd.DataFrame(rows)
     sb = df[df["_key"].notna()]
     worst = sb.groupby("_key")["_err"].max()
-    best = worst.idxmin()
+    best = worst.idxmin()  # the reading whose worst group is closest to the print
     for key, err in worst.items():
         form, unit, reading = key
         what = ("P = A_cl^T P A_cl + W (as printed)" if form == "paper" else "P = A_cl P A_cl^T + W (covariance)")
         how = ("principal semi-axes sqrt(lambda_i(P)) grouped by eigenvector" if reading == "axis"
                else "per-coordinate half-widths sqrt(P_ii)")
+        sel = sb[sb["_key"] == key]
+        ratios = ", ".join(f"{r.subsystem} x{_best_ratio(r):.3g}" for r in sel.itertuples())
         tag = "closest reading" if key == best else "alternative reading"
-        note = (f"{tag}: {what}, {how}, wbar at both ends of the printed ranges; worst factor to the paper "
-                f"exp(|log ratio|) = {math.exp(err):.3g}. A heuristic (not RPI, see certificates); residual "
-                "differences come from the unstated Q (our A_cl is calibrated to the poles only)")
+        note = (f"{tag}: {what}, {how}; workbench/paper at the better end of each wbar range: {ratios}. "
+                "Heuristic: not RPI (see the certificates table)")
+        if form == "covariance":
+            note += ("; same spectrum as the paper form with position<->velocity and attitude<->rate "
+                     "swapped, i.e. the numbers in the physically sensible places")
+        if key == best:
+            note += "; remaining gaps are plausibly the unstated Q (A_cl is calibrated to the poles only)"
         df.loc[df["_key"] == key, "note"] = note
     # the rigorous extent for the same (upper, deg) box, beside the printed numbers
     from . import certify as _certify
