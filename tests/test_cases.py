@@ -63,3 +63,14 @@ def test_ablation_names_what_makes_them_differ():
     gap = df["max |u_tube - u_nom|"]
     assert gap["as stated"] < 1e-6 and gap["disturbance only"] < 1e-6
     assert gap["other gain"] > 1e-2 and gap["active input box"] > 1.0
+
+
+def test_text_claims_are_computed_from_the_runs(results):
+    from workbench.cases import text_claims
+
+    t = text_claims(results).set_index("claim (paper)")
+    fig3 = t.loc[f"Fig. 3: roll and pitch peaks under a {SHORT.delay_constant}-step delay"]
+    assert f"{results['nominal_delay'].metrics['max_roll']:.3g}" in fig3["workbench"]
+    assert "pitch's maximum is its initial value 0.06" in fig3["note"]
+    assert "no certified set" in t.loc["Fig. 1a: the state remains inside the certified tube",
+                                       "workbench"]

@@ -182,6 +182,54 @@ def table3(results: dict[str, SimResult]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def text_claims(results: dict[str, SimResult]) -> pd.DataFrame:
+    """The quantitative claims of Sec. VIII (figures and text) beside what the data shows."""
+    b, nd, tr, nr = (results[k] for k in ("baseline", "nominal_delay", "tube_random",
+                                          "nominal_random"))
+    rows = []
+
+    def add(claim: str, paper: str, wb: str, note: str) -> None:
+        rows.append({"claim (paper)": claim, "paper": paper, "workbench": wb, "note": note})
+
+    add("Fig. 1b: ||p - p_ref|| enters the radius 3.0668 and stays", "t ~ 200 s",
+        f"tube {tr.metrics['entry_time']:g} s, nominal (same d_k) {nr.metrics['entry_time']:g} s, "
+        f"delay-free {b.metrics['entry_time']:g} s",
+        "set by the translational poles 0.9639 +/- 0.0182i (calibrated) and |p0| = 65 m; the "
+        "tube's tightened force box slows the approach when it is active")
+    X = tr.states() - np.array(tr.scenario.x_ref)
+    ratio = np.max(np.linalg.norm(X[:, 6:9], axis=1)) / np.max(np.linalg.norm(X[:, 0:3], axis=1))
+    add("Fig. 1b: rotational deviations an order of magnitude smaller", "<= 0.1",
+        f"max ||Theta|| / max ||p|| = {ratio:.2g}", "rad against m: a units-dependent comparison")
+    x0 = np.abs(b.states()[0, 6:9])
+    parts = []
+    for i, a in enumerate(("roll", "pitch")):
+        peak = nd.metrics[f"max_{a}"]
+        if abs(peak - x0[i]) < 1e-12:
+            parts.append(f"{a}'s maximum is its initial value {x0[i]:g} rad")
+        else:
+            parts.append(f"{a} overshoots to {peak:.3g} rad (delay-free {b.metrics[f'max_{a}']:.3g})")
+    above = nd.metrics["max_roll"] > 0.10 or nd.metrics["max_pitch"] > 0.10
+    add(f"Fig. 3: roll and pitch peaks under a {nd.scenario.delay_constant}-step delay", "> 0.10 rad",
+        f"max roll {nd.metrics['max_roll']:.3g}, max pitch {nd.metrics['max_pitch']:.3g} rad",
+        "; ".join(parts) + ("; above 0.10 as in the paper" if above else
+                            "; both stay below 0.10 rad with the stated parameters"))
+    impro = [improvement(nr.metrics[f"max_{a}"], tr.metrics[f"max_{a}"]) for a in ATTITUDE_AXES]
+    add("Sec. VIII-C: the tube reduces the transient peaks", "by 10-15 %",
+        ", ".join(f"{a} {v:+.1f} %" for a, v in zip(ATTITUDE_AXES, impro)),
+        "same delay realisation; " + _tube_reason(tr, nr).split(" because ")[0])
+    add("Sec. VIII-C: steady-state offsets eliminated for both", "~0",
+        f"attitude {nr.metrics['ss_att_error']:.2g} / {tr.metrics['ss_att_error']:.2g} rad, position "
+        f"{nr.metrics['ss_pos_error']:.2g} / {tr.metrics['ss_pos_error']:.2g} m (nominal / tube)",
+        f"max over the last 10 % of the {len(tr.frame) - 1} x {tr.scenario.Ts:g} s run; the "
+        f"slowest closed-loop pole is {tr.scenario.pole_translation[0]:g} per sample, so position "
+        "converges last")
+    c = tr.metrics["contained_fraction"]
+    add("Fig. 1a: the state remains inside the certified tube", "always",
+        "no certified set used" if not np.isfinite(c) else f"{100 * c:.0f} % of steps",
+        tr.notes[0] if tr.notes else "")
+    return pd.DataFrame(rows)
+
+
 def summary_table(results: dict[str, SimResult], labels: dict[str, str] | None = None) -> pd.DataFrame:
     """Every metric of every case, one row per case (for the report and the studies)."""
     rows = []
@@ -298,5 +346,5 @@ def relinearization_table(scenario: Scenario, controller: str = "tube",
 __all__ = [
     "BenchmarkCase", "PAPER_EFFORT", "PAPER_PEAKS", "PAPER_TABLE3", "ablation",
     "RELINEARIZATION_VARIANTS", "ablation_variants", "input_gap", "paper_cases",
-    "relinearization_table", "run_cases", "summary_table", "table3",
+    "relinearization_table", "run_cases", "summary_table", "table3", "text_claims",
 ]

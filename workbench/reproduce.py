@@ -141,7 +141,7 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
         tables["Tube-MPC certificate: candidates"] = candidates
 
     from .cases import (ablation, paper_cases, relinearization_table, run_cases, summary_table,
-                        table3)
+                        table3, text_claims)
     from .simulate import SimOptions
 
     tube_opts = SimOptions(controller="tube", **(chosen or {}))
@@ -149,6 +149,7 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
     results = part("benchmark cases", lambda: run_cases(scenario, cases))
     if results:
         tables["Table III: attitude tracking and control effort"] = table3(results)
+        tables["Sec. VIII claims beside the data"] = text_claims(results)
         tables["All metrics per case"] = summary_table(results, {c.key: c.label for c in cases})
     if ablate:
         def _ablation():
