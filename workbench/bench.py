@@ -84,11 +84,12 @@ def _stats_ms(times: list[float] | np.ndarray) -> dict[str, float]:
             "max_ms": float(t.max())}
 
 
-def _quiet() -> Any:
-    ctx = warnings.catch_warnings()
-    ctx.__enter__()
-    warnings.simplefilter("ignore")
-    return ctx
+@contextmanager
+def _quiet() -> Iterator[None]:
+    """Solver and cvxpy warnings off (statuses are checked instead)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        yield
 
 
 # ---------------------------------------------------------------------- direct solver paths
@@ -317,11 +318,8 @@ class WorkbenchPath:
         self.qp.set_bounds(**b)
 
     def solve(self, x_init):
-        ctx = _quiet()
-        try:
+        with _quiet():
             r = self.qp.solve(x_init)
-        finally:
-            ctx.__exit__(None, None, None)
         return np.asarray(r.u), r.ok
 
 
@@ -533,20 +531,21 @@ def bench_certificates(scenario, cfg: BenchConfig | None = None) -> pd.DataFrame
     for model in models:
         W = disturbance_set(model, scenario).set
         for name, fn in methods:
+            params: dict = {}
             t = time.perf_counter()
-            ctx = _quiet()
             try:
-                cert = fn(A_cl, W)
+                with _quiet():
+                    cert = fn(A_cl, W)
                 note = f"status {getattr(cert, 'status', '?')}"
                 params = getattr(cert, "params", {}) or {}
                 if "solves" in params:
-                    note += f"; {params['solves']} SDP solves (multiplier search), λ = {params.get('lambda', float('nan')):.4f}"
+                    note += (f"; {params['solves']} SDP solves (multiplier search), "
+                             f"λ = {params.get('lambda', float('nan')):.4f}")
             except Exception as exc:  # noqa: BLE001 - a failing certificate is a row
                 note = f"error: {type(exc).__name__}: {exc}"[:160]
-            finally:
-                ctx.__exit__(None, None, None)
             rows.append({"section": "certificates", "case": name, "path": f"W = {model}",
-                         "n": 1, "median_ms": (time.perf_counter() - t) * 1e3, "note": note})
+                         "n": 1, "median_ms": (time.perf_counter() - t) * 1e3, "note": note,
+                         "solves": float(params.get("solves", float("nan")))})
     return pd.DataFrame(rows)
 
 
@@ -594,11 +593,8 @@ def bench_loop(scenario, cfg: BenchConfig) -> pd.DataFrame:
             for _ in range(cfg.loop_repeats):
                 with _instrumented() as acc:
                     t = time.perf_counter()
-                    ctx = _quiet()
-                    try:
+                    with _quiet():
                         simulate(scenario, opts)
-                    finally:
-                        ctx.__exit__(None, None, None)
                     totals.append(time.perf_counter() - t)
                 parts.append(dict(acc))
             i = int(np.argsort(totals)[len(totals) // 2])
@@ -615,13 +611,10 @@ def bench_loop(scenario, cfg: BenchConfig) -> pd.DataFrame:
         simulate_many = None
     if simulate_many is not None:
         runs = 4 if cfg.quick else 8
-        ctx = _quiet()
-        try:
+        with _quiet():
             t = time.perf_counter()
             simulate_many(scenario, [tube_opts.replace(solver="fast")] * runs)
             wall = time.perf_counter() - t
-        finally:
-            ctx.__exit__(None, None, None)
         rows.append({"section": "loop", "case": f"tube, {runs} runs in lockstep", "path": "simulate_many",
                      "n": runs, "median_ms": wall / runs * 1e3,
                      "note": "time per run; one batched plant step per sample for all runs "
@@ -703,13 +696,10 @@ def _one_run(args: tuple) -> float:
 
     if proposals:
         _apply_proposals()
-    ctx = _quiet()
-    try:
+    with _quiet():
         t = time.perf_counter()
         simulate(scenario.replace(seed=seed), opts)
         return time.perf_counter() - t
-    finally:
-        ctx.__exit__(None, None, None)
 
 
 def bench_montecarlo(scenario, cfg: BenchConfig) -> pd.DataFrame:
@@ -785,8 +775,13 @@ def targets(df: pd.DataFrame) -> pd.DataFrame:
         0.3, "s", detail=detail)
     cert = df[(df.section == "certificates") & df.case.astype(str).str.startswith("lmi-logdet")
               & (df.path == "W = paper-box")]
-    add("LMI min-volume RPI ellipsoid", float(cert.median_ms.max()) / 1e3
-        if "median_ms" in cert and cert.median_ms.notna().any() else None, 1.0, "s")
+    lmi_t = float(cert.median_ms.max()) / 1e3 if "median_ms" in cert and cert.median_ms.notna().any() else None
+    detail = ""
+    if lmi_t is not None and lmi_t > 1.0 and "solves" in cert and cert.solves.notna().any():
+        n_sdp = int(cert.solves.max())
+        detail = (f"missed by {lmi_t:.2f}x: the multiplier line search solves {n_sdp} SDPs "
+                  f"(cvxpy + Clarabel), {lmi_t / n_sdp * 1e3:.0f} ms each")
+    add("LMI min-volume RPI ellipsoid", lmi_t, 1.0, "s", detail=detail)
     mc = df[(df.section == "montecarlo") & (df.path == "2 worker(s)")]
     mcp = df[(df.section == "montecarlo") & (df.path == "2 worker(s) + proposals")]
     mc_v = float(mc.projected_1000_s.iloc[0]) if len(mc) else None
