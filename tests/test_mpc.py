@@ -194,3 +194,18 @@ def test_msr_tube_with_a_sets_ellipsoid_in_closed_loop():
         assert out.status == "optimal" and E.contains(x - out.x_nom, tol=1e-7)
         np.testing.assert_allclose(out.u, -d.K @ x, rtol=1e-4, atol=1e-5)
         x = d.A @ x + d.B @ out.u
+
+
+def test_parameter_updates_never_recompile(paper):
+    """Model, bounds and x_init are Parameters: cvxpy keeps its one compiled program."""
+    s, _, data = paper
+    mpc = NominalMPC(data, parametric_model=True)
+    x = np.array(s.x0)
+    mpc.solve(x)
+    program = getattr(getattr(mpc.problem, "_cache", None), "param_prog", None)
+    if program is None:
+        pytest.skip("this cvxpy version does not expose its compiled-program cache")
+    mpc.set_model(*relinearizer(s)(x, np.zeros(6)))
+    mpc.set_bounds(u_min=0.5 * data.u_min, u_max=0.5 * data.u_max)
+    assert mpc.solve(0.5 * x).ok
+    assert mpc.problem._cache.param_prog is program

@@ -22,7 +22,7 @@ variable with x − x_nom,0 ∈ E.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Any, Callable, Sequence
+from typing import Any, Callable
 
 import cvxpy as cp
 import numpy as np
