@@ -132,6 +132,7 @@ def test_untightened_tube_equals_nominal_mpc_and_zero_delay_schedules_agree(tmp_
     from workbench.sweep import run_sweep
 
     spec = _tiny(delay_bound.spec(True), name="db-tiny", scenario={"sim_steps": 12},
+                 options={"tighten": False},
                  option_grid={"controller": ["nominal", "tube"], "predictor": ["none"]},
                  points=[{"scenario": {"delay_max": d, "delay_schedule": s, "delay_constant": d}}
                          for d in (0, 2) for s in ("constant", "random")])
@@ -147,6 +148,28 @@ def test_untightened_tube_equals_nominal_mpc_and_zero_delay_schedules_agree(tmp_
                                rtol=1e-12)
     summary = delay_bound.summarise(t)
     assert set(summary["delay_max"]) == {0, 2} and (summary["runs"] == 1).all()
+
+
+def test_the_tube_is_tightened_by_the_verified_certificate_leaving_most_input_authority():
+    from workbench.scenario import Scenario
+    from workbench.studies import delay_bound
+    from workbench.studies.certs import TUBE_CANDIDATES, certificate, tightening, tube_tightening
+
+    s = Scenario(disturbance_model="delay-induced", delay_max=2, delay_schedule="random", sim_steps=12)
+    name, t = tube_tightening(s)
+    fits = {}
+    for c in TUBE_CANDIDATES:
+        cert = certificate(s, c)
+        if cert.verified and cert.set is not None and tightening(s, cert.set).feasible:
+            fits[c] = float(np.max(tightening(s, cert.set).u_consumed))
+    assert fits and name == min(fits, key=fits.get) and np.all(t.u_consumed < 1)
+    tube = delay_bound.job(s, {"controller": "tube", "predictor": "none"})
+    nom = delay_bound.job(s, {"controller": "nominal", "predictor": "none"})
+    assert tube["tube_certificate"] == name and nom["tube_certificate"] == "-"
+    assert tube["input_violations"] == 0 and tube["failed_solves"] == 0
+    # the tightened input box (|F| ≤ 20(1 − consumed)) is still wider than the ~10 N this
+    # manoeuvre needs, so no constraint is active and the two laws coincide (PAPER_NOTES 6)
+    assert tube["rms_effort"] == pytest.approx(nom["rms_effort"], rel=1e-9)
 
 
 @pytest.mark.slow

@@ -30,6 +30,8 @@ CERTIFICATES = ("box-iteration", "lyapunov-paper", "lyapunov-covariance", "lmi-t
 #: Certificates whose membership test is one LP per point (implicit zonotopes with thousands of
 #: generators): studies evaluate their containment on a documented subsample only.
 EXPENSIVE_MEMBERSHIP = ("mrpi-eps",)
+#: Certificates a Tube-MPC may be tightened with (verified ones only; ``tube_tightening``).
+TUBE_CANDIDATES = ("lmi-trace", "lmi-logdet", "mrpi-eps")
 
 
 def _seedless(scenario: Scenario) -> Scenario:
@@ -100,6 +102,27 @@ def tightening(scenario: Scenario, E) -> Tightening:
                       feasible=True, reason="")
 
 
+def tube_tightening(scenario: Scenario) -> tuple[str, "Tightening | str"]:
+    """(name, Tightening) of the verified ``TUBE_CANDIDATES`` certificate whose tightened sets
+    are non-empty and that leaves the most input authority (smallest max_j of U ⊖ KE consumed);
+    ('none', reasons) when none qualifies — the caller then runs the tube untightened."""
+    reasons, fits = [], []
+    for name in TUBE_CANDIDATES:
+        cert = certificate(scenario, name)
+        if not (cert.verified and cert.set is not None):
+            reasons.append(f"{name}: not verified ({cert.status})")
+            continue
+        t = tightening(scenario, cert.set)
+        if t.feasible:
+            fits.append((float(np.max(t.u_consumed)), name, t))
+        else:
+            reasons.append(f"{name}: {t.reason}")
+    if fits:
+        _, name, t = min(fits, key=lambda f: f[0])
+        return name, t
+    return "none", "; ".join(reasons)
+
+
 def position_radius(E) -> float:
     """max_{e∈E} ‖e_p‖₂ (m), the quantity the paper's tube radius 3.0668 bounds (Fig. 1b).
 
@@ -139,5 +162,5 @@ def certificate_columns(cert, scenario: Scenario) -> dict[str, Any]:
     return row
 
 
-__all__ = ["CERTIFICATES", "Tightening", "certificate", "certificate_columns", "disturbance",
+__all__ = ["CERTIFICATES", "EXPENSIVE_MEMBERSHIP", "TUBE_CANDIDATES", "Tightening", "tube_tightening", "certificate", "certificate_columns", "disturbance",
            "position_radius", "tightening"]

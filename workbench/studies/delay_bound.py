@@ -1,10 +1,12 @@
 """Study 'delay-bound': closed-loop quality against the delay bound d̄ ∈ {0, …, 6}.
 
 Grid: d̄ × schedule {constant d = d̄, random d_k ~ U{0…d̄}} × controller {nominal, tube} ×
-predictor {none, linear} × seeds, on the actuator channel of the nonlinear plant. The tube
-uses ``TUBE_CERTIFICATE`` for its tightening, computed for each scenario (so with the
-'delay-induced' disturbance model the tube grows with d̄). Summary per cell: mean and worst of
-the Table III attitude errors, effort, constraint violations, failed solves.
+predictor {none, linear} × seeds, on the actuator channel of the nonlinear plant, with the
+'delay-induced' disturbance model W = B·{|Δ| ≤ min(d̄ Δu_max, u_max − u_min)}, so the certified
+tube grows with d̄. The Tube-MPC is tightened by the verified certificate that fits and leaves
+the most input authority for that d̄ (``certs.tube_tightening``), or runs untightened when none
+fits (d̄ = 0 gives W = {0}); column ``tube_certificate`` says which. Summary per cell: mean and
+worst of the Table III attitude errors, effort, constraint violations, failed solves.
 """
 
 from __future__ import annotations
@@ -18,16 +20,23 @@ import pandas as pd
 from ..scenario import Scenario
 from ..sweep import SweepSpec
 from .base import Study
+from .certs import tube_tightening
 from .common import closed_loop, new_figure, ok_rows, save
 
 SCHEDULES = ("constant", "random")
-#: Certificate the tube tightens with (None: untightened tube, ancillary feedback only).
-TUBE_CERTIFICATE: str | None = None
 GROUP = ["scenario.delay_schedule", "scenario.delay_max", "option.controller", "option.predictor"]
 
 
 def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
-    return closed_loop(scenario, options)
+    opts = dict(options)
+    name = "-"
+    if opts.get("controller") == "tube" and opts.pop("tighten", True):
+        name, t = tube_tightening(scenario)
+        if name != "none":
+            opts.update(x_tighten=tuple(t.x_margin), u_tighten=tuple(t.u_margin))
+    row = closed_loop(scenario, opts)
+    row["tube_certificate"] = name
+    return row
 
 
 def spec(quick: bool) -> SweepSpec:
@@ -35,15 +44,11 @@ def spec(quick: bool) -> SweepSpec:
     points = [{"label": f"{s} d={d}", "scenario": {"delay_max": d, "delay_schedule": s,
                                                    "delay_constant": d}}
               for d in bounds for s in SCHEDULES]
-    options: dict[str, Any] = {}
-    if TUBE_CERTIFICATE is not None:
-        options["certificate"] = TUBE_CERTIFICATE
     return SweepSpec(
         name="delay-bound-quick" if quick else "delay-bound",
         job=f"{__name__}:job",
         seeds=(0,) if quick else tuple(range(5)),
-        scenario={"sim_steps": 60} if quick else {},
-        options=options,
+        scenario={"disturbance_model": "delay-induced", **({"sim_steps": 60} if quick else {})},
         option_grid={"controller": ["nominal", "tube"], "predictor": ["none", "linear"]},
         points=tuple(points),
     )
@@ -64,6 +69,7 @@ def summarise(table: pd.DataFrame) -> pd.DataFrame:
         "ss_pos_error_worst": g["ss_pos_error"].max(),
         "input_violations": g["input_violations"].sum(),
         "failed_solves": g["failed_solves"].sum(),
+        "tube_certificate": g["tube_certificate"].agg(lambda v: ", ".join(sorted(set(v)))),
     }).reset_index()
     errors = table[table["status"] != "ok"].groupby(GROUP).size()
     out["errors"] = [int(errors.get(tuple(r), 0)) for r in out[GROUP].itertuples(index=False)]

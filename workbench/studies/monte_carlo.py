@@ -8,9 +8,8 @@ Each run (one seed) draws, from its own seeded streams:
     the model, since W is that box (Table I w̄ as printed).
 Settings (points): 'paper-box' with additive disturbances, and 'delay-induced' (the delay itself
 is the modelled disturbance, w = B(u_{k−d} − u_k)); the Tube-MPC is tightened by the smallest
-verified certificate of ``TUBE_CANDIDATES`` whose tightened sets are non-empty and that leaves
-the most input authority (smallest max_j of U ⊖ KE consumed), otherwise run untightened; the
-row says which.
+verified certificate that fits and leaves the most input authority (``certs.tube_tightening``),
+otherwise run untightened; the row says which.
 
 Containment, per certificate E (columns ``<what>[<certificate>]``):
   * ``model_exits``: steps at which e_k ∉ E for the certified error dynamics e⁺ = A_cl e + w
@@ -37,13 +36,12 @@ from ..scenario import Scenario
 from ..state import INPUT_NAMES, STATE_NAMES
 from ..sweep import SweepSpec
 from .base import Study
-from .certs import CERTIFICATES, EXPENSIVE_MEMBERSHIP, certificate, disturbance, tightening
+from .certs import (CERTIFICATES, EXPENSIVE_MEMBERSHIP, TUBE_CANDIDATES, certificate,
+                    disturbance, tube_tightening)
 from .common import TABLE3, TIMING_METRICS, new_figure, ok_rows, quantiles, save, sim_options
 from .containment import MODES, deviation_exits, exit_statistics
 
 X0_SPREAD = (5.0,) * 3 + (0.01,) * 3 + (0.02,) * 3 + (0.002,) * 3
-#: Tube tightening candidates (verified ones only; see the module docstring).
-TUBE_CANDIDATES = ("lmi-trace", "lmi-logdet", "mrpi-eps")
 EXPENSIVE_SEEDS = {False: 25, True: 1}
 SETTINGS = (
     {"label": "paper-box + additive w", "scenario": {"disturbance_model": "paper-box"},
@@ -60,25 +58,6 @@ DISTRIBUTION_METRICS = TABLE3 + ("rms_attitude", "max_attitude", "peak_force", "
                                  "failed_solves", "du_exceed")
 
 
-def _tube(scenario: Scenario) -> tuple[str, Any]:
-    """(name, Tightening) of the tube certificate, or ('none', reason) when none fits."""
-    reasons, fits = [], []
-    for name in TUBE_CANDIDATES:
-        cert = certificate(scenario, name)
-        if not (cert.verified and cert.set is not None):
-            reasons.append(f"{name} not verified")
-            continue
-        t = tightening(scenario, cert.set)
-        if t.feasible:
-            fits.append((float(np.max(t.u_consumed)), name, t))
-        else:
-            reasons.append(f"{name}: {t.reason}")
-    if fits:
-        _, name, t = min(fits, key=lambda f: f[0])
-        return name, t
-    return "none", "; ".join(reasons)
-
-
 def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
     from ..simulate import simulate
     from ..synthesis import design
@@ -86,7 +65,7 @@ def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
     rng = np.random.default_rng([scenario.seed, 20])
     x0 = np.array(scenario.x0) + rng.uniform(-1.0, 1.0, len(X0_SPREAD)) * np.array(X0_SPREAD)
     W = disturbance(scenario).set
-    tube_name, t = _tube(scenario)
+    tube_name, t = tube_tightening(scenario)
     sim: dict[str, Any] = {"controller": "tube", "delay_schedule": "random"}
     if tube_name != "none":
         sim.update(x_tighten=tuple(t.x_margin), u_tighten=tuple(t.u_margin))
