@@ -41,3 +41,12 @@ def test_covariance_form_swaps_the_groups_of_the_paper_form(paper_design):
     assert paper[0] == pytest.approx(cov[1], rel=1e-3) and paper[1] == pytest.approx(cov[0], rel=1e-3)
     assert paper[2] == pytest.approx(cov[3], rel=1e-2) and paper[3] == pytest.approx(cov[2], rel=1e-2)
     assert np.all(np.isfinite(paper))
+
+
+def test_table1_tube_radius_rows_show_the_inconsistency(scenario, paper_design):
+    df = table1(scenario, paper_design).set_index("quantity")
+    implied = df.loc["||w||inf implied by the tube radius", "workbench_lower"]
+    assert implied > 0.083  # no printed wbar is that large
+    heur = df.loc["tube radius ||w||inf/(1-rho)"]
+    assert heur.workbench_upper < 3.0668
+    assert df.loc["rigorous sup ||e||inf (minimal RPI set)", "workbench_lower"] > 3.0668

@@ -185,7 +185,36 @@ def table1(scenario: Scenario, design=None) -> pd.DataFrame:
                                        "tube must actually cover; "
                                        + ("outer eps-approximation of the minimal RPI set" if cname == "mrpi-eps"
                                           else "minimum-volume LMI ellipsoid")}
-    return df.drop(columns=["_key", "_err"])
+    df = df.drop(columns=["_key", "_err"])
+    return pd.concat([df, _tube_radius_rows(A, W)], ignore_index=True)
+
+
+def _tube_radius_rows(A: np.ndarray, W) -> pd.DataFrame:
+    """Sec. VII tube radius ‖w‖∞/(1 − ρ) ≈ 3.0668: the heuristic under both w̄ readings, the ‖w‖∞
+    it implies, and the rigorous sup ‖e‖∞ for the paper box."""
+    from .tube_radius import PAPER_TUBE_RADIUS, tube_radius
+
+    cert = tube_radius(A, W)
+    p = cert.params
+    rho = p["rho"]
+    raw = max(hi for _, hi in PAPER_WBAR_RANGES.values())  # 0.083 if the printed numbers are used as-is
+    return pd.DataFrame([
+        {"quantity": "tube radius ||w||inf/(1-rho)", "subsystem": "all", "units": "mixed",
+         "paper": PAPER_TUBE_RADIUS, "workbench": f"{p['heuristic_radius']:.4g}–{raw / (1 - rho):.4g}",
+         "workbench_lower": p["heuristic_radius"], "workbench_upper": raw / (1 - rho),
+         "note": f"rho = {rho:.5f}; lower: ||wbar||inf = {p['w_inf']:g} (angles in deg, converted), upper: "
+                 f"{raw:g} (printed numbers taken as-is); no reading of Table I gives 3.0668"},
+        {"quantity": "||w||inf implied by the tube radius", "subsystem": "all", "units": "mixed",
+         "paper": f"{min(lo for lo, _ in PAPER_WBAR_RANGES.values()):g}–{raw:g} (Table I)",
+         "workbench": f"{p['implied_w_inf']:.4g}", "workbench_lower": p["implied_w_inf"],
+         "workbench_upper": p["implied_w_inf"],
+         "note": "3.0668·(1 − rho): larger than every printed wbar, so the radius and Table I disagree"},
+        {"quantity": "rigorous sup ||e||inf (minimal RPI set)", "subsystem": "all", "units": "mixed",
+         "paper": PAPER_TUBE_RADIUS, "workbench": f"{p['mrpi_lower']:.4g}–{p['mrpi_upper']:.4g}",
+         "workbench_lower": p["mrpi_lower"], "workbench_upper": p["mrpi_upper"],
+         "note": f"F_s ⊆ F_inf ⊆ F(alpha, s) for the paper box; the heuristic omits the transient factor "
+                 f"sup_k ||A_cl^k||inf = {p['transient_factor']:.3g} of the non-normal A_cl"},
+    ])
 
 
 __all__ = ["PAPER_SBAR", "certificates_table", "group_extents", "lyapunov_readings", "table1"]
