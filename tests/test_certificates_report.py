@@ -8,6 +8,11 @@ from workbench.disturbances import paper_wbar
 from workbench.report import render
 
 
+@pytest.fixture(scope="module")
+def t1(scenario, paper_design):
+    return table1(scenario, paper_design)
+
+
 def test_certificates_table_rows_and_columns(scenario, paper_design):
     df = certificates_table(scenario, certificates=("box-iteration", "lyapunov-paper", "tube-radius"),
                             disturbances=("paper-box", "delay-induced"), design=paper_design)
@@ -21,8 +26,8 @@ def test_certificates_table_rows_and_columns(scenario, paper_design):
     assert render(df, "json").startswith("[")
 
 
-def test_table1_closest_reading_is_the_paper_form_with_principal_axes(scenario, paper_design):
-    df = table1(scenario, paper_design)
+def test_table1_closest_reading_is_the_paper_form_with_principal_axes(t1):
+    df = t1
     assert {"quantity", "subsystem", "paper", "workbench", "note"} <= set(df.columns)
     closest = df[df.note.str.startswith("closest reading")]
     assert set(closest.quantity) == {"sbar [paper form, axis, angles in deg]"}
@@ -43,8 +48,8 @@ def test_covariance_form_swaps_the_groups_of_the_paper_form(paper_design):
     assert np.all(np.isfinite(paper))
 
 
-def test_table1_tube_radius_rows_show_the_inconsistency(scenario, paper_design):
-    df = table1(scenario, paper_design).set_index("quantity")
+def test_table1_tube_radius_rows_show_the_inconsistency(t1):
+    df = t1.set_index("quantity")
     implied = df.loc["||w||inf implied by the tube radius", "workbench_lower"]
     assert implied > 0.083  # no printed wbar is that large
     heur = df.loc["tube radius ||w||inf/(1-rho)"]
