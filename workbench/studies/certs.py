@@ -108,7 +108,11 @@ def tube_tightening(scenario: Scenario) -> tuple[str, "Tightening | str"]:
     ('none', reasons) when none qualifies — the caller then runs the tube untightened."""
     reasons, fits = [], []
     for name in TUBE_CANDIDATES:
-        cert = certificate(scenario, name)
+        try:
+            cert = certificate(scenario, name)
+        except ValueError as exc:  # e.g. W = {0} (d̄ = 0): the RPI set is a point, no tube needed
+            reasons.append(f"{name}: {exc}")
+            continue
         if not (cert.verified and cert.set is not None):
             reasons.append(f"{name}: not verified ({cert.status})")
             continue
