@@ -175,6 +175,8 @@ def test_bad_input_is_a_clear_error(paper):
         NominalMPC(data, solver="GUROBI")
     with pytest.raises(ValueError, match="msr"):
         build_controller(Scenario(), kind="tube", variant="msr")
+    with pytest.raises(ValueError, match="does not stabilise"):
+        build_controller(Scenario(), kind="tube", K=np.zeros((6, 12)))  # rho(A) = 1
     with pytest.raises(ValueError, match="variant"):
         TubeController(None, np.zeros((6, 12)), np.zeros(6), np.zeros(6), np.zeros(12), None, 0,
                        variant="loose")
@@ -209,3 +211,23 @@ def test_parameter_updates_never_recompile(paper):
     mpc.set_bounds(u_min=0.5 * data.u_min, u_max=0.5 * data.u_max)
     assert mpc.solve(0.5 * x).ok
     assert mpc.problem._cache.param_prog is program
+
+
+def test_terminal_set_constraint_binds_when_it_must(paper):
+    s, d, data = paper
+    from workbench.sets import Box
+
+    Xf = lqr_terminal_set(data, d.K)
+    near = 0.1 * np.array(s.x0)  # the free plan from here ends inside X_f: X_f changes nothing
+    free = NominalMPC(data).solve(near)
+    assert free.x_pred[-1] @ data.P @ free.x_pred[-1] <= Xf.level
+    np.testing.assert_allclose(NominalMPC(data, terminal_set=Xf).solve(near).u, free.u,
+                               rtol=1e-5, atol=1e-6)
+    far = np.array(s.x0)  # from x0 the free plan ends ~20 m out, far outside X_f: it binds
+    free, bound = NominalMPC(data).solve(far), NominalMPC(data, terminal_set=Xf).solve(far)
+    assert free.x_pred[-1] @ data.P @ free.x_pred[-1] > Xf.level
+    assert bound.ok and bound.x_pred[-1] @ data.P @ bound.x_pred[-1] <= Xf.level * (1 + 1e-6)
+    assert bound.objective > free.objective
+    tiny = Box.symmetric(np.full(12, 1e-3))  # any sets-protocol X_f works too
+    forced = NominalMPC(data, terminal_set=tiny).solve(near)
+    assert forced.ok and np.abs(forced.x_pred[-1]).max() <= 1e-3 * (1 + 1e-6)

@@ -120,6 +120,8 @@ def test_bad_options_are_clear_errors():
         SimOptions(controller="robust")
     with pytest.raises(ValueError, match="x_tighten"):
         SimOptions(x_tighten=(1.0, 2.0))
+    with pytest.raises(ValueError, match="no field"):
+        simulate(Scenario(), controler="tube", steps=2)
     with pytest.raises(ValueError, match="exceeds"):
         simulate(Scenario(), controller="tube", u_tighten=(25.0,) * 6, steps=2)
 

@@ -72,8 +72,9 @@ class EllipsoidalTerminalSet:
     P: np.ndarray
     level: float
 
-    def constraints(self, z: cp.Expression, x_ref: cp.Expression) -> list[cp.Constraint]:
-        return [cp.sum_squares(_sqrt_psd(np.asarray(self.P)) @ (z - x_ref)) <= self.level]
+    def constraints(self, dz: cp.Expression) -> list[cp.Constraint]:
+        """dz ∈ X_f for the deviation dz = x_N − x_ref."""
+        return [cp.sum_squares(_sqrt_psd(np.asarray(self.P)) @ dz) <= self.level]
 
 
 def lqr_terminal_set(data: MPCProblemData, K: np.ndarray) -> EllipsoidalTerminalSet:
@@ -107,7 +108,8 @@ class NominalMPC:
     """The QP (5)–(7) compiled once around Parameters; ``solve(x_init)`` returns ``MPCResult``.
 
     ``solver``: 'CLARABEL' (reference), 'OSQP', 'SCS', or 'fast' (``workbench.fastmpc.FastMPC``,
-    a pre-factored exact path). ``parametric_model=True`` makes A, B, c Parameters (for
+    a pre-factored exact path). ``terminal_set``: X_f in deviation coordinates x_N − x_ref (any
+    set with ``constraints(expr)``, e.g. ``lqr_terminal_set``). ``parametric_model=True`` makes A, B, c Parameters (for
     re-linearised prediction). ``initial_set=E`` frees x_0 with x_init − x_0 ∈ E (the MSR
     tube); then x_0 is also bounded by the (tightened) state box.
     """
@@ -167,8 +169,8 @@ class NominalMPC:
             cons.append(self.X[:, 0] == self.x_init)
         else:
             cons += _containment(initial_set, self.x_init - self.X[:, 0])
-        if terminal_set is not None:
-            cons += terminal_set.constraints(self.X[:, N], self.x_ref)
+        if terminal_set is not None:  # any set with constraints(expr), in x − x_ref coordinates
+            cons += _containment(terminal_set, self.X[:, N] - self.x_ref)
         self.problem = cp.Problem(cp.Minimize(cost), cons)
         self.initial_set = initial_set
         if not self.problem.is_dcp(dpp=True):  # a rebuild per solve would follow silently
@@ -441,6 +443,14 @@ def build_controller(scenario: Scenario, *, kind: str = "nominal", variant: str 
                                  "tube is larger than the constraint set (choose a smaller "
                                  "certificate or disturbance model)")
     K = np.array(d.K) if K is None else np.asarray(K, float)
+    if K.shape != np.shape(d.K):
+        raise ValueError(f"build_controller: K must have shape {np.shape(d.K)}, got {K.shape}")
+    from .synthesis import spectral_radius
+
+    rho = spectral_radius(np.asarray(d.A) - np.asarray(d.B) @ K)
+    if kind == "tube" and not rho < 1.0:  # the error dynamics e⁺ = (A − BK)e + w would diverge
+        raise ValueError(f"build_controller: the ancillary gain does not stabilise the nominal "
+                         f"model (rho(A - BK) = {rho:.4f} >= 1); use an LQR gain (ancillary_gain)")
     if kind == "tube" and variant == "msr" and tube_set is None:
         raise ValueError("build_controller: the 'msr' tube needs tube_set (the RPI set E)")
     Xf = lqr_terminal_set(data, np.array(d.K)) if terminal_set else None

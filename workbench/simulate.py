@@ -105,6 +105,9 @@ class SimOptions:
             raise ValueError("SimOptions.steps must be >= 1")
 
     def replace(self, **kw: Any) -> "SimOptions":
+        unknown = set(kw) - set(asdict(self))
+        if unknown:
+            raise ValueError(f"SimOptions has no field(s) {sorted(unknown)}")
         return SimOptions(**{**asdict(self), **kw})
 
 
