@@ -21,6 +21,7 @@ variable with x − x_nom,0 ∈ E.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
@@ -216,7 +217,9 @@ class NominalMPC:
             return self._fast.solve(x_init)
         self.x_init.value = x_init
         try:
-            self.problem.solve(solver=self.solver, **self.solver_options)
+            with warnings.catch_warnings():  # "may be inaccurate" is reported in the status
+                warnings.simplefilter("ignore", UserWarning)
+                self.problem.solve(solver=self.solver, **self.solver_options)
             status = str(self.problem.status)
         except cp.error.SolverError as exc:
             status = f"solver_error: {str(exc).splitlines()[0][:120]}"
