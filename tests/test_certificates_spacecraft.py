@@ -6,7 +6,7 @@ Findings stated as tests (paper box W, upper ends of the printed ranges, angles 
 * the covariance form P = A_cl P A_clᵀ + W: NOT RPI either;
 * the paper's tube radius ‖w‖∞/(1 − ρ) ≈ 1.45 here (3.07 printed): its ∞-ball is NOT RPI, and the
   true sup ‖e‖∞ (minimal RPI set) is about 64;
-* the LMI minimum-volume ellipsoid and the mRPI ε-approximation: RPI, verified.
+* the LMI minimum-trace and minimum-volume ellipsoids and the mRPI ε-approximation: RPI, verified.
 """
 
 import numpy as np
@@ -23,8 +23,7 @@ def W(scenario, paper_design):
 
 @pytest.fixture(scope="module")
 def certs(scenario, paper_design, W):
-    names = ("box-iteration", "lyapunov-paper", "lyapunov-covariance", "lmi-logdet", "mrpi-eps", "tube-radius")
-    return {n: compute_certificate(n, scenario, W, paper_design) for n in names}
+    return {n: compute_certificate(n, scenario, W, paper_design) for n in CERTIFICATE_NAMES}
 
 
 def _successor_outside(E, A, W):
@@ -64,7 +63,7 @@ def test_paper_tube_radius_is_not_a_bound(certs):
     assert p["transient_factor"] > 1.0
 
 
-@pytest.mark.parametrize("name", ["lmi-logdet", "mrpi-eps"])
+@pytest.mark.parametrize("name", ["lmi-trace", "lmi-logdet", "mrpi-eps"])
 def test_rigorous_sets_are_rpi_and_pass_an_independent_sampling_check(certs, paper_design, W, name):
     c = certs[name]
     assert c.verified and not c.heuristic
@@ -90,6 +89,11 @@ def test_mrpi_is_the_least_conservative_rigorous_set(certs):
     D = np.random.default_rng(4).standard_normal((500, 12))
     eps = certs["mrpi-eps"].params["eps"]
     assert np.all(F.support(D) <= E.support(D) + eps * np.abs(D).sum(axis=1) + 1e-9)
+
+
+def test_exactly_the_rigorous_sets_are_verified(certs):
+    verified = {n for n, c in certs.items() if c.verified}
+    assert verified == {"lmi-trace", "lmi-logdet", "mrpi-eps"}
 
 
 def test_certificate_names_are_complete():
