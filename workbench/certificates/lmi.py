@@ -44,6 +44,7 @@ class LMIResult:
     status: str
     solves: int
     lmi_min_eigenvalue: float
+    formulation: str
 
 
 class _Program:
@@ -206,21 +207,18 @@ def rpi_ellipsoid_lmi(A_cl: np.ndarray, W: ConvexSet, objective: str = "logdet",
     Vs = 0.5 * (Vs + Vs.T)
     X = Ti @ Vs @ Ti if objective == "trace" else np.linalg.inv(T @ Vs @ T)
     return LMIResult(shape=0.5 * (X + X.T), lam=float(best_l), objective=float(val), status=st,
-                     solves=solves + 1, lmi_min_eigenvalue=prog.min_eigenvalue())
+                     solves=solves + 1, lmi_min_eigenvalue=prog.min_eigenvalue(),
+                     formulation="multipliers" if vertices is None else f"vertices ({len(vertices)} LMIs)")
 
 
 def lmi_certificate(A_cl: np.ndarray, W: ConvexSet, objective: str = "logdet", *,
                     disturbance: str = "", **kw) -> Certificate:
     """Certificate wrapper of ``rpi_ellipsoid_lmi`` (centre shifted to (I − A_cl)⁻¹c)."""
     t0 = time.perf_counter()
-    c, G, norm = centred_generators(W)
     res = rpi_ellipsoid_lmi(A_cl, W, objective, **kw)
-    E = Ellipsoid(c=fixed_point_shift(np.asarray(A_cl, float), c), Q=res.shape)
-    few = norm == "inf" and 2 ** (G.shape[1] - 1) <= MAX_VERTEX_LMIS
-    form = kw.get("formulation", "auto")
-    form = ("vertices" if few else "multipliers") if form == "auto" else form
+    E = Ellipsoid(c=fixed_point_shift(np.asarray(A_cl, float), W.center), Q=res.shape)
     params = {"objective": objective, "lambda": res.lam, "rho2": spectral_radius(np.asarray(A_cl)) ** 2,
-              "solver": kw.get("solver", "CLARABEL"), "formulation": form, "solves": res.solves,
+              "solver": kw.get("solver", "CLARABEL"), "formulation": res.formulation, "solves": res.solves,
               "objective_value": res.objective, "lmi_min_eigenvalue": res.lmi_min_eigenvalue,
               "scaling": "covariance-form error size"}
     params["solver_options"] = dict(SCS_OPTIONS) if kw.get("solver") == "SCS" else "Clarabel defaults"
