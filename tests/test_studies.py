@@ -215,3 +215,19 @@ def test_a_sweep_toml_runs_through_run_study(tmp_path, capsys):
     out = capsys.readouterr().out
     lines = [ln for ln in out.splitlines() if ln]
     assert len(lines) == 3 and "peak" in lines[0]  # header + one row per seed
+
+
+def test_a_base_scenario_applies_to_a_study_except_what_the_study_sets(capsys):
+    from workbench.scenario import Scenario
+    from workbench.studies import delay_bound
+    from workbench.studies.base import scenario_overrides, study_spec
+
+    assert scenario_overrides(Scenario()) == {} and scenario_overrides(None) == {}
+    base = Scenario(mass=600.0, delay_max=5)
+    spec = study_spec(delay_bound.STUDY, True, base)
+    assert spec.name.startswith("delay-bound-quick-") and spec.name != delay_bound.spec(True).name
+    cfgs = spec.configurations()
+    assert all(c.resolved().mass == 600.0 for c in cfgs)
+    assert {c.resolved().delay_max for c in cfgs} == {0, 3}  # the study's own axis wins
+    with pytest.raises(ValueError, match="seed"):
+        study_spec(delay_bound.STUDY, True, Scenario(seed=4))

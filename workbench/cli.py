@@ -82,8 +82,10 @@ def cmd_study(args: argparse.Namespace) -> int:
     # owned by the studies package (issue 5)
     from .studies import run_study
 
+    base = _scenario(args) if (args.scenario or args.set) else None
     return int(run_study(args.name, quick=args.quick, workers=args.workers,
-                         scheduler=args.scheduler, out_dir=args.out, fmt=args.format) or 0)
+                         scheduler=args.scheduler, out_dir=args.out, fmt=args.format,
+                         scenario=base) or 0)
 
 
 def cmd_bench(args: argparse.Namespace) -> int:

@@ -16,7 +16,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from .base import Study, StudyResult, execute, load_or_run, stored, sweep_name
+from .base import (Study, StudyResult, execute, load_or_run, scenario_overrides, stored,
+                   study_spec, sweep_name)
 
 #: Study name → module (imported lazily: each pulls in the parts of the workbench it needs).
 MODULES = {
@@ -34,9 +35,14 @@ def get_study(name: str) -> Study:
 
 
 def run_study(name: str, quick: bool = False, workers: int = 1, scheduler: str | None = None,
-              out_dir: str | Path = "results", fmt: str = "table", *, progress: bool = True) -> int:
+              out_dir: str | Path = "results", fmt: str = "table", *, progress: bool = True,
+              scenario=None) -> int:
     """Run a study (or a sweep TOML), print its summary in ``fmt``; exit code 0, or 1 when a
-    claim the study checks fails (e.g. a verified certificate was left)."""
+    claim the study checks fails (e.g. a verified certificate was left).
+
+    ``scenario``: a base ``Scenario`` (``--scenario`` / ``--set``); its non-default fields apply
+    to every run except those the study sets itself, which are named on stderr.
+    """
     from ..report import render
 
     if name.endswith(".toml"):
@@ -44,13 +50,21 @@ def run_study(name: str, quick: bool = False, workers: int = 1, scheduler: str |
 
         if not Path(name).is_file():
             raise ValueError(f"sweep file {name!r} does not exist")
+        if scenario_overrides(scenario):
+            raise ValueError("--scenario/--set: a sweep file states its own scenario overrides; "
+                             "put them in its [scenario] table")
         res = run_sweep(name, out_dir, workers=workers, scheduler=scheduler, progress=progress)
         print(render(res.table, fmt))
         print(f"# {len(res.table)} rows ({res.ran} run, {res.skipped} already done, "
               f"{res.errors} errors) -> {res.path}", file=sys.stderr)
         return 0
-    res = execute(get_study(name), quick=quick, workers=workers, scheduler=scheduler,
-                  out_dir=out_dir, progress=progress)
+    study = get_study(name)
+    own = study.spec(quick)
+    sets_itself = set(own.scenario) | set(own.grid) | {k for p in own.points for k in p["scenario"]}
+    for k in sorted(sets_itself & set(scenario_overrides(scenario))):
+        print(f"# note: the study sets {k!r} itself; the scenario's value is not used", file=sys.stderr)
+    res = execute(study, quick=quick, workers=workers, scheduler=scheduler, out_dir=out_dir,
+                  progress=progress, scenario=scenario)
     print(render(res.summary, fmt))
     for tname, df in res.tables.items():
         if fmt == "table":

@@ -8,12 +8,15 @@ A study module defines ``STUDY = Study(...)``; ``execute`` runs its sweep throug
 
 from __future__ import annotations
 
+import hashlib
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
 import pandas as pd
 
+from ..scenario import Scenario
 from ..sweep import SweepResult, SweepSpec, run_sweep
 
 Summary = Callable[[pd.DataFrame], pd.DataFrame]
@@ -57,10 +60,36 @@ def sweep_name(study: Study, quick: bool) -> str:
     return f"{study.name}-quick" if quick else study.name
 
 
-def execute(study: Study, *, quick: bool = False, workers: int = 1, scheduler: Any = None,
-            out_dir: str | Path = "results", progress: bool = True,
-            figures: bool = True) -> StudyResult:
+def scenario_overrides(scenario: Scenario | None) -> dict[str, Any]:
+    """The fields of ``scenario`` that differ from the defaults (what a study run should apply)."""
+    if scenario is None:
+        return {}
+    ref, got = Scenario().to_dict(), scenario.to_dict()
+    out = {k: v for k, v in got.items() if v != ref[k]}
+    if "seed" in out:
+        raise ValueError("scenario.seed: a study sets its own seeds; remove 'seed' from the "
+                         "scenario overrides")
+    return out
+
+
+def study_spec(study: Study, quick: bool, scenario: Scenario | None = None) -> SweepSpec:
+    """The study's sweep on top of a base scenario. Fields the study sets itself (its grid and
+    fixed overrides) keep the study's values; a non-default base gives the sweep its own name
+    (``<name>-<hash>``) so its table never overwrites the default study's."""
     spec = study.spec(quick)
+    base = scenario_overrides(scenario)
+    if not base:
+        return spec
+    tag = hashlib.sha256(json.dumps(base, sort_keys=True, default=str).encode()).hexdigest()[:8]
+    data = spec.to_dict()
+    data.update(name=f"{spec.name}-{tag}", scenario={**base, **spec.scenario})
+    return SweepSpec.from_dict(data)
+
+
+def execute(study: Study, *, quick: bool = False, workers: int = 1, scheduler: Any = None,
+            out_dir: str | Path = "results", progress: bool = True, figures: bool = True,
+            scenario: Scenario | None = None) -> StudyResult:
+    spec = study_spec(study, quick, scenario)
     res = run_sweep(spec, out_dir, workers=workers, scheduler=scheduler, progress=progress)
     summary = study.summarise(res.table)
     where = res.path.parent

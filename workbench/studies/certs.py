@@ -102,12 +102,13 @@ def tightening(scenario: Scenario, E) -> Tightening:
                       feasible=True, reason="")
 
 
-def tube_tightening(scenario: Scenario) -> tuple[str, "Tightening | str"]:
+def tube_tightening(scenario: Scenario, candidates: tuple[str, ...] = TUBE_CANDIDATES
+                    ) -> tuple[str, "Tightening | str"]:
     """(name, Tightening) of the verified ``TUBE_CANDIDATES`` certificate whose tightened sets
     are non-empty and that leaves the most input authority (smallest max_j of U ⊖ KE consumed);
     ('none', reasons) when none qualifies — the caller then runs the tube untightened."""
     reasons, fits = [], []
-    for name in TUBE_CANDIDATES:
+    for name in candidates:
         try:
             cert = certificate(scenario, name)
         except ValueError as exc:  # e.g. W = {0} (d̄ = 0): the RPI set is a point, no tube needed

@@ -20,7 +20,7 @@ import pandas as pd
 from ..scenario import Scenario
 from ..sweep import SweepSpec
 from .base import Study
-from .certs import tube_tightening
+from .certs import TUBE_CANDIDATES, tube_tightening
 from .common import closed_loop, new_figure, ok_rows, save
 
 SCHEDULES = ("constant", "random")
@@ -31,7 +31,7 @@ def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
     opts = dict(options)
     name = "-"
     if opts.get("controller") == "tube" and opts.pop("tighten", True):
-        name, t = tube_tightening(scenario)
+        name, t = tube_tightening(scenario, tuple(opts.pop("tube_candidates", TUBE_CANDIDATES)))
         if name != "none":
             opts.update(x_tighten=tuple(t.x_margin), u_tighten=tuple(t.u_margin))
     row = closed_loop(scenario, opts)
@@ -49,6 +49,8 @@ def spec(quick: bool) -> SweepSpec:
         job=f"{__name__}:job",
         seeds=(0,) if quick else tuple(range(5)),
         scenario={"disturbance_model": "delay-induced", **({"sim_steps": 60} if quick else {})},
+        # the quick version considers the cheapest verified candidate only (one SDP per d̄)
+        options={"tube_candidates": ["lmi-trace"]} if quick else {},
         option_grid={"controller": ["nominal", "tube"], "predictor": ["none", "linear"]},
         points=tuple(points),
     )
