@@ -74,3 +74,14 @@ def test_text_claims_are_computed_from_the_runs(results):
     assert "pitch's maximum is its initial value 0.06" in fig3["note"]
     assert "no certified set" in t.loc["Fig. 1a: the state remains inside the certified tube",
                                        "workbench"]
+
+
+def test_relinearisation_about_zero_input_stays_close_to_the_fixed_model():
+    from workbench.cases import relinearization_table
+
+    variants = (("fixed", {}), ("every 2, u=0", {"relinearize_every": 2}),
+                ("every step, u=u_prev", {"relinearize_every": 1, "relinearize_input": "last"}))
+    t = relinearization_table(Scenario(sim_steps=12), variants=variants).set_index("prediction model")
+    assert t.loc["every 2, u=0", "rms roll"] == pytest.approx(t.loc["fixed", "rms roll"], rel=0.05)
+    # about (x, u_prev) the model gains the bilinear attitude-thrust term that the QP exploits
+    assert t.loc["every step, u=u_prev", "max roll"] > 2 * t.loc["fixed", "max roll"]

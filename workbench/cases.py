@@ -314,24 +314,26 @@ def ablation(scenario: Scenario, variants=None, progress: Progress = None,
 RELINEARIZATION_VARIANTS: tuple[tuple[str, dict], ...] = (
     ("fixed (A_nom, B_nom)", {}),
     ("re-linearised about (x_k, 0) every step", {"relinearize_every": 1}),
-    ("re-linearised about (x_k, 0) every 5 steps", {"relinearize_every": 5}),
     ("re-linearised about (x_k, u_k-1) every step", {"relinearize_every": 1,
                                                       "relinearize_input": "last"}),
 )
 
 
 def relinearization_table(scenario: Scenario, controller: str = "tube",
-                          progress: Progress = None) -> pd.DataFrame:
+                          progress: Progress = None, variants=None) -> pd.DataFrame:
     """Fixed vs re-linearised prediction (Methodology step 4) under the seeded random delay.
+
+    ``variants`` default to ``RELINEARIZATION_VARIANTS``; pass e.g. ``(("every 5", {"relinearize_every":
+    5}),)`` for other schedules (each re-linearised run costs one batched FD Jacobian per update).
 
     The tube's K, P and tightening stay on (A_nom, B_nom) in every row; only the QP's
     prediction model changes (A, B, c are Parameters, so nothing is recompiled).
     """
-    opts = [SimOptions(controller=controller, delay_schedule="random", **kw)
-            for _, kw in RELINEARIZATION_VARIANTS]
+    variants = variants or RELINEARIZATION_VARIANTS
+    opts = [SimOptions(controller=controller, delay_schedule="random", **kw) for _, kw in variants]
     runs = _run_unique(scenario, opts)
     rows = []
-    for (label, _), o in zip(RELINEARIZATION_VARIANTS, opts):
+    for (label, _), o in zip(variants, opts):
         m = runs[o].metrics
         rows.append({"prediction model": label, **{f"rms {a}": m[f"rms_{a}"] for a in ATTITUDE_AXES},
                      "max roll": m["max_roll"], "max pitch": m["max_pitch"],
