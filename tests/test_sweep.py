@@ -202,3 +202,9 @@ def test_dask_local_cluster_gives_the_same_table_as_the_local_executor(tmp_path)
         remote = run_sweep(SPEC, tmp_path / "dask", scheduler=cluster.scheduler_address,
                            progress=False).table
     pd.testing.assert_frame_equal(_comparable(local), _comparable(remote))
+
+
+def test_an_unreachable_scheduler_is_a_clear_error(tmp_path):
+    pytest.importorskip("distributed")
+    with pytest.raises(ValueError, match="cannot connect"):
+        run_sweep(SPEC, tmp_path, scheduler="not-an-address://x", progress=False)

@@ -393,7 +393,14 @@ def _make_executor(workers: int, scheduler: Any) -> tuple[cf.Executor | None, Ca
         except ImportError:  # pragma: no cover
             raise ValueError("scheduler: the Dask 'distributed' package is not installed "
                              "(pip install 'dask[distributed]')") from None
-        client = scheduler if isinstance(scheduler, Client) else Client(scheduler, timeout=30)
+        if isinstance(scheduler, Client):
+            client = scheduler
+        else:
+            try:
+                client = Client(scheduler, timeout=15)
+            except (OSError, TimeoutError, ValueError, TypeError) as exc:
+                raise ValueError(f"scheduler: cannot connect to {scheduler!r} ({exc}); start one "
+                                 f"with `dask scheduler` and pass its tcp://host:port") from None
         ex = client.get_executor(pure=False)
         return ex, (lambda: None) if client is scheduler else client.close
     if workers <= 1:
