@@ -115,4 +115,20 @@ def test_batched_step_equals_per_state_step():
     U = rng.normal(size=(7, 6))
     batched = plant.step(X, U, 2.0)
     single = np.stack([plant.step(X[i], U[i], 2.0) for i in range(7)])
-    assert np.allclose(batched, single, rtol=0, atol=1e-14)
+    assert np.array_equal(batched, single)  # one formula, two paths: bit-identical
+
+
+def test_componentwise_rhs_equals_the_matrix_form_of_eqs_1_to_4():
+    """ẋ written out by component must equal R(Θ)F/m, T(Θ)ω, J⁻¹(τ + r×F − ω×Jω)."""
+    r = np.array([0.01, 0.02, -0.03])
+    plant = Plant(mass=430.0, J=J_ASYM, r_off=r)
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        x = rng.normal(size=12) * 0.4
+        u = rng.normal(size=6) * 3.0
+        th, w, F, tau = x[6:9], x[9:12], u[:3], u[3:]
+        expected = np.concatenate([
+            x[3:6], rotation_matrix(th) @ F / 430.0, euler_rate_matrix(th) @ w,
+            np.linalg.solve(J_ASYM, tau + np.cross(r, F) - np.cross(w, J_ASYM @ w))])
+        assert np.allclose(plant.deriv(x, u), expected, rtol=1e-13, atol=1e-15)
+        assert np.allclose(plant.deriv(x[None, :], u)[0], expected, rtol=1e-13, atol=1e-15)
