@@ -338,23 +338,38 @@ class QPSequence:
     note: str
 
 
+#: The ablation's active input box of ``workbench.cases`` (QP box |F| ≤ 5 N, |τ| ≤ 0.12 N·m).
+ACTIVE_BOX_MARGINS = (15.0, 15.0, 15.0, 4.88, 4.88, 4.88)
+#: Certified tubes tried in order: (certificate, disturbance model); the first whose
+#: tightening leaves every constraint non-empty is used.
+CERTIFIED_TUBES = (("mrpi-eps", "paper-box"), ("lmi-logdet", "delay-induced"))
+
+
 def _tube_options(scenario) -> tuple[Any, str]:
-    """SimOptions of the Tube-MPC run: a certificate when the package has one, else margins."""
+    """SimOptions of the certified Tube-MPC run, and where its tightening came from."""
     from .simulate import SimOptions, tube_setup
 
-    try:
-        for name in _certificate_names():
-            try:
-                opts = SimOptions(controller="tube", solver="fast", certificate=name)
-                tube_setup(scenario, opts)
-                return opts, f"tightened by certificate {name!r}"
-            except Exception:  # noqa: BLE001 - try the next certificate
-                continue
-    except ImportError:
-        pass
-    margins = (10.0, 10.0, 10.0, 2.5, 2.5, 2.5)
-    return (SimOptions(controller="tube", solver="fast", u_tighten=margins),
-            "input bounds tightened by explicit 50 % margins (no certificate available)")
+    for cert, model in CERTIFIED_TUBES:
+        opts = SimOptions(controller="tube", solver="fast", certificate=cert,
+                          certificate_disturbance=model)
+        try:
+            with _quiet():
+                return opts, tube_setup(scenario, opts).source
+        except (ValueError, ImportError):  # the tube empties a constraint, or no package
+            continue
+    return (SimOptions(controller="tube", solver="fast", u_tighten=ACTIVE_BOX_MARGINS),
+            "no certificate gives a non-empty tightening; the active input box instead")
+
+
+def _tube_cases(scenario) -> list[tuple[str, Any, str]]:
+    """(case, options, note): the certified tube, and the tube on the active input box."""
+    from .simulate import SimOptions
+
+    opts, note = _tube_options(scenario)
+    box = SimOptions(controller="tube", solver="fast", u_tighten=ACTIVE_BOX_MARGINS)
+    return [("tube", opts, f"rigid tube; {note}"),
+            ("tube-active-box", box, "rigid tube; QP input box |F| <= 5 N, |tau| <= 0.12 N m "
+                                     "(workbench.cases ablation)")]
 
 
 def closed_loop_sequences(scenario, steps: int | None) -> list[QPSequence]:
@@ -366,16 +381,19 @@ def closed_loop_sequences(scenario, steps: int | None) -> list[QPSequence]:
     out = []
     data = problem_data(scenario)
     base = {k: np.asarray(getattr(data, k)) for k in ("x_min", "x_max", "u_min", "u_max")}
-    nominal = simulate(scenario, SimOptions(controller="nominal", solver="fast", steps=steps))
+    with _quiet():
+        nominal = simulate(scenario, SimOptions(controller="nominal", solver="fast", steps=steps))
     X = nominal.frame[list(STATE_NAMES)].to_numpy()[:-1]
     out.append(QPSequence("nominal", data, base, X, "x_init = measured state (actuator delay)"))
-    opts, note = _tube_options(scenario)
-    opts = opts.replace(steps=steps)
-    tube = simulate(scenario, opts)
-    Xn = tube.frame[["nom_" + n for n in STATE_NAMES]].to_numpy()[:-1]
-    bounds = tube_setup(scenario, opts).bounds
-    out.append(QPSequence("tube", replace(data, **bounds), dict(bounds), Xn,
-                          f"rigid tube, x_init = nominal state; {note}"))
+    for case, opts, note in _tube_cases(scenario):
+        opts = opts.replace(steps=steps)
+        with _quiet():
+            tube = simulate(scenario, opts)
+            bounds = tube_setup(scenario, opts).bounds
+        Xn = tube.frame[["nom_" + n for n in STATE_NAMES]].to_numpy()[:-1]
+        qp_steps = int((tube.frame.status == "optimal").sum())
+        out.append(QPSequence(case, replace(data, **bounds), dict(bounds), Xn,
+                              f"{note}; x_init = nominal state; {qp_steps} steps with an active bound"))
     return out
 
 
@@ -751,17 +769,19 @@ def targets(df: pd.DataFrame) -> pd.DataFrame:
         m = (df.section == section) & (df.case == case) & (df.path == path)
         return float(df.loc[m, col].iloc[0]) if m.any() and col in df and df.loc[m, col].notna().any() else None
 
-    fast_med = get("solve", "tube", "fast", "median_ms")
-    add("Tube-MPC step median (fast)", fast_med, 0.5, "ms")
-    add("Tube-MPC step worst case (fast)", get("solve", "tube", "fast", "max_ms"), 3.0, "ms")
-    ref = get("solve", "tube", "cvxpy+CLARABEL", "median_ms")
-    add("speed-up vs cvxpy+Clarabel", ref / fast_med if ref and fast_med else None, 20.0, "x",
-        better="higher")
-    generic = df[(df.section == "solve") & (df.case == "tube") & df.path.str.endswith("-direct")]
-    if "median_ms" in generic and generic.median_ms.notna().any():
-        best = generic.loc[generic.median_ms.idxmin()]
-        add("speed-up vs best direct solver", float(best.median_ms) / fast_med if fast_med else None,
-            3.0, "x", better="higher", detail=f"best direct: {best.path} {best.median_ms:.3f} ms")
+    for case in ("tube", "tube-active-box"):
+        fast_med = get("solve", case, "fast", "median_ms")
+        add(f"Tube-MPC step median (fast) [{case}]", fast_med, 0.5, "ms")
+        add(f"Tube-MPC step worst case (fast) [{case}]", get("solve", case, "fast", "max_ms"), 3.0, "ms")
+        ref = get("solve", case, "cvxpy+CLARABEL", "median_ms")
+        add(f"speed-up vs cvxpy+Clarabel [{case}]", ref / fast_med if ref and fast_med else None,
+            20.0, "x", better="higher")
+        generic = df[(df.section == "solve") & (df.case == case) & df.path.str.endswith("-direct")]
+        if "median_ms" in generic and generic.median_ms.notna().any():
+            best = generic.loc[generic.median_ms.idxmin()]
+            add(f"speed-up vs best direct solver [{case}]",
+                float(best.median_ms) / fast_med if fast_med else None, 3.0, "x", better="higher",
+                detail=f"best direct: {best.path} {best.median_ms:.3f} ms")
     sc = df[(df.section == "scaling") & (df.path == "fast")]
     add("growth exponent of fast solve in N", float(sc.exponent.iloc[0])
         if "exponent" in sc and sc.exponent.notna().any() else None, 1.0, "-")

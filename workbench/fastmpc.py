@@ -1,5 +1,5 @@
 """Fast online solve of the MPC QP: a pre-computed exact solution when no bound is active,
-a warm-started dual active-set QP (DAQP) when one is.
+a verified active-set guess or a warm-started dual active-set QP (DAQP) when one is.
 
 The QP is the one of ``qp_types`` (eqs. (5)–(7)). In deviation coordinates dx = x − x_ref the
 dynamics are affine, dx⁺ = A dx + B u + c with c = (A − I) x_ref, and the equality-constrained
@@ -18,10 +18,17 @@ condensed QP
     x_min − x_ref − Φ dx_0 − C ≤ ΓU ≤ x_max − x_ref − Φ dx_0 − C,
 
 with X = Φ dx_0 + ΓU + C the stacked predictions x_1…x_N and Q̄ = blkdiag(Q, …, Q, P), goes to
-DAQP, set up once (H factorised once) and warm-started from the previous active set. It is
-solved first with the input bounds only (the state rows cost O(N²) per solve and are rarely
-active); that optimum is accepted when it satisfies the state bounds, since the optimum of a
-relaxation that is feasible for the full problem is its optimum; otherwise the full QP is solved.
+the cheapest exact method that succeeds:
+
+0. an active-set guess for the input-box QP (the previous step's active set shifted by one
+   stage, as the horizon recedes; then unshifted; then the violated bounds, refined by a few
+   primal-dual active-set steps), solved in closed form with the pre-computed H⁻¹ and accepted
+   only if its KKT conditions hold (every input within bounds, multipliers of the right sign);
+1. DAQP on the input-box QP (set up and factorised once, warm-started from its last active set);
+2. DAQP on the full QP with the state rows (which cost O(N²) per solve and are rarely active).
+
+Stages 0 and 1 drop the state bounds; their optimum is accepted only when it satisfies them,
+since the optimum of a relaxation that is feasible for the full problem is its optimum.
 
 Bounds may be one vector per signal or one row per stage (Tube-MPC tightens stage-wise);
 ``update_bounds`` changes them without rebuilding anything.
@@ -40,6 +47,8 @@ from .qp_types import MPCProblemData, MPCResult
 _DAQP_INF = 1e30
 #: DAQP exit flags that mean an optimal point (1: optimal, 2: optimal with soft constraints).
 _DAQP_OK = (1, 2)
+#: Primal-dual active-set refinements tried before handing the QP to DAQP.
+_PDAS_ITERS = 4
 _DAQP_STATUS = {-1: "infeasible", -2: "cycling", -3: "unbounded", -4: "iteration_limit",
                 -5: "nonconvex", -6: "initial_active_set_overdetermined", -7: "setup_failed"}
 
@@ -195,7 +204,8 @@ class FastMPC:
         self._nU = N * nu
         self._daqp: dict = {}
         self._cond = None
-        self.stats = {"solves": 0, "unconstrained": 0, "qp": 0, "qp_iterations": 0}
+        self.stats = {"solves": 0, "unconstrained": 0, "guess": 0, "qp": 0, "qp_iterations": 0}
+        self._active: tuple[np.ndarray, np.ndarray] | None = None  # last active input bounds
         self.update_bounds(x_min=data.x_min, x_max=data.x_max, u_min=data.u_min,
                            u_max=data.u_max)
         if prepare_fallback and fallback == "daqp":
@@ -259,13 +269,14 @@ class FastMPC:
         check = np.concatenate([z[: self._nU], z[self._nU + self.nx:]])
         if np.all(check >= self._lo - tol) and np.all(check <= self._hi + tol):
             self.stats["unconstrained"] += 1
+            self._active = None
             U = z[: self._nU].reshape(self.N, self.nu)
             DX = z[self._nU:].reshape(self.N + 1, self.nx)
             return self._result(U, DX, "unconstrained-optimal", "fast-unconstrained", t0,
                                 {"path": "unconstrained", "active_bounds": 0})
         if self._fallback == "none":
             return self._failed("bound_active", t0, "a bound is active and fallback='none'")
-        return self._solve_qp(dx0, t0)
+        return self._solve_qp(dx0, t0, z)
 
     def _condense(self) -> dict:
         """Condensed H, Γ, Φ, C and the linear-term maps (computed once)."""
@@ -280,7 +291,10 @@ class FastMPC:
             GtQ = 2.0 * Qbar_G.T
             self._cond = {"Phi": Phi, "Gamma": Gamma, "C": Cv, "H": 0.5 * (H + H.T),
                           "F": GtQ @ Phi, "f0": GtQ @ Cv,
-                          "none": np.zeros((0, self._nU))}
+                          "none": np.zeros((0, self._nU)),
+                          "Hinv": np.linalg.inv(0.5 * (H + H.T))}
+            # rows of (ΓH⁻¹)ᵀ = H⁻¹Γᵀ: a guessed active set moves the predictions by −μ·rows_A
+            self._cond["HinvGt"] = self._cond["Hinv"] @ Gamma.T
         return self._cond
 
     def _daqp_solve(self, key: str, f: np.ndarray, A: np.ndarray, hi: np.ndarray,
@@ -312,6 +326,68 @@ class FastMPC:
             return None, int(exitflag), info
         return np.asarray(U, dtype=float), int(exitflag), info
 
+    def _try_active_set(self, U_unc: np.ndarray, up: np.ndarray,
+                        lo: np.ndarray) -> tuple[np.ndarray | None, np.ndarray, np.ndarray]:
+        """The input-box QP's KKT point for a guessed active set, or None if it is not one.
+
+        With U_i = u_max,i on ``up`` and u_min,i on ``lo`` (A = up ∪ lo, b the bounds there),
+        HU + f + E_Aᵀμ = 0 gives μ = (H⁻¹)_AA⁻¹ (U_unc,A − b) and U = U_unc − (H⁻¹)_{:,A} μ,
+        U_unc = −H⁻¹f. Accepted only if every input is within its bounds and μ ≥ 0 on ``up``,
+        μ ≤ 0 on ``lo``: the KKT conditions, so the point is then the exact optimum.
+        Returns (U or None, U before clipping, μ).
+        """
+        A = np.concatenate([up, lo])
+        if A.size == 0:
+            return None, U_unc, np.zeros(0)
+        rows = self._cond["Hinv"][A]  # H⁻¹ is symmetric: rows A are (H⁻¹)_{:,A}ᵀ, contiguous
+        b = np.concatenate([self._U_hi[up], self._U_lo[lo]])
+        try:
+            mu = np.linalg.solve(rows[:, A], U_unc[A] - b)
+        except np.linalg.LinAlgError:
+            return None, U_unc, np.zeros(A.size)
+        U = U_unc - mu @ rows
+        raw = U.copy()
+        U[A] = b
+        ok = (np.all(mu[: up.size] >= 0.0) and np.all(mu[up.size:] <= 0.0)
+              and np.all(U >= self._U_lo) and np.all(U <= self._U_hi))
+        return (U if ok else None), raw, mu
+
+    def _guess_active_set(self, U_unc: np.ndarray) -> tuple[np.ndarray | None, str, np.ndarray,
+                                                            np.ndarray]:
+        """Exact solution of the input-box QP from guessed active sets, without a QP solver.
+
+        Guesses, in order: the previous step's active set shifted by one stage (the receding
+        horizon), the same set unshifted, then the bounds the unconstrained optimum violates,
+        refined by up to ``_PDAS_ITERS`` primal-dual active-set updates. Each guess is accepted
+        only through the KKT check of ``_try_active_set``. Returns (U or None, which guess,
+        the active indices A, μ).
+        """
+        nu, nU = self.nu, self._nU
+        guesses = []
+        if self._active is not None:
+            up, lo = self._active
+            guesses.append(("shifted", up[up >= nu] - nu, lo[lo >= nu] - nu))
+            guesses.append(("previous", up, lo))
+        guesses.append(("violated", np.flatnonzero(U_unc > self._U_hi),
+                        np.flatnonzero(U_unc < self._U_lo)))
+        for name, up, lo in guesses:
+            U, raw, mu = self._try_active_set(U_unc, up, lo)
+            if U is not None:
+                return U, name, np.concatenate([up, lo]), mu
+        for it in range(_PDAS_ITERS):  # primal-dual active-set steps from the last guess
+            keep_up = up[mu[: up.size] > 0.0]
+            keep_lo = lo[mu[up.size:] < 0.0]
+            new_up = np.union1d(keep_up, np.flatnonzero(raw > self._U_hi))
+            new_lo = np.union1d(keep_lo, np.flatnonzero(raw < self._U_lo))
+            new_lo = np.setdiff1d(new_lo, new_up)
+            if np.array_equal(new_up, up) and np.array_equal(new_lo, lo):
+                break
+            up, lo = new_up.astype(int), new_lo.astype(int)
+            U, raw, mu = self._try_active_set(U_unc, up, lo)
+            if U is not None:
+                return U, f"pdas-{it + 1}", np.concatenate([up, lo]), mu
+        return None, "", np.zeros(0, int), np.zeros(0)
+
     def _prepare_fallback(self) -> None:
         """Condense and set up both DAQP workspaces at dx_0 = 0 (no online set-up later)."""
         cd = self._condense()
@@ -323,21 +399,34 @@ class FastMPC:
                              np.concatenate([self._U_lo, self._dx_lo - free]))
         self.stats.update(qp=0, qp_iterations=0)  # set-up solves are not online solves
 
-    def _solve_qp(self, dx0: np.ndarray, t0: float) -> MPCResult:
-        """Condensed QP by DAQP, state rows added only when needed (module docstring).
+    def _solve_qp(self, dx0: np.ndarray, t0: float, z: np.ndarray) -> MPCResult:
+        """The bounded QP, cheapest exact method first (module docstring).
 
-        Stage 1 drops the state bounds (rarely active): its optimum, when it satisfies them, is
-        the optimum of the full QP (a relaxation's optimum that is feasible is optimal).
-        Stage 2 is the full QP. Both are warm-started from their own previous active set.
+        Stage 0 guesses the active set of the input-box QP and checks its KKT conditions
+        (``_guess_active_set``); stage 1 is DAQP on the input-box QP; stage 2 DAQP on the full
+        QP with the state rows. Stages 0 and 1 drop the state bounds (rarely active): their
+        optimum, when it satisfies them, is the optimum of the full QP (a relaxation's optimum
+        that is feasible is optimal). Each DAQP workspace is warm-started from its last active set.
         """
-        cd, nU = self._condense(), self._nU
+        cd = self._condense()
+
+        def states_ok(DXs):
+            return not self._has_state_bounds or (np.all(DXs >= self._dx_lo)
+                                                  and np.all(DXs <= self._dx_hi))
+
+        U, how, A, mu = self._guess_active_set(z[: self._nU])
+        if U is not None:
+            DXs = z[self._nU + self.nx:] - mu @ cd["HinvGt"][A]
+            if states_ok(DXs):
+                self.stats["guess"] += 1
+                return self._accept(U, DXs, dx0, t0, {"path": f"active-set-{how}"})
         free = cd["Phi"] @ dx0 + cd["C"]  # predictions with U = 0
         f = cd["F"] @ dx0 + cd["f0"]
         U, flag, info = self._daqp_solve("inputs", f, cd["none"], self._U_hi, self._U_lo)
         stage = "qp-inputs"
         if U is not None:
             DXs = free + cd["Gamma"] @ U
-            if self._has_state_bounds and (np.any(DXs < self._dx_lo) or np.any(DXs > self._dx_hi)):
+            if not states_ok(DXs):
                 U = None
         if U is None and self._has_state_bounds:
             stage = "qp"
@@ -347,6 +436,7 @@ class FastMPC:
             if U is not None:
                 DXs = free + cd["Gamma"] @ U
         if U is None:
+            self._active = None
             return self._failed(_DAQP_STATUS.get(flag, f"daqp_exit_{flag}"), t0,
                                 f"DAQP exit flag {flag}")
         viol = max(float(np.max(self._U_lo - U, initial=0.0)),
@@ -355,19 +445,29 @@ class FastMPC:
                    float(np.max(DXs - self._dx_hi, initial=0.0)))
         scale = 1.0 + max(np.abs(U).max(initial=0.0), np.abs(DXs).max(initial=0.0))
         if viol > 1e-6 * scale:
+            self._active = None
             return self._failed("inaccurate", t0, f"DAQP point violates a bound by {viol:.3g}")
-        lam = np.asarray(info.get("lam", np.zeros(0)))
+        return self._accept(U, DXs, dx0, t0, {"path": stage,
+                                              "iterations": int(info.get("iterations", 0)),
+                                              "max_violation": viol})
+
+    def _accept(self, U: np.ndarray, DXs: np.ndarray, dx0: np.ndarray, t0: float,
+                info: dict) -> MPCResult:
+        """Record the input bounds U sits on (the next step's guess) and build the result."""
+        tol = 1e-10 * (1.0 + np.abs(U))
+        at_hi = np.abs(U - self._U_hi) <= tol
+        up = np.flatnonzero(at_hi)
+        lo = np.flatnonzero(~at_hi & (np.abs(U - self._U_lo) <= tol))
+        self._active = (up, lo)
+        info["active_bounds"] = int(up.size + lo.size)
         DX = np.vstack([dx0, DXs.reshape(self.N, self.nx)])
-        return self._result(U.reshape(self.N, self.nu), DX, "optimal", "fast-daqp", t0,
-                            {"path": stage, "iterations": int(info.get("iterations", 0)),
-                             "active_bounds": int(np.count_nonzero(np.abs(lam) > 0)),
-                             "max_violation": viol})
+        return self._result(U.reshape(self.N, self.nu), DX, "optimal", "fast-qp", t0, info)
 
     # ------------------------------------------------------------------ results
     def _objective(self, U: np.ndarray, DX: np.ndarray) -> float:
         """Σ_{i<N} dx_iᵀQdx_i + u_iᵀRu_i + dx_NᵀPdx_N (the reference's scaling, no ½)."""
-        stage = np.einsum("ij,jk,ik->", DX[:-1], self._Q, DX[:-1])
-        inputs = np.einsum("ij,jk,ik->", U, self._R, U)
+        stage = np.sum((DX[:-1] @ self._Q) * DX[:-1])
+        inputs = np.sum((U @ self._R) * U)
         return float(stage + inputs + DX[-1] @ self._P @ DX[-1])
 
     def _result(self, U, DX, status, solver, t0, info) -> MPCResult:
