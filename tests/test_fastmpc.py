@@ -256,6 +256,7 @@ def test_paper_qp_with_tight_input_bound_agrees_and_is_kkt_optimal(paper):
             assert res.objective == pytest.approx(obj, rel=1e-9)
             assert np.all(res.u_pred >= u_lo - 1e-9) and np.all(res.u_pred <= u_hi + 1e-9)
             x = d.A @ x + d.B @ res.u
+        assert fast.stats["guess"] >= 1  # the verified active-set guess did some of the work
         # KKT by independent linear algebra on the condensed QP: gradient zero on free inputs,
         # multiplier signs right on the active ones (state bounds are far away here)
         c = np.zeros(d.nx)
@@ -292,6 +293,25 @@ def test_active_stagewise_state_bound_agrees_with_reference():
     assert res.objective == pytest.approx(obj, rel=1e-9)
     assert np.max(res.x_pred[2:, 3]) == pytest.approx(0.5 * vx_peak, rel=1e-9)  # active
     assert np.all(res.x_pred[1:, 3] <= x_hi[:, 3] + 1e-9)
+
+
+def test_wrong_active_set_guess_is_rejected_by_the_kkt_check():
+    """A guessed active set whose multipliers have the wrong sign is never accepted."""
+    d = small_data(N=3, seed=4, box=0.2)
+    fast = FastMPC(d)
+    x = np.array([1.0, -1.0, 0.5])
+    U_unc = fast.policy.U @ np.append(x, 1.0)
+    res = fast.solve(x)
+    assert res.ok
+    U_opt = res.u_pred.reshape(-1)
+    free = np.flatnonzero((U_opt > d.u_min[0] + 1e-9) & (U_opt < d.u_max[0] - 1e-9))
+    if free.size:  # pinning a free input to its upper bound is not optimal
+        U, _, _ = fast._try_active_set(U_unc, free[:1], np.zeros(0, int))
+        assert U is None
+    everything = np.arange(U_opt.size)
+    U, _, _ = fast._try_active_set(U_unc, everything, np.zeros(0, int))
+    if U is not None:  # only if all inputs at u_max really is the optimum
+        np.testing.assert_allclose(U, U_opt, atol=1e-9)
 
 
 def test_update_bounds_back_to_loose_returns_to_unconstrained_path(paper):

@@ -852,7 +852,8 @@ def run_benchmarks(quick: bool, out_dir: Path, fmt: str) -> int:
     load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
     md = [f"# workbench bench{' --quick' if quick else ''}",
           f"{os.cpu_count()} cores, load average at the end {load} (a shared machine: maxima "
-          f"are the most sensitive to other processes); total {time.perf_counter() - t_start:.0f} s; "
+          f"are the most sensitive to other processes); OPENBLAS_NUM_THREADS="
+          f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}; total {time.perf_counter() - t_start:.0f} s; "
           f"scenario defaults (N = {scenario.N}, {scenario.sim_steps} steps).", ""]
     for sec, title in SECTION_TITLES.items():
         part = df[df.section == sec].drop(columns="section")

@@ -366,7 +366,9 @@ class FastMPC:
         guesses = []
         if self._active is not None:
             up, lo = self._active
-            guesses.append(("shifted", up[up >= nu] - nu, lo[lo >= nu] - nu))
+            last = nU - nu  # the new last stage repeats the old last stage
+            guesses.append(("shifted", np.concatenate([up[up >= nu] - nu, up[up >= last]]),
+                            np.concatenate([lo[lo >= nu] - nu, lo[lo >= last]])))
             guesses.append(("previous", up, lo))
         guesses.append(("violated", np.flatnonzero(U_unc > self._U_hi),
                         np.flatnonzero(U_unc < self._U_lo)))
