@@ -346,9 +346,14 @@ def test_bound_on_initial_state_option():
 
 
 def test_fallback_none_reports_active_bound():
-    d = small_data(N=3, seed=0, box=1e-3)
-    res = FastMPC(d, fallback="none").solve(np.array([5.0, 5.0, 5.0]))
+    """An active state bound needs the QP solver: with fallback='none' the status says so."""
+    d = MPCProblemData(A=np.eye(1), B=np.eye(1), Q=np.eye(1), R=np.array([[0.01]]), P=np.eye(1),
+                       N=3, x_min=np.array([-5.0]), x_max=np.array([1.5]),
+                       u_min=np.array([-10.0]), u_max=np.array([10.0]), x_ref=np.array([2.0]))
+    res = FastMPC(d, fallback="none").solve(np.array([1.4]))
     assert res.status == "bound_active" and not res.ok
+    solved = FastMPC(d).solve(np.array([1.4]))
+    assert solved.ok and solved.info["path"] == "qp" and solved.x_pred[1:, 0].max() <= 1.5 + 1e-9
 
 
 @pytest.mark.parametrize("field, value, match", [

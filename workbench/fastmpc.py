@@ -154,7 +154,8 @@ class FastMPC:
         violation means the QP is infeasible); default False: bounds apply to x_1…x_N.
       ``feas_tol`` — slack allowed when accepting the unconstrained solution (default 0: the
         accepted solution is exactly feasible, hence exactly optimal).
-      ``fallback`` — 'daqp' (default) or 'none' (report ``status='bound_active'`` instead).
+      ``fallback`` — 'daqp' (default) or 'none': without a QP solver, a bounded step that the
+        verified active-set guess does not solve reports ``status='bound_active'``.
       ``daqp_settings`` — dict passed to DAQP (e.g. ``{'primal_tol': 1e-8}``).
       ``prepare_fallback`` — condense and factorise the QP for DAQP at construction (default
         True), so that the first step with an active bound pays no set-up; False defers it.
@@ -274,8 +275,6 @@ class FastMPC:
             DX = z[self._nU:].reshape(self.N + 1, self.nx)
             return self._result(U, DX, "unconstrained-optimal", "fast-unconstrained", t0,
                                 {"path": "unconstrained", "active_bounds": 0})
-        if self._fallback == "none":
-            return self._failed("bound_active", t0, "a bound is active and fallback='none'")
         return self._solve_qp(dx0, t0, z)
 
     def _condense(self) -> dict:
@@ -303,7 +302,11 @@ class FastMPC:
 
         Each workspace keeps its active set between calls: the warm start.
         """
-        import daqp
+        try:
+            import daqp
+        except ImportError as exc:
+            raise ImportError("FastMPC: the bounded-QP fallback needs the 'daqp' package "
+                              "(pip install daqp), or pass fallback='none'") from exc
 
         hi, lo = np.minimum(hi, _DAQP_INF), np.maximum(lo, -_DAQP_INF)
         model = self._daqp.get(key)
@@ -422,6 +425,9 @@ class FastMPC:
             if states_ok(DXs):
                 self.stats["guess"] += 1
                 return self._accept(U, DXs, dx0, t0, {"path": f"active-set-{how}"})
+        if self._fallback == "none":
+            return self._failed("bound_active", t0, "no verified active-set guess and "
+                                                    "fallback='none'")
         free = cd["Phi"] @ dx0 + cd["C"]  # predictions with U = 0
         f = cd["F"] @ dx0 + cd["f0"]
         U, flag, info = self._daqp_solve("inputs", f, cd["none"], self._U_hi, self._U_lo)
