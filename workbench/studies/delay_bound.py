@@ -92,9 +92,12 @@ def figures(table: pd.DataFrame, summary: pd.DataFrame, where: Path) -> list[Pat
         ax[0, j].set_title(f"{sched} delay")
         ax[0, j].set_ylabel("RMS attitude error (deg)")
         ax[1, j].set_ylabel("RMS control effort")
-        for i in range(2):
+        for i, col in enumerate(("rms_attitude_mean", "rms_effort_mean")):
             ax[i, j].set_xlabel("delay bound d̄ (samples of 2 s)")
             ax[i, j].grid(alpha=0.3)
+            v = pd.to_numeric(s[col], errors="coerce")
+            if v.min() > 0 and v.max() / v.min() > 20:  # an unstable cell would flatten the rest
+                ax[i, j].set_yscale("log")
     ax[0, 0].legend(fontsize=7)
     return save(fig, where, "delay_bound")
 
