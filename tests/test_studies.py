@@ -189,7 +189,9 @@ def test_monte_carlo_verified_sets_are_never_left_and_heuristic_ones_are(tmp_pat
     assert not paper["verified"] and paper["model_exit_steps"] > 0
     assert monte_carlo.check(t, monte_carlo.summarise(t)) == []
     # the tube is tightened by a verified certificate in this setting, and says so
-    assert set(t["tube_certificate"]) <= set(monte_carlo.TUBE_CANDIDATES)
+    from workbench.studies.certs import TUBE_CANDIDATES
+
+    assert set(t["tube_certificate"]) <= set(TUBE_CANDIDATES)
 
 
 def test_monte_carlo_check_flags_a_verified_set_that_was_left():

@@ -14,8 +14,6 @@ from __future__ import annotations
 import importlib
 import sys
 from pathlib import Path
-from typing import Any
-
 from .base import (Study, StudyResult, execute, load_or_run, scenario_overrides, stored,
                    study_spec, sweep_name)
 
@@ -80,4 +78,4 @@ def run_study(name: str, quick: bool = False, workers: int = 1, scheduler: str |
 
 
 __all__ = ["MODULES", "Study", "StudyResult", "execute", "get_study", "load_or_run", "run_study",
-           "stored", "sweep_name"]
+           "scenario_overrides", "stored", "study_spec", "sweep_name"]

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from ..scenario import Scenario
-from ..state import GROUP_DISPLAY_SCALE, GROUPS, INPUT_NAMES, NU, NX
+from ..state import GROUP_DISPLAY_SCALE, GROUPS, NX
 
 #: Certificate names the studies compare, heuristic ones included (``CERTIFICATE_NAMES``).
 CERTIFICATES = ("box-iteration", "lyapunov-paper", "lyapunov-covariance", "lmi-trace", "lmi-logdet",

@@ -36,8 +36,8 @@ from ..scenario import Scenario
 from ..state import INPUT_NAMES, STATE_NAMES
 from ..sweep import SweepSpec
 from .base import Study
-from .certs import (CERTIFICATES, EXPENSIVE_MEMBERSHIP, TUBE_CANDIDATES, certificate,
-                    disturbance, seedless_design, tube_tightening)
+from .certs import (CERTIFICATES, EXPENSIVE_MEMBERSHIP, certificate, disturbance,
+                    seedless_design, tube_tightening)
 from .common import TABLE3, TIMING_METRICS, new_figure, ok_rows, quantiles, save, sim_options
 from .containment import MODES, deviation_exits, exit_statistics
 
