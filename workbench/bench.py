@@ -570,12 +570,14 @@ def bench_certificates(scenario, cfg: BenchConfig | None = None) -> pd.DataFrame
 # ---------------------------------------------------------------------- the closed loop
 @contextmanager
 def _instrumented() -> Iterator[dict[str, float]]:
-    """Accumulate wall-clock time of Plant.step and of the controllers' command()."""
+    """Accumulate wall-clock time of Plant.step, the controllers' command() and the per-step
+    tube-containment check (``ConvexSet.contains``, logged by the simulator)."""
     from . import mpc, plant
+    from .sets import base as sets_base
 
-    acc = {"plant": 0.0, "controller": 0.0}
+    acc = {"plant": 0.0, "controller": 0.0, "containment": 0.0}
     originals = [(plant.Plant, "step"), (mpc.NominalController, "command"),
-                 (mpc.TubeController, "command")]
+                 (mpc.TubeController, "command"), (sets_base.ConvexSet, "contains")]
     saved = [(cls, name, cls.__dict__[name]) for cls, name in originals]
 
     def wrap(fn, key):
@@ -590,6 +592,7 @@ def _instrumented() -> Iterator[dict[str, float]]:
     plant.Plant.step = wrap(saved[0][2], "plant")
     mpc.NominalController.command = wrap(saved[1][2], "controller")
     mpc.TubeController.command = wrap(saved[2][2], "controller")
+    sets_base.ConvexSet.contains = wrap(saved[3][2], "containment")
     try:
         yield acc
     finally:
@@ -601,12 +604,14 @@ def bench_loop(scenario, cfg: BenchConfig) -> pd.DataFrame:
     from .plant import Plant
     from .simulate import SimOptions, simulate
 
-    tube_opts, note = _tube_options(scenario)
+    cases = [("nominal", SimOptions(controller="nominal"), "nominal MPC")] + _tube_cases(scenario)
+    tube_opts = cases[1][1]
     rows = []
-    for case, base in (("nominal", SimOptions(controller="nominal")), ("tube", tube_opts)):
+    for case, base, note in cases:
         for solver in ("fast", "CLARABEL"):
             opts = base.replace(solver=solver)
-            simulate(scenario, opts, steps=2)  # imports and caches
+            with _quiet():
+                simulate(scenario, opts, steps=2)  # imports and caches (the certificate)
             totals, parts = [], []
             for _ in range(cfg.loop_repeats):
                 with _instrumented() as acc:
@@ -617,12 +622,12 @@ def bench_loop(scenario, cfg: BenchConfig) -> pd.DataFrame:
                 parts.append(dict(acc))
             i = int(np.argsort(totals)[len(totals) // 2])
             tot, p = totals[i], parts[i]
-            rest = tot - p["plant"] - p["controller"]
+            rest = tot - p["plant"] - p["controller"] - p["containment"]
             rows.append({"section": "loop", "case": case, "path": solver, "n": scenario.sim_steps,
                          "median_ms": tot * 1e3, "plant_ms": p["plant"] * 1e3,
-                         "controller_ms": p["controller"] * 1e3, "rest_ms": rest * 1e3,
-                         "note": f"full {scenario.sim_steps}-step simulate(); "
-                                 + (note if case == "tube" else "nominal MPC")})
+                         "controller_ms": p["controller"] * 1e3,
+                         "containment_ms": p["containment"] * 1e3, "rest_ms": rest * 1e3,
+                         "note": f"full {scenario.sim_steps}-step simulate(); {note}"})
     try:
         from .simulate import simulate_many
     except ImportError:
@@ -639,23 +644,6 @@ def bench_loop(scenario, cfg: BenchConfig) -> pd.DataFrame:
                              "(one scenario, so one seed)"})
     plant = Plant.from_scenario(scenario)
     x0, u = np.array(scenario.x0), np.ones(6)
-    scalar = _scalar_prototype()
-    if scalar is not None:
-        reps = 50
-        t = time.perf_counter()
-        for _ in range(reps):
-            y = scalar(plant, x0, u, scenario.Ts)
-        dt = (time.perf_counter() - t) / reps
-        diff = float(np.abs(y - plant.step(x0, u, scenario.Ts)).max())
-        rows.append({"section": "loop", "case": "plant step, 1 state, scalar prototype",
-                     "path": "benchmarks/prototypes/plant_scalar.py", "n": reps,
-                     "median_ms": dt * 1e3, "per_run_us": dt * 1e6,
-                     "note": f"same RK4 map on Python floats; max |Δx| vs Plant.step = {diff:.1e}"})
-        for r in [r for r in rows if r.get("path") == "fast" and "plant_ms" in r]:
-            proj = r["median_ms"] - r["plant_ms"] + scenario.sim_steps * dt * 1e3
-            rows.append({"section": "loop", "case": r["case"], "path": "fast + scalar plant (projected)",
-                         "n": scenario.sim_steps, "median_ms": proj,
-                         "note": "measured loop minus Plant.step time plus the scalar step's"})
     for M in (1, 100, 1000):
         X, U = np.tile(x0, (M, 1)), np.tile(u, (M, 1))
         reps = 20 if M < 1000 else 5
@@ -670,41 +658,22 @@ def bench_loop(scenario, cfg: BenchConfig) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def _scalar_prototype() -> Callable | None:
-    """The scalar plant step of ``benchmarks/prototypes`` (a source checkout only)."""
-    import importlib.util
-
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "prototypes" / "plant_scalar.py"
-    if not path.exists():
-        return None
-    spec = importlib.util.spec_from_file_location("plant_scalar", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod.scalar_step
-
-
 _PATCHED = False
 
 
 def _apply_proposals() -> None:
-    """In this (worker) process: the scalar plant step for one state, and a design cache that
-    ignores the seed (synthesis does not depend on it). Proposals for plant.py / synthesis.py,
-    applied only to measure what they would give."""
+    """In this (worker) process only, to measure what two proposed changes would give:
+    a design cache that ignores the seed (synthesis does not depend on it), and no per-step
+    tube-containment check in the loop (an LP per step for a zonotope E)."""
     global _PATCHED
     if _PATCHED:
         return
-    from . import plant, synthesis
+    from . import synthesis
+    from .sets import base as sets_base
 
-    scalar = _scalar_prototype()
-    step = plant.Plant.step
-    if scalar is not None:
-        def fast_step(self, x, u, Ts, substeps=None):
-            if np.ndim(x) == 1 and np.ndim(u) == 1:
-                return scalar(self, x, u, Ts, substeps)
-            return step(self, x, u, Ts, substeps)
-        plant.Plant.step = fast_step
     design = synthesis.design
     synthesis.design = lambda scenario: design(scenario.replace(seed=0))
+    sets_base.ConvexSet.contains = lambda self, points, tol=1e-9: float("nan")
     _PATCHED = True
 
 
@@ -723,9 +692,9 @@ def _one_run(args: tuple) -> float:
 def bench_montecarlo(scenario, cfg: BenchConfig) -> pd.DataFrame:
     """Closed-loop runs per second (random delays, fast path) with 1 and 2 worker processes.
 
-    Each run is a new seed, as in a Monte Carlo study. The 'proposals' rows repeat the 2-worker
-    measurement with the scalar plant step and a seed-independent design cache (see
-    ``_apply_proposals``): what the two proposed changes would give, measured, not modelled.
+    Each run is a new seed, as in a Monte Carlo study. The 'proposals' row repeats the 2-worker
+    measurement with a seed-independent design cache and without the per-step containment
+    check (see ``_apply_proposals``): what the two proposed changes would give, measured.
     """
     opts = _tube_options(scenario)[0]
     rows = []
@@ -740,7 +709,7 @@ def bench_montecarlo(scenario, cfg: BenchConfig) -> pd.DataFrame:
         rate = runs / wall
         label = f"{workers} worker(s)" + (" + proposals" if proposals else "")
         note = (f"process pool on {os.cpu_count()} cores; fast path; random delay; a new seed per run"
-                + ("; scalar plant step + seed-independent design cache (proposed)" if proposals
+                + ("; seed-independent design cache, no per-step containment LP (proposed)" if proposals
                    else "; design() recalibrates for every seed (its cache key includes the seed)"))
         rows.append({"section": "montecarlo", "case": f"{runs} tube runs", "path": label,
                      "n": runs, "median_ms": wall / runs * 1e3, "runs_per_s": rate,
@@ -785,14 +754,15 @@ def targets(df: pd.DataFrame) -> pd.DataFrame:
     sc = df[(df.section == "scaling") & (df.path == "fast")]
     add("growth exponent of fast solve in N", float(sc.exponent.iloc[0])
         if "exponent" in sc and sc.exponent.notna().any() else None, 1.0, "-")
-    loop = get("loop", "tube", "fast", "median_ms")
-    proj = get("loop", "tube", "fast + scalar plant (projected)", "median_ms")
-    detail = ""
-    if loop is not None and loop / 1e3 > 0.3:
-        detail = (f"missed by {loop / 300:.2f}x: Plant.step on one state dominates"
-                  + (f"; with the scalar prototype step {proj / 1e3:.3f} s (projected)" if proj else ""))
-    add("full closed loop, nonlinear plant (fast, tube)", None if loop is None else loop / 1e3,
-        0.3, "s", detail=detail)
+    for case in ("nominal", "tube", "tube-active-box"):
+        loop = get("loop", case, "fast", "median_ms")
+        cont = get("loop", case, "fast", "containment_ms")
+        detail = ""
+        if loop is not None and loop / 1e3 > 0.3 and cont:
+            detail = (f"missed by {loop / 300:.2f}x: the per-step containment check of the tube "
+                      f"(an LP per step) takes {cont / 1e3:.2f} s of it")
+        add(f"full closed loop, nonlinear plant (fast) [{case}]",
+            None if loop is None else loop / 1e3, 0.3, "s", detail=detail)
     cert = df[(df.section == "certificates") & df.case.astype(str).str.startswith("lmi-logdet")
               & (df.path == "W = paper-box")]
     lmi_t = float(cert.median_ms.max()) / 1e3 if "median_ms" in cert and cert.median_ms.notna().any() else None
@@ -807,7 +777,7 @@ def targets(df: pd.DataFrame) -> pd.DataFrame:
     mc_v = float(mc.projected_1000_s.iloc[0]) if len(mc) else None
     detail = ""
     if mc_v is not None and mc_v > 180.0:
-        detail = (f"missed by {mc_v / 180:.2f}x: Plant.step and per-seed recalibration dominate"
+        detail = (f"missed by {mc_v / 180:.2f}x: per-step containment LPs and per-seed recalibration"
                   + (f"; with both proposals {float(mcp.projected_1000_s.iloc[0]):.0f} s"
                      if len(mcp) else ""))
     add("1000-run Monte Carlo, 2 workers (projected)", mc_v, 180.0, "s", detail=detail)

@@ -36,7 +36,9 @@ Bounds may be one vector per signal or one row per stage (Tube-MPC tightens stag
 
 from __future__ import annotations
 
+import hashlib
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -146,6 +148,48 @@ def _stage_bounds(name: str, value: np.ndarray, rows: int, n: int) -> np.ndarray
     return np.array(v)
 
 
+#: Condensed QPs kept per process, keyed by a digest of (A, B, Q, R, P, N, c): Monte Carlo
+#: runs and repeated closed loops rebuild the same controller, and the condensing products
+#: are the expensive part of its set-up (read-only arrays, so sharing is safe).
+_CONDENSED_CACHE: "OrderedDict[bytes, dict]" = OrderedDict()
+_CONDENSED_CACHE_SIZE = 4
+
+
+def _qp_key(*arrays: np.ndarray) -> bytes:
+    h = hashlib.sha1()
+    for a in arrays:
+        a = np.ascontiguousarray(a, dtype=float)
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    return h.digest()
+
+
+def _condensed_qp(key: bytes, A, B, Q, R, P, N: int, c) -> dict:
+    """The condensed QP data of the module docstring, from the per-process cache if present."""
+    if key in _CONDENSED_CACHE:
+        _CONDENSED_CACHE.move_to_end(key)
+        return _CONDENSED_CACHE[key]
+    nx = A.shape[0]
+    Phi, Gamma, Cv = condensed_matrices(A, B, N, c)
+    Qbar_G = np.empty_like(Gamma)
+    for i in range(N):  # Q̄Γ block row by block row (Q̄ is block diagonal)
+        Qbar_G[i * nx:(i + 1) * nx] = (P if i == N - 1 else Q) @ Gamma[i * nx:(i + 1) * nx]
+    H = 2.0 * (Gamma.T @ Qbar_G + np.kron(np.eye(N), R))
+    H = 0.5 * (H + H.T)
+    GtQ = 2.0 * Qbar_G.T
+    Hinv = np.linalg.inv(H)
+    cond = {"Phi": Phi, "Gamma": Gamma, "C": Cv, "H": H, "F": GtQ @ Phi, "f0": GtQ @ Cv,
+            "none": np.zeros((0, Gamma.shape[1])), "Hinv": Hinv,
+            # rows of (ΓH⁻¹)ᵀ = H⁻¹Γᵀ: a guessed active set moves the predictions by −μ·rows_A
+            "HinvGt": Hinv @ Gamma.T}
+    for v in cond.values():
+        v.flags.writeable = False
+    _CONDENSED_CACHE[key] = cond
+    while len(_CONDENSED_CACHE) > _CONDENSED_CACHE_SIZE:
+        _CONDENSED_CACHE.popitem(last=False)
+    return cond
+
+
 class FastMPC:
     """Online solver of one ``MPCProblemData`` QP: ``FastMPC(data).solve(x_init) -> MPCResult``.
 
@@ -194,6 +238,7 @@ class FastMPC:
         self._A, self._B, self._Q, self._R, self._P = A, B, Q, R, P
         self._x_ref = x_ref
         self._c = A @ x_ref - x_ref
+        self._key = _qp_key(A, B, Q, R, P, np.array([N]), self._c)
         self._bound_x0 = bool(bound_initial_state)
         self._feas_tol = float(feas_tol)
         self._fallback = fallback
@@ -204,6 +249,7 @@ class FastMPC:
         self._M = np.vstack([policy.U, policy.X])
         self._nU = N * nu
         self._daqp: dict = {}
+        self._daqp_buffers: dict = {}
         self._cond = None
         self.stats = {"solves": 0, "unconstrained": 0, "guess": 0, "qp": 0, "qp_iterations": 0}
         self._active: tuple[np.ndarray, np.ndarray] | None = None  # last active input bounds
@@ -278,22 +324,10 @@ class FastMPC:
         return self._solve_qp(dx0, t0, z)
 
     def _condense(self) -> dict:
-        """Condensed H, Γ, Φ, C and the linear-term maps (computed once)."""
+        """Condensed H, H⁻¹, Γ, Φ, C and the linear-term maps (computed once per QP data)."""
         if self._cond is None:
-            Phi, Gamma, Cv = condensed_matrices(self._A, self._B, self.N, self._c)
-            Qbar_G = np.empty_like(Gamma)
-            nx = self.nx
-            for i in range(self.N):  # Q̄Γ block row by block row (Q̄ is block diagonal)
-                W = self._P if i == self.N - 1 else self._Q
-                Qbar_G[i * nx:(i + 1) * nx] = W @ Gamma[i * nx:(i + 1) * nx]
-            H = 2.0 * (Gamma.T @ Qbar_G + np.kron(np.eye(self.N), self._R))
-            GtQ = 2.0 * Qbar_G.T
-            self._cond = {"Phi": Phi, "Gamma": Gamma, "C": Cv, "H": 0.5 * (H + H.T),
-                          "F": GtQ @ Phi, "f0": GtQ @ Cv,
-                          "none": np.zeros((0, self._nU)),
-                          "Hinv": np.linalg.inv(0.5 * (H + H.T))}
-            # rows of (ΓH⁻¹)ᵀ = H⁻¹Γᵀ: a guessed active set moves the predictions by −μ·rows_A
-            self._cond["HinvGt"] = self._cond["Hinv"] @ Gamma.T
+            self._cond = _condensed_qp(self._key, self._A, self._B, self._Q, self._R, self._P,
+                                       self.N, self._c)
         return self._cond
 
     def _daqp_solve(self, key: str, f: np.ndarray, A: np.ndarray, hi: np.ndarray,
@@ -309,10 +343,14 @@ class FastMPC:
                               "(pip install daqp), or pass fallback='none'") from exc
 
         hi, lo = np.minimum(hi, _DAQP_INF), np.maximum(lo, -_DAQP_INF)
+        f = np.array(f)  # writable: the cached linear terms are read-only
         model = self._daqp.get(key)
         if model is None:
             model = daqp.Model()
-            flag, _ = model.setup(self._cond["H"], f, A, hi, lo, np.zeros(hi.size, dtype=np.int32))
+            # DAQP wants writable buffers it may keep: private copies, owned by this instance
+            H, A = np.array(self._cond["H"]), np.array(A)
+            self._daqp_buffers[key] = (H, A)
+            flag, _ = model.setup(H, f, A, hi, lo, np.zeros(hi.size, dtype=np.int32))
             if flag >= 0 and self._daqp_settings:
                 model.settings = self._daqp_settings
         else:
