@@ -401,3 +401,15 @@ def test_benchmark_direct_solver_paths_solve_the_identical_qp(cls_name):
         u, ok = path.solve(x)
         assert ok and ref.ok
         assert rel_err(u, ref.u) < 1e-5
+
+
+def test_condensed_qp_is_shared_between_identical_controllers_only():
+    """Rebuilt controllers reuse the cached condensed QP; different data never does."""
+    d = small_data(N=4, seed=7, box=0.3)
+    a, b = FastMPC(d), FastMPC(MPCProblemData(**d.__dict__))
+    assert a._condense() is b._condense()
+    c = FastMPC(MPCProblemData(**{**d.__dict__, "P": 2.0 * d.P}))
+    assert c._condense() is not a._condense()
+    x = np.array([1.0, 0.5, -0.5])
+    assert not np.allclose(a.solve(x).u, c.solve(x).u)
+    np.testing.assert_array_equal(a.solve(x).u, b.solve(x).u)
