@@ -506,41 +506,20 @@ def bench_scaling(seq: QPSequence, cfg: BenchConfig) -> pd.DataFrame:
     return df
 
 
-def _certificate_names() -> list[str]:
-    from . import certificates
-
-    for attr in ("CERTIFICATES", "CERTIFICATE_NAMES", "NAMES", "KINDS"):
-        names = getattr(certificates, attr, None)
-        if names:
-            return list(names)
-    return []
-
-
-def _certificate_methods() -> list[tuple[str, Callable]]:
-    """(name, fn(A_cl, W)) for every certificate method of ``workbench.certificates``."""
-    from .certificates.box_iteration import box_iteration
-    from .certificates.lmi import lmi_certificate
-    from .certificates.lyapunov import lyapunov_ellipsoid
-    from .certificates.mrpi import mrpi_certificate
-
-    return [("box-iteration", lambda A, W: box_iteration(A, W)),
-            ("lyapunov-paper", lambda A, W: lyapunov_ellipsoid(A, W, "paper")),
-            ("lyapunov-covariance", lambda A, W: lyapunov_ellipsoid(A, W, "covariance")),
-            ("lmi-logdet (min volume)", lambda A, W: lmi_certificate(A, W, "logdet")),
-            ("lmi-trace", lambda A, W: lmi_certificate(A, W, "trace")),
-            ("mrpi-outer", lambda A, W: mrpi_certificate(A, W))]
-
-
 def bench_certificates(scenario, cfg: BenchConfig | None = None) -> pd.DataFrame:
-    """Wall-clock time of each certificate for the scenario's disturbance model (no cache)."""
+    """Wall-clock time of every certificate of ``workbench.certificates`` (no cache).
+
+    ``certify`` builds the set and verifies it independently; ``median_ms`` is the build (the
+    certificate's own ``compute_time``, e.g. the LMI SDPs with their multiplier search) and
+    ``verify_ms`` the independent verification that follows.
+    """
     try:
+        from .certificates import CERTIFICATE_NAMES, certify
         from .disturbances import disturbance_set
         from .synthesis import design
-
-        methods = _certificate_methods()
     except ImportError as exc:
         return pd.DataFrame([{"section": "certificates", "path": "-",
-                              "note": f"skipped: certificate modules not available ({exc})"}])
+                              "note": f"skipped: certificates package not available ({exc})"}])
     A_cl = np.array(design(scenario).A_cl)
     models = [scenario.disturbance_model]
     if not (cfg and cfg.quick):
@@ -548,22 +527,29 @@ def bench_certificates(scenario, cfg: BenchConfig | None = None) -> pd.DataFrame
     rows = []
     for model in models:
         W = disturbance_set(model, scenario).set
-        for name, fn in methods:
+        for name in CERTIFICATE_NAMES:
             params: dict = {}
+            build = float("nan")
             t = time.perf_counter()
             try:
                 with _quiet():
-                    cert = fn(A_cl, W)
-                note = f"status {getattr(cert, 'status', '?')}"
-                params = getattr(cert, "params", {}) or {}
+                    cert = certify(name, A_cl, W, disturbance=model)
+                total = time.perf_counter() - t
+                build = float(cert.compute_time) or total
+                params = dict(cert.params or {})
+                note = f"status {cert.status}"
+                if cert.verification is not None:
+                    note += f"; verified: {cert.verified}"
                 if "solves" in params:
                     note += (f"; {params['solves']} SDP solves (multiplier search), "
                              f"λ = {params.get('lambda', float('nan')):.4f}")
             except Exception as exc:  # noqa: BLE001 - a failing certificate is a row
+                total = time.perf_counter() - t
                 note = f"error: {type(exc).__name__}: {exc}"[:160]
-            rows.append({"section": "certificates", "case": name, "path": f"W = {model}",
-                         "n": 1, "median_ms": (time.perf_counter() - t) * 1e3, "note": note,
-                         "solves": float(params.get("solves", float("nan")))})
+            rows.append({"section": "certificates", "case": name, "path": f"W = {model}", "n": 1,
+                         "median_ms": (build if math.isfinite(build) else total) * 1e3,
+                         "verify_ms": (total - build) * 1e3 if math.isfinite(build) else float("nan"),
+                         "note": note, "solves": float(params.get("solves", float("nan")))})
     return pd.DataFrame(rows)
 
 
@@ -763,7 +749,7 @@ def targets(df: pd.DataFrame) -> pd.DataFrame:
                       f"(an LP per step) takes {cont / 1e3:.2f} s of it")
         add(f"full closed loop, nonlinear plant (fast) [{case}]",
             None if loop is None else loop / 1e3, 0.3, "s", detail=detail)
-    cert = df[(df.section == "certificates") & df.case.astype(str).str.startswith("lmi-logdet")
+    cert = df[(df.section == "certificates") & (df.case == "lmi-logdet")
               & (df.path == "W = paper-box")]
     lmi_t = float(cert.median_ms.max()) / 1e3 if "median_ms" in cert and cert.median_ms.notna().any() else None
     detail = ""
