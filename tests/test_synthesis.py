@@ -91,3 +91,13 @@ def test_given_q_bias_skips_calibration(scenario):
     assert is_schur(d.A_cl)
     # the uncalibrated poles are not the paper's
     assert abs(d.rho - 0.964) > 1e-3
+
+
+def test_design_cache_ignores_fields_that_cannot_change_it(scenario):
+    d = design(scenario)
+    assert design(scenario.replace(seed=7, x0=(1.0,) * 12, delay_max=5, sim_steps=3)) is d
+    assert design(scenario.replace(mass=600.0)) is not d
+    # at the literal-x0 linearisation point x0 does matter
+    lin = scenario.replace(linearization="x0")
+    tilted = lin.x0[:6] + (0.3,) + lin.x0[7:]  # attitude enters T(Θ)ω; position would not
+    assert not np.allclose(design(lin).A, design(lin.replace(x0=tilted)).A)

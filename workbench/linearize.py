@@ -64,9 +64,29 @@ def operating_point(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     return x_op, np.zeros(NU)
 
 
-@lru_cache(maxsize=64)
+#: Scenario fields that determine the nominal model (x0 too when linearising there).
+MODEL_FIELDS = ("mass", "inertia", "r_off", "euler", "Ts", "substeps", "fd_step", "linearization")
+
+
+def restrict(scenario: Scenario, names: tuple[str, ...]) -> Scenario:
+    """The default scenario with only ``names`` taken from ``scenario``: a cache key that
+    ignores fields which cannot change the result (seed, delays, bounds, ...)."""
+    keep = {n: getattr(scenario, n) for n in names}
+    if "linearization" in keep and scenario.linearization == "x0":
+        keep["x0"] = scenario.x0
+    return _DEFAULT.replace(**keep)
+
+
+_DEFAULT = Scenario()
+
+
 def nominal_model(scenario: Scenario) -> LinearModel:
-    """The fixed nominal pair (A_nom, B_nom) of the scenario (cached per scenario)."""
+    """The fixed nominal pair (A_nom, B_nom) of the scenario (cached on ``MODEL_FIELDS``)."""
+    return _nominal_model(restrict(scenario, MODEL_FIELDS))
+
+
+@lru_cache(maxsize=64)
+def _nominal_model(scenario: Scenario) -> LinearModel:
     x_op, u_op = operating_point(scenario)
     return linearize(Plant.from_scenario(scenario), x_op, u_op, scenario.Ts, scenario.fd_step)
 

@@ -20,7 +20,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from .linearize import LinearModel, nominal_model
+from .linearize import MODEL_FIELDS, LinearModel, nominal_model, restrict
 from .scenario import Scenario
 
 
@@ -257,9 +257,24 @@ def design_from(model: LinearModel, scenario: Scenario, q_bias: np.ndarray | Non
                   q_bias=tuple(float(q) for q in q_bias), calibration=calibration)
 
 
-@lru_cache(maxsize=64)
+#: Scenario fields that determine the design (besides the model's).
+DESIGN_FIELDS = MODEL_FIELDS + (
+    "N", "alpha_Q", "alpha_R", "r_weights", "q_bias_mode", "q_bias", "pole_translation",
+    "pole_rotation", "gramian_horizon", "gramian_eps",
+)
+
+
 def design(scenario: Scenario) -> Design:
-    """Nominal model, weights (calibrated if the scenario says so), DARE P, LQR K, A_cl."""
+    """Nominal model, weights (calibrated if the scenario says so), DARE P, LQR K, A_cl.
+
+    Cached on ``DESIGN_FIELDS`` only, so Monte Carlo runs that differ in seed, x0, delay or
+    bounds share one calibration.
+    """
+    return _design(restrict(scenario, DESIGN_FIELDS))
+
+
+@lru_cache(maxsize=64)
+def _design(scenario: Scenario) -> Design:
     return design_from(nominal_model(scenario), scenario)
 
 

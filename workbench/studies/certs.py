@@ -60,10 +60,10 @@ def _certificate(scenario: Scenario, name: str):
 
 
 def seedless_design(scenario: Scenario):
-    """``synthesis.design`` of the scenario with seed 0 (cached; the design ignores the seed)."""
+    """``synthesis.design`` of the scenario (its cache already ignores the seed)."""
     from ..synthesis import design
 
-    return design(_seedless(scenario))
+    return design(scenario)
 
 
 def certificate(scenario: Scenario, name: str):
