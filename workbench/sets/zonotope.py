@@ -72,8 +72,14 @@ class Zonotope(ConvexSet):
             if not np.any(d):
                 out[k] = 0.0
                 continue
-            res = scipy.optimize.linprog(cost, A_eq=np.hstack([self.G, -d[:, None]]), b_eq=np.zeros(n),
-                                         bounds=bounds, method="highs-ds", options={"presolve": False})
+            A_eq = np.hstack([self.G, -d[:, None]])
+            res = scipy.optimize.linprog(cost, A_eq=A_eq, b_eq=np.zeros(n), bounds=bounds,
+                                         method="highs-ds", options={"presolve": False})
+            if res.status not in (0, 3):
+                # dual simplex without presolve is fastest but can stall near the boundary of
+                # a set with thousands of generators; HiGHS with presolve settles those cases
+                res = scipy.optimize.linprog(cost, A_eq=A_eq, b_eq=np.zeros(n), bounds=bounds,
+                                             method="highs")
             if res.status == 3:
                 out[k] = 0.0
             elif res.status == 0:
