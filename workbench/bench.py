@@ -336,6 +336,8 @@ class QPSequence:
     bounds: dict[str, np.ndarray]
     x_inits: np.ndarray
     note: str
+    active: np.ndarray | None = None
+    """Steps whose QP had an active bound (from the fast path's status in the recording run)."""
 
 
 #: The ablation's active input box of ``workbench.cases`` (QP box |F| ≤ 5 N, |τ| ≤ 0.12 N·m).
@@ -384,16 +386,18 @@ def closed_loop_sequences(scenario, steps: int | None) -> list[QPSequence]:
     with _quiet():
         nominal = simulate(scenario, SimOptions(controller="nominal", solver="fast", steps=steps))
     X = nominal.frame[list(STATE_NAMES)].to_numpy()[:-1]
-    out.append(QPSequence("nominal", data, base, X, "x_init = measured state (actuator delay)"))
+    out.append(QPSequence("nominal", data, base, X, "x_init = measured state (actuator delay)",
+                          (nominal.frame.status == "optimal").to_numpy()[:-1]))
     for case, opts, note in _tube_cases(scenario):
         opts = opts.replace(steps=steps)
         with _quiet():
             tube = simulate(scenario, opts)
             bounds = tube_setup(scenario, opts).bounds
         Xn = tube.frame[["nom_" + n for n in STATE_NAMES]].to_numpy()[:-1]
-        qp_steps = int((tube.frame.status == "optimal").sum())
+        active = (tube.frame.status == "optimal").to_numpy()[:-1]
         out.append(QPSequence(case, replace(data, **bounds), dict(bounds), Xn,
-                              f"{note}; x_init = nominal state; {qp_steps} steps with an active bound"))
+                              f"{note}; x_init = nominal state; {int(active.sum())} steps with an "
+                              "active bound", active))
     return out
 
 
@@ -442,9 +446,13 @@ def replay(seq: QPSequence, make: Callable[[MPCProblemData], Any], U_ref: np.nda
         finally:
             gc.enable()
         del path
-    row = {"path": name, **_stats_ms(T.min(axis=0)),
+    best = T.min(axis=0)
+    row = {"path": name, **_stats_ms(best),
            "max_raw_ms": float(T.max()) * 1e3, "repeats": T.shape[0],
            "setup_ms": setup * 1e3, "failed": fails}
+    if seq.active is not None and seq.active.any():
+        row["active_steps"] = int(seq.active.sum())
+        row["median_active_ms"] = float(np.median(best[seq.active])) * 1e3
     if U_ref is not None:
         err = _rel_err(np.array(U), U_ref, np.asarray(seq.data.u_max))
         row["max_rel_err_u0"] = float(np.nanmax(err))
@@ -486,7 +494,7 @@ def bench_scaling(seq: QPSequence, cfg: BenchConfig) -> pd.DataFrame:
     """Median solve time against N on the first ``scaling_steps`` QPs of a sequence."""
     names = ("fast", "cvxpy+CLARABEL", "osqp-direct", "daqp-direct")
     fac = dict(_path_factories(include_scs=False))
-    sub = replace(seq, x_inits=seq.x_inits[: cfg.scaling_steps])
+    sub = replace(seq, x_inits=seq.x_inits[: cfg.scaling_steps], active=None)  # N changes it
     rows = []
     for N in cfg.horizons:
         s_N = replace(sub, data=replace(sub.data, N=N))
@@ -734,9 +742,20 @@ def targets(df: pd.DataFrame) -> pd.DataFrame:
         generic = df[(df.section == "solve") & (df.case == case) & df.path.str.endswith("-direct")]
         if "median_ms" in generic and generic.median_ms.notna().any():
             best = generic.loc[generic.median_ms.idxmin()]
-            add(f"speed-up vs best direct solver [{case}]",
-                float(best.median_ms) / fast_med if fast_med else None, 3.0, "x", better="higher",
-                detail=f"best direct: {best.path} {best.median_ms:.3f} ms")
+            ratio = float(best.median_ms) / fast_med if fast_med else None
+            verdict = "met" if ratio and ratio >= 3 else f"missed by {3 / ratio:.2f}x" if ratio else ""
+            add(f"speed-up vs best direct solver [{case}]", ratio, 3.0, "x", better="higher",
+                detail=f"{verdict}: best direct {best.path} {best.median_ms:.3f} ms")
+            fast_act = get("solve", case, "fast", "median_active_ms")
+            best_act = (float(generic.median_active_ms.min())
+                        if "median_active_ms" in generic and generic.median_active_ms.notna().any()
+                        else None)
+            if fast_act and best_act:
+                ratio = best_act / fast_act
+                add(f"same, on the steps with an active bound only [{case}]", ratio, 3.0, "x",
+                    better="higher", detail=("met" if ratio >= 3 else f"missed by {3 / ratio:.2f}x")
+                    + f": fast {fast_act:.3f} ms vs best direct {best_act:.3f} ms (a stricter "
+                      "reading than the issue's run medians)")
     sc = df[(df.section == "scaling") & (df.path == "fast")]
     add("growth exponent of fast solve in N", float(sc.exponent.iloc[0])
         if "exponent" in sc and sc.exponent.notna().any() else None, 1.0, "-")
