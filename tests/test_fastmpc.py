@@ -306,10 +306,10 @@ def test_wrong_active_set_guess_is_rejected_by_the_kkt_check():
     U_opt = res.u_pred.reshape(-1)
     free = np.flatnonzero((U_opt > d.u_min[0] + 1e-9) & (U_opt < d.u_max[0] - 1e-9))
     if free.size:  # pinning a free input to its upper bound is not optimal
-        U, _, _ = fast._try_active_set(U_unc, free[:1], np.zeros(0, int))
+        U, _, _, _ = fast._try_active_set(U_unc, free[:1], np.zeros(0, int))
         assert U is None
     everything = np.arange(U_opt.size)
-    U, _, _ = fast._try_active_set(U_unc, everything, np.zeros(0, int))
+    U, _, _, _ = fast._try_active_set(U_unc, everything, np.zeros(0, int))
     if U is not None:  # only if all inputs at u_max really is the optimum
         np.testing.assert_allclose(U, U_opt, atol=1e-9)
 
@@ -413,3 +413,22 @@ def test_condensed_qp_is_shared_between_identical_controllers_only():
     x = np.array([1.0, 0.5, -0.5])
     assert not np.allclose(a.solve(x).u, c.solve(x).u)
     np.testing.assert_array_equal(a.solve(x).u, b.solve(x).u)
+
+
+def test_closed_form_objectives_equal_the_evaluated_cost(paper):
+    """The value-function (unconstrained) and ½μᵀ(H⁻¹)_AA μ (guess) objectives equal the cost
+    evaluated on the returned trajectory."""
+    d, _ = paper
+    fast = FastMPC(d)
+    fast.update_bounds(u_min=0.1 * d.u_min, u_max=0.1 * d.u_max)
+    x = np.array(Scenario().x0)
+    paths = set()
+    for _ in range(40):
+        res = fast.solve(x)
+        dx = res.x_pred - d.x_ref
+        cost = (np.einsum("ij,jk,ik->", dx[:-1], d.Q, dx[:-1])
+                + np.einsum("ij,jk,ik->", res.u_pred, d.R, res.u_pred) + dx[-1] @ d.P @ dx[-1])
+        assert res.objective == pytest.approx(cost, rel=1e-10)
+        paths.add(res.info["path"].split("-")[0])
+        x = d.A @ x + d.B @ res.u
+    assert {"unconstrained", "active"} <= paths

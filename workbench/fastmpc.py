@@ -42,6 +42,7 @@ from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dposv
 
 from .qp_types import MPCProblemData, MPCResult
 
@@ -247,6 +248,11 @@ class FastMPC:
         self.policy = policy
         # one stacked map for inputs and states: a single matvec per solve
         self._M = np.vstack([policy.U, policy.X])
+        # the objective of the roll-out as a quadratic form in [dx_0; 1] (13 × 13 here)
+        MU = policy.U.reshape(N, nu, nx + 1)
+        MX = policy.X.reshape(N + 1, nx, nx + 1)
+        self._Jz = (np.einsum("iaj,ab,ibk->jk", MU, R, MU)
+                    + np.einsum("iaj,ab,ibk->jk", MX[:N], Q, MX[:N]) + MX[N].T @ P @ MX[N])
         self._nU = N * nu
         self._daqp: dict = {}
         self._daqp_buffers: dict = {}
@@ -320,7 +326,8 @@ class FastMPC:
             U = z[: self._nU].reshape(self.N, self.nu)
             DX = z[self._nU:].reshape(self.N + 1, self.nx)
             return self._result(U, DX, "unconstrained-optimal", "fast-unconstrained", t0,
-                                {"path": "unconstrained", "active_bounds": 0})
+                                {"path": "unconstrained", "active_bounds": 0},
+                                objective=self._unconstrained_objective(dx0))
         return self._solve_qp(dx0, t0, z)
 
     def _condense(self) -> dict:
@@ -375,33 +382,34 @@ class FastMPC:
         HU + f + E_Aᵀμ = 0 gives μ = (H⁻¹)_AA⁻¹ (U_unc,A − b) and U = U_unc − (H⁻¹)_{:,A} μ,
         U_unc = −H⁻¹f. Accepted only if every input is within its bounds and μ ≥ 0 on ``up``,
         μ ≤ 0 on ``lo``: the KKT conditions, so the point is then the exact optimum.
-        Returns (U or None, U before clipping, μ).
+        Returns (U or None, U before clipping, μ, J(U) − J(U_unc)).
         """
         A = np.concatenate([up, lo])
         if A.size == 0:
-            return None, U_unc, np.zeros(0)
+            return None, U_unc, np.zeros(0), 0.0
         rows = self._cond["Hinv"][A]  # H⁻¹ is symmetric: rows A are (H⁻¹)_{:,A}ᵀ, contiguous
         b = np.concatenate([self._U_hi[up], self._U_lo[lo]])
-        try:
-            mu = np.linalg.solve(rows[:, A], U_unc[A] - b)
-        except np.linalg.LinAlgError:
-            return None, U_unc, np.zeros(A.size)
+        S = rows[:, A]  # (H⁻¹)_AA, positive definite: one LAPACK Cholesky solve
+        _, mu, info = dposv(S, U_unc[A] - b)
+        if info != 0:
+            return None, U_unc, np.zeros(A.size), 0.0
         U = U_unc - mu @ rows
         raw = U.copy()
         U[A] = b
         ok = (np.all(mu[: up.size] >= 0.0) and np.all(mu[up.size:] <= 0.0)
               and np.all(U >= self._U_lo) and np.all(U <= self._U_hi))
-        return (U if ok else None), raw, mu
+        # J(U) − J(U_unc) = ½ΔUᵀHΔU = ½ μᵀ(H⁻¹)_AA μ: the objective without re-evaluating it
+        return (U if ok else None), raw, mu, 0.5 * float(mu @ S @ mu)
 
-    def _guess_active_set(self, U_unc: np.ndarray) -> tuple[np.ndarray | None, str, np.ndarray,
-                                                            np.ndarray]:
+    def _guess_active_set(self, U_unc: np.ndarray) -> tuple[np.ndarray | None, str, tuple | None,
+                                                            np.ndarray, float]:
         """Exact solution of the input-box QP from guessed active sets, without a QP solver.
 
         Guesses, in order: the previous step's active set shifted by one stage (the receding
         horizon), the same set unshifted, then the bounds the unconstrained optimum violates,
         refined by up to ``_PDAS_ITERS`` primal-dual active-set updates. Each guess is accepted
         only through the KKT check of ``_try_active_set``. Returns (U or None, which guess,
-        the active indices A, μ).
+        the active (upper, lower) indices, μ, J(U) − J(U_unc)).
         """
         nu, nU = self.nu, self._nU
         guesses = []
@@ -414,9 +422,9 @@ class FastMPC:
         guesses.append(("violated", np.flatnonzero(U_unc > self._U_hi),
                         np.flatnonzero(U_unc < self._U_lo)))
         for name, up, lo in guesses:
-            U, raw, mu = self._try_active_set(U_unc, up, lo)
+            U, raw, mu, dJ = self._try_active_set(U_unc, up, lo)
             if U is not None:
-                return U, name, np.concatenate([up, lo]), mu
+                return U, name, (up, lo), mu, dJ
         for it in range(_PDAS_ITERS):  # primal-dual active-set steps from the last guess
             keep_up = up[mu[: up.size] > 0.0]
             keep_lo = lo[mu[up.size:] < 0.0]
@@ -426,10 +434,10 @@ class FastMPC:
             if np.array_equal(new_up, up) and np.array_equal(new_lo, lo):
                 break
             up, lo = new_up.astype(int), new_lo.astype(int)
-            U, raw, mu = self._try_active_set(U_unc, up, lo)
+            U, raw, mu, dJ = self._try_active_set(U_unc, up, lo)
             if U is not None:
-                return U, f"pdas-{it + 1}", np.concatenate([up, lo]), mu
-        return None, "", np.zeros(0, int), np.zeros(0)
+                return U, f"pdas-{it + 1}", (up, lo), mu, dJ
+        return None, "", None, np.zeros(0), 0.0
 
     def _prepare_fallback(self) -> None:
         """Condense and set up both DAQP workspaces at dx_0 = 0 (no online set-up later)."""
@@ -457,12 +465,17 @@ class FastMPC:
             return not self._has_state_bounds or (np.all(DXs >= self._dx_lo)
                                                   and np.all(DXs <= self._dx_hi))
 
-        U, how, A, mu = self._guess_active_set(z[: self._nU])
+        U, how, active, mu, dJ = self._guess_active_set(z[: self._nU])
         if U is not None:
-            DXs = z[self._nU + self.nx:] - mu @ cd["HinvGt"][A]
+            A = np.concatenate(active)
+            DXs = z[self._nU + self.nx:] - mu @ cd["HinvGt"][A]  # Γ(U − U_unc) = −ΓH⁻¹_{:,A}μ
             if states_ok(DXs):
                 self.stats["guess"] += 1
-                return self._accept(U, DXs, dx0, t0, {"path": f"active-set-{how}"})
+                self._active = active
+                DX = np.vstack([dx0, DXs.reshape(self.N, self.nx)])
+                return self._result(U.reshape(self.N, self.nu), DX, "optimal", "fast-qp", t0,
+                                    {"path": f"active-set-{how}", "active_bounds": int(A.size)},
+                                    objective=self._unconstrained_objective(dx0) + dJ)
         if self._fallback == "none":
             return self._failed("bound_active", t0, "no verified active-set guess and "
                                                     "fallback='none'")
@@ -516,9 +529,14 @@ class FastMPC:
         inputs = np.sum((U @ self._R) * U)
         return float(stage + inputs + DX[-1] @ self._P @ DX[-1])
 
-    def _result(self, U, DX, status, solver, t0, info) -> MPCResult:
+    def _unconstrained_objective(self, dx0: np.ndarray) -> float:
+        """J(U_unc) as the quadratic form [dx_0; 1]ᵀ J_z [dx_0; 1] of the Riccati roll-out."""
+        zt = np.append(dx0, 1.0)
+        return float(zt @ self._Jz @ zt)
+
+    def _result(self, U, DX, status, solver, t0, info, objective: float | None = None) -> MPCResult:
         X = DX + self._x_ref
-        obj = self._objective(U, DX)
+        obj = self._objective(U, DX) if objective is None else objective
         return MPCResult(u=U[0].copy(), x_pred=X, u_pred=U, status=status, objective=obj,
                          solve_time=time.perf_counter() - t0, solver=solver, info=info)
 
