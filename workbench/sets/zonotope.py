@@ -11,6 +11,7 @@ from itertools import combinations
 
 import cvxpy as cp
 import numpy as np
+import scipy.linalg
 import scipy.optimize
 
 from .base import ConvexSet
@@ -56,6 +57,53 @@ class Zonotope(ConvexSet):
 
     def _support_point(self, D):
         return self.center + np.sign(D @ self.G) @ self.G.T
+
+    def gauge_bounds(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds lo ≤ γ(x) ≤ hi without an LP, for rows of ``points`` (k, n).
+
+        hi = ‖ξ*‖∞ for the least-norm ξ* = Gᵀ(GGᵀ)⁻¹(x − c), a feasible point of the gauge LP;
+        lo = max over η ∈ {x − c, (GGᵀ)⁻¹(x − c)} of ηᵀ(x − c)/‖Gᵀη‖₁ (the support inequality).
+        For a flat zonotope (GGᵀ singular) hi = inf.
+        """
+        D = np.atleast_2d(np.asarray(points, float)) - self.center
+        lo = np.zeros(len(D))
+        h_d = np.abs(D @ self.G).sum(axis=1)
+        nz = h_d > 0
+        lo[nz] = np.einsum("ij,ij->i", D[nz], D[nz]) / h_d[nz]
+        hi = np.full(len(D), np.inf)
+        chol = self._gram_cholesky()
+        if chol is not None:
+            eta = scipy.linalg.cho_solve(chol, D.T).T
+            xi = eta @ self.G
+            hi = np.abs(xi).max(axis=1)
+            l1 = np.abs(xi).sum(axis=1)
+            ok = l1 > 0
+            lo[ok] = np.maximum(lo[ok], np.einsum("ij,ij->i", eta[ok], D[ok]) / l1[ok])
+        hi[~np.any(D != 0, axis=1)] = 0.0
+        return lo, hi
+
+    def _gram_cholesky(self):
+        if not hasattr(self, "_chol"):
+            try:
+                GG = self.G @ self.G.T
+                self._chol = scipy.linalg.cho_factor(GG) if self.has_interior(1e-9) else None
+            except np.linalg.LinAlgError:
+                self._chol = None
+        return self._chol
+
+    def contains(self, points: np.ndarray, tol: float = 1e-9):
+        """x ∈ Z: decided by ``gauge_bounds`` where they settle it, by the gauge LP otherwise."""
+        X = np.asarray(points, float)
+        single = X.ndim == 1
+        X2 = np.atleast_2d(X)
+        if X2.shape[1] != self.dim:
+            return super().contains(points, tol)  # the base class raises the clear error
+        lo, hi = self.gauge_bounds(X2)
+        inside = hi <= 1.0 + tol
+        open_ = ~inside & (lo <= 1.0 + tol)
+        if np.any(open_):
+            inside[open_] = self._gauge(X2[open_]) <= 1.0 + tol
+        return bool(inside[0]) if single else inside
 
     def _gauge(self, X):
         n, m = self.G.shape

@@ -1,0 +1,38 @@
+"""Zonotope membership shortcut: the LP-free bounds bracket the exact gauge, and ``contains``
+agrees with the LP everywhere (inside, outside, flat sets, the centre)."""
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from workbench.sets import Zonotope
+
+
+def _lp_contains(Z, X, tol=1e-9):
+    return Z._gauge(np.atleast_2d(X)) <= 1.0 + tol
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.integers(2, 5), st.integers(1, 12))
+def test_bounds_bracket_the_gauge_and_contains_agrees_with_the_lp(seed, n, m):
+    rng = np.random.default_rng(seed)
+    Z = Zonotope(G=rng.normal(size=(n, m)), c=rng.normal(size=n))
+    X = Z.center + rng.normal(size=(30, n)) * rng.uniform(0.05, 3.0, size=(30, 1)) * np.abs(Z.G).sum(axis=1)
+    X = np.vstack([X, Z.support_point(rng.normal(size=(5, n))) * 0.999 + 0.001 * Z.center])
+    lo, hi = Z.gauge_bounds(X)
+    g = Z._gauge(X)
+    finite = np.isfinite(g)
+    assert np.all(lo[finite] <= g[finite] * (1 + 1e-7) + 1e-9)
+    assert np.all(hi[finite] >= g[finite] * (1 - 1e-7) - 1e-9)
+    assert np.array_equal(Z.contains(X), _lp_contains(Z, X))
+
+
+def test_large_zonotope_decides_small_and_far_points_without_the_lp(monkeypatch):
+    rng = np.random.default_rng(0)
+    Z = Zonotope(G=rng.normal(size=(12, 3000)))
+    near = rng.normal(size=(50, 12)) * 1e-2
+    far = rng.normal(size=(50, 12)) * 1e5  # the extents are about 2400
+    called = []
+    monkeypatch.setattr(Zonotope, "_gauge", lambda self, X: called.append(len(X)) or np.ones(len(X)))
+    assert Z.contains(near).all() and not Z.contains(far).any()
+    assert called == []  # both settled by the bounds alone
