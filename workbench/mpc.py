@@ -95,14 +95,13 @@ def lqr_terminal_set(data: MPCProblemData, K: np.ndarray) -> EllipsoidalTerminal
 
 
 def _containment(E: Any, z: cp.Expression) -> list[cp.Constraint]:
-    """cvxpy constraints z ∈ E for a set of the certificates package (or any with that protocol)."""
-    for name in ("constraints", "containment_constraints", "cvxpy_constraints", "contains_cvx"):
-        fn = getattr(E, name, None)
-        if callable(fn):
-            out = fn(z)
-            return list(out) if isinstance(out, (list, tuple)) else [out]
-    raise ValueError(f"initial_set: {type(E).__name__} offers no cvxpy containment constraints "
-                     "(expected a method constraints(expr))")
+    """cvxpy constraints z ∈ E for any set with the ``workbench.sets`` protocol."""
+    fn = getattr(E, "constraints", None)
+    if not callable(fn):
+        raise ValueError(f"{type(E).__name__} offers no cvxpy containment constraints "
+                         "(expected a method constraints(expr), as in workbench.sets)")
+    out = fn(z)
+    return list(out) if isinstance(out, (list, tuple)) else [out]
 
 
 class NominalMPC:
