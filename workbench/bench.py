@@ -568,10 +568,12 @@ def _instrumented() -> Iterator[dict[str, float]]:
     tube-containment check (``ConvexSet.contains``, logged by the simulator)."""
     from . import mpc, plant
     from .sets import base as sets_base
+    from .sets.zonotope import Zonotope
 
     acc = {"plant": 0.0, "controller": 0.0, "containment": 0.0}
     originals = [(plant.Plant, "step"), (mpc.NominalController, "command"),
-                 (mpc.TubeController, "command"), (sets_base.ConvexSet, "contains")]
+                 (mpc.TubeController, "command"), (sets_base.ConvexSet, "contains"),
+                 (Zonotope, "contains")]  # Zonotope overrides contains (LP-free bounds first)
     saved = [(cls, name, cls.__dict__[name]) for cls, name in originals]
 
     def wrap(fn, key):
@@ -587,6 +589,7 @@ def _instrumented() -> Iterator[dict[str, float]]:
     mpc.NominalController.command = wrap(saved[1][2], "controller")
     mpc.TubeController.command = wrap(saved[2][2], "controller")
     sets_base.ConvexSet.contains = wrap(saved[3][2], "containment")
+    Zonotope.contains = wrap(saved[4][2], "containment")
     try:
         yield acc
     finally:
@@ -652,31 +655,10 @@ def bench_loop(scenario, cfg: BenchConfig) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-_PATCHED = False
-
-
-def _apply_proposals() -> None:
-    """In this (worker) process only, to measure what two proposed changes would give:
-    a design cache that ignores the seed (synthesis does not depend on it), and no per-step
-    tube-containment check in the loop (an LP per step for a zonotope E)."""
-    global _PATCHED
-    if _PATCHED:
-        return
-    from . import synthesis
-    from .sets import base as sets_base
-
-    design = synthesis.design
-    synthesis.design = lambda scenario: design(scenario.replace(seed=0))
-    sets_base.ConvexSet.contains = lambda self, points, tol=1e-9: float("nan")
-    _PATCHED = True
-
-
 def _one_run(args: tuple) -> float:
-    scenario, opts, seed, proposals = args
+    scenario, opts, seed = args
     from .simulate import simulate
 
-    if proposals:
-        _apply_proposals()
     with _quiet():
         t = time.perf_counter()
         simulate(scenario.replace(seed=seed), opts)
@@ -686,25 +668,22 @@ def _one_run(args: tuple) -> float:
 def bench_montecarlo(scenario, cfg: BenchConfig) -> pd.DataFrame:
     """Closed-loop runs per second (random delays, fast path) with 1 and 2 worker processes.
 
-    Each run is a new seed, as in a Monte Carlo study. The 'proposals' row repeats the 2-worker
-    measurement with a seed-independent design cache and without the per-step containment
-    check (see ``_apply_proposals``): what the two proposed changes would give, measured.
+    Each run is a new seed, as in a Monte Carlo study (the design cache ignores the seed, and
+    the tube containment is settled by LP-free gauge bounds wherever they decide it).
     """
     opts = _tube_options(scenario)[0]
     rows = []
     runs = cfg.mc_runs
-    for workers, proposals in ((1, False), (2, False), (2, True)):
-        jobs = [(scenario, opts, 1000 + seed, proposals) for seed in range(runs)]
+    for workers in (1, 2):
+        jobs = [(scenario, opts, 1000 + seed) for seed in range(runs)]
         with ProcessPoolExecutor(max_workers=workers) as ex:
-            list(ex.map(_one_run, [(scenario, opts, 0, proposals)] * (2 * workers)))  # imports
+            list(ex.map(_one_run, [(scenario, opts, 0)] * (2 * workers)))  # imports
             t = time.perf_counter()
             list(ex.map(_one_run, jobs))
             wall = time.perf_counter() - t
         rate = runs / wall
-        label = f"{workers} worker(s)" + (" + proposals" if proposals else "")
-        note = (f"process pool on {os.cpu_count()} cores; fast path; random delay; a new seed per run"
-                + ("; seed-independent design cache, no per-step containment LP (proposed)" if proposals
-                   else "; design() recalibrates for every seed (its cache key includes the seed)"))
+        label = f"{workers} worker(s)"
+        note = f"process pool on {os.cpu_count()} cores; fast path; random delay; a new seed per run"
         rows.append({"section": "montecarlo", "case": f"{runs} tube runs", "path": label,
                      "n": runs, "median_ms": wall / runs * 1e3, "runs_per_s": rate,
                      "projected_1000_s": 1000 / rate, "note": note})
@@ -765,7 +744,7 @@ def targets(df: pd.DataFrame) -> pd.DataFrame:
         detail = ""
         if loop is not None and loop / 1e3 > 0.3 and cont:
             detail = (f"missed by {loop / 300:.2f}x: the per-step containment check of the tube "
-                      f"(an LP per step) takes {cont / 1e3:.2f} s of it")
+                      f"takes {cont / 1e3:.2f} s of it")
         add(f"full closed loop, nonlinear plant (fast) [{case}]",
             None if loop is None else loop / 1e3, 0.3, "s", detail=detail)
     cert = df[(df.section == "certificates") & (df.case == "lmi-logdet")
@@ -778,14 +757,8 @@ def targets(df: pd.DataFrame) -> pd.DataFrame:
                   f"(cvxpy + Clarabel), {lmi_t / n_sdp * 1e3:.0f} ms each")
     add("LMI min-volume RPI ellipsoid", lmi_t, 1.0, "s", detail=detail)
     mc = df[(df.section == "montecarlo") & (df.path == "2 worker(s)")]
-    mcp = df[(df.section == "montecarlo") & (df.path == "2 worker(s) + proposals")]
     mc_v = float(mc.projected_1000_s.iloc[0]) if len(mc) else None
-    detail = ""
-    if mc_v is not None and mc_v > 180.0:
-        detail = (f"missed by {mc_v / 180:.2f}x: per-step containment LPs and per-seed recalibration"
-                  + (f"; with both proposals {float(mcp.projected_1000_s.iloc[0]):.0f} s"
-                     if len(mcp) else ""))
-    add("1000-run Monte Carlo, 2 workers (projected)", mc_v, 180.0, "s", detail=detail)
+    add("1000-run Monte Carlo, 2 workers (projected)", mc_v, 180.0, "s")
     return pd.DataFrame(rows)
 
 
