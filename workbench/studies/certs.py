@@ -59,13 +59,6 @@ def _certificate(scenario: Scenario, name: str):
     return compute_certificate(name, scenario, _disturbance(scenario), design(scenario))
 
 
-def seedless_design(scenario: Scenario):
-    """``synthesis.design`` of the scenario (its cache already ignores the seed)."""
-    from ..synthesis import design
-
-    return design(scenario)
-
-
 def certificate(scenario: Scenario, name: str):
     """The named certificate for the scenario's A_cl and disturbance model, verified."""
     if name not in CERTIFICATES:
@@ -96,7 +89,7 @@ def tightening(scenario: Scenario, E) -> Tightening:
     from ..synthesis import design
     from ..tightening import TighteningError, input_consumption, tighten
 
-    d = design(_seedless(scenario))  # the design does not depend on the seed: reuse the cached one
+    d = design(scenario)  # cached on the fields that determine it (the seed is not one)
     u_half = 0.5 * (np.array(scenario.u_max) - np.array(scenario.u_min))
     try:
         t = tighten(scenario, d, E)
@@ -174,5 +167,5 @@ def certificate_columns(cert, scenario: Scenario) -> dict[str, Any]:
     return row
 
 
-__all__ = ["seedless_design", "CERTIFICATES", "EXPENSIVE_MEMBERSHIP", "TUBE_CANDIDATES", "Tightening", "tube_tightening", "certificate", "certificate_columns", "disturbance",
+__all__ = ["CERTIFICATES", "EXPENSIVE_MEMBERSHIP", "TUBE_CANDIDATES", "Tightening", "tube_tightening", "certificate", "certificate_columns", "disturbance",
            "position_radius", "tightening"]

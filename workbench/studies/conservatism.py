@@ -37,9 +37,10 @@ LOOP_METRICS = ("rms_attitude", "max_attitude", "rms_roll", "rms_effort", "peak_
 
 def heuristic_radius(scenario: Scenario) -> float:
     """The paper's tube radius ‖w̄‖_∞ / (1 − ρ(A_cl)) for the scenario's disturbance model."""
-    from .certs import disturbance, seedless_design
+    from ..synthesis import design
+    from .certs import disturbance
 
-    return float(np.max(disturbance(scenario).set.extents()) / (1.0 - seedless_design(scenario).rho))
+    return float(np.max(disturbance(scenario).set.extents()) / (1.0 - design(scenario).rho))
 
 
 def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:

@@ -35,9 +35,9 @@ import pandas as pd
 from ..scenario import Scenario
 from ..state import INPUT_NAMES, STATE_NAMES
 from ..sweep import SweepSpec
+from ..synthesis import design
 from .base import Study
-from .certs import (CERTIFICATES, EXPENSIVE_MEMBERSHIP, certificate, disturbance,
-                    seedless_design, tube_tightening)
+from .certs import CERTIFICATES, EXPENSIVE_MEMBERSHIP, certificate, disturbance, tube_tightening
 from .common import TABLE3, TIMING_METRICS, new_figure, ok_rows, quantiles, save, sim_options
 from .containment import MODES, deviation_exits, exit_statistics
 
@@ -81,7 +81,7 @@ def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
     dU = np.abs(np.diff(np.vstack([np.zeros(U.shape[1]), U]), axis=0))
     row["du_exceed"] = int(np.sum(np.any(dU > np.array(scenario.du_max) + 1e-12, axis=1)))
     dev = (f[list(STATE_NAMES)].to_numpy() - f[["nom_" + n for n in STATE_NAMES]].to_numpy())[:-1]
-    A_cl, T = seedless_design(scenario).A_cl, len(dev)
+    A_cl, T = design(scenario).A_cl, len(dev)
     mode = MODES[scenario.seed % len(MODES)]
     row["model_mode"] = mode
     for name in CERTIFICATES:
