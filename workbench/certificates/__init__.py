@@ -6,7 +6,6 @@ CERTIFICATE_NAMES for a named disturbance model (``workbench.disturbances``) or 
 
 from __future__ import annotations
 
-from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -86,18 +85,7 @@ def compute_certificate(name: str, scenario: Scenario, disturbance: str | Distur
     return certify(name, design.A_cl, W, disturbance=label, verify=verify, verify_options=verify_options, **options)
 
 
-@lru_cache(maxsize=128)
-def cached_certificate(name: str, scenario: Scenario, disturbance: str | None = None,
-                       verify: bool = True) -> Certificate:
-    """``compute_certificate`` for a named disturbance model, memoised per (name, scenario, model).
-
-    For callers that need the same tube many times (Tube-MPC runs, studies); the Certificate is
-    immutable, so sharing it is safe.
-    """
-    return compute_certificate(name, scenario, disturbance, verify=verify)
-
-
-__all__ = ["cached_certificate", "CERTIFICATE_NAMES", "Certificate", "Verification", "box_iteration", "build", "certify",
+__all__ = ["CERTIFICATE_NAMES", "Certificate", "Verification", "box_iteration", "build", "certify",
            "compute_certificate", "lmi_certificate", "lyapunov_ellipsoid", "lyapunov_matrix",
            "mrpi_certificate", "mrpi_outer", "rpi_ellipsoid_lmi", "truncated_sum", "tube_radius",
            "verify_rpi"]

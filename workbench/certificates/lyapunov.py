@@ -14,6 +14,7 @@ import numpy as np
 import scipy.linalg
 
 from ..sets import ConvexSet, Ellipsoid
+from ..synthesis import spectral_radius
 from .base import Certificate, fixed_point_shift
 
 FORMS = ("paper", "covariance")
@@ -24,7 +25,7 @@ def lyapunov_matrix(A_cl: np.ndarray, wbar: np.ndarray, form: str) -> np.ndarray
     if form not in FORMS:
         raise ValueError(f"lyapunov form must be one of {list(FORMS)}, got {form!r}")
     A = np.asarray(A_cl, float)
-    rho = float(np.max(np.abs(np.linalg.eigvals(A))))
+    rho = spectral_radius(A)
     if rho >= 1.0:
         raise ValueError(f"lyapunov: A_cl must be Schur (rho = {rho:.6f} >= 1); no solution exists")
     W = np.diag(np.asarray(wbar, float) ** 2)
