@@ -4,6 +4,7 @@
 ``disturbance-model``  each disturbance model: certificates, tightening, closed loop (``disturbance_model``)
 ``monte-carlo``        ≥ 500 randomised runs; metric distributions and exits from each set (``monte_carlo``)
 ``conservatism``       every certificate: its size and what it does to the closed loop (``conservatism``)
+``certified-delay``    certified delay margin of the lifted switched model; Monte Carlo (``certified_delay``)
 
 ``run_study`` is what ``workbench study NAME`` calls; a path to a sweep TOML file instead of a
 name runs that sweep and prints its table.
@@ -23,6 +24,7 @@ MODULES = {
     "disturbance-model": "disturbance_model",
     "monte-carlo": "monte_carlo",
     "conservatism": "conservatism",
+    "certified-delay": "certified_delay",
 }
 
 
@@ -63,11 +65,18 @@ def run_study(name: str, quick: bool = False, workers: int = 1, scheduler: str |
         print(f"# note: the study sets {k!r} itself; the scenario's value is not used", file=sys.stderr)
     res = execute(study, quick=quick, workers=workers, scheduler=scheduler, out_dir=out_dir,
                   progress=progress, scenario=scenario)
-    print(render(res.summary, fmt))
-    for tname, df in res.tables.items():
-        if fmt == "table":
-            print(f"\n{tname}:")
-        print(render(df, fmt))
+    if fmt == "json" and res.tables:  # one JSON document: {"summary": [...], "<table>": [...]}
+        import json
+
+        doc = {"summary": json.loads(render(res.summary, fmt))}
+        doc.update({tname: json.loads(render(df, fmt)) for tname, df in res.tables.items()})
+        print(json.dumps(doc, indent=2))
+    else:
+        print(render(res.summary, fmt))
+        for tname, df in res.tables.items():
+            if fmt == "table":
+                print(f"\n{tname}:")
+            print(render(df, fmt))
     print(f"# {name}: {len(res.table)} runs ({res.sweep.ran} run now, {res.sweep.skipped} "
           f"already done, {res.sweep.errors} errors) -> {res.directory}", file=sys.stderr)
     for p in res.figures:

@@ -1,0 +1,518 @@
+"""Certificates for the lifted delay model under every admissible delay sequence, and JSR bounds.
+
+Model (``workbench.delay_lifted``): η⁺ = A_σ η + F Δv, σ ∈ {0, …, d̄}, Δv ∈ V = box(Δv_max),
+so the exogenous set is the zonotope W = F·V (6 generators, N = 12 + 6 d̄ lifted coordinates:
+m, m/s, rad, rad/s, then N and N·m). The channel admits only σ_k ≤ σ_{k−1} + 1; a common
+quadratic Lyapunov function (CQLF) certifies **arbitrary** switching among the modes, a superset
+of the channel's sequences, so what it proves holds for every delay sequence d_k ∈ [0, d̄].
+
+**Common-quadratic RPI ellipsoid** E_r = {η : ηᵀPη ≤ r²}:
+
+1. Precondition (no solve when it fails). A CQLF with decay λ gives JSR ≤ √λ, so it needs
+   λ > ρ̂², ρ̂ = max(max_σ ρ(A_σ), JSR lower bound under arbitrary switching). If that lower bound
+   is ≥ 1 no CQLF exists; if the lower bound under the channel's own (constrained) switching is
+   ≥ 1 the lifted system is not stable at all and no certificate of any kind can exist.
+2. LMI over all modes (cvxpy, solver CLARABEL, coordinates scaled by the mean-square error size
+   under uniform switching): min tr P s.t. λ P − A_σᵀ P A_σ ⪰ 0 for every σ, P ⪰ I; λ is searched
+   on a short grid in (ρ̂², 1) and the first feasible (smallest) value is kept.
+3. S-procedure for the radius, lossless: for each mode σ and vertex w of W,
+   max_{ηᵀPη ≤ r²} ‖A_σ η + w‖_P = r·max_{‖z‖≤1} ‖M_σ z + b/r‖ with M_σ = L⁻¹A_σL, b = L⁻¹w,
+   P⁻¹ = LLᵀ: a trust-region subproblem whose dual is the 1-D multiplier search
+   min_{μ > λ_max(MᵀM)} μ + ‖b‖² + gᵀ(μI − MᵀM)⁻¹g, g = Mᵀb (Boyd & Vandenberghe, App. B; exact
+   because the S-procedure is lossless for one quadratic constraint). Convexity in w puts the
+   worst w at a vertex. The smallest r with growth ≤ 1 is found by bisection on these exact values.
+4. Proof mode by mode: the growth γ_σ = max_{η∈E, w∈W} gauge_E(A_σ η + w) is bracketed by the dual
+   (upper) and a primal point (lower); ``proved`` iff every γ_σ upper bound ≤ 1 − margin. When
+   ``workbench.certificates.exact.check_rpi`` is available it is called per mode as well and
+   must agree.
+
+**JSR bounds.** Lower: max over products Π of length k ≤ L of ρ(Π)^{1/k} (every product for
+arbitrary switching; periodic admissible sequences, wrap-around included, for the channel's
+constrained switching). Upper: max_σ ‖A_σ‖_P for the CQLF P found (a norm, hence ≥ JSR).
+References: Jungers, *The Joint Spectral Radius*, Springer 2009; Blondel & Nesterov 2005;
+Ando & Shih, SIAM J. Matrix Anal. Appl. 19(2), 1998 (CQLF bound).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..sets import Ellipsoid, Zonotope
+from ..synthesis import spectral_radius
+
+SOLVER = "CLARABEL"
+#: λ grid for the CQLF, as fractions t of (ρ̂², 1): λ = ρ̂² + t(1 − ρ̂²), smallest first.
+LAMBDA_FRACTIONS = (0.08, 0.3, 0.7)
+BENCH_TARGET_S = 5.0
+
+
+# ----------------------------------------------------------------------------- JSR bounds
+
+@dataclass(frozen=True)
+class JSRBound:
+    value: float
+    sequence: tuple[int, ...]
+    length: int
+    products: int
+    switching: str  # 'arbitrary' or 'constrained'
+
+
+def jsr_lower_bound(modes: Sequence[np.ndarray], max_length: int = 6, *, d_max: int | None = None,
+                    max_products: int = 6000) -> JSRBound:
+    """max ρ(A_{s_k}⋯A_{s_1})^{1/k} over sequences of length k ≤ ``max_length``.
+
+    ``d_max=None``: every sequence (arbitrary switching). Otherwise only sequences whose periodic
+    repetition obeys the channel rule s_{t+1} ≤ s_t + 1 (wrap-around s_1 ≤ s_k + 1 included), so
+    the bound is a lower bound of the constrained JSR. Products are built depth first (one matrix
+    product per node); the depth stops early once ``max_products`` would be exceeded.
+    """
+    mats = [np.asarray(M, float) for M in modes]
+    p = len(mats)
+    best, best_seq, count, reached = -1.0, (), 0, 0
+    constrained = d_max is not None
+    stack = [((i,), mats[i]) for i in range(p)]
+    while stack:
+        seq, prod = stack.pop()
+        k = len(seq)
+        if count >= max_products:
+            break
+        count += 1
+        reached = max(reached, k)
+        if not constrained or seq[0] <= seq[-1] + 1:
+            r = spectral_radius(prod) ** (1.0 / k)
+            if r > best:
+                best, best_seq = r, seq
+        if k < max_length:
+            nxt = range(p) if not constrained else range(min(seq[-1] + 1, p - 1) + 1)
+            for i in nxt:
+                stack.append((seq + (i,), mats[i] @ prod))
+    return JSRBound(float(best), tuple(int(s) for s in best_seq), int(reached), count,
+                    "constrained" if constrained else "arbitrary")
+
+
+# ----------------------------------------------------------------------------- exact check
+
+def _trs_max(M: np.ndarray, B: np.ndarray, iters: int = 200) -> tuple[np.ndarray, np.ndarray]:
+    """For each column b of B: (upper, lower) bounds of max_{‖z‖≤1} ‖Mz + b‖² (trust-region subproblem).
+
+    Dual: f(μ) = μ + ‖b‖² + Σ g'_i²/(μ − h_i) on μ > h_max, with MᵀM = V diag(h) Vᵀ and
+    g' = VᵀMᵀb; the minimiser lies in (h_max, h_max + ‖g‖] (there f' ≥ 0), found by bisection
+    on f' (increasing). Any μ > h_max gives an upper bound (weak duality). Lower: the primal
+    point z = (μI − MᵀM)⁻¹g scaled into the ball, and ± the top eigenvector (hard case).
+    """
+    H = M.T @ M
+    h, V = np.linalg.eigh(0.5 * (H + H.T))
+    hmax = float(h[-1])
+    G = V.T @ (M.T @ B)                       # (N, J)
+    gn = np.linalg.norm(G, axis=0)
+    bb = np.sum(B * B, axis=0)
+    lo = np.full(B.shape[1], hmax)
+    hi = hmax + np.maximum(gn, 1e-300) * (1 + 1e-12) + 1e-15 * max(1.0, hmax)
+    gap = lambda mu: (hmax - h[:, None]) + (mu - hmax)[None, :]  # μ − h_i, computed stably
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        d = np.maximum(gap(mid), 1e-300)
+        dphi = 1.0 - np.sum(G ** 2 / d ** 2, axis=0)
+        pos = dphi > 0
+        hi = np.where(pos, mid, hi)
+        lo = np.where(pos, lo, mid)
+    mu = hi
+    d = np.maximum(gap(mu), 1e-300)
+    upper = mu + bb + np.sum(G ** 2 / d, axis=0)
+    Z = V @ (G / d)                           # primal candidate, shape (N, J)
+    nz = np.linalg.norm(Z, axis=0)
+    Z = Z / np.maximum(nz, 1.0)
+    lower = np.sum((M @ Z + B) ** 2, axis=0)
+    top = V[:, -1:]
+    for s in (1.0, -1.0):
+        lower = np.maximum(lower, np.sum((M @ (s * top) + B) ** 2, axis=0))
+    return upper, lower
+
+
+@dataclass(frozen=True)
+class ModeProof:
+    mode: int
+    growth_upper: float
+    growth_lower: float
+    worst_vertex: int
+    verdict: str
+
+    def to_json(self) -> dict[str, Any]:
+        return {"mode": self.mode, "growth_upper": self.growth_upper, "growth_lower": self.growth_lower,
+                "worst_vertex": self.worst_vertex, "verdict": self.verdict}
+
+
+def zonotope_vertices(W: Zonotope) -> np.ndarray:
+    """Every vertex candidate c + G s, s ∈ {±1}^m (m ≤ 16), one per row."""
+    m = W.G.shape[1]
+    if m > 16:
+        raise ValueError(f"exact check: {m} generators; at most 16 are enumerated")
+    if m == 0:
+        return W.center.reshape(1, -1)
+    S = np.array(np.meshgrid(*([[-1.0, 1.0]] * m), indexing="ij")).reshape(m, -1).T
+    return W.center + S @ W.G.T
+
+
+def exact_mode_checks(E: Ellipsoid, modes: Sequence[np.ndarray], W: Zonotope, *,
+                      margin: float = 1e-9) -> list[ModeProof]:
+    """γ_σ = max_{η∈E, w∈W} gauge_E(A_σ η + w) per mode, bracketed exactly (``_trs_max``)."""
+    c, L = np.asarray(E.center, float), np.asarray(E.L, float)
+    Vw = zonotope_vertices(W)
+    out = []
+    for i, A in enumerate(modes):
+        A = np.asarray(A, float)
+        M = np.linalg.solve(L, A @ L)
+        Bv = np.linalg.solve(L, (A @ c)[:, None] + Vw.T - c[:, None])
+        up, lo = _trs_max(M, Bv)
+        gu, gl = np.sqrt(np.maximum(up, 0)), np.sqrt(np.maximum(lo, 0))
+        j = int(np.argmax(gu))
+        verdict = "proved" if gu.max() <= 1 - margin else ("refuted" if gl.max() > 1 + margin else "undecided")
+        out.append(ModeProof(i, float(gu.max()), float(gl.max()), j, verdict))
+    return out
+
+
+def api_mode_checks(E: Ellipsoid, modes: Sequence[np.ndarray], W: Zonotope) -> list[Any] | None:
+    """``workbench.certificates.exact.check_rpi(E, A_σ, W)`` per mode, or None where it is absent."""
+    try:
+        from .exact import check_rpi  # lands on main in a parallel change
+    except ImportError:
+        return None
+    return [check_rpi(E, np.asarray(A, float), W) for A in modes]
+
+
+# ----------------------------------------------------------------------------- the certificate
+
+def _scaling(modes: Sequence[np.ndarray], G: np.ndarray, iters: int = 3000) -> np.ndarray:
+    """√diag Σ, Σ = (1/p) Σ_σ A_σ Σ A_σᵀ + GGᵀ (mean-square size under uniform switching)."""
+    S = G @ G.T if G.size else np.eye(modes[0].shape[0])
+    Q = S.copy()
+    for _ in range(iters):
+        S_new = sum(M @ S @ M.T for M in modes) / len(modes) + Q
+        if not np.all(np.isfinite(S_new)) or np.abs(S_new).max() > 1e12:
+            break
+        S = S_new
+    sig = np.sqrt(np.clip(np.diag(S), 0, None))
+    pos = sig[sig > 0]
+    return np.where(sig > 0, sig, pos.min() if pos.size else 1.0)
+
+
+def _cqlf(modes_s: Sequence[np.ndarray], lam: float) -> tuple[str, np.ndarray | None]:
+    import cvxpy as cp
+
+    N = modes_s[0].shape[0]
+    P = cp.Variable((N, N), symmetric=True)
+    cons = [P >> np.eye(N)]
+    for M in modes_s:
+        Lm = lam * P - M.T @ P @ M
+        cons.append(0.5 * (Lm + Lm.T) >> 0)
+    prob = cp.Problem(cp.Minimize(cp.trace(P)), cons)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            prob.solve(solver=SOLVER)
+    except cp.SolverError as exc:
+        return f"solver_error: {exc}", None
+    if prob.status not in ("optimal", "optimal_inaccurate") or P.value is None:
+        return str(prob.status), None
+    return str(prob.status), np.array(P.value)
+
+
+def _growth(Lc: np.ndarray, modes: Sequence[np.ndarray], V: np.ndarray, r: float) -> float:
+    """max_σ,w upper bound of gauge of A_σ η + w over η ∈ E_r (E_r = {Lc z r : ‖z‖ ≤ 1}), exact TRS."""
+    g = 0.0
+    for A in modes:
+        M = np.linalg.solve(Lc, A @ Lc)
+        up, _ = _trs_max(M, np.linalg.solve(Lc, V.T) / r)
+        g = max(g, float(np.sqrt(up.max())))
+    return g
+
+
+@dataclass(frozen=True)
+class SwitchedCertificate:
+    """Common-quadratic RPI ellipsoid of η⁺ = A_σ η + w, w ∈ W, for arbitrary switching of the modes."""
+
+    name: str
+    d_max: int
+    modes: tuple[np.ndarray, ...]
+    W: Zonotope
+    set: Ellipsoid | None
+    status: str
+    """'proved', 'refuted', 'undecided', 'no-certificate-exists' or 'solver-failed'."""
+    reason: str
+    jsr_lower: JSRBound
+    jsr_lower_constrained: JSRBound
+    jsr_upper: float
+    checks: tuple[ModeProof, ...] = ()
+    api_checks: tuple[Any, ...] | None = None
+    params: dict[str, Any] = field(default_factory=dict)
+    compute_time: float = 0.0
+    disturbance: str = "nominal-increment"
+    switching: str = "arbitrary (covers the channel's constrained switching)"
+
+    @property
+    def proved(self) -> bool:
+        return self.status == "proved"
+
+    @property
+    def lifted_dimension(self) -> int:
+        return int(self.modes[0].shape[0])
+
+    def to_json(self) -> dict[str, Any]:
+        """The export record: certificate, disturbance, status, A_cl_modes, W, set, proof."""
+        E = self.set
+        st = {"proved": "proved", "refuted": "refuted", "undecided": "undecided"}.get(self.status, "none")
+        return {
+            "certificate": self.name, "disturbance": self.disturbance, "status": st,
+            "A_cl_modes": [np.asarray(M).tolist() for M in self.modes],
+            "W": {"type": "zonotope", "center": self.W.center.tolist(), "generators": self.W.G.tolist()},
+            "set": None if E is None else {"type": "ellipsoid", "center": E.center.tolist(),
+                                           "shape": np.asarray(E.Q).tolist()},
+            "proof": {"verdict": st, "status_detail": self.status, "reason": self.reason,
+                      "method": "exact trust-region check per mode and vertex of W",
+                      "modes": [c.to_json() for c in self.checks],
+                      "growth": max((c.growth_upper for c in self.checks), default=None),
+                      "check_rpi": None if self.api_checks is None else
+                      [p.to_json() if hasattr(p, "to_json") else str(p) for p in self.api_checks]},
+            "d_max": self.d_max, "lifted_dimension": self.lifted_dimension,
+            "switching": self.switching,
+            "jsr": {"lower_arbitrary": self.jsr_lower.value, "lower_arbitrary_sequence": list(self.jsr_lower.sequence),
+                    "lower_arbitrary_max_length": self.jsr_lower.length,
+                    "lower_constrained": self.jsr_lower_constrained.value,
+                    "lower_constrained_sequence": list(self.jsr_lower_constrained.sequence),
+                    "upper": self.jsr_upper},
+            "params": json.loads(json.dumps(self.params, default=float)),
+            "compute_time": self.compute_time,
+        }
+
+
+def switched_rpi_ellipsoid(modes: Sequence[np.ndarray], W: Zonotope, *, d_max: int | None = None,
+                           name: str = "switched-cqlf", disturbance: str = "nominal-increment",
+                           jsr_length: int = 6, margin: float = 1e-9) -> SwitchedCertificate:
+    """The common-quadratic RPI ellipsoid of the module docstring (steps 1–4), never unverified."""
+    t0 = time.perf_counter()
+    modes = tuple(np.asarray(M, float) for M in modes)
+    N = modes[0].shape[0]
+    dm = len(modes) - 1 if d_max is None else int(d_max)
+    lb = jsr_lower_bound(modes, jsr_length)
+    lbc = jsr_lower_bound(modes, jsr_length, d_max=len(modes) - 1)
+    rho_modes = max(spectral_radius(M) for M in modes)
+    base = dict(d_max=dm, modes=modes, W=W, jsr_lower=lb, jsr_lower_constrained=lbc,
+                name=name, disturbance=disturbance)
+    params: dict[str, Any] = {"solver": SOLVER, "rho_modes": rho_modes, "jsr_length": jsr_length,
+                              "scaling": "mean-square size under uniform switching"}
+    if lb.value >= 1.0:
+        why = (f"JSR lower bound {lb.value:.5f} >= 1 under arbitrary switching (sequence {lb.sequence}): "
+               "no common quadratic Lyapunov function exists")
+        if lbc.value >= 1.0:
+            why += (f"; under the channel's own switching the bound is {lbc.value:.5f} >= 1 "
+                    f"(sequence {lbc.sequence}): the lifted loop is not stable, no certificate of any kind can exist")
+        return SwitchedCertificate(set=None, status="no-certificate-exists", reason=why, jsr_upper=math.inf,
+                                   params=params, compute_time=time.perf_counter() - t0, **base)
+    G = W.G
+    sig = _scaling(modes, G)
+    T, Ti = np.diag(1.0 / sig), np.diag(sig)
+    modes_s = [T @ M @ Ti for M in modes]
+    rho2 = max(rho_modes, lb.value) ** 2
+    P, lam, statuses = None, None, {}
+    for t in LAMBDA_FRACTIONS:
+        lam_t = rho2 + t * (1.0 - rho2)
+        st, Ps = _cqlf(modes_s, lam_t)
+        statuses[round(lam_t, 8)] = st
+        if Ps is not None:
+            P, lam = T @ (0.5 * (Ps + Ps.T)) @ T, lam_t
+            break
+    params.update(lmi_statuses=statuses, lam=lam, lambda_grid=list(LAMBDA_FRACTIONS))
+    if P is None:
+        return SwitchedCertificate(set=None, status="solver-failed",
+                                   reason=f"CQLF LMI infeasible or failed at every λ on the grid: {statuses}",
+                                   jsr_upper=math.inf, params=params,
+                                   compute_time=time.perf_counter() - t0, **base)
+    # exact JSR upper bound from P: max_σ ‖A_σ‖_P
+    w_, U_ = np.linalg.eigh(P)
+    if w_.min() <= 0:
+        return SwitchedCertificate(set=None, status="solver-failed", reason="the LMI returned P not ⪰ 0",
+                                   jsr_upper=math.inf, params=params,
+                                   compute_time=time.perf_counter() - t0, **base)
+    Lc = U_ @ np.diag(1.0 / np.sqrt(w_))        # Lc Lcᵀ = P⁻¹
+    normP = max(float(np.linalg.norm(np.linalg.solve(Lc, M @ Lc), 2)) for M in modes)
+    params["norm_P_max"] = normP
+    if normP >= 1.0:
+        return SwitchedCertificate(set=None, status="undecided",
+                                   reason=f"the LMI's P is not a contraction for every mode (max ‖A_σ‖_P = {normP:.6f})",
+                                   jsr_upper=normP, params=params,
+                                   compute_time=time.perf_counter() - t0, **base)
+    V = zonotope_vertices(W) - W.center  # W is centred here (the lifted W is)
+    if G.shape[1] == 0 or np.abs(V).max() == 0:
+        r = 0.0
+        E = None
+    else:
+        # smallest r with growth(r) ≤ 1 − margin: triangle bound for the bracket, then bisection
+        hw = max(float(np.linalg.norm(np.linalg.solve(Lc, v))) for v in V)
+        r_hi = hw / (1 - normP) * (1 + 1e-9)
+        while _growth(Lc, modes, V, r_hi) > 1 - 10 * margin:
+            r_hi *= 1.01
+        r_lo = 0.0
+        for _ in range(40):
+            mid = 0.5 * (r_lo + r_hi)
+            if _growth(Lc, modes, V, mid) <= 1 - 10 * margin:
+                r_hi = mid
+            else:
+                r_lo = mid
+        r = r_hi
+        Q = (r ** 2) * (Lc @ Lc.T)
+        E = Ellipsoid(Q=0.5 * (Q + Q.T))
+    params["radius"] = r
+    if E is None:
+        return SwitchedCertificate(set=None, status="proved", reason="W = {0}: the origin is invariant",
+                                   jsr_upper=normP, params=params,
+                                   compute_time=time.perf_counter() - t0, **base)
+    checks = tuple(exact_mode_checks(E, modes, W, margin=margin))
+    api = api_mode_checks(E, modes, W)
+    verdicts = {c.verdict for c in checks}
+    status = "proved" if verdicts == {"proved"} else ("refuted" if "refuted" in verdicts else "undecided")
+    reason = f"exact check per mode: worst growth {max(c.growth_upper for c in checks):.9f}"
+    if api is not None:
+        api_v = [getattr(p, "verdict", "undecided") for p in api]
+        reason += f"; check_rpi per mode: {api_v}"
+        if status == "proved" and any(v != "proved" for v in api_v):
+            status = "undecided"
+            reason += " (check_rpi does not confirm every mode)"
+    return SwitchedCertificate(set=E, status=status, reason=reason, jsr_upper=normP, checks=checks,
+                               api_checks=None if api is None else tuple(api), params=params,
+                               compute_time=time.perf_counter() - t0, **base)
+
+
+# ----------------------------------------------------------------------------- scenario level
+
+def nominal_increment_bound(scenario) -> np.ndarray:
+    """Δv_max per input channel (N, N·m): the scenario's du_max, read as the bound on the nominal
+    input increment |v_{k+1} − v_k| (the only exogenous signal of the lifted model)."""
+    return np.asarray(scenario.du_max, float)
+
+
+def lifted_problem(scenario, d_max: int, K: np.ndarray | None = None):
+    """(modes, W) of the lifted error model for the scenario's design (A, B) and gain K."""
+    from ..delay_lifted import lifted_error_modes
+    from ..synthesis import design
+
+    d = design(scenario)
+    K = np.asarray(d.K if K is None else K, float)
+    modes, F = lifted_error_modes(np.asarray(d.A), np.asarray(d.B), K, d_max)
+    return modes, Zonotope(G=F @ np.diag(nominal_increment_bound(scenario)))
+
+
+def switched_certificate(scenario, d_max: int, K: np.ndarray | None = None) -> SwitchedCertificate:
+    """The lifted-delay certificate for d̄ = ``d_max`` (cached per scenario, d̄ for the design's K)."""
+    if K is None:
+        return _cached(scenario.replace(seed=0), int(d_max))
+    modes, W = lifted_problem(scenario, d_max, K)
+    return switched_rpi_ellipsoid(modes, W, d_max=d_max, name=f"switched-cqlf-d{d_max}")
+
+
+from functools import lru_cache  # noqa: E402
+
+
+@lru_cache(maxsize=16)
+def _cached(scenario, d_max: int) -> SwitchedCertificate:
+    modes, W = lifted_problem(scenario, d_max)
+    return switched_rpi_ellipsoid(modes, W, d_max=d_max, name=f"switched-cqlf-d{d_max}")
+
+
+def delay_induced_certificate(scenario, d_max: int) -> SwitchedCertificate:
+    """Single-mode certificate of e⁺ = A_cl e + w, w ∈ W_d = B·box(min(d̄ Δu_max, u_max − u_min))
+    (the 'delay-induced' model), built and proved by the same steps as the switched one."""
+    from ..synthesis import design
+
+    d = design(scenario)
+    du = np.minimum(d_max * np.asarray(scenario.du_max), np.asarray(scenario.u_max) - np.asarray(scenario.u_min))
+    W = Zonotope(G=np.asarray(d.B) @ np.diag(du))
+    return switched_rpi_ellipsoid([np.asarray(d.A_cl)], W, d_max=d_max, name=f"delay-induced-cqlf-d{d_max}",
+                                  disturbance="delay-induced")
+
+
+def constant_delay_spectral(scenario, d: int, K: np.ndarray | None = None) -> float:
+    """ρ of the lifted loop under the constant delay d (mode σ = d held): < 1 iff stable for d_k ≡ d."""
+    modes, _ = lifted_problem(scenario, d, K)
+    return spectral_radius(modes[d])
+
+
+PAPER_CLAIM = "d_k in [0, 3] (Ts = 2 s)"
+
+
+def delay_margin_table(scenario, d_range: Sequence[int] = tuple(range(0, 7))) -> list[dict[str, Any]]:
+    """Largest d̄ with a proved certificate, per approach, for the design's gain (rows of dicts)."""
+    rows = []
+    d_range = sorted(int(d) for d in d_range)
+    # lifted switched model: stops at the first d̄ without a proof (a margin is a prefix)
+    lifted_ok, lifted_note = -1, ""
+    for d in d_range:
+        c = switched_certificate(scenario, d) if d > 0 else None
+        if d == 0 or c.proved:
+            lifted_ok = d
+            continue
+        lifted_note = f"d̄ = {d}: {c.status} ({c.reason})"
+        break
+    spec_ok, spec_note = -1, ""
+    for d in d_range:
+        rho = constant_delay_spectral(scenario, d)
+        if rho < 1.0:
+            spec_ok = d
+            continue
+        spec_note = f"d = {d}: ρ = {rho:.5f} >= 1"
+        break
+    di_ok, di_note = -1, ""
+    for d in d_range:
+        c = delay_induced_certificate(scenario, d) if d > 0 else None
+        if d == 0 or c.proved:
+            di_ok = d
+            continue
+        di_note = f"d̄ = {d}: {c.status}"
+        break
+    top = d_range[-1]
+    fmt = lambda v: (f">= {v} (every d̄ tested)" if v == top else str(v))
+    rows.append({"approach": "lifted switched model (CQLF, every delay sequence)", "certified_delay_margin": lifted_ok,
+                 "shown": fmt(lifted_ok), "guarantee": "yes, for |Δv| <= Δv_max, d_k <= d̄, no saturation",
+                 "paper_claim": PAPER_CLAIM, "note": lifted_note})
+    rows.append({"approach": "constant-delay spectral test", "certified_delay_margin": spec_ok, "shown": fmt(spec_ok),
+                 "guarantee": "stability for constant delays only (no time-varying delay, no set)",
+                 "paper_claim": PAPER_CLAIM, "note": spec_note})
+    rows.append({"approach": "delay-induced W = B·box(d̄·du_max)", "certified_delay_margin": di_ok, "shown": fmt(di_ok),
+                 "guarantee": "no: rests on |u_k - u_(k-1)| <= du_max, which nothing enforces",
+                 "paper_claim": PAPER_CLAIM, "note": di_note or "W scales with d̄, so a set exists for every d̄"})
+    return rows
+
+
+def switched_certificates_json(scenario=None, d_values: Sequence[int] = (1, 2, 3, 4)) -> list[dict[str, Any]]:
+    """One export record (``SwitchedCertificate.to_json``) per d̄: the switched-delay certificates."""
+    from ..scenario import Scenario
+
+    scenario = scenario or Scenario()
+    return [switched_certificate(scenario, int(d)).to_json() for d in d_values]
+
+
+def bench_switched_lmi(scenario=None, d_max: int = 3) -> dict[str, Any]:
+    """Benchmark row: wall time of the switched certificate for d̄ = 3 (LMI, radius, exact proof)."""
+    from ..scenario import Scenario
+
+    scenario = scenario or Scenario()
+    modes, W = lifted_problem(scenario, d_max)
+    t0 = time.perf_counter()
+    c = switched_rpi_ellipsoid(modes, W, d_max=d_max)
+    dt = time.perf_counter() - t0
+    return {"case": f"switched CQLF RPI LMI, d̄ = {d_max} (N = {c.lifted_dimension}, {len(modes)} modes, "
+                    f"{SOLVER}; {c.status})", "value": dt, "target": BENCH_TARGET_S, "unit": "s",
+            "met": bool(dt <= BENCH_TARGET_S)}
+
+
+__all__ = ["JSRBound", "ModeProof", "PAPER_CLAIM", "SwitchedCertificate", "api_mode_checks",
+           "bench_switched_lmi", "constant_delay_spectral", "delay_induced_certificate",
+           "delay_margin_table", "exact_mode_checks", "jsr_lower_bound", "lifted_problem",
+           "nominal_increment_bound", "switched_certificate", "switched_certificates_json",
+           "switched_rpi_ellipsoid", "zonotope_vertices"]

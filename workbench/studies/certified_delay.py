@@ -1,0 +1,309 @@
+"""Study 'certified-delay': the delay margin that is proved for the loop that runs, and its test.
+
+Rows of the sweep:
+
+* ``margin``: the certified delay margin per approach (``certificates.switched.delay_margin_table``)
+  — the lifted switched model (common quadratic Lyapunov function, every delay sequence), the
+  constant-delay spectral test, and the 'delay-induced' W — beside the paper's d_k ∈ [0, 3], with
+  the JSR bounds of each d̄.
+* ``mc`` (one row per seed = a batch of runs): the linear plant x⁺ = Ax + Bu driven through the
+  delay channel's own rule a_k = max(a_{k−1}, k − d_k) by the tube law c_k = v_k − K(x_k − z_k),
+  z⁺ = Az + Bv. Delay schedules: 'random' (d_k ~ U{0…d̄}, out-of-order arrivals included) and
+  'adversarial' (at each step the admissible age σ_k ≤ σ_{k−1}+1, realised by d_k = σ_k, and the
+  vertex Δv of the increment box that maximise ηᵀPη of the successor). Nominal increments Δv are
+  drawn inside the bound ('inside') or, to show the monitor at work, from a box 1.5× too large
+  ('exceeding').
+
+Assumptions the certificate rests on, each **monitored on every step**: |Δv_k| ≤ Δv_max
+(``dv_violations``), d_k ≤ d̄ (``delay_violations``), the applied input inside U so the plant
+stays linear (``saturation_violations``). A step at or after the first violation of a run is
+uncertified; ``exits_certified`` counts steps with η_k ∉ E among certified steps (must be 0 for a
+proved set; the study checks it), ``exits_uncertified`` the rest. For the delay-induced set the
+premise |c_k − c_{k−1}| ≤ du_max on the issued commands is monitored the same way
+(``di_violations``) and e_k = x_k − z_k is tested against its set.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import pandas as pd
+
+from ..scenario import Scenario
+from ..sweep import SweepSpec
+from .base import Study
+from .common import new_figure, ok_rows, save
+
+D_RANGE = tuple(range(0, 7))
+D_MC = 3
+RUNS_PER_ROW = {False: 100, True: 100}
+SEEDS = {False: 12, True: 11}      # rows per MC point: 11 × 100 = 1100 runs per point in quick too
+STEPS = {False: 150, True: 60}
+
+
+def _vertices(m: int) -> np.ndarray:
+    return np.array(np.meshgrid(*([[-1.0, 1.0]] * m), indexing="ij")).reshape(m, -1).T
+
+
+def lifted_monte_carlo(scenario: Scenario, d_max: int, *, runs: int, steps: int, schedule: str,
+                       increments: str, seed: int) -> dict[str, Any]:
+    """Runs of the linear plant through the delay channel under the tube law (module docstring)."""
+    from ..certificates.switched import delay_induced_certificate, switched_certificate
+    from ..delay_lifted import lifted_error_modes
+    from ..synthesis import design
+
+    cert = switched_certificate(scenario, d_max)
+    di = delay_induced_certificate(scenario, d_max)
+    d = design(scenario)
+    A, B, K = np.asarray(d.A), np.asarray(d.B), np.asarray(d.K)
+    n, m = B.shape
+    modes, F = lifted_error_modes(A, B, K, d_max)
+    dv_max = np.asarray(scenario.du_max, float)
+    u_lo, u_hi = np.asarray(scenario.u_min), np.asarray(scenario.u_max)
+    rng = np.random.default_rng([seed, 31])
+    R, T = int(runs), int(steps)
+    scale = 1.5 if increments == "exceeding" else 1.0
+    Pinv = None if cert.set is None else np.linalg.inv(cert.set.Q)
+    C = None if Pinv is None else np.linalg.cholesky(Pinv).T
+    Pdi = None if di.set is None else np.linalg.inv(di.set.Q)
+    x = rng.uniform(-1, 1, (R, n)) * 0.0
+    z = x.copy()
+    v = np.zeros((R, m))                     # v_{−1} = 0
+    issued = np.zeros((T + d_max + 1, R, m))  # issued[k + d_max] = c_k; c_j = 0 for j < 0
+    a = np.full(R, -1)
+    sigma_prev = np.zeros(R, int)
+    Vx = _vertices(m) * dv_max * scale       # candidate increments (adversary)
+    c_prev = np.zeros((R, m))
+    cert_ok = np.ones(R, bool)               # no violation so far (switched premise)
+    di_ok = np.ones(R, bool)
+    out = dict(dv_violations=0, delay_violations=0, saturation_violations=0, di_violations=0,
+               exits_certified=0, exits_uncertified=0, certified_steps=0, worst_gauge=0.0,
+               di_exits_certified=0, di_certified_steps=0, di_worst_gauge=0.0, out_of_order=0)
+    delays_random = rng.integers(0, d_max + 1, (T, R))
+    for k in range(T):
+        # nominal increment Δv_k = v_k − v_{k−1} (chosen now, before the step's command)
+        if schedule == "adversarial" and Pinv is not None and k > 0:
+            eta = _eta(x - z, issued, k, v, d_max)   # η with the current v (b relative to v_{k−1})
+            # successor for each admissible σ and each vertex: A_σ η + F Δv; pick the max of ηᵀPη
+            best = np.full(R, -np.inf)
+            best_s, best_dv = np.zeros(R, int), np.zeros((R, m))
+            for s_ in range(d_max + 1):
+                allowed = s_ <= sigma_prev + 1
+                base = eta @ modes[s_].T
+                cand = base[:, None, :] + (Vx @ F.T)[None, :, :]
+                val = np.sum((cand @ C.T) ** 2, axis=2)   # ηᵀPη = ‖Cη‖², CᵀC = P
+                j = val.argmax(axis=1)
+                vmax = val[np.arange(R), j]
+                better = allowed & (vmax > best)
+                best[better], best_s[better], best_dv[better] = vmax[better], s_, Vx[j[better]]
+            dv = best_dv
+            delays = best_s            # realises σ_k = d_k (a_k = k − σ_k ≥ a_{k−1})
+        else:
+            dv = rng.uniform(-1, 1, (R, m)) * dv_max * scale if k > 0 else \
+                rng.uniform(-1, 1, (R, m)) * dv_max * min(scale, 1.0)
+            if schedule == "adversarial":
+                delays = np.minimum(sigma_prev + 1, d_max)
+            else:
+                delays = delays_random[k]
+        v_new = np.clip(v + dv, 0.5 * u_lo, 0.5 * u_hi)   # |Δv| only shrinks by the clip
+        dv = v_new - v
+        v = v_new
+        bad_dv = np.any(np.abs(dv) > dv_max * (1 + 1e-12), axis=1)
+        bad_delay = (delays > d_max) | (delays < 0)
+        c = v - (x - z) @ K.T
+        issued[k + d_max] = c
+        a_new = np.maximum(a, k - delays)
+        out["out_of_order"] += int(np.sum(k - delays < a))
+        a = a_new
+        sig = k - a
+        applied = issued[a + d_max, np.arange(R)]
+        applied = np.where((a >= 0)[:, None], applied, 0.0)
+        bad_sat = np.any((applied < u_lo - 1e-9) | (applied > u_hi + 1e-9), axis=1)
+        bad_di = np.any(np.abs(c - c_prev) > dv_max * (1 + 1e-12), axis=1)
+        c_prev = c
+        for key, bad in (("dv_violations", bad_dv), ("delay_violations", bad_delay),
+                         ("saturation_violations", bad_sat), ("di_violations", bad_di)):
+            out[key] += int(bad.sum())
+        cert_ok &= ~(bad_dv | bad_delay)
+        di_ok &= ~(bad_di | bad_delay)
+        # membership of η_k (b_{k,j} = c_{k−j} − v_k) before the plant step
+        eta = _eta(x - z, issued, k, v, d_max)
+        if Pinv is not None:
+            g = np.sqrt(np.maximum(np.einsum("ri,ij,rj->r", eta, Pinv, eta), 0))
+            out_now = g > 1 + 1e-9
+            out["exits_certified"] += int(np.sum(out_now & cert_ok))
+            out["exits_uncertified"] += int(np.sum(out_now & ~cert_ok))
+            out["certified_steps"] += int(cert_ok.sum())
+            if cert_ok.any():
+                out["worst_gauge"] = max(out["worst_gauge"], float(g[cert_ok].max()))
+        if Pdi is not None:
+            e = x - z
+            gd = np.sqrt(np.maximum(np.einsum("ri,ij,rj->r", e, Pdi, e), 0))
+            out["di_exits_certified"] += int(np.sum((gd > 1 + 1e-9) & di_ok))
+            out["di_certified_steps"] += int(di_ok.sum())
+            if di_ok.any():
+                out["di_worst_gauge"] = max(out["di_worst_gauge"], float(gd[di_ok].max()))
+        cert_ok &= ~bad_sat
+        x = x @ A.T + applied @ B.T
+        z = z @ A.T + v @ B.T
+        sigma_prev = sig
+    out.update(runs=R, steps=T, proved=bool(cert.proved), di_proved=bool(di.proved),
+               lifted_dimension=cert.lifted_dimension)
+    return out
+
+
+def _eta(e: np.ndarray, issued: np.ndarray, k: int, v: np.ndarray, d_max: int) -> np.ndarray:
+    """η_k = [e; c_{k−1} − v; …; c_{k−d̄} − v] for all runs (issued[j + d̄] = c_j, zero for j < 0)."""
+    parts = [e] + [issued[k - j + d_max] - v for j in range(1, d_max + 1)]
+    return np.concatenate(parts, axis=1)
+
+
+def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
+    kind = options.get("kind")
+    if kind == "margin":
+        from ..certificates.switched import (constant_delay_spectral, delay_margin_table,
+                                             switched_certificate)
+
+        rows = delay_margin_table(scenario, tuple(options.get("d_range", D_RANGE)))
+        row: dict[str, Any] = {}
+        for r in rows:
+            key = r["approach"].split(" (")[0].split(" W")[0].replace(" ", "_").replace("-", "_")
+            row[f"margin[{key}]"] = r["certified_delay_margin"]
+            row[f"note[{key}]"] = r["note"]
+        for d in options.get("d_range", D_RANGE):
+            if d == 0:
+                continue
+            c = switched_certificate(scenario, d)
+            row[f"status[d={d}]"] = c.status
+            row[f"jsr_lower[d={d}]"] = c.jsr_lower.value
+            row[f"jsr_lower_constrained[d={d}]"] = c.jsr_lower_constrained.value
+            row[f"jsr_upper[d={d}]"] = c.jsr_upper
+            row[f"rho_constant[d={d}]"] = constant_delay_spectral(scenario, d)
+            if c.set is not None:
+                row[f"position_extent_m[d={d}]"] = float(np.max(c.set.extents()[:3]))
+            row[f"lmi_time_s[d={d}]"] = c.compute_time
+        return row
+    return lifted_monte_carlo(scenario, int(options.get("d_max", D_MC)), runs=int(options["runs"]),
+                              steps=int(options["steps"]), schedule=options["schedule"],
+                              increments=options["increments"], seed=scenario.seed)
+
+
+def spec(quick: bool) -> SweepSpec:
+    points = [{"label": "margin", "options": {"kind": "margin",
+                                              "d_range": list(range(0, 5)) if quick else list(D_RANGE)},
+               "scenario": {}}]
+    for sched in ("random", "adversarial"):
+        for inc in ("inside", "exceeding"):
+            points.append({"label": f"mc {sched} Δv {inc}", "scenario": {},
+                           "options": {"kind": "mc", "schedule": sched, "increments": inc,
+                                       "runs": RUNS_PER_ROW[quick], "steps": STEPS[quick], "d_max": D_MC}})
+    return SweepSpec(name="certified-delay-quick" if quick else "certified-delay", job=f"{__name__}:job",
+                     seeds=tuple(range(SEEDS[quick])), points=tuple(points))
+
+
+def _margin_rows(table: pd.DataFrame) -> pd.DataFrame:
+    return table[(table["label"] == "margin") & (table["status"] == "ok")]
+
+
+def summarise(table: pd.DataFrame) -> pd.DataFrame:
+    """The delay-margin table (one row per approach) beside the paper's claim."""
+    t = _margin_rows(table)
+    if t.empty:
+        return pd.DataFrame()
+    r = t.iloc[0]
+    names = {"lifted_switched_model": "lifted switched model (CQLF, every delay sequence)",
+             "constant_delay_spectral_test": "constant-delay spectral test",
+             "delay_induced": "delay-induced W = B·box(d̄·du_max)"}
+    top = max(int(c.split("=")[1].rstrip("]")) for c in t.columns if c.startswith("status[d="))
+    rows = []
+    for key, label in names.items():
+        v = int(r[f"margin[{key}]"])
+        rows.append({"approach": label, "certified_delay_margin": v,
+                     "shown": f">= {v} (every d̄ tested)" if v >= top else str(v),
+                     "paper_claim": "d_k in [0, 3] (Ts = 2 s)",
+                     "covers_paper_claim": v >= 3,
+                     "guarantee_for_running_loop": {"lifted_switched_model": "yes (monitored assumptions)",
+                                                    "constant_delay_spectral_test": "constant delays only",
+                                                    "delay_induced": "no (premise broken, see Monte Carlo)"}[key],
+                     "note": r[f"note[{key}]"]})
+    return pd.DataFrame(rows)
+
+
+def jsr_table(table: pd.DataFrame) -> pd.DataFrame:
+    t = _margin_rows(table)
+    if t.empty:
+        return pd.DataFrame()
+    r = t.iloc[0]
+    ds = sorted(int(c.split("=")[1].rstrip("]")) for c in t.columns if c.startswith("status[d="))
+    return pd.DataFrame([{"d_max": d, "status": r[f"status[d={d}]"],
+                          "jsr_lower_arbitrary": r[f"jsr_lower[d={d}]"],
+                          "jsr_lower_constrained": r[f"jsr_lower_constrained[d={d}]"],
+                          "jsr_upper_cqlf": r[f"jsr_upper[d={d}]"],
+                          "rho_constant_delay": r[f"rho_constant[d={d}]"],
+                          "position_extent_m": r.get(f"position_extent_m[d={d}]", np.nan),
+                          "time_s": r[f"lmi_time_s[d={d}]"]} for d in ds])
+
+
+def monte_carlo_table(table: pd.DataFrame) -> pd.DataFrame:
+    t = ok_rows(table) if "runs" in table else table
+    t = t[t["label"] != "margin"]
+    rows = []
+    for label, part in t.groupby("label", sort=False):
+        cs = part["certified_steps"].sum()
+        dcs = part["di_certified_steps"].sum()
+        rows.append({"setting": label, "runs": int(part["runs"].sum()), "steps_per_run": int(part["steps"].iloc[0]),
+                     "set": f"switched-cqlf d̄={D_MC}", "proved": bool(part["proved"].all()),
+                     "certified_steps": int(cs), "exits_certified": int(part["exits_certified"].sum()),
+                     "exit_rate_certified": float(part["exits_certified"].sum() / max(cs, 1)),
+                     "exits_uncertified": int(part["exits_uncertified"].sum()),
+                     "worst_gauge_certified": float(part["worst_gauge"].max()),
+                     "dv_violations": int(part["dv_violations"].sum()),
+                     "delay_violations": int(part["delay_violations"].sum()),
+                     "saturation_violations": int(part["saturation_violations"].sum()),
+                     "out_of_order_arrivals": int(part["out_of_order"].sum()),
+                     "delay_induced_premise_violations": int(part["di_violations"].sum()),
+                     "delay_induced_certified_steps": int(dcs),
+                     "delay_induced_exits_certified": int(part["di_exits_certified"].sum())})
+    return pd.DataFrame(rows)
+
+
+def check(table: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
+    """Zero exits from a proved set on certified steps; at least 1000 runs per setting."""
+    mc = monte_carlo_table(table)
+    bad = [f"{r.setting}: {r.exits_certified} exits from the proved set on certified steps"
+           for r in mc.itertuples() if r.proved and r.exits_certified > 0]
+    bad += [f"{r.setting}: only {r.runs} runs (< 1000)" for r in mc.itertuples() if r.runs < 1000]
+    return bad
+
+
+def figures(table: pd.DataFrame, summary: pd.DataFrame, where: Path) -> list[Path]:
+    j = jsr_table(table)
+    fig, ax = new_figure(ncols=2, nrows=1, size=(4.8, 3.4))
+    if not j.empty:
+        ax[0, 0].plot(j["d_max"], j["jsr_lower_constrained"], "o-", label="JSR lower (channel switching)")
+        ax[0, 0].plot(j["d_max"], j["jsr_upper_cqlf"].where(np.isfinite(j["jsr_upper_cqlf"])), "s--",
+                      label="JSR upper (CQLF)")
+        ax[0, 0].plot(j["d_max"], j["rho_constant_delay"], "^:", label="ρ, constant delay d")
+        ax[0, 0].axhline(1.0, color="k", lw=0.8)
+        ax[0, 0].axvline(3, color="r", lw=0.8, ls="--", label="paper: d_k ≤ 3")
+        ax[0, 0].set_xlabel("delay bound d̄ (samples of 2 s)")
+        ax[0, 0].set_ylabel("spectral growth per step")
+        ax[0, 0].legend(fontsize=7)
+        ax[0, 0].grid(alpha=0.3)
+    mc = monte_carlo_table(table)
+    if not mc.empty:
+        x = np.arange(len(mc))
+        ax[0, 1].bar(x - 0.2, mc["exits_certified"], width=0.4, label="exits, certified steps")
+        ax[0, 1].bar(x + 0.2, mc["exits_uncertified"], width=0.4, label="exits, uncertified steps")
+        ax[0, 1].set_xticks(x, [s.replace("mc ", "").replace(" Δv", "\nΔv") for s in mc["setting"]], fontsize=7)
+        ax[0, 1].set_ylabel("steps with η ∉ E")
+        ax[0, 1].legend(fontsize=7)
+        ax[0, 1].grid(alpha=0.3, axis="y")
+    return save(fig, where, "certified_delay")
+
+
+STUDY = Study(name="certified-delay", title="Certified delay margin of the lifted switched model; Monte Carlo",
+              spec=spec, summarise=summarise, figures=figures, check=check,
+              tables={"jsr": jsr_table, "monte_carlo": monte_carlo_table})
