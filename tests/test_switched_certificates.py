@@ -1,0 +1,142 @@
+"""Switched-delay certificates: an independent exact check of every proved mode, JSR bounds,
+zero exits under adversarial delays, the export records."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.optimize
+
+from workbench.certificates.switched import (jsr_lower_bound, switched_rpi_ellipsoid,
+                                             zonotope_vertices)
+from workbench.delay_lifted import lifted_error_modes
+from workbench.sets import Zonotope
+
+
+def _independent_growth(Q: np.ndarray, A: np.ndarray, vertices: np.ndarray) -> tuple[float, float]:
+    """(upper, lower) of max_{e∈E, w} ‖L⁻¹(Ae + w)‖, E = {eᵀQ⁻¹e ≤ 1} = {Lz : ‖z‖ ≤ 1}, Q = LLᵀ.
+
+    Per vertex: the dual min_{λ > λ_max(MᵀM)} λ + ‖b‖² + gᵀ(λI − MᵀM)⁻¹g (scipy bounded scalar
+    minimisation, np.linalg.solve), M = L⁻¹AL, b = L⁻¹w, g = Mᵀb; primal lower bound by the
+    stationary point pushed to the sphere and random unit points.
+    """
+    L = np.linalg.cholesky(Q)
+    M = np.linalg.solve(L, A @ L)
+    H = M.T @ M
+    lmax = np.linalg.eigvalsh(H).max()
+    rng = np.random.default_rng(0)
+    up, lo = 0.0, 0.0
+    for w in vertices:
+        b = np.linalg.solve(L, w)
+        g = M.T @ b
+
+        def dual(t):
+            lam = lmax + np.exp(t)
+            return lam + b @ b + g @ np.linalg.solve(lam * np.eye(len(g)) - H, g)
+
+        r = scipy.optimize.minimize_scalar(dual, bounds=(-30, np.log(np.linalg.norm(g) + 1.0) + 1), method="bounded",
+                                           options={"xatol": 1e-12})
+        up = max(up, float(r.fun))
+        lam = lmax + np.exp(r.x)
+        z = np.linalg.solve(lam * np.eye(len(g)) - H, g)
+        z /= max(np.linalg.norm(z), 1e-300)
+        Z = np.vstack([z, rng.standard_normal((20, len(g)))])
+        Z /= np.linalg.norm(Z, axis=1, keepdims=True)
+        lo = max(lo, float(np.max(np.sum((Z @ M.T + b) ** 2, axis=1))))
+    return float(np.sqrt(up)), float(np.sqrt(lo))
+
+
+def _small_lifted(seed: int, d_max: int):
+    rng = np.random.default_rng(seed)
+    A = np.array([[1.0, 1.0], [0.0, 1.0]])
+    B = np.array([[0.5], [1.0]])
+    K = np.array([[0.03, 0.25]]) * (1 + 0.05 * rng.standard_normal(2))
+    modes, F = lifted_error_modes(A, B, K, d_max)
+    return modes, Zonotope(G=F @ np.diag([0.1]))
+
+
+@pytest.mark.parametrize("seed,d_max", [(0, 1), (1, 2)])
+def test_every_proved_switched_certificate_passes_an_independent_exact_check_per_mode(seed, d_max):
+    modes, W = _small_lifted(seed, d_max)
+    cert = switched_rpi_ellipsoid(modes, W, d_max=d_max)
+    assert cert.proved, cert.reason
+    V = zonotope_vertices(W)
+    for i, A in enumerate(modes):
+        up, lo = _independent_growth(cert.set.Q, A, V)
+        assert up <= 1 + 1e-7, f"mode {i}: growth {up}"
+        assert lo <= up + 1e-9
+        assert cert.checks[i].growth_upper == pytest.approx(up, abs=1e-6)
+    # tight: shrinking the set by 2 % breaks it in some mode (the radius is minimal for the shape)
+    worst = max(_independent_growth(0.98 ** 2 * cert.set.Q, A, V)[1] for A in modes)
+    assert worst > 1.0
+    # arbitrary switching simulated from the origin never leaves E (it is a superset of the channel's)
+    rng = np.random.default_rng(seed)
+    Pinv = np.linalg.inv(cert.set.Q)
+    eta = np.zeros((200, modes[0].shape[0]))
+    for _ in range(200):
+        s = rng.integers(0, len(modes), 200)
+        w = V[rng.integers(0, len(V), 200)]
+        eta = np.einsum("rij,rj->ri", np.array(modes)[s], eta) + w
+        assert np.einsum("ri,ij,rj->r", eta, Pinv, eta).max() <= 1 + 1e-9
+
+
+def test_jsr_lower_bound_is_exact_on_commuting_modes_and_blocks_the_sdp():
+    # diagonal modes: JSR = max_i ρ(A_i), attained at length 1
+    A1, A2 = np.diag([0.5, 0.9]), np.diag([0.95, 0.1])
+    b = jsr_lower_bound([A1, A2], 4)
+    assert b.value == pytest.approx(0.95) and b.switching == "arbitrary"
+    # two stable modes whose product is unstable: no common quadratic Lyapunov function
+    B1 = np.array([[0.0, 2.0], [0.0, 0.0]]) + 0.1 * np.eye(2)
+    B2 = B1.T
+    b = jsr_lower_bound([B1, B2], 4)
+    assert b.value > 1 and max(abs(np.linalg.eigvals(B1))) < 1
+    cert = switched_rpi_ellipsoid([B1, B2], Zonotope(G=np.eye(2)))
+    assert cert.status == "no-certificate-exists" and cert.set is None and "no common quadratic" in cert.reason
+    # constrained switching (σ' ≤ σ + 1) forbids 0 → 2: its bound never exceeds the arbitrary one
+    modes, _ = _small_lifted(0, 2)
+    assert jsr_lower_bound(modes, 5, d_max=2).value <= jsr_lower_bound(modes, 5).value + 1e-15
+
+
+def test_spacecraft_d1_certificate_export_record():
+    from workbench.certificates.switched import switched_certificates_json
+    from workbench.scenario import Scenario
+
+    (rec,) = switched_certificates_json(Scenario(), d_values=(1,))
+    assert rec["status"] == "proved" and rec["lifted_dimension"] == 18
+    assert len(rec["A_cl_modes"]) == 2 and np.shape(rec["A_cl_modes"][0]) == (18, 18)
+    assert rec["set"]["type"] == "ellipsoid" and rec["W"]["type"] == "zonotope"
+    Q = np.array(rec["set"]["shape"])
+    V = zonotope_vertices(Zonotope(G=np.array(rec["W"]["generators"]), c=np.array(rec["W"]["center"])))
+    for A in rec["A_cl_modes"]:
+        assert _independent_growth(Q, np.array(A), V)[0] <= 1 + 1e-7
+    assert rec["jsr"]["lower_constrained"] < 1 <= rec["jsr"]["lower_constrained"] + 1  # finite, below 1
+    assert rec["jsr"]["lower_arbitrary"] <= rec["jsr"]["upper"] < 1
+
+
+def test_zero_exits_under_adversarial_delays_with_violations_counted():
+    from workbench.scenario import Scenario
+    from workbench.studies.certified_delay import lifted_monte_carlo
+
+    s = Scenario()
+    inside = lifted_monte_carlo(s, 1, runs=40, steps=40, schedule="adversarial", increments="inside", seed=0)
+    assert inside["proved"] and inside["exits_certified"] == 0 and inside["certified_steps"] == 40 * 40
+    assert inside["dv_violations"] == 0 and inside["delay_violations"] == 0
+    # d̄ = 2: a command can be overtaken (out-of-order arrival, dropped)
+    rand = lifted_monte_carlo(s, 2, runs=40, steps=40, schedule="random", increments="inside", seed=1)
+    assert rand["exits_certified"] == 0 and rand["out_of_order"] > 0
+    over = lifted_monte_carlo(s, 1, runs=40, steps=40, schedule="adversarial", increments="exceeding", seed=0)
+    assert over["dv_violations"] > 0 and over["certified_steps"] < 40 * 40 and over["exits_certified"] == 0
+
+
+def test_certified_delay_study_is_registered_with_at_least_1000_runs_per_setting():
+    from workbench.studies import get_study
+
+    st = get_study("certified-delay")
+    for quick in (True, False):
+        cfgs = st.spec(quick).configurations()
+        runs = {}
+        for c in cfgs:
+            if c.options.get("kind") == "mc":
+                key = (c.options["schedule"], c.options["increments"])
+                runs[key] = runs.get(key, 0) + c.options["runs"]
+        assert len(runs) == 4 and min(runs.values()) >= 1000
