@@ -224,9 +224,16 @@ def text_claims(results: dict[str, SimResult]) -> pd.DataFrame:
         f"slowest closed-loop pole is {tr.scenario.pole_translation[0]:g} per sample, so position "
         "converges last")
     c = tr.metrics["contained_fraction"]
-    add("Fig. 1a: the state remains inside the certified tube", "always",
-        "no certified set used" if not np.isfinite(c) else f"{100 * c:.0f} % of steps",
-        tr.notes[0] if tr.notes else "")
+    unc, cer = tr.metrics["uncertified_steps"], tr.metrics["certified_steps"]
+    if not np.isfinite(c):
+        wb = "no certified step" if unc else "no certified set used"
+    else:
+        wb = f"{100 * c:.0f} % of the {cer} certified steps"
+    if unc:
+        wb += f"; {unc} steps uncertified ({tr.metrics['failed_solves']} failed solves)"
+    add("Fig. 1a: the state remains inside the certified tube", "always", wb,
+        (tr.notes[0] if tr.notes else "") + ("; a failed solve or the fallback law leaves a step "
+                                            "outside every certificate" if unc else ""))
     return pd.DataFrame(rows)
 
 
@@ -305,6 +312,7 @@ def ablation(scenario: Scenario, variants=None, progress: Progress = None,
         row["effort ratio tube/nom"] = tube.metrics["rms_effort"] / nom.metrics["rms_effort"]
         row["tube failed solves"] = tube.metrics["failed_solves"]
         row["tube steps with x - x_nom in E"] = tube.metrics["contained_fraction"]
+        row["tube uncertified steps"] = tube.metrics["uncertified_steps"]
         rows.append(row)
         if progress:
             progress(label)

@@ -66,7 +66,7 @@ def cmd_certificates(args: argparse.Namespace) -> int:
     from .certificates.report import certificates_table, table1
 
     scenario = _scenario(args)
-    df = table1(scenario) if args.table1 else certificates_table(scenario)
+    df = table1(scenario) if args.table1 else certificates_table(scenario, export_dir=args.export)
     print(render(df, args.format))
     return 0
 
@@ -109,6 +109,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("certificates", help="RPI certificates x disturbance models; Table I")
     _add_common(p)
     p.add_argument("--table1", action="store_true", help="print the Table I reproduction instead")
+    p.add_argument("--export", type=Path, default=None, metavar="DIR",
+                   help="also write one JSON file per certificate x disturbance model into DIR "
+                        "(reload with workbench.certificates.export.load_certificate)")
     p.set_defaults(func=cmd_certificates)
 
     p = sub.add_parser("reproduce", help="the paper end to end: Tables I-III and Figures 1-3")

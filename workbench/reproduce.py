@@ -23,7 +23,7 @@ from .scenario import Scenario
 
 #: Certificates tried for the Tube-MPC case, in order, for the scenario's disturbance model and
 #: then for the delay-induced one: the outer ε-approximation of the minimal RPI set first (the
-#: least conservative verified tube, so the least tightening), then the LMI ellipsoids.
+#: least conservative proved tube, so the least tightening), then the LMI ellipsoids.
 TUBE_CERTIFICATES = ("mrpi-eps", "lmi-logdet", "lmi-trace")
 FALLBACK_DISTURBANCE = "delay-induced"
 
@@ -35,7 +35,7 @@ def _unavailable(what: str, exc: BaseException) -> pd.DataFrame:
 
 
 def select_tube_certificate(scenario: Scenario) -> tuple[dict[str, Any] | None, Any, pd.DataFrame]:
-    """First verified certificate whose tightening X ⊖ E, U ⊖ KE is non-empty.
+    """First proved certificate whose tightening X ⊖ E, U ⊖ KE is non-empty.
 
     Returns (SimOptions fields for it or None, its set E or None, a table of every candidate
     with the reason it was taken or rejected).
@@ -48,18 +48,18 @@ def select_tube_certificate(scenario: Scenario) -> tuple[dict[str, Any] | None, 
         too_big = _minimal_rpi_does_not_fit(scenario, model)
         if too_big:
             rows.append({"disturbance model": model, "certificate": "every RPI set",
-                         "verified": None, "outcome": f"rejected: {too_big}"})
+                         "verdict": None, "outcome": f"rejected: {too_big}"})
             continue
         for name in TUBE_CERTIFICATES:
             row = {"disturbance model": model, "certificate": name}
             if chosen is not None:
-                rows.append({**row, "verified": None, "outcome": "not needed"})
+                rows.append({**row, "verdict": None, "outcome": "not needed"})
                 continue
             try:
                 cert = tube_certificate(scenario, name, model)
-                row["verified"] = bool(cert.verified)
+                row["verdict"] = cert.verdict
                 if cert.set is None or not cert.verified:
-                    row["outcome"] = f"rejected: {'no set' if cert.set is None else 'not verified'}"
+                    row["outcome"] = f"rejected: {'no set' if cert.set is None else 'not proved'}"
                 else:
                     opts = {"certificate": name, "certificate_disturbance": model}
                     tube_setup(scenario, SimOptions(controller="tube", **opts))
@@ -148,6 +148,11 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
     cases = paper_cases(scenario, tube_opts)
     results = part("benchmark cases", lambda: run_cases(scenario, cases))
     if results:
+        failed = {k: r.metrics["failed_solves"] for k, r in results.items() if r.metrics["failed_solves"]}
+        if failed:  # those steps ran the fallback law: uncertified, and the run is not a reproduction
+            failures.append("closed loop with failed solves (" +
+                            ", ".join(f"{k}: {v} steps" for k, v in failed.items()) + ")")
+    if results:
         tables["Table III: attitude tracking and control effort"] = table3(results)
         tables["Sec. VIII claims beside the data"] = text_claims(results)
         tables["All metrics per case"] = summary_table(results, {c.key: c.label for c in cases})
@@ -175,8 +180,8 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
     bar.close()
     elapsed = time.perf_counter() - t_start
     tube_line = (f"Tube-MPC tightened by {chosen['certificate']!r} for W = "
-                 f"{chosen['certificate_disturbance']!r} (verified)" if chosen else
-                 "Tube-MPC untightened: no verified certificate with a non-empty tightening")
+                 f"{chosen['certificate_disturbance']!r} (proved RPI)" if chosen else
+                 "Tube-MPC untightened: no proved certificate with a non-empty tightening")
     tables["Run"] = pd.DataFrame([
         {"item": "tube set", "value": tube_line},
         {"item": "figures", "value": ", ".join(p.name for p in written) or "none"},

@@ -15,7 +15,8 @@ is bit-for-bit repeatable (except the wall-clock ``solve_time`` column).
 
 A solver failure never stops the run: the status is recorded in the table and the controller's
 documented fallback (shifted previous plan, else the ancillary law clipped to the input bounds)
-is applied. The returned ``SimResult.frame`` has one row per sample k = 0 … T (inputs NaN on
+is applied. Such a step is *uncertified* (``certified`` = 0), as is every step of a tube whose
+set is not proved RPI; ``contained`` (x_k − x_nom,k ∈ E) is evaluated on certified steps only. The returned ``SimResult.frame`` has one row per sample k = 0 … T (inputs NaN on
 the last row, which only carries x_T).
 """
 
@@ -31,6 +32,7 @@ import pandas as pd
 
 from .delay import ActuatorChannel, MeasurementChannel, delay_schedule
 from .plant import Plant
+from .qp_types import OK_STATUSES
 from .scenario import Scenario
 from .state import INPUT_NAMES, NU, NX, STATE_NAMES
 
@@ -118,6 +120,8 @@ class TubeSetup:
     E: Any
     bounds: dict[str, np.ndarray]
     source: str
+    verdict: str = "none"
+    """The certificate's exact verdict ('proved' | 'refuted' | 'undecided' | 'none')."""
 
 
 @dataclass(frozen=True)
@@ -186,7 +190,7 @@ def tube_setup(scenario: Scenario, options: SimOptions) -> TubeSetup | None:
         return None
     bounds = {"x_min": np.array(scenario.x_min), "x_max": np.array(scenario.x_max),
               "u_min": np.array(scenario.u_min), "u_max": np.array(scenario.u_max)}
-    E, source = None, "none (untightened)"
+    E, source, verdict = None, "none (untightened)", "none"
     if options.certificate is not None:
         from .mpc import ancillary_gain
         from .synthesis import design
@@ -196,12 +200,12 @@ def tube_setup(scenario: Scenario, options: SimOptions) -> TubeSetup | None:
         if cert.set is None:
             raise ValueError(f"SimOptions.certificate: {options.certificate!r} produced no set "
                              f"({cert.status})")
-        E = cert.set
+        E, verdict = cert.set, cert.verdict
         K = ancillary_gain(design(scenario), options.ancillary_q_scale, options.ancillary_r_scale)
         bounds = tightened_bounds(scenario, E, K)
         model = options.certificate_disturbance or scenario.disturbance_model
         source = (f"certificate {options.certificate!r} for W = {model!r} "
-                  f"({'verified' if cert.verified else 'NOT verified'})")
+                  f"({cert.verdict})")
     if options.x_tighten is not None:
         m = np.array(options.x_tighten)
         bounds["x_min"], bounds["x_max"] = bounds["x_min"] + m, bounds["x_max"] - m
@@ -210,7 +214,7 @@ def tube_setup(scenario: Scenario, options: SimOptions) -> TubeSetup | None:
         m = np.array(options.u_tighten)
         bounds["u_min"], bounds["u_max"] = bounds["u_min"] + m, bounds["u_max"] - m
         source += " + explicit u margins"
-    return TubeSetup(E=E, bounds=bounds, source=source)
+    return TubeSetup(E=E, bounds=bounds, source=source, verdict=verdict)
 
 
 def sample_set(W: Any, rng: np.random.Generator, mode: str = "uniform") -> np.ndarray:
@@ -308,6 +312,7 @@ class _ClosedLoop:
         self.status, self.fallback = [""] * (T + 1), [""] * (T + 1)
         self.solve_t, self.obj = np.full(T + 1, np.nan), np.full(T + 1, np.nan)
         self.contained = np.full(T + 1, np.nan)
+        self.certified = np.full(T + 1, np.nan)
         self.applied: list[np.ndarray] = []
         self.done = False
 
@@ -334,7 +339,12 @@ class _ClosedLoop:
         u, a = self.act.push(step.u)
         self.applied.append(u)
         if self.tube is not None and self.tube.E is not None:
-            self.contained[k] = float(bool(self.tube.E.contains(x - step.x_nom)))
+            # a step is certified only with a proved set and a solved QP: the fallback sets
+            # x_nom = x, so its zero deviation would count as contained by construction
+            ok = (self.tube.verdict == "proved" and step.fallback == "none" and step.status in OK_STATUSES)
+            self.certified[k] = float(ok)
+            if ok:
+                self.contained[k] = float(bool(self.tube.E.contains(x - step.x_nom)))
         self.Xn[k], self.C[k], self.U[k] = step.x_nom, step.u, u
         self.W[k] = np.zeros(NX) if self.w_draw is None else self.w_draw(self.w_rng)
         self.A_idx[k], self.M_idx[k] = a, m
@@ -365,7 +375,8 @@ class _ClosedLoop:
         d = np.r_[self.delays, -1]
         cols.update({"delay": d, "applied_index": self.A_idx, "measured_index": self.M_idx,
                      "status": self.status, "fallback": self.fallback, "solve_time": self.solve_t,
-                     "objective": self.obj, "contained": self.contained})
+                     "objective": self.obj, "contained": self.contained,
+                     "certified": self.certified})
         frame = pd.DataFrame(cols).iloc[:last + 1].reset_index(drop=True)
         notes = [f"tube: {self.tube.source}"] if self.tube else []
         return SimResult(frame=frame, metrics=compute_metrics(frame, self.scenario),

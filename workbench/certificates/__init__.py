@@ -1,11 +1,16 @@
-"""RPI certificates for the error dynamics e⁺ = A_cl e + w, w ∈ W, each independently verified.
+"""RPI certificates for the error dynamics e⁺ = A_cl e + w, w ∈ W, each with an exact verdict.
 
 ``compute_certificate(name, scenario, disturbance=None, design=None)`` builds one of
-CERTIFICATE_NAMES for a named disturbance model (``workbench.disturbances``) or a given set.
+CERTIFICATE_NAMES for a named disturbance model (``workbench.disturbances``) or a given set;
+``certify(name, A_cl, W)`` does the same for plain arrays. Every set is then proved, refuted or
+left undecided by an exact check (``exact``; the mRPI theorem for ``mrpi-eps``), an LMI
+ellipsoid that falls short by round-off is repaired by the smallest inflation that passes, and a
+sampled falsification pass runs on top (``verify``). Only ``proved`` sets count as verified.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -15,10 +20,11 @@ from ..scenario import Scenario
 from ..sets import ConvexSet, Ellipsoid, Zonotope
 from ..synthesis import spectral_radius
 from .base import Certificate, Verification
+from .exact import PROOF_MARGIN, Proof, check_rpi, smallest_inflation
 from .box_iteration import box_iteration
 from .lmi import lmi_certificate, rpi_ellipsoid_lmi
 from .lyapunov import lyapunov_ellipsoid, lyapunov_matrix
-from .mrpi import mrpi_certificate, mrpi_outer, truncated_sum
+from .mrpi import mrpi_certificate, mrpi_outer, mrpi_proof, truncated_sum
 from .tube_radius import tube_radius
 from .verify import verify_rpi
 
@@ -54,11 +60,49 @@ def build(name: str, A_cl, W: ConvexSet, *, disturbance: str = "", **options: An
     raise ValueError(f"certificate {name!r} is not one of {list(CERTIFICATE_NAMES)}")
 
 
+def prove(cert: Certificate, A_cl, W: ConvexSet, *, margin: float = PROOF_MARGIN,
+          repair: bool | None = None) -> Certificate:
+    """The certificate with its exact verdict; an unproved LMI ellipsoid is repaired if it can be.
+
+    Repair (LMI sets only, by default): the smallest inflation t ≥ 1 of E about its centre with
+    a proved exact check (``exact.smallest_inflation``); ``params['repair_inflation']`` records t.
+    """
+    if cert.set is None:
+        return replace(cert, A_cl=np.asarray(A_cl, float), W=W)
+    A = np.asarray(A_cl, float)
+    if cert.name == "mrpi-eps":
+        proof = mrpi_proof(A, W, cert.params)
+    else:
+        proof = check_rpi(cert.set, A, W, margin=margin)
+    params = dict(cert.params)
+    E = cert.set
+    if repair is None:
+        repair = cert.name.startswith("lmi-")
+    if repair and not proof.proved and isinstance(E, Ellipsoid):
+        fixed = smallest_inflation(E, A, W, margin=margin)
+        params["repair_growth_before"] = float(proof.growth)
+        if fixed is None:
+            params["repair_inflation"] = None
+            proof = replace(proof, reason=proof.reason + "; no inflation up to 1e3 is proved (repair failed)")
+        else:
+            t, proof = fixed
+            if t > 1.0:  # the verdict is re-derived for the set actually stored
+                for _ in range(4):
+                    E = cert.set.scaled(t)
+                    proof = check_rpi(E, A, W, margin=margin)
+                    if proof.proved:
+                        break
+                    t *= 1.0 + 1e-6
+            params["repair_inflation"] = t
+    return replace(cert, set=E, params=params, proof=proof, A_cl=A, W=W)
+
+
 def certify(name: str, A_cl, W: ConvexSet, *, disturbance: str = "", verify: bool = True,
             verify_options: dict | None = None, **options: Any) -> Certificate:
-    """Build the named certificate and, when it has a set, verify it independently."""
+    """Build the named certificate, prove (or refute) it exactly, then run the sampled falsification."""
     cert = build(name, A_cl, W, disturbance=disturbance, **options)
     cert.params.setdefault("rho", spectral_radius(np.asarray(A_cl, float)))
+    cert = prove(cert, A_cl, W)
     if verify and cert.set is not None:
         opts = dict(EXPENSIVE_VERIFY) if _expensive(cert.set) else {}
         opts.update(verify_options or {})
@@ -85,7 +129,7 @@ def compute_certificate(name: str, scenario: Scenario, disturbance: str | Distur
     return certify(name, design.A_cl, W, disturbance=label, verify=verify, verify_options=verify_options, **options)
 
 
-__all__ = ["CERTIFICATE_NAMES", "Certificate", "Verification", "box_iteration", "build", "certify",
-           "compute_certificate", "lmi_certificate", "lyapunov_ellipsoid", "lyapunov_matrix",
-           "mrpi_certificate", "mrpi_outer", "rpi_ellipsoid_lmi", "truncated_sum", "tube_radius",
-           "verify_rpi"]
+__all__ = ["CERTIFICATE_NAMES", "Certificate", "PROOF_MARGIN", "Proof", "Verification", "box_iteration",
+           "build", "certify", "check_rpi", "compute_certificate", "lmi_certificate", "lyapunov_ellipsoid",
+           "lyapunov_matrix", "mrpi_certificate", "mrpi_outer", "mrpi_proof", "prove", "rpi_ellipsoid_lmi",
+           "smallest_inflation", "truncated_sum", "tube_radius", "verify_rpi"]

@@ -1,9 +1,11 @@
 """Certificate and Verification records shared by every RPI construction.
 
 A certificate claims that a set E satisfies A_cl E ⊕ W ⊆ E for e⁺ = A_cl e + w, w ∈ W. It carries
-the set, the parameters that made it, the solver status and compute time (s), and the result of
-an independent verification (``verify.verify_rpi``); ``verified`` is true only if both the
-support-function test and the worst-case simulation pass.
+the set, A_cl and W, the parameters that made it, the solver status and compute time (s), the
+exact check's ``proof`` (``exact.check_rpi`` or the mRPI theorem: proved, refuted or undecided)
+and a sampled falsification pass (``verify.verify_rpi``). ``verdict`` is the proof's verdict
+("none" without a set); ``verified`` means ``verdict == "proved"``: sampling can refute a claim,
+never prove one.
 """
 
 from __future__ import annotations
@@ -14,17 +16,20 @@ from typing import Any
 import numpy as np
 
 from ..sets import Box, ConvexSet, Ellipsoid, Zonotope
+from .exact import Proof
 
 
 @dataclass(frozen=True)
 class Verification:
-    """Two independent checks of A_cl E ⊕ W ⊆ E.
+    """The sampled falsification pass on A_cl E ⊕ W ⊆ E (it can refute, never prove).
 
     support: over ``directions`` unit directions η, excess(η) = h_E(A_clᵀη) + h_W(η) − h_E(η),
     normalised by the width of E in η; a violation is an excess above ``tol``.
     simulation: successors e⁺ = A_cl e + w from boundary points e of E under extreme w (support
     points in adversarial directions, vertices, multi-step greedy sequences); a violation is a
-    gauge γ_E(e⁺) > 1 + tol. ``worst_excursion`` = max γ_E(e⁺) (≤ 1 for an RPI set).
+    gauge γ_E(e⁺) > 1 + tol. ``worst_excursion`` = max γ_E(e⁺) over one-step successors and
+    ``steps``-step greedy trajectories (≤ 1 for an RPI set); the one-step growth factor is the
+    proof's ``growth``.
     """
 
     directions: int
@@ -35,6 +40,7 @@ class Verification:
     worst_excursion: float
     tol: float
     lmi_min_eigenvalue: float | None = None
+    steps: int = 1
 
     @property
     def support_ok(self) -> bool:
@@ -61,10 +67,30 @@ class Certificate:
     compute_time: float = 0.0
     verification: Verification | None = None
     disturbance: str = ""
+    proof: Proof | None = None
+    A_cl: np.ndarray | None = field(default=None, repr=False)
+    W: ConvexSet | None = field(default=None, repr=False)
+
+    @property
+    def verdict(self) -> str:
+        """'proved' | 'refuted' | 'undecided' | 'none' (no set); see the module docstring."""
+        if self.set is None:
+            return "none"
+        if self.proof is None:
+            return "undecided"
+        if self.proof.proved and self.verification is not None and not self.verification.passed:
+            return "undecided"  # the falsification pass contradicts the proof: trust neither
+        return self.proof.verdict
 
     @property
     def verified(self) -> bool:
-        return self.verification is not None and self.verification.passed
+        """True only for a proved set (never from sampling alone)."""
+        return self.verdict == "proved"
+
+    @property
+    def growth(self) -> float:
+        """One-step growth factor γ = min{t : A_cl E ⊕ W ⊆ c + t(E − c)} (NaN when not computed)."""
+        return float("nan") if self.proof is None else float(self.proof.growth)
 
     @property
     def exists(self) -> bool:

@@ -1,7 +1,7 @@
 """Outer ε-approximation of the minimal RPI set (Raković, Kerrigan, Kouramas, Mayne 2005).
 
 F_s = ⊕_{i<s} A^i W. If A^s W ⊆ αW with α ∈ [0, 1), then F(α, s) = (1 − α)⁻¹ F_s is RPI and
-F_s ⊆ F_∞ ⊆ F(α, s). Algorithm 1: the smallest s with α°(s) ≤ ε / (ε + M(s)), where
+F_s ⊆ F_∞ ⊆ F(α, s). Algorithm 1: the smallest s with α°(s) + ``ALPHA_MARGIN`` ≤ ε / (ε + M(s)), where
 α°(s) = min{α : A^s W ⊆ αW} and M(s) = max_j max(Σ_{i<s} h_W(A^{iᵀ}e_j), Σ_{i<s} h_W(−A^{iᵀ}e_j));
 then F(α, s) ⊆ F_∞ ⊕ εB∞ (and F(α,s) ⊆ F_s ⊕ εB∞). The result stays implicit: a zonotope
 with s·m generators for a box/zonotope W, a Minkowski sum of s ellipsoids for an ellipsoidal W.
@@ -10,20 +10,27 @@ with s·m generators for a box/zonotope W, a Minkowski sum of s ellipsoids for a
 ‖L⁻¹A^sL‖₂. W without interior (a zonotope B·box, rank 6 in R¹², or a box with a zero width) has
 no α < 1 for any s; it is lifted to W ⊕ δB (δ_i = ``lift`` × the covariance-form error size), an
 RPI set for the lifted W being RPI for W; for zonotopes the inner box δB is the absorbing set,
-α = max_i h_{W⊕δB}(A^{sᵀ}e_i)/δ_i (sufficient). The lift is reported.
+α = max_i h_{W⊕δB}((A^s)ᵀe_i)/δ_i (sufficient, since δB ⊆ W ⊕ δB). The lift is reported.
 """
 
 from __future__ import annotations
 
+import math
 import time
 
+import mpmath
 import numpy as np
 
 from ..sets import Box, ConvexSet, Ellipsoid, MinkowskiSum, Zonotope
 from ..synthesis import spectral_radius
 from .base import Certificate, centred_generators, error_scale, fixed_point_shift
+from .exact import Proof
 
 S_CAP = 20000
+#: α used to build F(α, s) exceeds the computed α°(s) by this, so that A^sW ⊆ αW holds with
+#: room for the round-off of α°(s) and of the stored generators, and the one-step growth of F
+#: stays measurably below 1 (about 1 − ALPHA_MARGIN) for an independent exact check.
+ALPHA_MARGIN = 1e-6
 
 
 def mrpi_outer(A_cl: np.ndarray, W: ConvexSet, eps: float = 1e-3, *, s_max: int = S_CAP,
@@ -64,22 +71,23 @@ def mrpi_outer(A_cl: np.ndarray, W: ConvexSet, eps: float = 1e-3, *, s_max: int 
             report["lift"] = delta.tolist()
             report["absorbing_set"] = "delta-box inside W + delta-box (sufficient alpha)"
         h_axes = lambda Mt: np.abs(Mt @ Gs).sum(axis=1)  # noqa: E731
-        alpha_of = lambda As: float(np.max(h_axes(As.T) / absorb))  # noqa: E731
-    I = np.eye(n)
+        alpha_of = lambda As: float(np.max(h_axes(As) / absorb))  # noqa: E731  rows of A^s
     Ai = np.eye(n)  # A^i
     powers = []
-    sums = np.zeros(n)  # Σ_{i<s} h_W(A^{iᵀ} e_j) (W symmetric: the same for −e_j)
+    sums = np.zeros(n)  # Σ_{i<s} h_W((A^i)ᵀ e_j), rows of A^i (W symmetric: the same for −e_j)
     for s in range(1, s_max + 1):
         powers.append(Ai)
-        sums += h_axes(Ai.T @ I)
+        sums += h_axes(Ai)
         Ai = A @ Ai
         alpha = alpha_of(Ai)
         M = float(sums.max())
-        if alpha <= eps / (eps + M):
+        if alpha + ALPHA_MARGIN <= eps / (eps + M):  # the α actually used meets the ε-rule
             break
     else:
         raise ValueError(f"mrpi: the cap s_max = {s_max} was reached before alpha <= eps/(eps + M(s)) "
                          f"(alpha = {alpha:.3e}, rho(A_cl) = {rho:.5f}); raise s_max or eps")
+    alpha_computed = alpha
+    alpha = alpha_computed + ALPHA_MARGIN
     scale = 1.0 / (1.0 - alpha)
     stack = np.stack(powers)  # (s, n, n)
     if Gs is not None:
@@ -88,9 +96,81 @@ def mrpi_outer(A_cl: np.ndarray, W: ConvexSet, eps: float = 1e-3, *, s_max: int 
     else:
         F = MinkowskiSum([Ellipsoid(Q=scale**2 * P @ Q @ P.T) for P in stack])
     # F ⊆ F_s ⊕ εB∞ and F = F_s/(1 − α) ⊆ (1 + ε/M)·F_s ⊆ (1 + ε/M)·F∞ (α ≤ ε/(ε + M))
-    report.update(s=s, alpha=alpha, M=M, scale=scale, relative_bound=1.0 + eps / M, generators=(F.n_generators if isinstance(F, Zonotope) else None),
+    report.update(s=s, alpha=alpha, alpha_computed=alpha_computed, M=M, scale=scale, relative_bound=scale, generators=(F.n_generators if isinstance(F, Zonotope) else None),
                   terms=s, rho=rho)
     return F, report
+
+
+#: Digits of the extended-precision recomputation of A^s in ``mrpi_proof``.
+PROOF_DIGITS = 30
+
+
+def _absorbing(W: ConvexSet, report: dict) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+    """(Gs, absorb, Q): the generators of the (lifted) W and the absorbing box, or Q for an ellipsoid."""
+    c, G, norm = centred_generators(W)
+    lift = None if report.get("lift") is None else np.asarray(report["lift"], float)
+    if norm == "l2":
+        Q = G @ G.T + (np.diag(lift**2) if lift is not None else 0.0)
+        return None, None, Q
+    if lift is None:
+        return np.diag(W.radius), W.radius, None
+    return np.hstack([G, np.diag(lift)]), lift, None
+
+
+def mrpi_proof(A_cl: np.ndarray, W: ConvexSet, report: dict) -> Proof:
+    """Proof that F(α, s) of ``mrpi_outer`` is RPI: α°(s) recomputed independently and ≤ α.
+
+    A^s is recomputed in ``PROOF_DIGITS``-digit arithmetic by repeated squaring (mpmath), its
+    error bounded by ⌈log₂ s⌉·2n·10^(−digits)·|A|^s entrywise (the standard bound for matrix
+    products); α°(s) = max_i h_{W̃}((A^s)ᵀe_i)/r_i (box / lifted zonotope, rows of A^s) or
+    ‖L⁻¹A^sL‖₂ (ellipsoid). Proved iff α°(s) + its error bound + the stored generators'
+    round-off ≤ α < 1 (Raković et al. 2005, Theorem 1). The theorem gives γ ≤ 1, not γ itself:
+    ``growth`` is NaN and ``details`` carry s, α and the recomputed α°(s).
+    """
+    A = np.asarray(A_cl, float)
+    n = A.shape[0]
+    s, alpha = int(report["s"]), float(report["alpha"])
+    ref = "Raković, Kerrigan, Kouramas & Mayne (2005), Theorem 1 and Algorithm 1"
+    with mpmath.workdps(PROOF_DIGITS):
+        P = mpmath.matrix(A.tolist()) ** s
+        As = np.array(P.tolist(), dtype=float)
+    absA_s = np.linalg.matrix_power(np.abs(A), s)
+    err_As = math.ceil(math.log2(max(s, 2))) * 2 * n * 10.0 ** (-PROOF_DIGITS) * absA_s + np.abs(As) * np.finfo(float).eps
+    Gs, absorb, Q = _absorbing(W, report)
+    if Q is not None:
+        L = np.linalg.cholesky(Q)
+        Linv = np.linalg.inv(L)
+        a0 = float(np.linalg.norm(Linv @ As @ L, 2))
+        a_err = float(np.linalg.norm(np.abs(Linv) @ err_As @ np.abs(L), 2)) + 8 * n * np.finfo(float).eps * a0 \
+            * float(np.linalg.cond(L))
+        gen_err = 4 * n * np.finfo(float).eps * (s + 1) * float(np.linalg.cond(L))
+    else:
+        per_row = np.abs(As @ Gs).sum(axis=1) / absorb
+        a0 = float(per_row.max())
+        a_err = float(((err_As @ np.abs(Gs)).sum(axis=1) / absorb).max()) + 4 * n * np.finfo(float).eps * a0
+        # round-off of the stored generators fl(A^i G̃), relative to the absorbing box
+        norms = [1.0]
+        Ai = np.eye(n)
+        for _ in range(min(s, 5000)):
+            Ai = A @ Ai
+            norms.append(float(np.abs(Ai).sum(axis=1).max()))
+        gen_err = 4 * n * np.finfo(float).eps * sum(norms) * float((np.abs(Gs).sum(axis=1) / absorb).max())
+    upper = a0 + a_err
+    slack = (alpha - upper) / (1.0 - alpha)  # the successor's room, as a multiple of the absorbing set
+    details = {"s": s, "alpha": alpha, "alpha0_recomputed": a0, "alpha0_error_bound": a_err,
+               "generator_roundoff": gen_err, "slack": slack, "digits": PROOF_DIGITS,
+               "absorbing_set": report.get("absorbing_set")}
+    if not alpha < 1.0:
+        return Proof("undecided", "mrpi theorem", math.inf, 0.0, 0.0, a_err, f"alpha = {alpha} is not < 1",
+                     None, ref, details)
+    if upper <= alpha and slack > gen_err:
+        return Proof("proved", "mrpi: A^s W ⊆ αW recomputed in extended precision (Theorem 1)", math.nan,
+                     math.nan, alpha - upper, a_err,
+                     f"alpha0(s) <= {upper:.6e} <= alpha = {alpha:.6e}; slack {slack:.2e} > generator round-off {gen_err:.2e}",
+                     None, ref, details)
+    return Proof("undecided", "mrpi theorem", math.nan, math.nan, 0.0, a_err,
+                 f"alpha0(s) + error = {upper:.6e} vs alpha = {alpha:.6e} (slack {slack:.2e}, round-off {gen_err:.2e})",
+                 None, ref, details)
 
 
 def truncated_sum(A_cl: np.ndarray, W: ConvexSet, s: int) -> ConvexSet:

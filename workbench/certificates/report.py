@@ -20,6 +20,7 @@ from ..scenario import Scenario
 from ..state import GROUP_DISPLAY_SCALE, GROUP_UNITS, GROUPS, INPUT_NAMES
 from ..tightening import input_consumption
 from . import CERTIFICATE_NAMES, certify
+from .export import export_certificate
 from .lyapunov import lyapunov_matrix
 
 GROUP_COLUMNS = {"position": "position_m", "velocity": "velocity_m_s", "attitude": "attitude_deg",
@@ -45,8 +46,11 @@ def _summary(params: dict) -> str:
 
 
 def certificates_table(scenario: Scenario, certificates=CERTIFICATE_NAMES, disturbances=DISTURBANCE_MODELS,
-                       design=None, verify: bool = True) -> pd.DataFrame:
-    """One row per certificate × disturbance model (see the module docstring)."""
+                       design=None, verify: bool = True, export_dir=None) -> pd.DataFrame:
+    """One row per certificate × disturbance model (see the module docstring).
+
+    ``export_dir``: also write each certificate as JSON there (``export.export_certificate``).
+    """
     from ..synthesis import design as _design
 
     design = design or _design(scenario)
@@ -59,14 +63,19 @@ def certificates_table(scenario: Scenario, certificates=CERTIFICATE_NAMES, distu
             try:
                 cert = certify(cname, design.A_cl, model.set, disturbance=dname, verify=verify)
             except (ValueError, RuntimeError) as exc:
-                row.update(exists=False, label="error", verified=False, status=str(exc))
+                row.update(exists=False, label="error", verdict="none", verified=False, status=str(exc))
                 rows.append(row)
                 continue
             v = cert.verification
+            if export_dir is not None:
+                row["exported"] = str(export_certificate(cert, export_dir))
             row.update(exists=cert.exists,
                        label=("no set" if not cert.exists else
-                              ("heuristic" if cert.heuristic else "rigorous") + (", verified RPI" if cert.verified else "")),
-                       verified=cert.verified, status=cert.status)
+                              ("heuristic" if cert.heuristic else "rigorous") + (", proved RPI" if cert.verified else "")),
+                       verdict=cert.verdict, verified=cert.verified, growth=cert.growth, status=cert.status)
+            if cert.proof is not None:
+                row["proof"] = cert.proof.method
+                row["repair_inflation"] = cert.params.get("repair_inflation")
             if cert.set is not None:
                 row.update(group_extents(cert.set.extents()))
                 row["log_volume"] = cert.set.log_volume()
@@ -76,14 +85,15 @@ def certificates_table(scenario: Scenario, certificates=CERTIFICATE_NAMES, distu
             if v is not None:
                 row.update(support_violation=v.support_violation_fraction,
                            simulation_violation=v.simulation_violation_fraction,
-                           worst_excursion=v.worst_excursion)
+                           **{f"sampled_excursion_{v.steps}_steps": v.worst_excursion})
             row["compute_time_s"] = cert.compute_time
             row["total_time_s"] = time.perf_counter() - t0
             row["params"] = _summary(cert.params)
             rows.append(row)
-    cols = ["certificate", "disturbance", "exists", "label", "verified", *GROUP_COLUMNS.values(), "log_volume",
-            *[f"u_{n}_consumed" for n in INPUT_NAMES], "inputs_fit", "support_violation",
-            "simulation_violation", "worst_excursion", "compute_time_s", "total_time_s", "status", "params"]
+    cols = ["certificate", "disturbance", "exists", "label", "verdict", "verified", "growth", *GROUP_COLUMNS.values(),
+            "log_volume", *[f"u_{n}_consumed" for n in INPUT_NAMES], "inputs_fit", "proof", "repair_inflation",
+            "support_violation", "simulation_violation", *sorted({k for r in rows for k in r if k.startswith("sampled_excursion")}),
+            "compute_time_s", "total_time_s", "status", "params", "exported"]
     df = pd.DataFrame(rows)
     return df.reindex(columns=[c for c in cols if c in df.columns])
 

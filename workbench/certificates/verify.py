@@ -1,4 +1,5 @@
-"""Independent verification of an RPI claim A_cl E ⊕ W ⊆ E, by methods other than construction.
+"""Sampled falsification of an RPI claim A_cl E ⊕ W ⊆ E (it can refute a claim, never prove one;
+the proofs are in ``exact``), by methods other than construction.
 
 (i) Support-function inequality h_E(A_clᵀη) + h_W(η) ≤ h_E(η) — necessary and sufficient over all
 η — checked on random unit directions, the coordinate axes, and directions refined by a
@@ -79,4 +80,5 @@ def verify_rpi(E: ConvexSet, A_cl: np.ndarray, W: ConvexSet, *, directions: int 
     return Verification(directions=len(all_excess), support_violation_fraction=support_viol,
                         support_worst_excess=float(all_excess.max()), points=len(S),
                         simulation_violation_fraction=float(np.mean(g > 1.0 + tol)),
-                        worst_excursion=float(g.max()), tol=tol, lmi_min_eigenvalue=lmi_min_eigenvalue)
+                        worst_excursion=float(g.max()), tol=tol, lmi_min_eigenvalue=lmi_min_eigenvalue,
+                        steps=steps)

@@ -1,0 +1,449 @@
+"""Exact checks of A_cl E ⊕ W ⊆ E: a three-valued verdict (proved, refuted, undecided).
+
+The one-step growth factor of a set E with centre c is
+
+    γ = min{t ≥ 0 : A_cl E ⊕ W ⊆ c + t(E − c)},
+
+and E is RPI iff γ ≤ 1. A check returns ``proved`` only if a sound upper bound on γ is at most
+1 − margin, where the margin (default 1e-9) exceeds the stated round-off of the computation;
+``refuted`` only with a witness (e ∈ E, w ∈ W and the gauge of A_cl e + w, above 1 + margin);
+``undecided`` otherwise, with the reason. Sampling never proves anything here.
+
+Methods (each exact up to floating-point round-off, which is estimated and must be below the
+margin):
+
+* Ellipsoid E = {c + Lz : ‖z‖ ≤ 1}, polytopic W (box, zonotope with ≤ ``MAX_SIGN_VECTORS``
+  sign vectors, H-polytope with few vertices): the successor gauge is convex in w, so its
+  maximum over W is at a vertex w; for each vertex, max_{‖z‖≤1} ‖Mz + b‖² with M = L⁻¹A_cl L,
+  b = L⁻¹(A_cl c + w − c) is a trust-region subproblem. Its value is
+  min_{λ ≥ λ_max(MᵀM)} λ + ‖b‖² + Σ_i g_i²/(λ − h_i) (h, V eigenpairs of MᵀM, g = VᵀMᵀb),
+  attained at the root of the secular equation Σ g_i²/(λ − h_i)² = 1, or at λ_max in the hard
+  case (Moré & Sorensen 1983, "Computing a trust region step"; the S-lemma makes the dual
+  exact). Every λ > λ_max gives a sound upper bound; the primal point z(λ) gives the witness.
+* Ellipsoid E with an ellipsoidal W, or a zonotope W with too many generators (outer-bounded
+  by its generators' ellipsoid is NOT used: instead the two-ball S-procedure bound
+  max ‖Mz + Nξ + d‖² ≤ τ₁ + τ₂ + dᵀd + dᵀK(D_τ − KᵀK)⁻¹Kᵀd, K = [M N], sound for any τ with
+  D_τ ≻ KᵀK): an upper bound only, so the verdict may be ``undecided``.
+* Polytope E (box, zonotope in low dimension, H-polytope with vertices): the facet test
+  h_{A_cl E}(a) + h_W(a) ≤ h_E(a) over every facet normal a, with closed-form supports
+  (exact for a box E; for a zonotope the facet normals are the normals of the hyperplanes
+  spanned by n − 1 generators).
+
+The minimal-RPI zonotope is proved by its own theorem (``mrpi.mrpi_proof``), not here.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+import scipy.optimize
+
+from ..sets import Box, ConvexSet, Ellipsoid, HPolytope, Zonotope
+
+VERDICTS = ("proved", "refuted", "undecided", "none")
+#: γ must be at most 1 − PROOF_MARGIN for ``proved`` (and above 1 + PROOF_MARGIN for ``refuted``).
+PROOF_MARGIN = 1e-9
+#: Largest number of sign vectors enumerated for a zonotope or box W (2¹⁶).
+MAX_SIGN_VECTORS = 2**16
+#: Largest number of (n − 1)-subsets of generators for the zonotope facet test.
+MAX_FACET_SUBSETS = 20000
+_EPS = np.finfo(float).eps
+
+
+@dataclass(frozen=True)
+class Proof:
+    """The verdict of one exact check, with the numbers that support it.
+
+    ``growth`` is the computed γ (for ``proved``: a sound upper bound up to ``roundoff``),
+    ``growth_lower`` a value attained by the witness (≤ γ). ``witness`` (refuted only) holds
+    ``e`` (a point of E), ``w`` (a point of W) and ``value``, the gauge of A_cl e + w in E.
+    """
+
+    verdict: str
+    method: str
+    growth: float
+    growth_lower: float
+    margin: float
+    roundoff: float
+    reason: str = ""
+    witness: dict | None = None
+    reference: str = ""
+    details: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.verdict not in VERDICTS:
+            raise ValueError(f"Proof.verdict must be one of {VERDICTS}, got {self.verdict!r}")
+
+    @property
+    def proved(self) -> bool:
+        return self.verdict == "proved"
+
+    @property
+    def refuted(self) -> bool:
+        return self.verdict == "refuted"
+
+    def to_json(self) -> dict:
+        """Plain JSON-ready dict (lists for arrays, None for non-finite numbers)."""
+        return {"verdict": self.verdict, "method": self.method, "growth": _num(self.growth),
+                "growth_lower": _num(self.growth_lower), "margin": self.margin,
+                "roundoff": _num(self.roundoff), "reason": self.reason, "reference": self.reference,
+                "witness": None if self.witness is None else {k: _jsonable(v) for k, v in self.witness.items()},
+                "details": {k: _jsonable(v) for k, v in self.details.items()}}
+
+
+def _num(x: float) -> float | None:
+    return float(x) if x is not None and math.isfinite(x) else None
+
+
+def _jsonable(v):
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, (np.floating, np.integer)):
+        return v.item()
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def decide(growth_upper: float, growth_lower: float, *, method: str, margin: float, roundoff: float,
+           witness: dict | None = None, reference: str = "", details: dict | None = None,
+           reason: str = "") -> Proof:
+    """The verdict from bounds γ_lower ≤ γ ≤ γ_upper (both up to ``roundoff``)."""
+    margin_used = max(margin, 10.0 * roundoff)
+    details = dict(details or {})
+    if growth_upper <= 1.0 - margin_used:
+        return Proof("proved", method, growth_upper, growth_lower, margin_used, roundoff,
+                     reason or f"growth {growth_upper:.12g} <= 1 - {margin_used:.1e}",
+                     None, reference, details)
+    if growth_lower > 1.0 + margin_used and witness is not None:
+        return Proof("refuted", method, growth_upper, growth_lower, margin_used, roundoff,
+                     reason or f"witness successor has gauge {growth_lower:.12g} > 1 + {margin_used:.1e}",
+                     witness, reference, details)
+    why = reason or (f"growth in [{growth_lower:.12g}, {growth_upper:.12g}] is not below 1 - {margin_used:.1e}"
+                     + ("" if growth_lower <= 1.0 + margin_used else " and no witness was found"))
+    return Proof("undecided", method, growth_upper, growth_lower, margin_used, roundoff, why,
+                 witness if growth_lower > 1.0 else None, reference, details)
+
+
+def undecided(method: str, reason: str, margin: float = PROOF_MARGIN) -> Proof:
+    return Proof("undecided", method, math.inf, 0.0, margin, math.nan, reason)
+
+
+# ----------------------------------------------------------------------------------------- #
+# vertices of W
+# ----------------------------------------------------------------------------------------- #
+def polytope_vertices(W: ConvexSet, max_vertices: int = MAX_SIGN_VECTORS) -> np.ndarray | None:
+    """A finite set whose convex hull is W (vertices, possibly with some non-vertex points of W),
+    or None when W is not a polytope with at most ``max_vertices`` of them."""
+    if isinstance(W, Box):
+        keep = np.flatnonzero(W.radius > 0)
+        if 2 ** len(keep) > max_vertices:
+            return None
+        signs = _sign_vectors(len(keep))
+        V = np.tile(W.center, (len(signs), 1))
+        V[:, keep] += signs * W.radius[keep]
+        return V
+    if isinstance(W, Zonotope):
+        G = W.G[:, np.linalg.norm(W.G, axis=0) > 0]
+        if 2 ** G.shape[1] > max_vertices:
+            return None
+        return W.center + _sign_vectors(G.shape[1]) @ G.T
+    if isinstance(W, HPolytope):
+        try:
+            return W.vertices()
+        except ValueError:
+            return None
+    return None
+
+
+def _sign_vectors(m: int) -> np.ndarray:
+    if m == 0:
+        return np.zeros((1, 0))
+    return np.array(list(itertools.product((-1.0, 1.0), repeat=m)))
+
+
+# ----------------------------------------------------------------------------------------- #
+# ellipsoid E
+# ----------------------------------------------------------------------------------------- #
+def _ellipsoid_factor(E: Ellipsoid) -> tuple[np.ndarray, float] | None:
+    """(L lower-triangular with Q = LLᵀ, cond(L)), or None when Q is not positive definite."""
+    try:
+        L = np.linalg.cholesky(E.Q)
+    except np.linalg.LinAlgError:
+        return None
+    d = np.abs(np.diag(L))
+    if d.min() <= 0:
+        return None
+    s = np.linalg.svd(L, compute_uv=False)
+    return L, float(s[0] / s[-1])
+
+
+def trust_region_max(H: np.ndarray, G: np.ndarray, beta: np.ndarray, *, iters: int = 200
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For each column g of G (and β): max_{‖z‖≤1} zᵀHz + 2gᵀz + β, H symmetric PSD.
+
+    Returns (value, lam, Z): the dual value φ(λ) = λ + β + gᵀ(λI − H)⁻¹g at the secular root
+    λ ≥ λ_max(H) (an upper bound for any λ > λ_max), the λ used, and primal points Z (one per
+    column, ‖z‖ ≤ 1) whose objective is a lower bound.
+    """
+    h, V = np.linalg.eigh(0.5 * (H + H.T))
+    hmax = float(h[-1])
+    gt = V.T @ G  # (n, k) coordinates in the eigenbasis
+    gt2 = gt**2
+    k = G.shape[1]
+    scale = max(1.0, hmax)
+    gnorm = np.sqrt(gt2.sum(axis=0))
+    # ψ(λ) = Σ g_i²/(λ − h_i)² is decreasing on (h_max, ∞); ψ(h_max + ‖g‖) ≤ 1.
+    lo = np.full(k, hmax)
+    hi = hmax + np.maximum(gnorm, 1e-300)
+    top = np.isclose(h, hmax, rtol=0, atol=64 * _EPS * scale)
+    # hard case: the components along the top eigenspace vanish and ψ(h_max⁺) ≤ 1
+    gap = np.where(top, np.inf, hmax - h)[:, None]
+    psi_at_top = np.where(top[:, None], 0.0, gt2 / np.where(np.isinf(gap), 1.0, gap) ** 2).sum(axis=0)
+    top_mass = gt2[top].sum(axis=0)
+    hard = (top_mass <= (64 * _EPS * scale) ** 2 * np.maximum(1.0, gnorm**2)) & (psi_at_top <= 1.0)
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            psi = (gt2 / (mid[None, :] - h[:, None]) ** 2).sum(axis=0)
+        big = psi > 1.0
+        lo = np.where(big, mid, lo)
+        hi = np.where(big, hi, mid)
+        if np.all(hi - lo <= 4 * _EPS * np.maximum(1.0, np.abs(hi))):
+            break
+    lam = hi  # ψ(hi) ≤ 1: on the side where λ > λ_max surely holds
+    lam = np.where(hard, hmax, lam)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = lam[None, :] - h[:, None]
+        ratio = np.where(top[:, None] & hard[None, :], 0.0, gt / denom)
+        value = lam + beta + np.where(top[:, None] & hard[None, :], 0.0, gt2 / denom).sum(axis=0)
+    # primal point: z = (λI − H)⁻¹ g, completed to the sphere along the top eigenvector (hard case)
+    zt = ratio
+    zn2 = (zt**2).sum(axis=0)
+    fill = np.sqrt(np.clip(1.0 - zn2, 0.0, None))
+    zt = zt.copy()
+    zt[-1] += np.where(hard, fill, 0.0)  # eigh sorts ascending: the last axis is the top one
+    Z = V @ zt
+    nz = np.linalg.norm(Z, axis=0)
+    Z = Z / np.maximum(nz, 1.0)
+    return value, lam, Z
+
+
+def ellipsoid_growth(E: Ellipsoid, A_cl: np.ndarray, W: ConvexSet, *, margin: float = PROOF_MARGIN,
+                     scale: float = 1.0) -> Proof:
+    """Exact γ for E scaled by ``scale`` about its centre (see the module docstring)."""
+    A = np.asarray(A_cl, float)
+    n = A.shape[0]
+    fac = _ellipsoid_factor(E)
+    if fac is None:
+        return undecided("ellipsoid", "E is degenerate (its shape matrix is not positive definite)", margin)
+    L, condL = fac
+    L = L * scale
+    c = E.center
+    M = scipy.linalg.solve_triangular(L, A @ L, lower=True)
+    H = M.T @ M
+    V = polytope_vertices(W)
+    ref = "Moré & Sorensen (1983), trust-region subproblem per vertex of W"
+    if V is None:
+        return _ellipsoid_growth_bound(E, L, M, A, W, margin, condL)
+    d0 = A @ c - c
+    B = scipy.linalg.solve_triangular(L, (V + d0).T, lower=True)  # (n, k) columns b_w
+    # symmetric W about a centre mapped to itself: b and −b give the same maximum
+    value, lam, Z = trust_region_max(H, M.T @ B, (B**2).sum(axis=0))
+    # round-off: eigen-decomposition and triangular solves, amplified by cond(L)
+    size = float(np.max(value)) if value.size else 0.0
+    roundoff = 32.0 * n * _EPS * condL * max(1.0, size, float(np.linalg.norm(M, 2)) ** 2)
+    j = int(np.argmax(value))
+    g_up = math.sqrt(max(float(value[j]), 0.0))
+    # primal witness evaluated from scratch in the original coordinates
+    e = c + L @ Z[:, j]
+    succ = A @ e + V[j]
+    g_lo = float(np.asarray(Ellipsoid(Q=L @ L.T, c=c).gauge(succ[None, :])).reshape(-1)[0])
+    lows = np.linalg.norm(M @ Z + B, axis=0)
+    jl = int(np.argmax(lows))
+    if lows[jl] > g_lo:
+        e = c + L @ Z[:, jl]
+        succ = A @ e + V[jl]
+        g_lo = float(lows[jl])
+        j = jl
+    witness = {"e": e, "w": V[j], "value": g_lo}
+    return decide(g_up, g_lo, method="ellipsoid: trust-region subproblem per vertex of W (exact)",
+                  margin=margin, roundoff=roundoff, witness=witness, reference=ref,
+                  details={"vertices": int(len(V)), "contraction_norm": float(np.linalg.norm(M, 2)),
+                           "cond_L": condL, "scale": scale})
+
+
+def _ellipsoid_growth_bound(E, L, M, A, W, margin, condL) -> Proof:
+    """Sound upper bound for an ellipsoidal (or many-generator) W: the two-ball S-procedure."""
+    n = A.shape[0]
+    c = E.center
+    if isinstance(W, Ellipsoid):
+        N = scipy.linalg.solve_triangular(L, W.L, lower=True)
+        ball = "l2"
+    elif isinstance(W, (Zonotope, Box)):
+        G = np.diag(W.radius) if isinstance(W, Box) else W.G
+        N = scipy.linalg.solve_triangular(L, G, lower=True)
+        # W = {Gσ : ‖σ‖∞ ≤ 1} ⊆ {Gσ : ‖σ‖₂ ≤ √m}: a sound relaxation
+        N = N * math.sqrt(G.shape[1])
+        ball = "linf relaxed to l2"
+    else:
+        return undecided("ellipsoid", f"no exact or bounding method for W of type {type(W).__name__}", margin)
+    d = scipy.linalg.solve_triangular(L, A @ c + W.center - c, lower=True)
+    K = np.hstack([M, N])
+    KtK = K.T @ K
+    Ktd = K.T @ d
+    nz, m = M.shape[1], N.shape[1]
+
+    def bound(logt: np.ndarray) -> float:
+        t1, t2 = np.exp(logt)
+        D = np.concatenate([np.full(nz, t1), np.full(m, t2)])
+        S = np.diag(D) - KtK
+        try:
+            C = np.linalg.cholesky(S)
+        except np.linalg.LinAlgError:
+            return math.inf
+        y = scipy.linalg.solve_triangular(C, Ktd, lower=True)
+        return float(t1 + t2 + d @ d + y @ y)
+
+    mn = float(np.linalg.norm(M, 2)) ** 2
+    kk = float(np.linalg.norm(K, 2)) ** 2
+    x0 = np.log([1.01 * kk + 1e-12, 1.01 * kk + 1e-12])  # D_τ = τI ≻ KᵀK: always feasible
+    best = scipy.optimize.minimize(lambda x: min(bound(x), 1e300), x0, method="Nelder-Mead",
+                                   options={"xatol": 1e-10, "fatol": 1e-14, "maxiter": 2000})
+    val = bound(best.x)
+    g_up = math.sqrt(val) if math.isfinite(val) else math.inf
+    # a lower bound from the support points in the top singular direction
+    u, s, vt = np.linalg.svd(K)
+    cand = []
+    for sgn in (1.0, -1.0):
+        z = sgn * vt[0, :nz]
+        xi = sgn * vt[0, nz:]
+        z = z / max(np.linalg.norm(z), 1e-300)
+        xi = xi / max(np.linalg.norm(xi), 1e-300)
+        cand.append((float(np.linalg.norm(M @ z + N @ xi + d)), z, xi))
+    g_lo, z, xi = max(cand, key=lambda t: t[0])
+    e = c + L @ z
+    w = W.center + (W.L @ xi if isinstance(W, Ellipsoid) else np.zeros(n))
+    witness = {"e": e, "w": w, "value": g_lo} if isinstance(W, Ellipsoid) else None
+    roundoff = 32.0 * n * _EPS * condL * max(1.0, val if math.isfinite(val) else 1.0)
+    return decide(g_up, g_lo if witness else 0.0, method=f"ellipsoid: two-ball S-procedure bound ({ball}), sound upper bound",
+                  margin=margin, roundoff=roundoff, witness=witness,
+                  reference="S-procedure (Boyd et al. 1994, LMIs in System and Control Theory, Sec. 2.6.3)",
+                  details={"contraction_norm": math.sqrt(mn)})
+
+
+# ----------------------------------------------------------------------------------------- #
+# polytope E: facet test
+# ----------------------------------------------------------------------------------------- #
+def facet_normals(E: ConvexSet) -> np.ndarray | None:
+    """Outward facet normals of a polytope E (rows, unit length), or None when not available."""
+    if isinstance(E, Box):
+        n = E.dim
+        return np.vstack([np.eye(n), -np.eye(n)])
+    if isinstance(E, HPolytope):
+        return E.A / np.linalg.norm(E.A, axis=1, keepdims=True)
+    if isinstance(E, Zonotope):
+        n = E.dim
+        G = E.G[:, np.linalg.norm(E.G, axis=0) > 1e-300]
+        m = G.shape[1]
+        if n == 1:
+            return np.array([[1.0], [-1.0]])
+        if m < n or math.comb(m, n - 1) > MAX_FACET_SUBSETS:
+            return None
+        normals = []
+        for idx in itertools.combinations(range(m), n - 1):
+            S = G[:, idx]
+            # the normal of span(S): the null vector of Sᵀ (last right-singular vector)
+            _, sv, vt = np.linalg.svd(S.T)
+            if sv.size and sv[-1] <= 1e-12 * sv[0]:
+                continue  # the subset does not span a hyperplane
+            a = vt[-1]
+            normals.append(a)
+        if not normals:
+            return None
+        N = np.array(normals)
+        return np.vstack([N, -N])
+    return None
+
+
+def facet_growth(E: ConvexSet, A_cl: np.ndarray, W: ConvexSet, *, margin: float = PROOF_MARGIN) -> Proof:
+    """γ = max over facet normals a of (h_{A_cl E ⊕ W}(a) − aᵀc) / (h_E(a) − aᵀc)."""
+    A = np.asarray(A_cl, float)
+    N = facet_normals(E)
+    if N is None:
+        return undecided("facet test", f"no facet representation for E of type {type(E).__name__} "
+                                       f"in dimension {E.dim}", margin)
+    c = E.center
+    hE = np.asarray(E.support(N))
+    num = np.asarray(E.support(N @ A)) + np.asarray(W.support(N)) - N @ c
+    den = hE - N @ c
+    if np.any(den <= 0):
+        flat = den <= 0
+        if np.any(num[flat] > 0):
+            return Proof("undecided", "facet test", math.inf, 0.0, margin, math.nan,
+                         "E is flat in a direction the successors leave")
+        den = np.where(flat, 1.0, den)
+        num = np.where(flat, 0.0, num)
+    ratios = num / den
+    j = int(np.argmax(ratios))
+    g = float(ratios[j])
+    size = float(np.max(np.abs(hE))) / max(float(np.min(den)), 1e-300)
+    roundoff = 16.0 * E.dim * _EPS * max(1.0, size) * max(1.0, float(np.abs(A).sum(axis=1).max()))
+    a = N[j]
+    e = np.asarray(E.support_point((a @ A)[None, :])).reshape(-1)
+    w = np.asarray(W.support_point(a[None, :])).reshape(-1)
+    witness = {"e": e, "w": w, "value": g, "facet_normal": a}
+    return decide(g, g, method="polytope E: facet test with closed-form supports (exact)", margin=margin,
+                  roundoff=roundoff, witness=witness,
+                  reference="support-function characterisation of containment (Kolmanovsky & Gilbert 1998)",
+                  details={"facets": int(len(N))})
+
+
+# ----------------------------------------------------------------------------------------- #
+def check_rpi(E: ConvexSet, A_cl: np.ndarray, W: ConvexSet, *, margin: float = PROOF_MARGIN) -> Proof:
+    """The exact verdict on A_cl E ⊕ W ⊆ E for the set types above (module docstring)."""
+    A = np.asarray(A_cl, float)
+    if A.ndim != 2 or A.shape[0] != A.shape[1] or A.shape[0] != E.dim or W.dim != E.dim:
+        raise ValueError(f"check_rpi: A_cl {A.shape}, E (dim {E.dim}) and W (dim {W.dim}) must agree")
+    if not np.all(np.isfinite(A)):
+        raise ValueError("check_rpi: A_cl must be finite")
+    if isinstance(E, Ellipsoid):
+        return ellipsoid_growth(E, A, W, margin=margin)
+    if isinstance(E, (Box, HPolytope, Zonotope)):
+        return facet_growth(E, A, W, margin=margin)
+    return undecided("none", f"no exact check for E of type {type(E).__name__}", margin)
+
+
+def smallest_inflation(E: Ellipsoid, A_cl: np.ndarray, W: ConvexSet, *, margin: float = PROOF_MARGIN,
+                       t_max: float = 1e3, rel_tol: float = 1e-6) -> tuple[float, Proof] | None:
+    """The smallest t ≥ 1 (to ``rel_tol``) with c + t(E − c) proved RPI, and its proof; None if none ≤ t_max.
+
+    γ(t) decreases in t towards ‖L⁻¹A_cl L‖₂ (the disturbance term shrinks as 1/t), so bisection
+    on t is exact; no t helps when that contraction norm is ≥ 1 − margin.
+    """
+    p = ellipsoid_growth(E, A_cl, W, margin=margin)
+    if p.proved:
+        return 1.0, p
+    if p.details.get("contraction_norm", 0.0) >= 1.0 - 2 * margin:
+        return None
+    hi = 1.0
+    ph = p
+    while not ph.proved:
+        hi *= 2.0
+        if hi > t_max:
+            return None
+        ph = ellipsoid_growth(E, A_cl, W, margin=margin, scale=hi)
+    lo = hi / 2.0
+    while hi - lo > rel_tol * hi:
+        mid = 0.5 * (lo + hi)
+        pm = ellipsoid_growth(E, A_cl, W, margin=margin, scale=mid)
+        if pm.proved:
+            hi, ph = mid, pm
+        else:
+            lo = mid
+    return hi, ph
