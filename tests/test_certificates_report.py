@@ -18,11 +18,14 @@ def test_certificates_table_rows_and_columns(scenario, paper_design):
                             disturbances=("paper-box", "delay-induced"), design=paper_design)
     assert len(df) == 6
     for col in ("position_m", "velocity_m_s", "attitude_deg", "rate_deg_s", "log_volume", "u_Fx_consumed",
-                "verified", "worst_excursion", "compute_time_s"):
+                "verdict", "verified", "growth", "sampled_excursion_15_steps", "compute_time_s"):
         assert col in df.columns
     box = df[df.certificate == "box-iteration"]
     assert not box.exists.any() and box.status.str.contains("does not converge").all()
     assert not df.verified.any()
+    # the heuristics are refuted with their one-step growth factor, not merely "not verified"
+    heur = df[df.certificate != "box-iteration"]
+    assert (heur.verdict == "refuted").all() and (heur.growth > 2.0).all()
     assert render(df, "json").startswith("[")
 
 

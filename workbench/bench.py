@@ -546,8 +546,7 @@ def bench_certificates(scenario, cfg: BenchConfig | None = None) -> pd.DataFrame
                 build = float(cert.compute_time) or total
                 params = dict(cert.params or {})
                 note = f"status {cert.status}"
-                if cert.verification is not None:
-                    note += f"; verified: {cert.verified}"
+                note += f"; verdict: {cert.verdict}"
                 if "solves" in params:
                     note += (f"; {params['solves']} SDP solves (multiplier search), "
                              f"λ = {params.get('lambda', float('nan')):.4f}")
@@ -557,6 +556,8 @@ def bench_certificates(scenario, cfg: BenchConfig | None = None) -> pd.DataFrame
             rows.append({"section": "certificates", "case": name, "path": f"W = {model}", "n": 1,
                          "median_ms": (build if math.isfinite(build) else total) * 1e3,
                          "verify_ms": (total - build) * 1e3 if math.isfinite(build) else float("nan"),
+                         "exact_ms": float(params.get("exact_check_s", float("nan"))) * 1e3,
+                         "repair_ms": float(params.get("repair_s", float("nan"))) * 1e3,
                          "note": note, "solves": float(params.get("solves", float("nan")))})
     return pd.DataFrame(rows)
 
@@ -756,6 +757,14 @@ def targets(df: pd.DataFrame) -> pd.DataFrame:
         detail = (f"missed by {lmi_t:.2f}x: the multiplier line search solves {n_sdp} SDPs "
                   f"(cvxpy + Clarabel), {lmi_t / n_sdp * 1e3:.0f} ms each")
     add("LMI min-volume RPI ellipsoid", lmi_t, 1.0, "s", detail=detail)
+    certs = df[df.section == "certificates"]
+    if "exact_ms" in certs and certs.exact_ms.notna().any():
+        worst = certs.loc[certs.exact_ms.idxmax()]
+        add("exact RPI check per certificate (worst)", float(worst.exact_ms), 50.0, "ms",
+            detail=f"worst: {worst.case} ({worst.path}); the LMI repair (bisection on the "
+                   "inflation) is timed separately as repair_ms")
+    else:
+        add("exact RPI check per certificate (worst)", None, 50.0, "ms")
     mc = df[(df.section == "montecarlo") & (df.path == "2 worker(s)")]
     mc_v = float(mc.projected_1000_s.iloc[0]) if len(mc) else None
     add("1000-run Monte Carlo, 2 workers (projected)", mc_v, 180.0, "s")

@@ -10,6 +10,7 @@ sampled falsification pass runs on top (``verify``). Only ``proved`` sets count 
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 from typing import Any
 
@@ -70,11 +71,13 @@ def prove(cert: Certificate, A_cl, W: ConvexSet, *, margin: float = PROOF_MARGIN
     if cert.set is None:
         return replace(cert, A_cl=np.asarray(A_cl, float), W=W)
     A = np.asarray(A_cl, float)
+    t0 = time.perf_counter()
     if cert.name == "mrpi-eps":
         proof = mrpi_proof(A, W, cert.params)
     else:
         proof = check_rpi(cert.set, A, W, margin=margin)
     params = dict(cert.params)
+    params["exact_check_s"] = time.perf_counter() - t0
     E = cert.set
     if repair is None:
         repair = cert.name.startswith("lmi-")
@@ -94,6 +97,7 @@ def prove(cert: Certificate, A_cl, W: ConvexSet, *, margin: float = PROOF_MARGIN
                         break
                     t *= 1.0 + 1e-6
             params["repair_inflation"] = t
+        params["repair_s"] = time.perf_counter() - t0 - params["exact_check_s"]
     return replace(cert, set=E, params=params, proof=proof, A_cl=A, W=W)
 
 

@@ -151,7 +151,8 @@ def position_radius(E) -> float:
 def certificate_columns(cert, scenario: Scenario) -> dict[str, Any]:
     """A certificate's size and validity as flat row columns (no wall-clock times)."""
     row: dict[str, Any] = {"cert_exists": cert.set is not None, "cert_heuristic": bool(cert.heuristic),
-                           "cert_verified": bool(cert.verified), "cert_status": str(cert.status)}
+                           "cert_verified": bool(cert.verified), "cert_verdict": str(cert.verdict),
+                           "growth": float(cert.growth), "cert_status": str(cert.status)}
     v = cert.verification
     row["support_violation_fraction"] = float(v.support_violation_fraction) if v else float("nan")
     row["simulation_violation_fraction"] = float(v.simulation_violation_fraction) if v else float("nan")

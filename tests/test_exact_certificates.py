@@ -1,0 +1,323 @@
+"""Exact RPI verdicts, checked by methods written here independently of ``workbench.certificates.exact``.
+
+Independent checks used below:
+* ellipsoid E with polytopic W: for each vertex w the successor gauge² max_{‖z‖≤1} ‖Mz + b‖² is
+  computed by minimising the dual φ(λ) = λ + ‖b‖² + gᵀ(λI − MᵀM)⁻¹g over λ > λ_max (scipy's
+  bounded scalar minimiser, np.linalg.solve; no eigen-decomposition, no secular equation);
+* 2-D zonotopes: vertices by sorting the generators by angle, facets from consecutive
+  vertices, supports as maxima over vertices;
+* α°(s) = min{α : AˢW ⊆ αW} for a box W as the largest W-gauge of Aˢv over the vertices v of W.
+"""
+
+import numpy as np
+import pytest
+import scipy.optimize
+
+from workbench.certificates import (CERTIFICATE_NAMES, certify, check_rpi, compute_certificate, mrpi_outer,
+                                    mrpi_proof, smallest_inflation)
+from workbench.certificates.exact import polytope_vertices, trust_region_max
+from workbench.certificates.export import export_certificate, load_certificate
+from workbench.disturbances import DISTURBANCE_MODELS, disturbance_set
+from workbench.sets import Box, Ellipsoid, Zonotope
+
+RAKOVIC_A = np.array([[1.0, 1.0], [0.0, 1.0]]) + np.array([[1.0], [1.0]]) @ (-np.array([[1.17, 1.03]]))
+RAKOVIC_W = Box.symmetric([1.0, 1.0])
+
+
+# --------------------------------------------------------------------------- independent checks
+def dual_gauge2(M: np.ndarray, b: np.ndarray) -> float:
+    """max_{‖z‖≤1} ‖Mz + b‖² by the Lagrangian dual, minimised numerically (an upper bound)."""
+    H, g = M.T @ M, M.T @ b
+    hmax = float(np.linalg.norm(H, 2))
+    n = len(b)
+
+    def phi(t):
+        lam = hmax * (1 + np.exp(t)) + 1e-300
+        try:  # λI − H must be positive definite for the dual bound to hold
+            C = np.linalg.cholesky(lam * np.eye(n) - H)
+        except np.linalg.LinAlgError:
+            return np.inf
+        y = np.linalg.solve(C, g)
+        return lam + b @ b + y @ y
+
+    res = scipy.optimize.minimize_scalar(phi, bounds=(-25.0, 5.0), method="bounded",
+                                         options={"xatol": 1e-12})
+    return float(min(res.fun, phi(-25.0)))
+
+
+def independent_ellipsoid_growth(E: Ellipsoid, A: np.ndarray, V: np.ndarray) -> float:
+    L = np.linalg.cholesky(E.Q)
+    M = np.linalg.solve(L, A @ L)
+    B = np.linalg.solve(L, (V + A @ E.center - E.center).T)
+    return float(np.sqrt(max(dual_gauge2(M, B[:, j]) for j in range(B.shape[1]))))
+
+
+def zonotope_vertices_2d(Z: Zonotope) -> np.ndarray:
+    G = Z.G[:, np.linalg.norm(Z.G, axis=0) > 0].copy()
+    G[:, G[1] < 0] *= -1  # all generators in the upper half-plane
+    G[:, (G[1] == 0) & (G[0] < 0)] *= -1
+    G = G[:, np.argsort(np.arctan2(G[1], G[0]))]
+    start = Z.center - G.sum(axis=1)
+    path = [start]
+    for g in np.hstack([2 * G, -2 * G]).T:
+        path.append(path[-1] + g)
+    return np.array(path[:-1])
+
+
+def facet_test_2d(Z: Zonotope, A: np.ndarray, W_vertices: np.ndarray) -> float:
+    """max over facets of (h_{AZ ⊕ W}(a) − aᵀc)/(h_Z(a) − aᵀc), supports from vertices."""
+    P = zonotope_vertices_2d(Z)
+    edges = np.roll(P, -1, axis=0) - P
+    normals = np.c_[edges[:, 1], -edges[:, 0]]
+    normals = normals[np.linalg.norm(normals, axis=1) > 1e-14]
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    c = Z.center
+    h = lambda pts: (normals @ pts.T).max(axis=1)  # noqa: E731
+    succ = (P @ A.T)[:, None, :] + W_vertices[None, :, :]
+    return float(np.max((h(succ.reshape(-1, 2)) - normals @ c) / (h(P) - normals @ c)))
+
+
+def brute_alpha(A: np.ndarray, s: int, r: np.ndarray, absorb: np.ndarray | None = None) -> float:
+    """max over the vertices v of the box W = {|w| ≤ r} of ‖Aˢv ./ absorb‖∞ (absorb = r: α°(s))."""
+    V = polytope_vertices(Box.symmetric(r))
+    return float(np.max(np.abs(V @ np.linalg.matrix_power(A, s).T) / (r if absorb is None else absorb)))
+
+
+def brute_M(A: np.ndarray, s: int, r: np.ndarray) -> float:
+    V = polytope_vertices(Box.symmetric(r))
+    n = A.shape[0]
+    tot = np.zeros(2 * n)
+    D = np.vstack([np.eye(n), -np.eye(n)])
+    for i in range(s):
+        tot += (D @ np.linalg.matrix_power(A, i) @ V.T).max(axis=1)
+    return float(tot.max())
+
+
+# --------------------------------------------------------------------------- trust region
+def test_trust_region_value_matches_brute_force_on_the_circle_hard_case_included():
+    rng = np.random.default_rng(1)
+    th = np.linspace(0, 2 * np.pi, 100001)
+    Z = np.c_[np.cos(th), np.sin(th)]
+    cases = [(rng.standard_normal((2, 2)), rng.standard_normal(2)) for _ in range(30)]
+    cases += [(np.diag([1.0, 0.5]), np.array([0.0, 0.1])),  # hard case: g ⊥ top eigenvector
+              (np.diag([1.0, 0.5]), np.array([0.0, 0.0])), (np.eye(2), np.array([0.3, 0.0]))]
+    for M, b in cases:
+        val, lam, Zs = trust_region_max(M.T @ M, (M.T @ b)[:, None], np.array([b @ b]))
+        brute = np.max(np.sum((Z @ M.T + b) ** 2, axis=1))
+        assert brute - 1e-9 <= val[0] <= brute * (1 + 1e-7) + 1e-9
+        assert np.linalg.norm(Zs[:, 0]) <= 1 + 1e-12
+        assert np.sum((M @ Zs[:, 0] + b) ** 2) == pytest.approx(brute, rel=1e-6, abs=1e-9)
+
+
+def test_trust_region_agrees_with_the_independent_dual_in_12_dimensions():
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        M = rng.standard_normal((12, 12)) / 4
+        B = rng.standard_normal((12, 6))
+        val, _, _ = trust_region_max(M.T @ M, M.T @ B, (B**2).sum(axis=0))
+        ref = [dual_gauge2(M, B[:, j]) for j in range(6)]
+        assert np.allclose(val, ref, rtol=1e-8)
+
+
+# --------------------------------------------------------------------------- verdicts, closed forms
+def test_scalar_interval_verdicts_at_the_closed_form_radius():
+    """e⁺ = a e + w, |w| ≤ 1: [−r, r] is RPI iff |a| r + 1 ≤ r; growth (|a| r + 1)/r."""
+    A, W = np.array([[0.5]]), Box.symmetric([1.0])
+    for r, verdict in ((2.5, "proved"), (2.0 + 1e-12, "undecided"), (1.5, "refuted")):
+        for E in (Ellipsoid(Q=[[r * r]]), Box.symmetric([r])):
+            p = check_rpi(E, A, W)
+            assert p.verdict == verdict, (type(E).__name__, r, p)
+            assert p.growth == pytest.approx((0.5 * r + 1) / r, rel=1e-9)
+            if verdict == "refuted":
+                e, w = p.witness["e"], p.witness["w"]
+                assert E.contains(e[None, :], tol=1e-12)[0] and abs(w[0]) <= 1 + 1e-12
+                assert abs(0.5 * e[0] + w[0]) > r  # the witness really leaves E
+
+
+def test_refuted_witness_is_a_real_counterexample_on_the_spacecraft(scenario, paper_design):
+    W = disturbance_set("paper-box", scenario, paper_design).set
+    cert = compute_certificate("lyapunov-paper", scenario, W, paper_design, verify=False)
+    assert cert.verdict == "refuted"
+    e, w = cert.proof.witness["e"], cert.proof.witness["w"]
+    E = cert.set
+    assert E.gauge(e[None, :])[0] <= 1 + 1e-9 and W.contains(w[None, :], tol=1e-9)[0]
+    assert E.gauge((paper_design.A_cl @ e + w)[None, :])[0] == pytest.approx(cert.growth, rel=1e-6)
+    assert cert.growth == pytest.approx(91.15, rel=1e-3)  # the one-step growth, not a 15-step figure
+
+
+# --------------------------------------------------------------------------- the scenario, every model
+@pytest.fixture(scope="module")
+def all_certs(scenario, paper_design):
+    out = {}
+    for dm in DISTURBANCE_MODELS:
+        W = disturbance_set(dm, scenario, paper_design).set
+        for name in CERTIFICATE_NAMES:
+            out[dm, name] = (W, compute_certificate(name, scenario, dm, paper_design, verify=False))
+    return out
+
+
+def test_every_proved_certificate_passes_an_independent_exact_check(all_certs, paper_design):
+    A = paper_design.A_cl
+    checked = 0
+    for (dm, name), (W, cert) in all_certs.items():
+        if cert.verdict != "proved":
+            continue
+        V = polytope_vertices(W)
+        if isinstance(cert.set, Ellipsoid) and V is not None:
+            assert independent_ellipsoid_growth(cert.set, A, V) <= 1.0, (dm, name)
+            checked += 1
+        elif name == "mrpi-eps" and isinstance(W, Box):
+            s, alpha, lift = cert.params["s"], cert.params["alpha"], cert.params["lift"]
+            if lift is None:
+                assert brute_alpha(A, s, W.radius) < alpha < 1, (dm, name)
+            else:  # W ⊕ δB with the absorbing box δB inside it
+                lift = np.asarray(lift)
+                assert brute_alpha(A, s, W.radius + lift, lift) < alpha < 1, (dm, name)
+            checked += 1
+    assert checked >= 6
+
+
+def test_each_lmi_certificate_is_proved_with_margin_or_not_verified(all_certs):
+    for (dm, name), (W, cert) in all_certs.items():
+        if name.startswith("lmi-"):
+            assert cert.verdict in ("proved", "undecided"), (dm, name)
+            if cert.verified:
+                assert cert.proof.growth <= 1 - 1e-9
+    # the delay-induced log-det ellipsoid is NOT RPI as solved (growth 1 + 3.9e-6): repaired
+    W, cert = all_certs["delay-induced", "lmi-logdet"]
+    assert cert.verified and cert.params["repair_growth_before"] > 1.0 + 1e-6
+    assert 1.0 < cert.params["repair_inflation"] < 1.001
+
+
+def test_the_paper_heuristics_are_refuted_with_their_one_step_growth(all_certs):
+    growth = {name: all_certs["paper-box", name][1].growth
+              for name in ("lyapunov-paper", "lyapunov-covariance", "tube-radius")}
+    assert {n: all_certs["paper-box", n][1].verdict for n in growth} == dict.fromkeys(growth, "refuted")
+    assert growth["lyapunov-paper"] == pytest.approx(91.15, rel=1e-3)
+    assert growth["lyapunov-covariance"] == pytest.approx(2.16, rel=1e-2)
+    assert growth["tube-radius"] == pytest.approx(2.96, rel=1e-2)
+
+
+def test_unproved_sets_are_never_verified(all_certs):
+    for (dm, name), (W, cert) in all_certs.items():
+        assert cert.verified == (cert.verdict == "proved")
+        if cert.heuristic:
+            assert not cert.verified
+
+
+# --------------------------------------------------------------------------- mRPI orientation
+@pytest.mark.parametrize("A", [RAKOVIC_A, RAKOVIC_A.T], ids=["eq15", "eq15-transposed"])
+@pytest.mark.parametrize("eps", [1e-2, 1e-3, 5e-5])
+def test_mrpi_s_and_alpha_follow_the_definitions(A, eps):
+    """Algorithm 1 with α = α°(s) + ALPHA_MARGIN: s is the smallest s meeting the rule."""
+    from workbench.certificates.mrpi import ALPHA_MARGIN
+
+    r = RAKOVIC_W.radius
+    F, rep = mrpi_outer(A, RAKOVIC_W, eps=eps)
+    s = rep["s"]
+    assert rep["alpha_computed"] == pytest.approx(brute_alpha(A, s, r), rel=1e-12, abs=1e-15)
+    assert rep["M"] == pytest.approx(brute_M(A, s, r), rel=1e-12)
+    assert brute_alpha(A, s, r) + ALPHA_MARGIN <= eps / (eps + brute_M(A, s, r))
+    assert brute_alpha(A, s - 1, r) + ALPHA_MARGIN > eps / (eps + brute_M(A, s - 1, r))
+    assert mrpi_proof(A, RAKOVIC_W, rep).proved
+    # exact 2-D facet test, independent of the library
+    assert facet_test_2d(F, A, polytope_vertices(RAKOVIC_W)) <= 1 - 1e-9
+
+
+def test_mrpi_rows_not_columns_on_random_nonsymmetric_schur_matrices():
+    rng = np.random.default_rng(7)
+    done = 0
+    while done < 6:
+        A = rng.standard_normal((3, 3))
+        A *= rng.uniform(0.5, 0.9) / max(abs(np.linalg.eigvals(A)))
+        r = rng.uniform(0.2, 2.0, 3)
+        W = Box.symmetric(r)
+        try:
+            F, rep = mrpi_outer(A, W, eps=1e-3)
+        except ValueError:
+            continue
+        s = rep["s"]
+        assert rep["alpha_computed"] == pytest.approx(brute_alpha(A, s, r), rel=1e-10, abs=1e-14)
+        assert mrpi_proof(A, W, rep).proved
+        # every successor of every generator vertex direction stays inside: support inequality
+        D = rng.standard_normal((2000, 3))
+        assert np.all(F.support(D @ A) + W.support(D) <= F.support(D) + 1e-12)
+        done += 1
+
+
+# --------------------------------------------------------------------------- repair, export
+def test_smallest_inflation_is_the_threshold():
+    A, W = np.array([[0.5]]), Box.symmetric([1.0])
+    t, proof = smallest_inflation(Ellipsoid(Q=[[1.0]]), A, W)
+    assert proof.proved and t == pytest.approx(2.0, rel=1e-5) and t >= 2.0 * (1 + 1e-9)
+
+
+def test_export_and_reload_round_trip(tmp_path):
+    for name in ("lmi-logdet", "mrpi-eps", "lyapunov-paper", "box-iteration"):
+        cert = certify(name, RAKOVIC_A, RAKOVIC_W, disturbance="unit-box", verify=False)
+        path = export_certificate(cert, tmp_path)
+        back = load_certificate(path)
+        assert back.status == cert.verdict and back.certificate == name
+        assert np.array_equal(back.A_cl, RAKOVIC_A)
+        D = np.random.default_rng(0).standard_normal((50, 2))
+        assert np.allclose(back.set.support(D), cert.set.support(D), rtol=1e-15)
+        assert np.allclose(back.W.support(D), RAKOVIC_W.support(D))
+        if name == "mrpi-eps":
+            assert back.proof["s"] == cert.params["s"] and back.proof["alpha"] == cert.params["alpha"]
+        # the reloaded set gets the same verdict from a fresh exact check (box-iteration: box E)
+        if name != "mrpi-eps":
+            assert check_rpi(back.set, back.A_cl, back.W).verdict == cert.verdict
+    with pytest.raises(ValueError, match="no key|cannot read"):
+        (tmp_path / "bad.json").write_text("{}")
+        load_certificate(tmp_path / "bad.json")
+
+
+# --------------------------------------------------------------------------- closed loop
+def _fail_every_seventh_solve(monkeypatch):
+    """Make the tube's QP report a failure on steps k ≡ 3 (mod 7): the fallback law runs there."""
+    import dataclasses
+
+    from workbench import mpc
+
+    orig = mpc._PlanFollower._solve
+
+    def failing(self, x_from):
+        if self.k % 7 == 3:
+            res = dataclasses.replace(self.qp.solve(x_from), status="solver_error")
+            self.plan_age += 1
+            return res, ("shifted-plan" if self.plan is not None and self.plan_age < self.plan.u_pred.shape[0]
+                         else "ancillary-clipped")
+        return orig(self, x_from)
+
+    monkeypatch.setattr(mpc._PlanFollower, "_solve", failing)
+
+
+def test_failed_solves_are_uncertified_never_contained(monkeypatch, scenario):
+    from workbench.simulate import simulate
+
+    _fail_every_seventh_solve(monkeypatch)
+    sc = scenario.replace(sim_steps=40)
+    res = simulate(sc, controller="tube", certificate="lmi-logdet", certificate_disturbance="delay-induced")
+    f = res.frame.iloc[:-1]
+    failed = f["fallback"] != "none"
+    assert failed.sum() == len(range(3, len(f), 7))
+    assert (f.loc[failed, "certified"] == 0).all() and f.loc[failed, "contained"].isna().all()
+    assert (f.loc[~failed, "certified"] == 1).all()
+    m = res.metrics
+    assert m["uncertified_steps"] == failed.sum() and m["certified_steps"] == (~failed).sum()
+    assert m["contained_fraction"] == pytest.approx(f.loc[~failed, "contained"].mean())
+
+
+def test_reproduce_exits_non_zero_and_says_why_when_solves_fail(monkeypatch, tmp_path, scenario):
+    import io
+
+    from workbench.reproduce import reproduce
+
+    _fail_every_seventh_solve(monkeypatch)
+    out = io.StringIO()
+    code = reproduce(scenario.replace(sim_steps=30), out_dir=tmp_path, fmt="csv", ablate=False,
+                     stream=out, progress=False)
+    text = out.getvalue()
+    assert code != 0
+    assert "closed loop with failed solves" in text
+    assert "steps uncertified" in text  # the containment claim counts certified steps only
