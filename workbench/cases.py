@@ -226,9 +226,11 @@ def text_claims(results: dict[str, SimResult]) -> pd.DataFrame:
     c = tr.metrics["contained_fraction"]
     unc, cer = tr.metrics["uncertified_steps"], tr.metrics["certified_steps"]
     if not np.isfinite(c):
-        wb = "no certified step" if unc else "no certified set used"
-    else:
+        wb = "no solved step" if unc else "no certified set used"
+    elif cer:
         wb = f"{100 * c:.0f} % of the {cer} certified steps"
+    else:
+        wb = f"{100 * c:.0f} % of steps, none certified (the set is not proved RPI)"
     if unc:
         wb += f"; {unc} steps uncertified ({tr.metrics['failed_solves']} failed solves)"
     add("Fig. 1a: the state remains inside the certified tube", "always", wb,

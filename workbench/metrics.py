@@ -13,10 +13,10 @@ Over a run with samples k = 0 … T (states x_k; inputs u_k for k < T, the *appl
   the same for ‖Θ_k − Θ_ref‖₂ (rad); ``tail`` = max(1, ⌈T/10⌉)
 * ``entry_time``   = first t_k after which ‖p_j − p_ref‖₂ ≤ ``bound`` for every j ≥ k (s);
   NaN if it never enters for good. ``bound`` defaults to the paper's 3.0668 (Sec. VII).
-* ``contained_fraction`` = mean over the *certified* steps k < T of 1[x_k − x_nom,k ∈ E] (NaN
-  without a set or without a certified step); ``certified_steps`` / ``uncertified_steps`` count
-  the steps with a proved set and a solved QP, and the rest (a failed solve, the fallback law, or
-  a set that is not proved RPI)
+* ``contained_fraction`` = mean of 1[x_k − x_nom,k ∈ E] over the steps k < T whose QP solved
+  (a fallback step never counts; NaN without a set); ``certified_steps`` / ``uncertified_steps``
+  count the steps with a proved set and a solved QP, and the rest (a failed solve, the fallback
+  law, or a set that is not proved RPI)
 * ``input_violations`` / ``state_violations`` = number of steps with any applied input / any
   state outside the scenario's box by more than 1e-9 (relative); ``max_*_violation`` the size
 * ``failed_solves`` = steps whose solver status was not a usable optimum
@@ -72,10 +72,11 @@ def compute_metrics(frame: pd.DataFrame, scenario: Scenario,
     out["ss_att_error"] = float(np.max(np.linalg.norm(att, axis=1)[-tail:]))
     out["entry_time"] = entry_time(t, pos_norm, bound)
     c = frame["contained"].to_numpy()[:-1]
-    cert = frame["certified"].to_numpy()[:-1] if "certified" in frame else np.full(len(c), np.nan)
-    has_set = np.isfinite(cert)
-    certified = has_set & (cert == 1.0)
-    out["contained_fraction"] = float(np.mean(c[certified])) if certified.any() else float("nan")
+    counted = np.isfinite(c)  # the QP solved on this step
+    cert = frame["certified"].to_numpy()[:-1] if "certified" in frame else np.where(counted, 1.0, np.nan)
+    has_set = np.isfinite(cert) | counted
+    certified = cert == 1.0
+    out["contained_fraction"] = float(np.mean(c[counted])) if counted.any() else float("nan")
     out["certified_steps"] = int(certified.sum())
     out["uncertified_steps"] = int((has_set & ~certified).sum())
     u_lo, u_hi = np.array(scenario.u_min), np.array(scenario.u_max)

@@ -16,7 +16,8 @@ is bit-for-bit repeatable (except the wall-clock ``solve_time`` column).
 A solver failure never stops the run: the status is recorded in the table and the controller's
 documented fallback (shifted previous plan, else the ancillary law clipped to the input bounds)
 is applied. Such a step is *uncertified* (``certified`` = 0), as is every step of a tube whose
-set is not proved RPI; ``contained`` (x_k − x_nom,k ∈ E) is evaluated on certified steps only. The returned ``SimResult.frame`` has one row per sample k = 0 … T (inputs NaN on
+set is not proved RPI; ``contained`` (x_k − x_nom,k ∈ E) is evaluated only on steps whose QP
+solved (NaN on the others), so a fallback step never counts as contained. The returned ``SimResult.frame`` has one row per sample k = 0 … T (inputs NaN on
 the last row, which only carries x_T).
 """
 
@@ -341,9 +342,9 @@ class _ClosedLoop:
         if self.tube is not None and self.tube.E is not None:
             # a step is certified only with a proved set and a solved QP: the fallback sets
             # x_nom = x, so its zero deviation would count as contained by construction
-            ok = (self.tube.verdict == "proved" and step.fallback == "none" and step.status in OK_STATUSES)
-            self.certified[k] = float(ok)
-            if ok:
+            solved = step.fallback == "none" and step.status in OK_STATUSES
+            self.certified[k] = float(solved and self.tube.verdict == "proved")
+            if solved:
                 self.contained[k] = float(bool(self.tube.E.contains(x - step.x_nom)))
         self.Xn[k], self.C[k], self.U[k] = step.x_nom, step.u, u
         self.W[k] = np.zeros(NX) if self.w_draw is None else self.w_draw(self.w_rng)
