@@ -74,22 +74,35 @@ def _tighten_box(lo, hi, S: ConvexSet, M: np.ndarray, names, kind: str, fix: str
     return new_lo, new_hi, h_neg, h_pos, margin
 
 
-def tighten(scenario: Scenario, design, E: ConvexSet) -> TightenedConstraints:
-    """X ⊖ E and U ⊖ (−K)E for the scenario's boxes, with E the error set (e = x − x_nom)."""
+def tighten_boxes(x_min, x_max, u_min, u_max, K: np.ndarray, E: ConvexSet, *,
+                  state_names=None, input_names=None) -> TightenedConstraints:
+    """X ⊖ E and U ⊖ (−K)E for boxes X = [x_min, x_max], U = [u_min, u_max] (plain arrays).
+
+    h_E(±e_i) is taken off each state bound and h_E(∓K_jᵀ) off each input bound (support
+    functions, exact for any E of the sets protocol); an empty result raises TighteningError.
+    """
     if E is None:
         raise ValueError("tighten: the certificate has no set (e.g. a box iteration that does not converge)")
-    K = np.asarray(design.K, float)
+    K = np.atleast_2d(np.asarray(K, float))
     if E.dim != K.shape[1]:
         raise ValueError(f"tighten: E has dimension {E.dim}, expected {K.shape[1]}")
+    sn = state_names or [f"x{i}" for i in range(K.shape[1])]
+    un = input_names or [f"u{j}" for j in range(K.shape[0])]
     fix = "use a smaller disturbance model or certificate, or wider bounds"
-    xlo, xhi, xcl, xch, xm = _tighten_box(np.asarray(scenario.x_min), np.asarray(scenario.x_max), E,
-                                          np.eye(E.dim), STATE_NAMES, "state", fix)
+    xlo, xhi, xcl, xch, xm = _tighten_box(np.asarray(x_min, float), np.asarray(x_max, float), E,
+                                          np.eye(E.dim), sn, "state", fix)
     # rows of −K: the input deviation is −K e
-    ulo, uhi, ucl, uch, um = _tighten_box(np.asarray(scenario.u_min), np.asarray(scenario.u_max), E,
-                                          -K, INPUT_NAMES, "input", fix + " (larger u_max)")
+    ulo, uhi, ucl, uch, um = _tighten_box(np.asarray(u_min, float), np.asarray(u_max, float), E,
+                                          -K, un, "input", fix + " (larger u_max)")
     return TightenedConstraints(x_min=xlo, x_max=xhi, u_min=ulo, u_max=uhi, x_consumed_lo=xcl,
                                 x_consumed_hi=xch, u_consumed_lo=ucl, u_consumed_hi=uch, x_margin=xm,
                                 u_margin=um)
+
+
+def tighten(scenario: Scenario, design, E: ConvexSet) -> TightenedConstraints:
+    """X ⊖ E and U ⊖ (−K)E for the scenario's boxes, with E the error set (e = x − x_nom)."""
+    return tighten_boxes(scenario.x_min, scenario.x_max, scenario.u_min, scenario.u_max, design.K, E,
+                         state_names=STATE_NAMES, input_names=INPUT_NAMES)
 
 
 def input_consumption(design, E: ConvexSet, scenario: Scenario) -> np.ndarray:
@@ -99,4 +112,4 @@ def input_consumption(design, E: ConvexSet, scenario: Scenario) -> np.ndarray:
     return np.maximum(E.support(-K), E.support(K)) / half
 
 
-__all__ = ["TightenedConstraints", "TighteningError", "input_consumption", "tighten"]
+__all__ = ["TightenedConstraints", "TighteningError", "input_consumption", "tighten", "tighten_boxes"]

@@ -1,0 +1,228 @@
+"""Tube-MPC for any linear system from plain arrays: one ``TubeDesign``, its controller, a closed loop.
+
+For x⁺ = A x + B u + w, w ∈ W, with boxes X and U, the rigid tube of Mayne, Seron & Raković
+(2005) is built in three steps:
+
+1. an ancillary gain K (LQR of (A, B, Q, R) unless given), A_cl = A − BK (ρ(A_cl) < 1 checked);
+2. an RPI set E with A_cl E ⊕ W ⊆ E (``workbench.certificates.certify``: exact verdict,
+   LMI repair; only a ``proved`` E is accepted unless ``require_proved=False``);
+3. the nominal constraints X ⊖ E and U ⊖ (−K)E by support functions.
+
+The online law is u = u_nom − K(x − x_nom) with (x_nom, u_nom) from the nominal QP on the
+tightened sets (``tube_mpc``). ``closed_loop`` runs any plant with a ``step(x, u, Ts)`` method
+and records, per step, whether x − x_nom ∈ E and whether the step is *certified* (a proved E
+and a solved QP). Nothing here knows the spacecraft.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol, Sequence
+
+import numpy as np
+import pandas as pd
+
+from .certificates import Certificate, certify
+from .mpc import NominalMPC, TubeController, lqr_terminal_set
+from .qp_types import OK_STATUSES, MPCProblemData
+from .sets import Box, ConvexSet
+from .synthesis import dlqr, spectral_radius
+from .tightening import TightenedConstraints, tighten_boxes
+
+
+class Plant(Protocol):
+    """Anything with x_{k+1} = step(x_k, u_k, Ts)."""
+
+    def step(self, x: np.ndarray, u: np.ndarray, Ts: float) -> np.ndarray: ...
+
+
+class Controller(Protocol):
+    """Anything that turns a (measured) state into a ``ControlStep`` (``workbench.mpc``)."""
+
+    def command(self, x: np.ndarray) -> Any: ...
+
+
+def _readonly(a) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class TubeDesign:
+    """The tube a Tube-MPC runs on: K, W, the certificate with its verdict, E, X ⊖ E, U ⊖ KE.
+
+    ``terminal`` is the LQR level set of P inside the tightened box (or None); arrays are
+    read-only so one design can be shared by every caller.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    K: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    P: np.ndarray
+    W: ConvexSet
+    X: Box
+    U: Box
+    certificate: Certificate
+    tightened: TightenedConstraints
+    terminal: Any = None
+    policy: dict = field(default_factory=dict)
+
+    @property
+    def E(self) -> ConvexSet:
+        return self.certificate.set
+
+    @property
+    def verdict(self) -> str:
+        return self.certificate.verdict
+
+    @property
+    def A_cl(self) -> np.ndarray:
+        return self.A - self.B @ self.K
+
+
+def design_tube(A, B, W: ConvexSet, X: Box, U: Box, *, Q=None, R=None, K=None,
+                certificate: str = "lmi-logdet", require_proved: bool = True,
+                certificate_options: dict | None = None, disturbance: str = "") -> TubeDesign:
+    """The tube for x⁺ = Ax + Bu + w (see the module docstring); raises ValueError on bad input.
+
+    Q, R default to identities; K defaults to their LQR gain. ``certificate`` is a
+    ``workbench.certificates.CERTIFICATE_NAMES`` entry ('mrpi-eps' is the least conservative).
+    """
+    A, B = np.atleast_2d(np.asarray(A, float)), np.atleast_2d(np.asarray(B, float))
+    n, m = B.shape
+    if A.shape != (n, n):
+        raise ValueError(f"design_tube: A must be {n}x{n} to match B ({n}x{m}), got {A.shape}")
+    for name, S, d in (("W", W, n), ("X", X, n), ("U", U, m)):
+        if S.dim != d:
+            raise ValueError(f"design_tube: {name} has dimension {S.dim}, expected {d}")
+    if not isinstance(X, Box) or not isinstance(U, Box):
+        raise ValueError("design_tube: X and U must be Box sets (workbench.sets.Box)")
+    Q = np.eye(n) if Q is None else np.asarray(Q, float)
+    R = np.eye(m) if R is None else np.asarray(R, float)
+    K_lqr, P = dlqr(A, B, Q, R)
+    K = K_lqr if K is None else np.atleast_2d(np.asarray(K, float))
+    if K.shape != (m, n):
+        raise ValueError(f"design_tube: K must be {m}x{n}, got {K.shape}")
+    rho = spectral_radius(A - B @ K)
+    if not rho < 1.0:
+        raise ValueError(f"design_tube: K does not stabilise A - BK (rho = {rho:.4f} >= 1)")
+    cert = certify(certificate, A - B @ K, W, disturbance=disturbance, verify=False,
+                   **(certificate_options or {}))
+    if cert.set is None:
+        raise ValueError(f"design_tube: certificate {certificate!r} has no set ({cert.status})")
+    if require_proved and not cert.verified:
+        reason = cert.proof.reason if cert.proof is not None else cert.status
+        raise ValueError(f"design_tube: certificate {certificate!r} is {cert.verdict}, not proved "
+                         f"({reason}); pass require_proved=False to use it anyway")
+    tight = tighten_boxes(X.lo, X.hi, U.lo, U.hi, K, cert.set)
+    return TubeDesign(A=_readonly(A), B=_readonly(B), K=_readonly(K), Q=_readonly(Q), R=_readonly(R),
+                      P=_readonly(P), W=W, X=X, U=U, certificate=cert, tightened=tight,
+                      policy={"certificate": certificate, "disturbance": disturbance,
+                              "gain": "LQR(Q, R)" if K is K_lqr else "given"})
+
+
+def tube_mpc(design: TubeDesign, *, N: int, x_ref=None, solver: str = "CLARABEL",
+             terminal_set: bool = False) -> TubeController:
+    """The rigid Tube-MPC on ``design``: the nominal QP (cvxpy Parameters, built once) on X ⊖ E,
+    U ⊖ KE, cost Σ‖x − x_ref‖²_Q + ‖u‖²_R + ‖x_N − x_ref‖²_P, and u = u_nom − K(x − x_nom)."""
+    n = design.A.shape[0]
+    x_ref = np.zeros(n) if x_ref is None else np.asarray(x_ref, float)
+    t = design.tightened
+    data = MPCProblemData(A=np.array(design.A), B=np.array(design.B), Q=np.array(design.Q),
+                          R=np.array(design.R), P=np.array(design.P), N=int(N), x_min=np.array(t.x_min),
+                          x_max=np.array(t.x_max), u_min=np.array(t.u_min), u_max=np.array(t.u_max),
+                          x_ref=x_ref)
+    Xf = lqr_terminal_set(data, np.array(design.K)) if terminal_set else None
+    qp = NominalMPC(data, solver=solver, terminal_set=Xf)
+    return TubeController(qp, np.array(design.K), np.array(design.U.lo), np.array(design.U.hi), x_ref,
+                          None, 0)
+
+
+class LinearPlant:
+    """x⁺ = A x + B u + w with w drawn uniformly from the box hull of W (seeded); ``step`` protocol."""
+
+    def __init__(self, A, B, W: ConvexSet | None = None, *, seed: int = 0, mode: str = "uniform"):
+        self.A, self.B = np.asarray(A, float), np.asarray(B, float)
+        self.W, self.mode = W, mode
+        self.rng = np.random.default_rng(seed)
+
+    def disturbance(self) -> np.ndarray:
+        if self.W is None:
+            return np.zeros(self.A.shape[0])
+        from .simulate import sample_set
+
+        return sample_set(self.W, self.rng, self.mode)
+
+    def step(self, x: np.ndarray, u: np.ndarray, Ts: float = 1.0) -> np.ndarray:
+        return self.A @ x + self.B @ u + self.disturbance()
+
+
+@dataclass(frozen=True)
+class ClosedLoopRun:
+    """Per-step table (x, x_nom, u, status, fallback, contained, certified) and its summary."""
+
+    frame: pd.DataFrame
+    design: TubeDesign | None
+
+    @property
+    def certified_fraction(self) -> float:
+        return float(self.frame["certified"].iloc[:-1].mean())
+
+    @property
+    def contained_fraction(self) -> float:
+        """Fraction of the steps whose QP solved on which x − x_nom ∈ E."""
+        return float(self.frame["contained"].iloc[:-1].dropna().mean())
+
+    def plot(self, coords: Sequence[int] = (0, 1), ax=None):
+        """States (solid) and nominal states ± the tube's extent (shaded) against the step."""
+        import matplotlib.pyplot as plt
+
+        ax = ax or plt.subplots(figsize=(6, 3))[1]
+        ext = self.design.E.extents() if self.design is not None else None
+        k = self.frame["step"].to_numpy()
+        for i in coords:
+            x, xn = self.frame[f"x{i}"].to_numpy(), self.frame[f"x_nom{i}"].to_numpy()
+            line = ax.plot(k, x, label=f"x{i}")[0]
+            if ext is not None:
+                ax.fill_between(k, xn - ext[i], xn + ext[i], color=line.get_color(), alpha=0.2, lw=0)
+        ax.set_xlabel("step k")
+        ax.set_ylabel("state (shaded: x_nom ± extent of E)")
+        ax.legend(frameon=False)
+        ax.figure.tight_layout()
+        return ax
+
+
+def closed_loop(plant: Plant, controller: Controller, x0, steps: int, *, Ts: float = 1.0,
+                design: TubeDesign | None = None) -> ClosedLoopRun:
+    """Run ``steps`` steps of ``controller`` on ``plant`` from x0; see ``ClosedLoopRun``.
+
+    A step is certified when the design's E is proved and the QP solved (no fallback); the
+    containment x − x_nom ∈ E is evaluated on every step whose QP solved.
+    """
+    if int(steps) < 1:
+        raise ValueError(f"closed_loop: steps must be >= 1, got {steps!r}")
+    x = np.asarray(x0, float).copy()
+    n = x.size
+    proved = design is not None and design.verdict == "proved"
+    E = design.E if design is not None else None
+    rows = []
+    for k in range(int(steps)):
+        st = controller.command(x)
+        solved = st.fallback == "none" and st.status in OK_STATUSES
+        row = {"step": k, **{f"x{i}": x[i] for i in range(n)},
+               **{f"x_nom{i}": st.x_nom[i] for i in range(n)},
+               **{f"u{j}": st.u[j] for j in range(len(st.u))},
+               "status": st.status, "fallback": st.fallback,
+               "contained": float(E.contains((x - st.x_nom)[None, :])[0]) if (E is not None and solved) else np.nan,
+               "certified": float(solved and proved)}
+        rows.append(row)
+        x = np.asarray(plant.step(x, st.u, Ts), float)
+    rows.append({"step": int(steps), **{f"x{i}": x[i] for i in range(n)}, "status": "end"})
+    return ClosedLoopRun(frame=pd.DataFrame(rows), design=design)
+
+
+__all__ = ["ClosedLoopRun", "Controller", "LinearPlant", "Plant", "TubeDesign", "closed_loop",
+           "design_tube", "tube_mpc"]
