@@ -42,7 +42,7 @@ def test_delay_induced_set_is_the_image_of_the_input_increment_box(scenario, pap
 
 
 def test_delay_zero_gives_no_disturbance(scenario, paper_design):
-    W = disturbance_set("delay-induced", scenario.replace(delay_max=0), paper_design).set
+    W = disturbance_set("delay-induced", scenario.replace(delay_max=0, delay_constant=0), paper_design).set
     assert np.allclose(W.extents(), 0.0)
 
 

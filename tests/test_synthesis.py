@@ -95,7 +95,7 @@ def test_given_q_bias_skips_calibration(scenario):
 
 def test_design_cache_ignores_fields_that_cannot_change_it(scenario):
     d = design(scenario)
-    assert design(scenario.replace(seed=7, x0=(1.0,) * 12, delay_max=5, sim_steps=3)) is d
+    assert design(scenario.replace(seed=7, x0=(0.1,) * 12, delay_max=5, sim_steps=3)) is d
     assert design(scenario.replace(mass=600.0)) is not d
     # at the literal-x0 linearisation point x0 does matter
     lin = scenario.replace(linearization="x0")

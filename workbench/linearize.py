@@ -74,6 +74,7 @@ def restrict(scenario: Scenario, names: tuple[str, ...]) -> Scenario:
     keep = {n: getattr(scenario, n) for n in names}
     if "linearization" in keep and scenario.linearization == "x0":
         keep["x0"] = scenario.x0
+        keep["allow_outside_state_box"] = True  # the default box is not the scenario's
     return _DEFAULT.replace(**keep)
 
 

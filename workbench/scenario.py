@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -18,7 +19,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from .state import NU, NX
+from .state import NU, NX, STATE_NAMES
 
 #: The paper's literal initial state (Section III-B), SI units and rad.
 PAPER_X0: tuple[float, ...] = (
@@ -54,10 +55,53 @@ UNSTATED: dict[str, str] = {
 }
 
 
+#: Size limits: a scenario beyond one is refused at once (the run would exhaust memory or take
+#: hours). ``WORKBENCH_NO_SIZE_LIMITS=1`` in the environment lifts them.
+SIZE_LIMITS: dict[str, int] = {
+    "N": 1000,                 # condensed QP ~ 8·(N+1)·12·N·6 bytes: 0.58 GB at N = 1000
+    "sim_steps": 100_000,      # one QP per step
+    "substeps": 10_000,        # RK4 sub-steps per sample, x36 for the finite differences
+    "gramian_horizon": 10_000,  # one 12x12 product per step, repeated by the pole calibration
+    "delay_max": 100,          # delay buffers and the delay-induced disturbance set
+}
+SIZE_LIMITS_ENV = "WORKBENCH_NO_SIZE_LIMITS"
+
+#: Fields added after sweep keys were first published, with their defaults: a sweep key omits
+#: them while they hold the default, so stored results keep their keys.
+KEY_STABLE_DEFAULTS: dict[str, Any] = {"allow_outside_state_box": False}
+
+
+def _short(value: Any, limit: int = 60) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _numbers(name: str, value: Any) -> np.ndarray:
+    """``value`` as a float array; booleans, strings, tables and ragged nesting are errors that
+    name the field (numpy would coerce or fail without saying which field)."""
+    def walk(v: Any) -> None:
+        if isinstance(v, (list, tuple, np.ndarray)):
+            for item in v:
+                walk(item)
+        elif isinstance(v, (bool, np.bool_)) or not isinstance(
+                v, (int, float, np.integer, np.floating)):
+            kind = "a boolean" if isinstance(v, (bool, np.bool_)) else type(v).__name__
+            where = "" if v is value else f" in {_short(value)}"
+            raise ValueError(f"Scenario.{name}: expected numbers, got {kind} {_short(v)}{where}")
+
+    walk(value)
+    try:
+        return np.array(value, dtype=float)
+    except (ValueError, TypeError):
+        raise ValueError(f"Scenario.{name}: a ragged array (rows of different lengths): "
+                         f"{_short(value)}") from None
+
+
 def _vec(name: str, value: Any, n: int) -> tuple[float, ...]:
-    arr = np.asarray(value, dtype=float).reshape(-1) if np.ndim(value) else None
-    if arr is None or arr.size != n:
-        got = "a scalar" if arr is None else f"length {arr.size}"
+    arr = _numbers(name, value)
+    if arr.ndim != 1 or arr.size != n:
+        got = ("a scalar" if arr.ndim == 0 else f"length {arr.size}" if arr.ndim == 1
+               else f"an array of shape {arr.shape}")
         raise ValueError(f"Scenario.{name}: expected a vector of length {n}, got {got}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"Scenario.{name}: every entry must be finite (no NaN or inf)")
@@ -66,10 +110,14 @@ def _vec(name: str, value: Any, n: int) -> tuple[float, ...]:
 
 def _positive(name: str, value: Any, *, integer: bool = False, minimum: float = 0.0,
               strict: bool = True) -> Any:
+    if isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"Scenario.{name}: expected a number, got the boolean {value!r}")
+    if isinstance(value, (str, bytes)):
+        raise ValueError(f"Scenario.{name}: expected a number, got the string {_short(value)}")
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"Scenario.{name}: expected a number, got {value!r}") from None
+        raise ValueError(f"Scenario.{name}: expected a number, got {_short(value)}") from None
     ok = math.isfinite(v) and (v > minimum if strict else v >= minimum)
     if integer and (not ok or v != int(v)):
         rel = ">" if strict else ">="
@@ -78,6 +126,21 @@ def _positive(name: str, value: Any, *, integer: bool = False, minimum: float = 
         rel = ">" if strict else ">="
         raise ValueError(f"Scenario.{name}: must be finite and {rel} {minimum:g}, got {value!r}")
     return int(v) if integer else v
+
+
+def size_limits_enabled() -> bool:
+    return os.environ.get(SIZE_LIMITS_ENV, "").strip().lower() not in ("1", "true", "yes", "on")
+
+
+def _check_size(name: str, value: int) -> None:
+    limit = SIZE_LIMITS[name]
+    if value > limit and size_limits_enabled():
+        extra = ""
+        if name == "N":
+            gb = 8.0 * (value + 1) * NX * value * NU / 1e9
+            extra = f" (the condensed QP alone would need ~{gb:.3g} GB)"
+        raise ValueError(f"Scenario.{name}: {value} exceeds the size limit {limit}{extra}; "
+                         f"set {SIZE_LIMITS_ENV}=1 in the environment to run it anyway")
 
 
 @dataclass(frozen=True)
@@ -152,11 +215,13 @@ class Scenario:
     du_max: tuple[float, ...] = (0.5, 0.5, 0.5, 0.05, 0.05, 0.05)
     """Bound on |u_k − u_{k−1}| per channel for the 'delay-induced' model (N, N·m)."""
     seed: int = 0
+    allow_outside_state_box: bool = False
+    """Accept x0 / x_ref outside [x_min, x_max] (an explicit override; otherwise an error)."""
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731  (frozen dataclass)
         set_("mass", _positive("mass", self.mass))
-        J = np.asarray(self.inertia, dtype=float)
+        J = _numbers("inertia", self.inertia)
         if J.shape != (3, 3):
             raise ValueError(f"Scenario.inertia: expected a 3x3 matrix, got shape {J.shape}")
         if not np.all(np.isfinite(J)):
@@ -216,6 +281,26 @@ class Scenario:
             raise ValueError("Scenario.du_max: every entry must be >= 0")
         set_("du_max", du)
         set_("seed", _positive("seed", self.seed, integer=True, strict=False))
+        if self.delay_constant > self.delay_max:
+            raise ValueError(f"Scenario.delay_constant: {self.delay_constant} exceeds delay_max = "
+                             f"{self.delay_max} (the constant delay must lie within the bound)")
+        for name in SIZE_LIMITS:
+            _check_size(name, getattr(self, name))
+        if not isinstance(self.allow_outside_state_box, (bool, np.bool_)):
+            raise ValueError(f"Scenario.allow_outside_state_box: expected true or false, got "
+                             f"{_short(self.allow_outside_state_box)}")
+        set_("allow_outside_state_box", bool(self.allow_outside_state_box))
+        if not self.allow_outside_state_box:
+            for name in ("x0", "x_ref"):
+                v = getattr(self, name)
+                out = [i for i in range(NX) if not self.x_min[i] <= v[i] <= self.x_max[i]]
+                if out:
+                    i = out[0]
+                    raise ValueError(
+                        f"Scenario.{name}: entry {i} ({STATE_NAMES[i]}) = {v[i]:g} is outside the "
+                        f"state box [{self.x_min[i]:g}, {self.x_max[i]:g}] ({len(out)} of {NX} "
+                        f"entries outside); widen x_min/x_max, or set allow_outside_state_box = "
+                        f"true to accept it (recorded in the output)")
 
     # --- convenience views (numpy copies; the scenario itself stays immutable) ---
     @property
@@ -248,6 +333,8 @@ class Scenario:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "Scenario":
+        if not isinstance(data, dict):
+            raise ValueError(f"Scenario: expected a table of fields, got {type(data).__name__}")
         unknown = set(data) - {f.name for f in fields(cls)}
         if unknown:
             raise ValueError(f"Scenario has no field(s) {sorted(unknown)}")
@@ -268,8 +355,24 @@ class Scenario:
 
     @classmethod
     def from_toml(cls, path: str | Path) -> "Scenario":
+        return cls.from_dict(read_toml(path, "scenario file"))
+
+
+def read_toml(path: str | Path, what: str = "TOML file") -> dict[str, Any]:
+    """A TOML file as a dict; unreadable, non-UTF-8 or malformed files are a ``ValueError``
+    that names the file."""
+    try:
         with open(path, "rb") as fh:
-            return cls.from_dict(tomllib.load(fh))
+            return tomllib.load(fh)
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{what} {str(path)!r}: not UTF-8 text (byte {exc.start}: "
+                         f"{exc.reason}); save it as UTF-8 TOML") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{what} {str(path)!r}: not valid TOML ({exc})") from None
+    except IsADirectoryError:
+        raise ValueError(f"{what} {str(path)!r}: is a directory, not a file") from None
+    except OSError as exc:
+        raise ValueError(f"{what} {str(path)!r}: cannot be read ({exc.strerror or exc})") from None
 
 
 def _toml_value(value: Any) -> str:

@@ -42,7 +42,7 @@ import numpy as np
 import pandas as pd
 
 from . import __version__
-from .scenario import Scenario
+from .scenario import KEY_STABLE_DEFAULTS, Scenario, read_toml
 
 Job = Callable[[Scenario, Mapping[str, Any]], Mapping[str, Any]]
 
@@ -89,7 +89,11 @@ class Config:
     @property
     def key(self) -> str:
         """Hash of the full configuration; independent of the label and of the code version."""
-        full = {"job": self.job, "scenario": self.resolved().to_dict(),
+        scen = self.resolved().to_dict()
+        for k, default in KEY_STABLE_DEFAULTS.items():  # fields newer than the stored keys
+            if scen.get(k) == default:
+                del scen[k]
+        full = {"job": self.job, "scenario": scen,
                 "options": dict(self.options), "seed": self.seed}
         return hashlib.sha256(_canonical(full).encode()).hexdigest()[:20]
 

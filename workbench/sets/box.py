@@ -20,6 +20,8 @@ class Box(ConvexSet):
         hi = np.atleast_1d(np.asarray(hi, dtype=float))
         if lo.shape != hi.shape or lo.ndim != 1:
             raise ValueError(f"Box: lo and hi must be vectors of one length, got {lo.shape}, {hi.shape}")
+        if lo.size == 0:
+            raise ValueError("Box: lo and hi are empty; a box needs dimension >= 1")
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
             raise ValueError("Box: lo and hi must be finite")
         if np.any(hi < lo):
@@ -32,6 +34,8 @@ class Box(ConvexSet):
     @classmethod
     def symmetric(cls, radius: np.ndarray, center: np.ndarray | None = None) -> "Box":
         """c ± r (r ≥ 0 per coordinate, or a scalar with ``center`` giving the dimension)."""
+        if center is None and np.size(radius) == 0:
+            raise ValueError("Box.symmetric: radius is empty; a box needs dimension >= 1")
         c = np.zeros(np.size(radius)) if center is None else np.asarray(center, float).reshape(-1)
         r = np.broadcast_to(np.asarray(radius, float), c.shape)
         if np.any(r < 0):
