@@ -110,14 +110,14 @@ def test_bad_specs_raise_a_clear_value_error(bad, match):
 
 def test_unimportable_job_and_bad_workers_fail_before_any_work(tmp_path):
     with pytest.raises(ValueError, match="cannot import"):
-        run_sweep({**SPEC, "job": "nowhere_module:f"}, tmp_path, progress=False)
+        run_sweep({**SPEC, "job": "nowhere_module:f"}, tmp_path, progress=False, allow_import=True)
     with pytest.raises(ValueError, match="workers"):
-        run_sweep(SPEC, tmp_path, workers=0, progress=False)
+        run_sweep(SPEC, tmp_path, workers=0, progress=False, allow_import=True)
     assert not finished_keys(tmp_path, "scalar")
 
 
 def test_rows_carry_configuration_version_and_respect_the_rpi_bound(tmp_path):
-    res = run_sweep(SPEC, tmp_path, progress=False)
+    res = run_sweep(SPEC, tmp_path, progress=False, allow_import=True)
     df = res.table
     assert res.ran == 18 and res.skipped == 0 and res.errors == 0
     assert len(df) == 18 and df["key"].is_unique
@@ -136,17 +136,17 @@ def test_rows_carry_configuration_version_and_respect_the_rpi_bound(tmp_path):
 
 
 def test_same_seeds_give_identical_rows_serial_processes_and_rerun(tmp_path):
-    a = run_sweep(SPEC, tmp_path / "a", progress=False).table
-    b = run_sweep(SPEC, tmp_path / "b", workers=2, progress=False).table
+    a = run_sweep(SPEC, tmp_path / "a", progress=False, allow_import=True).table
+    b = run_sweep(SPEC, tmp_path / "b", workers=2, progress=False, allow_import=True).table
     pd.testing.assert_frame_equal(_comparable(a), _comparable(b))
-    again = run_sweep(SPEC, tmp_path / "a", progress=False)
+    again = run_sweep(SPEC, tmp_path / "a", progress=False, allow_import=True)
     assert again.ran == 0 and again.skipped == 18
     pd.testing.assert_frame_equal(again.table, a)
 
 
 def test_a_failing_job_becomes_an_error_row_and_the_sweep_finishes(tmp_path):
     spec = {**SPEC, "points": [{"label": "ok"}, {"label": "bad", "options": {"fail": True}}]}
-    res = run_sweep(spec, tmp_path, progress=False)
+    res = run_sweep(spec, tmp_path, progress=False, allow_import=True)
     df = res.table
     assert len(df) == 36 and res.errors == 18
     bad = df[df["label"] == "bad"]
@@ -154,8 +154,8 @@ def test_a_failing_job_becomes_an_error_row_and_the_sweep_finishes(tmp_path):
     assert bad["error"].str.startswith("ValueError: requested failure").all()
     assert (df.loc[df["label"] == "ok", "status"] == "ok").all()
     # errors are deterministic, so a restart keeps them unless asked to retry
-    assert run_sweep(spec, tmp_path, progress=False).ran == 0
-    assert run_sweep(spec, tmp_path, progress=False, retry_errors=True).ran == 18
+    assert run_sweep(spec, tmp_path, progress=False, allow_import=True).ran == 0
+    assert run_sweep(spec, tmp_path, progress=False, retry_errors=True, allow_import=True).ran == 18
 
 
 @pytest.mark.parametrize("job, match", [("sweep_jobs:not_a_dict", "expected a dict"),
@@ -170,7 +170,7 @@ def test_killed_sweep_restarts_and_completes_with_one_row_per_configuration(tmp_
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), str(ROOT)]),
            "SWEEP_TEST_LOG": str(log), "SWEEP_TEST_CRASH_SEED": "2"}
     code = ("import sys; from workbench.sweep import run_sweep; "
-            f"run_sweep({SPEC!r}, sys.argv[1], progress=False)")
+            f"run_sweep({SPEC!r}, sys.argv[1], progress=False, allow_import=True)")
     proc = subprocess.run([sys.executable, "-c", code, str(tmp_path)], env=env, cwd=ROOT,
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 9, proc.stderr  # died abruptly inside the third job
@@ -179,7 +179,7 @@ def test_killed_sweep_restarts_and_completes_with_one_row_per_configuration(tmp_
     (tmp_path / "scalar" / "parts" / ".deadbeef.123.tmp").write_text('{"key": "deadb')
     os.environ["SWEEP_TEST_LOG"] = str(log)
     try:
-        res = run_sweep(SPEC, tmp_path, progress=False)
+        res = run_sweep(SPEC, tmp_path, progress=False, allow_import=True)
     finally:
         del os.environ["SWEEP_TEST_LOG"]
     assert res.skipped == 2 and res.ran == 16
@@ -190,21 +190,21 @@ def test_killed_sweep_restarts_and_completes_with_one_row_per_configuration(tmp_
     calls = log.read_text().splitlines()
     # each configuration ran once, except the one killed mid-job, which ran again
     assert len(calls) == 18 + 1 and calls.count(calls[2]) == 2
-    fresh = run_sweep(SPEC, tmp_path / "fresh", progress=False).table
+    fresh = run_sweep(SPEC, tmp_path / "fresh", progress=False, allow_import=True).table
     pd.testing.assert_frame_equal(_comparable(df), _comparable(fresh))
 
 
 def test_dask_local_cluster_gives_the_same_table_as_the_local_executor(tmp_path):
     distributed = pytest.importorskip("distributed")
-    local = run_sweep(SPEC, tmp_path / "local", progress=False).table
+    local = run_sweep(SPEC, tmp_path / "local", progress=False, allow_import=True).table
     with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
                                   dashboard_address=None) as cluster:
         remote = run_sweep(SPEC, tmp_path / "dask", scheduler=cluster.scheduler_address,
-                           progress=False).table
+                           progress=False, allow_import=True).table
     pd.testing.assert_frame_equal(_comparable(local), _comparable(remote))
 
 
 def test_an_unreachable_scheduler_is_a_clear_error(tmp_path):
     pytest.importorskip("distributed")
     with pytest.raises(ValueError, match="cannot connect"):
-        run_sweep(SPEC, tmp_path, scheduler="not-an-address://x", progress=False)
+        run_sweep(SPEC, tmp_path, scheduler="not-an-address://x", progress=False, allow_import=True)

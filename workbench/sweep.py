@@ -30,8 +30,10 @@ import json
 import math
 import os
 import re
+import signal
 import subprocess
-import tomllib
+import sys
+import threading
 from dataclasses import dataclass, field, fields
 from functools import lru_cache
 from itertools import product
@@ -42,6 +44,7 @@ import numpy as np
 import pandas as pd
 
 from . import __version__
+from .outputs import Interrupted, OutputError, RunStopped, atomic_write, atomic_write_text
 from .scenario import KEY_STABLE_DEFAULTS, Scenario, read_toml
 
 Job = Callable[[Scenario, Mapping[str, Any]], Mapping[str, Any]]
@@ -54,8 +57,37 @@ _SCENARIO_FIELDS = frozenset(f.name for f in fields(Scenario))
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 _JOB_RE = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
 
+#: Jobs a sweep may name without ``allow_import``: the study jobs (``register_job`` adds one).
+#: Anything else is an arbitrary import, refused unless asked for explicitly.
+REGISTERED_JOBS: set[str] = {
+    "workbench.studies.conservatism:job",
+    "workbench.studies.delay_bound:job",
+    "workbench.studies.monte_carlo:job",
+}
+
+
+def register_job(job: str | Callable) -> str:
+    """Accept ``job`` ('module:function' or the function) in sweeps without ``allow_import``."""
+    path = job if isinstance(job, str) else job_path(job)
+    REGISTERED_JOBS.add(path)
+    return path
+
 
 # --------------------------------------------------------------------------- configuration
+
+def _seed_range(seeds: Mapping[str, Any]) -> range:
+    extra = sorted(set(seeds) - {"start", "count"})
+    if extra:
+        raise ValueError(f"SweepSpec.seeds: unknown keys {extra} (allowed: start, count)")
+    if "count" not in seeds:
+        raise ValueError("SweepSpec.seeds.count: missing; write seeds = {start = 0, count = N}")
+    vals = {"start": seeds.get("start", 0), "count": seeds["count"]}
+    for k, v in vals.items():
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (1 if k == "count" else 0):
+            raise ValueError(f"SweepSpec.seeds.{k}: expected an integer >= "
+                             f"{1 if k == 'count' else 0}, got {v!r}")
+    return range(int(vals["start"]), int(vals["start"]) + int(vals["count"]))
+
 
 def _plain(value: Any) -> Any:
     """JSON-ready copy: tuples/arrays → lists, numpy scalars → Python scalars."""
@@ -149,7 +181,10 @@ class SweepSpec:
             set_("job", job_path(self.job))
         seeds = self.seeds
         if isinstance(seeds, Mapping):  # {start = 0, count = 500}
-            seeds = range(int(seeds.get("start", 0)), int(seeds.get("start", 0)) + int(seeds["count"]))
+            seeds = _seed_range(seeds)
+        if isinstance(seeds, (str, bytes)) or not isinstance(seeds, Iterable):
+            raise ValueError(f"SweepSpec.seeds: expected a list of integers or {{start, count}}, "
+                             f"got {seeds!r}")
         seeds = tuple(seeds)
         if not seeds or any(isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0
                             for s in seeds):
@@ -180,6 +215,16 @@ class SweepSpec:
     # --- construction from data ---
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> "SweepSpec":
+        if not isinstance(data, Mapping):
+            raise ValueError(f"SweepSpec: expected a table of fields, got {type(data).__name__}")
+        for k in ("scenario", "grid", "options", "option_grid"):
+            if k in data and not isinstance(data[k], Mapping):
+                raise ValueError(f"SweepSpec.{k}: expected a table, got {data[k]!r}")
+        if "points" in data and (isinstance(data["points"], (str, bytes, Mapping))
+                                 or not isinstance(data["points"], Iterable)
+                                 or not all(isinstance(p, Mapping) for p in data["points"])):
+            raise ValueError("SweepSpec.points: expected a list of tables "
+                             "({label, scenario, options})")
         unknown = set(data) - {f.name for f in fields(cls)}
         if unknown:
             raise ValueError(f"SweepSpec has no field(s) {sorted(unknown)}")
@@ -190,8 +235,7 @@ class SweepSpec:
 
     @classmethod
     def from_toml(cls, path: str | Path) -> "SweepSpec":
-        with open(path, "rb") as fh:
-            return cls.from_dict(tomllib.load(fh))
+        return cls.from_dict(read_toml(path, "sweep file"))
 
     def to_dict(self) -> dict[str, Any]:
         return _plain({f.name: getattr(self, f.name) for f in fields(self)})
@@ -313,20 +357,60 @@ def sweep_dir(out_dir: str | Path, name: str) -> Path:
     return Path(out_dir) / name
 
 
-def _write_part(parts: Path, row: Mapping[str, Any]) -> None:
-    """Atomic: a killed writer leaves at most a '.tmp' file, which readers ignore."""
-    final = parts / f"{row['key']}.json"
-    tmp = parts / f".{row['key']}.{os.getpid()}.tmp"
+def _write_json(tmp: Path, row: Mapping[str, Any]) -> None:
     with open(tmp, "w") as fh:
         json.dump(row, fh, allow_nan=True)
         fh.flush()
         os.fsync(fh.fileno())
-    os.replace(tmp, final)
+
+
+def _write_part(parts: Path, row: Mapping[str, Any]) -> None:
+    """Atomic (unique temporary name, then ``os.replace``): a killed writer leaves at most a
+    '.tmp' file, which readers ignore; a failed write (disk full) leaves nothing."""
+    atomic_write(parts / f"{row['key']}.json", lambda tmp: _write_json(tmp, row))
+
+
+def _load_part(path: Path) -> dict | None:
+    """The row stored in ``path``, or None when it is empty, corrupt or not this key's row."""
+    try:
+        with open(path) as fh:
+            row = json.load(fh)
+    except (OSError, ValueError):
+        return None
+    return row if isinstance(row, dict) and row.get("key") == path.stem else None
+
+
+def _set_aside(path: Path, reason: str) -> None:
+    """Rename a corrupt part out of the way (kept for inspection) and say so on stderr."""
+    n, target = 0, path.with_name(path.name + ".corrupt")
+    while target.exists():
+        n += 1
+        target = path.with_name(f"{path.name}.corrupt{n}")
+    try:
+        os.replace(path, target)
+        kept = f"set aside as {target.name}"
+    except OSError:
+        kept = "could not be set aside"
+    print(f"# sweep: {path} is {reason}; {kept}; its configuration runs again", file=sys.stderr)
+
+
+def _valid_parts(parts: Path) -> dict[str, dict]:
+    """key -> row of every readable part; empty or corrupt ones are set aside (named on stderr)."""
+    out: dict[str, dict] = {}
+    if not parts.is_dir():
+        return out
+    for p in sorted(parts.glob("*.json")):
+        row = _load_part(p)
+        if row is None:
+            _set_aside(p, "empty or corrupt" if p.exists() else "missing")
+        else:
+            out[p.stem] = row
+    return out
 
 
 def finished_keys(out_dir: str | Path, name: str) -> set[str]:
-    parts = sweep_dir(out_dir, name) / "parts"
-    return {p.stem for p in parts.glob("*.json")} if parts.is_dir() else set()
+    """Keys of the rows on disk (corrupt parts are set aside and do not count)."""
+    return set(_valid_parts(sweep_dir(out_dir, name) / "parts"))
 
 
 def _read_parts(parts: Path, keys: Sequence[str]) -> list[dict]:
@@ -334,8 +418,11 @@ def _read_parts(parts: Path, keys: Sequence[str]) -> list[dict]:
     for k in keys:
         p = parts / f"{k}.json"
         if p.exists():
-            with open(p) as fh:
-                rows.append(json.load(fh))
+            row = _load_part(p)
+            if row is None:
+                _set_aside(p, "empty or corrupt")
+            else:
+                rows.append(row)
     return rows
 
 
@@ -365,10 +452,9 @@ def _consolidate(rows: list[dict], where: Path) -> pd.DataFrame:
     conf = [c for c in df.columns if c.startswith((SCENARIO_PREFIX, OPTION_PREFIX))]
     metrics = [c for c in df.columns if c not in front and c not in conf]
     df = df[front[:5] + metrics + front[5:] + conf].reset_index(drop=True)
-    tmp = where / ".table.parquet.tmp"
-    df.to_parquet(tmp, index=False)
-    os.replace(tmp, where / "table.parquet")
-    df.to_csv(where / "table.csv", index=False)
+    # unique temporary names: two runs consolidating the same directory cannot collide
+    atomic_write(where / "table.parquet", lambda tmp: df.to_parquet(tmp, index=False))
+    atomic_write(where / "table.csv", lambda tmp: df.to_csv(tmp, index=False))
     return df
 
 
@@ -390,6 +476,43 @@ class SweepResult:
         return int((self.table["status"] != "ok").sum())
 
 
+#: Seconds between a worker's checks that the process which started it is still alive.
+WATCHDOG_PERIOD = 0.5
+
+
+def _worker_init(parent_pid: int) -> None:
+    """In each local worker process: leave Ctrl-C to the parent (which stops the sweep and says
+    what was kept), and exit as soon as the parent dies, even by SIGKILL: PR_SET_PDEATHSIG on
+    Linux, and a watchdog thread polling ``os.getppid()`` everywhere."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux") and os.getppid() == parent_pid:
+        try:
+            import ctypes
+
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG = 1
+        except (OSError, AttributeError):  # pragma: no cover
+            pass
+    started_by = os.getppid()
+
+    def watch() -> None:
+        while True:
+            if os.getppid() != started_by:  # re-parented: the parent is gone
+                os._exit(70)
+            threading.Event().wait(WATCHDOG_PERIOD)
+
+    threading.Thread(target=watch, name="workbench-parent-watchdog", daemon=True).start()
+
+
+def _kill_pool(ex: cf.ProcessPoolExecutor) -> None:
+    """Stop at once (Ctrl-C): cancel what is queued, terminate running workers."""
+    for proc in list(getattr(ex, "_processes", {}).values()):
+        try:
+            proc.terminate()
+        except (OSError, ValueError):  # pragma: no cover
+            pass
+    ex.shutdown(wait=False, cancel_futures=True)
+
+
 def _make_executor(workers: int, scheduler: Any) -> tuple[cf.Executor | None, Callable[[], None]]:
     if scheduler is not None:
         try:
@@ -409,19 +532,25 @@ def _make_executor(workers: int, scheduler: Any) -> tuple[cf.Executor | None, Ca
         return ex, (lambda: None) if client is scheduler else client.close
     if workers <= 1:
         return None, lambda: None
-    ex = cf.ProcessPoolExecutor(max_workers=workers)
+    ex = cf.ProcessPoolExecutor(max_workers=workers, initializer=_worker_init,
+                                initargs=(os.getpid(),))
     return ex, lambda: ex.shutdown(wait=True, cancel_futures=True)
 
 
 def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out_dir: str | Path = "results", *,
               workers: int = 1, scheduler: Any = None, progress: bool = True,
-              retry_errors: bool = False) -> SweepResult:
+              retry_errors: bool = False, allow_import: bool = False) -> SweepResult:
     """Run every configuration not already on disk, then write the consolidated table.
 
     ``workers=1`` runs in this process; ``workers>1`` uses local processes; ``scheduler`` (a
     Dask address such as ``tcp://host:8786``, or a ``distributed.Client``) uses that cluster,
     whose workers must be able to import the job. ``retry_errors`` re-runs rows that
-    previously ended with ``status='error'``.
+    previously ended with ``status='error'``. Only the registered study jobs
+    (``REGISTERED_JOBS``) run by default; any other job is an arbitrary import and needs
+    ``allow_import=True``, and the run records it (``spec.json`` → ``imported_job``, stderr).
+
+    Ctrl-C raises ``Interrupted`` and a failed write (disk full) ``OutputError``; a broken
+    executor ``RunStopped``. Each message says how many rows are kept; rerunning resumes.
     """
     if isinstance(spec, (str, Path)):
         spec = SweepSpec.from_toml(spec)
@@ -429,15 +558,25 @@ def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out_dir: str | P
         spec = SweepSpec.from_dict(spec)
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
         raise ValueError(f"workers: expected an integer >= 1, got {workers!r}")
+    imported = spec.job not in REGISTERED_JOBS
+    if imported and not allow_import:
+        raise ValueError(f"SweepSpec.job: {spec.job!r} is not a registered study job "
+                         f"({sorted(REGISTERED_JOBS)}); importing and running any other "
+                         f"function needs an explicit --allow-import (allow_import=True)")
     configs = spec.configurations()
     resolve_job(spec.job)  # fail before any work if the job cannot be imported
     where = sweep_dir(out_dir, spec.name)
     parts = where / "parts"
     parts.mkdir(parents=True, exist_ok=True)
-    (where / "spec.json").write_text(json.dumps(spec.to_dict(), indent=2, sort_keys=True))
+    record = spec.to_dict()
+    if imported:
+        record["imported_job"] = spec.job
+        print(f"# sweep {spec.name!r}: imported job {spec.job!r} (allowed explicitly)",
+              file=sys.stderr)
+    atomic_write_text(where / "spec.json", json.dumps(record, indent=2, sort_keys=True))
 
     keys = [c.key for c in configs]
-    done = finished_keys(out_dir, spec.name)
+    done = set(_valid_parts(parts))
     if retry_errors:
         done -= {r["key"] for r in _read_parts(parts, sorted(done & set(keys)))
                  if r.get("status") != "ok"}
@@ -448,6 +587,10 @@ def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out_dir: str | P
 
     bar = tqdm(total=len(configs), initial=len(configs) - len(todo), desc=spec.name,
                unit="run", disable=not progress, leave=False)
+    def kept() -> str:
+        n = len(set(keys) & set(_valid_parts(parts)))
+        return f"{n} of {len(keys)} rows kept in {parts}"
+
     executor, close = _make_executor(int(workers), scheduler) if todo else (None, lambda: None)
     try:
         if executor is None:
@@ -460,18 +603,32 @@ def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out_dir: str | P
                 try:
                     row = fut.result()
                 except Exception as exc:  # the executor broke, not the job: keep rows, stop
-                    raise RuntimeError(f"sweep {spec.name!r} stopped by its executor "
-                                       f"({type(exc).__name__}: {exc}); finished rows are kept "
-                                       f"in {parts}, run again to resume") from exc
+                    raise RunStopped(f"sweep {spec.name!r} stopped by its executor "
+                                     f"({type(exc).__name__}: {exc}); {kept()}; "
+                                     f"rerun to resume") from exc
                 _write_part(parts, row)
                 bar.update()
+    except KeyboardInterrupt:
+        if isinstance(executor, cf.ProcessPoolExecutor):
+            _kill_pool(executor)
+            close = lambda: None  # noqa: E731  (already stopped)
+        raise Interrupted(f"interrupted; {kept()}; rerun to resume") from None
+    except OSError as exc:
+        raise OutputError(f"sweep {spec.name!r}: cannot write a row ({exc.strerror or exc}); "
+                          f"{kept()}; rerun to resume", exc.errno) from None
     finally:
         bar.close()
         close()
     rows = _read_parts(parts, keys)
-    if len(rows) != len(keys):  # pragma: no cover  (a part vanished under us)
-        raise RuntimeError(f"sweep {spec.name!r}: {len(keys) - len(rows)} rows missing in {parts}")
-    table = _consolidate(rows, where)
+    if len(rows) != len(keys):  # a part vanished or was corrupted under us
+        raise RunStopped(f"sweep {spec.name!r}: {len(keys) - len(rows)} rows missing in {parts}; "
+                         f"rerun to compute them")
+    try:
+        table = _consolidate(rows, where)
+    except OSError as exc:
+        raise OutputError(f"sweep {spec.name!r}: cannot write the table in {where} "
+                          f"({exc.strerror or exc}); every row is kept in {parts}; rerun to "
+                          f"write it", exc.errno) from None
     return SweepResult(table=table, path=where / "table.parquet", ran=len(todo),
                        skipped=len(configs) - len(todo))
 
@@ -483,7 +640,7 @@ def metric_columns(table: pd.DataFrame) -> list[str]:
 
 
 __all__ = [
-    "Config", "Job", "SweepResult", "SweepSpec", "code_version", "config_columns",
-    "finished_keys", "job_path", "load_table", "metric_columns", "resolve_job", "run_config",
-    "run_sweep", "sweep_dir",
+    "Config", "Job", "REGISTERED_JOBS", "SweepResult", "SweepSpec", "code_version",
+    "config_columns", "finished_keys", "job_path", "load_table", "metric_columns",
+    "register_job", "resolve_job", "run_config", "run_sweep", "sweep_dir",
 ]
