@@ -37,7 +37,18 @@ def _scenario(args: argparse.Namespace):
         raise ValueError(f"--scenario: no such file {str(path)!r}")
     base = Scenario.from_toml(path) if path else Scenario()
     overrides = _parse_set(getattr(args, "set", None))
-    return base.replace(**overrides) if overrides else base
+    scenario = base.replace(**overrides) if overrides else base
+    if scenario.allow_outside_state_box:
+        print("# note: allow_outside_state_box = true: x0 / x_ref outside the state box are "
+              "accepted (recorded in the scenario)", file=sys.stderr)
+    return scenario
+
+
+def _out(args: argparse.Namespace) -> Path:
+    """``--out``, checked writable before any computing (a one-line error otherwise)."""
+    from .outputs import check_out_dir
+
+    return check_out_dir(args.out)
 
 
 def _add_common(p: argparse.ArgumentParser, *, table: bool = True) -> None:
@@ -75,28 +86,52 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     # owned by the reproduce module (issue 4)
     from .reproduce import reproduce
 
-    return int(reproduce(_scenario(args), out_dir=args.out, fmt=args.format) or 0)
+    scenario = _scenario(args)
+    return int(reproduce(scenario, out_dir=_out(args), fmt=args.format) or 0)
 
 
 def cmd_study(args: argparse.Namespace) -> int:
     # owned by the studies package (issue 5)
-    from .studies import run_study
+    from .studies import get_study, run_study
 
     base = _scenario(args) if (args.scenario or args.set) else None
+    if not args.name.endswith(".toml"):
+        get_study(args.name)  # an unknown name fails before anything is written
+    if args.workers < 1:
+        raise ValueError(f"--workers: expected an integer >= 1, got {args.workers}")
     return int(run_study(args.name, quick=args.quick, workers=args.workers,
-                         scheduler=args.scheduler, out_dir=args.out, fmt=args.format,
-                         scenario=base) or 0)
+                         scheduler=args.scheduler, out_dir=_out(args), fmt=args.format,
+                         scenario=base, allow_import=args.allow_import) or 0)
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
     # owned by the bench module (issue 6)
-    from .bench import run_benchmarks
+    import inspect
 
-    return int(run_benchmarks(quick=args.quick, out_dir=args.out, fmt=args.format) or 0)
+    from .bench import run_benchmarks
+    from .scenario import Scenario
+
+    scenario = _scenario(args)  # parsed and validated like every other command
+    kwargs = {}
+    if "scenario" in inspect.signature(run_benchmarks).parameters:
+        kwargs["scenario"] = scenario
+    elif scenario != Scenario():
+        changed = sorted(k for k, v in scenario.to_dict().items() if v != Scenario().to_dict()[k])
+        raise ValueError(f"--scenario/--set: the benchmarks measure the default scenario only; "
+                         f"{changed} would be ignored (remove them)")
+    return int(run_benchmarks(quick=args.quick, out_dir=_out(args), fmt=args.format,
+                              **kwargs) or 0)
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line (``workbench study: error: ...``), exit code 2."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="workbench", description=__doc__)
+    parser = _Parser(prog="workbench", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("scenario", help="print the effective scenario as TOML (a template for --scenario)")
     _add_common(p, table=False)
@@ -123,6 +158,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=1, help="local worker processes")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:port)")
     p.add_argument("--out", type=Path, default=Path("results"), help="result directory")
+    p.add_argument("--allow-import", action="store_true",
+                   help="let a sweep file's job import a function other than the study jobs")
     p.set_defaults(func=cmd_study)
 
     p = sub.add_parser("bench", help="benchmarks: solve times, scaling, certificates, throughput")
@@ -136,6 +173,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    from .outputs import Interrupted, OutputError, RunStopped
+
     try:
         return int(args.func(args) or 0)
     except ValueError as exc:  # bad input: one line naming the parameter, no traceback
@@ -144,6 +183,17 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # output piped into head & co.
         sys.stderr.close()
         return 0
+    except KeyboardInterrupt as exc:  # Ctrl-C: one line saying what was kept
+        msg = str(exc) if isinstance(exc, Interrupted) else "interrupted; rerun to start again"
+        print(f"workbench {args.command}: {msg}", file=sys.stderr)
+        return 130
+    except (OutputError, RunStopped) as exc:  # stopped mid-run: what was kept, what was not
+        print(f"workbench {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    except OSError as exc:  # e.g. disk full while writing results
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"workbench {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

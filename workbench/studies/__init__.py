@@ -34,9 +34,12 @@ def get_study(name: str) -> Study:
 
 def run_study(name: str, quick: bool = False, workers: int = 1, scheduler: str | None = None,
               out_dir: str | Path = "results", fmt: str = "table", *, progress: bool = True,
-              scenario=None) -> int:
+              scenario=None, allow_import: bool = False) -> int:
     """Run a study (or a sweep TOML), print its summary in ``fmt``; exit code 0, or 1 when a
-    claim the study checks fails (e.g. a verified certificate was left).
+    claim the study checks fails (e.g. a verified certificate was left) or any row ended in
+    an error (the count is printed on stderr).
+
+    ``allow_import``: a sweep file may name a job other than the registered study jobs.
 
     ``scenario``: a base ``Scenario`` (``--scenario`` / ``--set``); its non-default fields apply
     to every run except those the study sets itself, which are named on stderr.
@@ -51,11 +54,12 @@ def run_study(name: str, quick: bool = False, workers: int = 1, scheduler: str |
         if scenario_overrides(scenario):
             raise ValueError("--scenario/--set: a sweep file states its own scenario overrides; "
                              "put them in its [scenario] table")
-        res = run_sweep(name, out_dir, workers=workers, scheduler=scheduler, progress=progress)
+        res = run_sweep(name, out_dir, workers=workers, scheduler=scheduler, progress=progress,
+                        allow_import=allow_import)
         print(render(res.table, fmt))
         print(f"# {len(res.table)} rows ({res.ran} run, {res.skipped} already done, "
               f"{res.errors} errors) -> {res.path}", file=sys.stderr)
-        return 0
+        return _report_errors(res.table)
     study = get_study(name)
     own = study.spec(quick)
     sets_itself = set(own.scenario) | set(own.grid) | {k for p in own.points for k in p["scenario"]}
@@ -74,7 +78,18 @@ def run_study(name: str, quick: bool = False, workers: int = 1, scheduler: str |
         print(f"# figure: {p}", file=sys.stderr)
     for f in res.failures:
         print(f"# CHECK FAILED: {f}", file=sys.stderr)
-    return 1 if res.failures else 0
+    return max(1 if res.failures else 0, _report_errors(res.table))
+
+
+def _report_errors(table) -> int:
+    """1 (and one line saying how many, with the first message) when any row errored, else 0."""
+    bad = table[table["status"] != "ok"]
+    if not len(bad):
+        return 0
+    first = str(bad["error"].iloc[0]).splitlines()[0][:200] if "error" in bad else ""
+    print(f"# ERRORS: {len(bad)} of {len(table)} rows ended in an error (first: {first}); "
+          f"see the 'error' column", file=sys.stderr)
+    return 1
 
 
 __all__ = ["MODULES", "Study", "StudyResult", "execute", "get_study", "load_or_run", "run_study",

@@ -16,6 +16,7 @@ from typing import Any, Callable
 
 import pandas as pd
 
+from ..outputs import OutputError, atomic_write
 from ..scenario import Scenario
 from ..sweep import SweepResult, SweepSpec, run_sweep
 
@@ -93,13 +94,22 @@ def execute(study: Study, *, quick: bool = False, workers: int = 1, scheduler: A
     res = run_sweep(spec, out_dir, workers=workers, scheduler=scheduler, progress=progress)
     summary = study.summarise(res.table)
     where = res.path.parent
-    summary.to_csv(where / "summary.csv", index=False)
     tables = {name: fn(res.table) for name, fn in study.tables.items()}
-    for name, df in tables.items():
-        df.to_csv(where / f"{name}.csv", index=False)
+    try:
+        for fname, df in {"summary": summary, **tables}.items():
+            atomic_write(where / f"{fname}.csv", lambda tmp, df=df: df.to_csv(tmp, index=False))
+    except OSError as exc:
+        raise OutputError(f"study {study.name!r}: cannot write {fname}.csv in {where} "
+                          f"({exc.strerror or exc}); every row is kept in {where / 'parts'}; "
+                          f"rerun to write the tables", exc.errno) from None
     paths: list[Path] = []
     if figures and study.figures is not None:
-        paths = list(study.figures(res.table, summary, where))
+        try:
+            paths = list(study.figures(res.table, summary, where))
+        except OSError as exc:
+            raise OutputError(f"study {study.name!r}: cannot write its figures in {where} "
+                              f"({exc.strerror or exc}); the rows and tables are kept; rerun "
+                              f"to draw them", exc.errno) from None
     failures = tuple(study.check(res.table, summary)) if study.check else ()
     return StudyResult(name=study.name, sweep=res, summary=summary, figures=tuple(paths),
                        failures=failures, tables=tables)

@@ -18,6 +18,7 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
+from ..outputs import atomic_write
 from ..scenario import Scenario
 
 #: Metrics that are wall-clock measurements: kept out of sweep rows (rows must be reproducible).
@@ -60,7 +61,8 @@ def save(fig, where: Path, stem: str) -> list[Path]:
     paths = []
     for ext in ("png", "pdf"):
         p = Path(where) / f"{stem}.{ext}"
-        fig.savefig(p, dpi=130, bbox_inches="tight")
+        atomic_write(p, lambda tmp, ext=ext: fig.savefig(tmp, format=ext, dpi=130,
+                                                         bbox_inches="tight"))
         paths.append(p)
     return paths
 
