@@ -37,3 +37,11 @@ def not_a_dict(scenario, options):
 
 def array_metric(scenario, options):
     return {"x": np.zeros(3)}
+
+
+def sleepy(scenario, options):
+    """Slow on purpose (kill, Ctrl-C and concurrency tests): sleeps ``options['sleep']`` s."""
+    import time
+
+    time.sleep(float(options.get("sleep", 0.3)))
+    return {"value": scenario.seed}

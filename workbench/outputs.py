@@ -55,12 +55,14 @@ def check_out_dir(path: str | Path, what: str = "--out") -> Path:
         ancestor = ancestor.parent
     if ancestor.exists() and not ancestor.is_dir():
         raise ValueError(f"{label}: {str(ancestor)!r} is a file, not a directory")
+    # a directory without any write bit is read-only, honoured even for root (who could
+    # otherwise write into it regardless): the nearest existing one, or the target itself
+    for d in (ancestor, p) if ancestor != p else (p,):
+        if d.is_dir() and not d.stat().st_mode & (stat.S_IWUSR | stat.S_IWGRP | stat.S_IWOTH):
+            raise ValueError(f"{label}: cannot write there ({str(d)!r} is read-only, mode "
+                             f"{stat.filemode(d.stat().st_mode)})")
     try:
         p.mkdir(parents=True, exist_ok=True)
-        mode = p.stat().st_mode
-        if not mode & (stat.S_IWUSR | stat.S_IWGRP | stat.S_IWOTH):
-            # honoured even for root, who could otherwise write into it regardless
-            raise PermissionError(13, f"the directory is read-only (mode {stat.filemode(mode)})")
         fd, probe = tempfile.mkstemp(dir=p, prefix=".write-probe-")
         os.close(fd)
         os.unlink(probe)

@@ -117,7 +117,10 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
         except Exception as exc:  # noqa: BLE001 - one failing part must not hide the others
             failures.append(name)
             tables[f"{name} (unavailable)"] = _unavailable(name, exc)
-            if not isinstance(exc, ImportError):
+            if isinstance(exc, OSError):  # e.g. disk full: one line, not a traceback
+                print(f"# reproduce: {name} failed: {exc.filename or out_dir}: "
+                      f"{exc.strerror or exc}", file=sys.stderr)
+            elif not isinstance(exc, ImportError):
                 traceback.print_exc(file=sys.stderr)
             return None
         finally:
@@ -184,11 +187,32 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
         {"item": "elapsed (s)", "value": f"{elapsed:.1f}"},
         {"item": "failed parts", "value": ", ".join(failures) or "none"},
     ])
+    if scenario.allow_outside_state_box:
+        tables["Run"].loc[len(tables["Run"])] = {
+            "item": "override", "value": "allow_outside_state_box = true (x0 / x_ref outside "
+                                         "the state box accepted)"}
+    _print(tables, fmt, stream)  # first: the results reach stdout even if the disk is full
+    unwritten = _write_tables(tables, out_dir)
+    if unwritten:
+        print(f"# reproduce: {len(unwritten)} of {len(tables)} tables NOT written to {out_dir} "
+              f"({unwritten[0]}); the others are complete", file=sys.stderr)
+    return 1 if failures or unwritten else 0
+
+
+def _write_tables(tables: dict[str, pd.DataFrame], out_dir: Path) -> list[str]:
+    """Each table as ``<slug>.csv``, atomically (never an empty or torn file); the failures,
+    one line each (path: reason)."""
+    from .outputs import atomic_write, write_failure
+
+    failed = []
     for title, df in tables.items():
         slug = "".join(ch if ch.isalnum() else "_" for ch in title.lower()).strip("_")[:60]
-        df.to_csv(out_dir / f"{slug}.csv", index=False)
-    _print(tables, fmt, stream)
-    return 1 if failures else 0
+        path = out_dir / f"{slug}.csv"
+        try:
+            atomic_write(path, lambda tmp, df=df: df.to_csv(tmp, index=False))
+        except OSError as exc:
+            failed.append(write_failure(path, exc))
+    return failed
 
 
 def _print(tables: dict[str, pd.DataFrame], fmt: str, stream) -> None:

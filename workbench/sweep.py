@@ -585,13 +585,13 @@ def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out_dir: str | P
 
     from tqdm.auto import tqdm
 
-    bar = tqdm(total=len(configs), initial=len(configs) - len(todo), desc=spec.name,
-               unit="run", disable=not progress, leave=False)
     def kept() -> str:
         n = len(set(keys) & set(_valid_parts(parts)))
         return f"{n} of {len(keys)} rows kept in {parts}"
 
     executor, close = _make_executor(int(workers), scheduler) if todo else (None, lambda: None)
+    bar = tqdm(total=len(configs), initial=len(configs) - len(todo), desc=spec.name,
+               unit="run", disable=not progress, leave=False)
     try:
         if executor is None:
             for c in todo:
