@@ -213,7 +213,8 @@ def test_a_sweep_toml_runs_through_run_study(tmp_path, capsys):
     spec = tmp_path / "s.toml"
     spec.write_text('name = "t"\njob = "sweep_jobs:scalar_loop"\nseeds = [0, 1]\n'
                     '[options]\na = 0.5\n')
-    assert run_study(str(spec), out_dir=tmp_path, fmt="csv", progress=False) == 0
+    assert run_study(str(spec), out_dir=tmp_path, fmt="csv", progress=False,
+                     allow_import=True) == 0
     out = capsys.readouterr().out
     lines = [ln for ln in out.splitlines() if ln]
     assert len(lines) == 3 and "peak" in lines[0]  # header + one row per seed
