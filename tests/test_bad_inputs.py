@@ -18,6 +18,7 @@ import subprocess
 import sys
 import threading
 import time
+import types
 from pathlib import Path
 
 import numpy as np
@@ -353,7 +354,8 @@ def _light_reproduce(monkeypatch) -> pd.DataFrame:
     monkeypatch.setattr(report, "table1", lambda s: df)
     monkeypatch.setattr(reproduce, "select_tube_certificate", lambda s: (None, None, df))
     monkeypatch.setattr(cases, "paper_cases", lambda s, t: [])
-    monkeypatch.setattr(cases, "run_cases", lambda s, c: {"case": object()})
+    fake_run = types.SimpleNamespace(metrics={"failed_solves": 0})  # stands in for a SimResult
+    monkeypatch.setattr(cases, "run_cases", lambda s, c: {"case": fake_run})
     for fn in ("table3", "text_claims", "summary_table", "ablation", "relinearization_table"):
         monkeypatch.setattr(cases, fn, lambda *a, **k: df)
     return df

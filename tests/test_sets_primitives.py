@@ -190,3 +190,58 @@ def test_projection_and_outline_for_plots():
     assert np.all(outer.contains(Z.outline(32), tol=1e-9))
     with pytest.raises(ValueError, match="2-D"):
         E.outline()
+
+
+# ---------------------------------------------------------------- containment, ⊖, sampling, plot
+def test_exact_containment_between_sets():
+    from workbench.sets import Box, Ellipsoid, HPolytope, Zonotope
+
+    B = Box.symmetric([1.0, 2.0])
+    E_in = Ellipsoid(Q=np.diag([1.0, 4.0]))           # touches the box's facets
+    assert B.contains_set(E_in) and not B.contains_set(E_in.scaled(1.01))
+    Z = Zonotope(G=[[0.5, 0.5], [1.0, -1.0]])
+    assert B.contains_set(Z) and not Box.symmetric([0.9, 2.0]).contains_set(Z)
+    E = Ellipsoid(Q=np.diag([2.0, 8.0]))              # circumscribes the box exactly (corner gauge 1)
+    assert E.contains_set(B) and not E.scaled(0.999).contains_set(B)
+    assert E.contains_set(E_in) and not E_in.contains_set(E)
+    H = HPolytope.from_box(-np.ones(2), np.ones(2))
+    assert H.contains_set(Ellipsoid(Q=np.eye(2))) and not H.contains_set(Ellipsoid(Q=1.1 * np.eye(2)))
+    with pytest.raises(NotImplementedError, match="no exact test"):
+        Z.contains_set(B)
+
+
+def test_pontryagin_difference_of_a_box_by_support_functions():
+    from workbench.sets import Box, Ellipsoid
+
+    B = Box.symmetric([3.0, 2.0], center=[1.0, 0.0])
+    D = B.pontryagin_difference(Ellipsoid(Q=np.diag([1.0, 0.25])))
+    assert np.allclose(D.lo, [-1.0, -1.5]) and np.allclose(D.hi, [3.0, 1.5])
+    # x ⊕ E ⊆ B for every corner x of B ⊖ E
+    E = Ellipsoid(Q=np.diag([1.0, 0.25]))
+    assert all(B.contains_set(E.translate(v)) for v in D.vertices())
+    with pytest.raises(ValueError, match="empty in coordinate 1"):
+        B.pontryagin_difference(Box.symmetric([1.0, 2.5]))
+
+
+def test_samples_lie_in_the_set_and_are_uniform_where_promised():
+    from workbench.sets import Box, Ellipsoid, Zonotope
+
+    rng = np.random.default_rng(0)
+    for S in (Box.symmetric([1.0, 2.0]), Ellipsoid(Q=np.diag([1.0, 4.0]), c=[1.0, 0.0]),
+              Zonotope(G=[[1.0, 0.3, 0.0], [0.0, 1.0, 0.5]])):
+        X = S.sample(2000, rng)
+        assert X.shape == (2000, 2) and np.all(S.contains(X, tol=1e-9))
+    # uniform in the unit disc: P(‖x‖ ≤ 1/2) = 1/4
+    X = Ellipsoid(Q=np.eye(2)).sample(20000, 1)
+    assert np.mean(np.linalg.norm(X, axis=1) <= 0.5) == pytest.approx(0.25, abs=0.015)
+
+
+def test_plot_draws_the_projection():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from workbench.sets import Box
+
+    ax = Box.symmetric([1.0, 2.0, 3.0]).plot(coords=(0, 2))
+    xy = ax.patches[0].get_xy()
+    assert np.allclose(xy[:, 0].max(), 1.0) and np.allclose(xy[:, 1].max(), 3.0)

@@ -142,7 +142,7 @@ def tube_mpc(design: TubeDesign, *, N: int, x_ref=None, solver: str = "CLARABEL"
 
 
 class LinearPlant:
-    """x⁺ = A x + B u + w with w drawn uniformly from the box hull of W (seeded); ``step`` protocol."""
+    """x⁺ = A x + B u + w, w ∈ W drawn from its own seeded stream (``mode``: 'uniform' or 'extreme')."""
 
     def __init__(self, A, B, W: ConvexSet | None = None, *, seed: int = 0, mode: str = "uniform"):
         self.A, self.B = np.asarray(A, float), np.asarray(B, float)
@@ -150,11 +150,12 @@ class LinearPlant:
         self.rng = np.random.default_rng(seed)
 
     def disturbance(self) -> np.ndarray:
+        """A point of W: uniform ('uniform'), or a support point in a random direction ('extreme')."""
         if self.W is None:
             return np.zeros(self.A.shape[0])
-        from .simulate import sample_set
-
-        return sample_set(self.W, self.rng, self.mode)
+        if self.mode == "extreme":
+            return self.W.support_point(self.rng.standard_normal(self.W.dim))
+        return self.W.sample(1, self.rng)[0]
 
     def step(self, x: np.ndarray, u: np.ndarray, Ts: float = 1.0) -> np.ndarray:
         return self.A @ x + self.B @ u + self.disturbance()
@@ -178,7 +179,7 @@ class ClosedLoopRun:
 
     def plot(self, coords: Sequence[int] = (0, 1), ax=None):
         """States (solid) and nominal states ± the tube's extent (shaded) against the step."""
-        import matplotlib.pyplot as plt
+        import matplotlib.pyplot as plt  # local: only plotting pays matplotlib's import time
 
         ax = ax or plt.subplots(figsize=(6, 3))[1]
         ext = self.design.E.extents() if self.design is not None else None

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
+from typing import Any
 
 import cvxpy as cp
 import numpy as np
@@ -68,7 +69,7 @@ class ConvexSet(ABC):
         return self.scaled_constraints(x, 1.0)
 
     # --- the public protocol ------------------------------------------------------------------
-    def support(self, directions: np.ndarray):
+    def support(self, directions: np.ndarray) -> float | np.ndarray:
         """h_S(η) = max_{x∈S} ηᵀx; (k, n) -> (k,), (n,) -> float."""
         D, single = as_directions(directions, self.dim)
         return _unsqueeze(self._support(D), single)
@@ -79,12 +80,12 @@ class ConvexSet(ABC):
         P = self._support_point(D)
         return P[0] if single else P
 
-    def gauge(self, points: np.ndarray):
+    def gauge(self, points: np.ndarray) -> float | np.ndarray:
         """Minkowski functional about the centre: x ∈ S ⇔ γ(x) ≤ 1 (inf outside the affine hull)."""
         X, single = as_directions(points, self.dim)
         return _unsqueeze(self._gauge(X), single)
 
-    def contains(self, points: np.ndarray, tol: float = 1e-9):
+    def contains(self, points: np.ndarray, tol: float = 1e-9) -> bool | np.ndarray:
         """x ∈ S up to a relative tolerance (γ(x) ≤ 1 + tol); (k, n) -> bool (k,), (n,) -> bool."""
         X, single = as_directions(points, self.dim)
         inside = self._gauge(X) <= 1.0 + tol
@@ -140,6 +141,37 @@ class ConvexSet(ABC):
             raise ValueError(f"outline: needs a 2-D set (use project((i, j)) first), got dimension {self.dim}")
         ang = np.linspace(0.0, 2.0 * np.pi, k, endpoint=False)
         return self.support_point(np.c_[np.cos(ang), np.sin(ang)])
+
+    def contains_set(self, other: "ConvexSet", tol: float = 1e-9) -> bool:
+        """other ⊆ self, decided exactly (up to ``tol``, relative) where a closed form exists.
+
+        Box and H-polytope outer sets: the support test h_other(a_i) ≤ b_i over the facets (exact
+        for any inner set); ellipsoid outer sets: ellipsoids (trust-region subproblem) and
+        polytopes with enumerable vertices (the gauge is convex, so the vertices decide).
+        Other pairs raise NotImplementedError naming them rather than guess.
+        """
+        raise NotImplementedError(f"contains_set: no exact test for {type(other).__name__} inside "
+                                  f"{type(self).__name__}")
+
+    def sample(self, n: int, rng: np.random.Generator | int | None = None) -> np.ndarray:
+        """n points of S, (n, dim): uniform for Box and Ellipsoid, otherwise points of S that are
+        not uniformly distributed (random convex combinations of support points)."""
+        rng = np.random.default_rng(rng)
+        k = 2 * self.dim + 2
+        P = self._support_point(rng.standard_normal((int(n) * k, self.dim))).reshape(int(n), k, self.dim)
+        lam = rng.dirichlet(np.ones(k), size=int(n))
+        return np.einsum("nk,nkd->nd", lam, P)
+
+    def plot(self, ax: Any = None, coords: Sequence[int] = (0, 1), k: int = 256, **kw: Any) -> Any:
+        """Fill the projection onto ``coords`` (outline from k support points); returns the axes."""
+        import matplotlib.pyplot as plt  # local: only plotting pays matplotlib's import time
+
+        ax = ax or plt.subplots()[1]
+        S = self if (self.dim == 2 and tuple(coords) == (0, 1)) else self.project(coords)
+        P = S.outline(k)
+        kw.setdefault("alpha", 0.3)
+        ax.fill(P[:, 0], P[:, 1], **kw)
+        return ax
 
     def _check_dim(self, other: "ConvexSet") -> None:
         if other.dim != self.dim:

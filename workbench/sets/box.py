@@ -67,6 +67,32 @@ class Box(ConvexSet):
     def log_volume(self) -> float:
         return float(np.sum(np.log(2.0 * self.radius))) if np.all(self.radius > 0) else -math.inf
 
+    def contains_set(self, other: ConvexSet, tol: float = 1e-9) -> bool:
+        """other ⊆ self ⇔ its interval hull lies in [lo, hi] (exact for any set with a support)."""
+        self._check_dim(other)
+        lo, hi = other.interval_hull()
+        slack = tol * np.maximum(1.0, np.abs(self.hi - self.lo))
+        return bool(np.all(lo >= self.lo - slack) and np.all(hi <= self.hi + slack))
+
+    def pontryagin_difference(self, other: ConvexSet) -> "Box":
+        """self ⊖ other = {x : x + other ⊆ self} = [lo + h_other(−e_i), hi − h_other(e_i)].
+
+        Exact for any set with a support function; raises ValueError when the result is empty.
+        """
+        self._check_dim(other)
+        I = np.eye(self.dim)
+        lo, hi = self.lo + np.asarray(other.support(-I)), self.hi - np.asarray(other.support(I))
+        bad = np.flatnonzero(lo > hi)
+        if bad.size:
+            raise ValueError(f"pontryagin_difference: empty in coordinate {int(bad[0])} (the subtracted "
+                             f"set is wider than the box there)")
+        return Box(lo=lo, hi=np.maximum(hi, lo))
+
+    def sample(self, n: int, rng=None) -> np.ndarray:
+        """n points uniform in the box."""
+        rng = np.random.default_rng(rng)
+        return self.lo + rng.uniform(size=(int(n), self.dim)) * (self.hi - self.lo)
+
     def vertices(self) -> np.ndarray:
         """All 2ⁿ vertices; only for n ≤ 10 (plots and small tests)."""
         if self.dim > 10:

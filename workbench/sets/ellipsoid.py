@@ -13,6 +13,9 @@ import numpy as np
 import scipy.special
 
 from .base import ConvexSet
+from .box import Box
+from .trust_region import trust_region_max
+from .zonotope import Zonotope
 
 
 def _factor(Q: np.ndarray) -> np.ndarray:
@@ -98,6 +101,29 @@ class Ellipsoid(ConvexSet):
     def translate(self, t):
         return Ellipsoid(c=self.center + np.asarray(t, float), Q=self.Q)
 
+    def contains_set(self, other: ConvexSet, tol: float = 1e-9) -> bool:
+        """other ⊆ E: ellipsoids exactly (``contains_ellipsoid``); boxes and zonotopes with at most
+        2¹⁶ sign vectors by the gauge of their vertices (convex, so the maximum is at a vertex)."""
+        self._check_dim(other)
+        if isinstance(other, Ellipsoid):
+            return self.contains_ellipsoid(other, tol)
+        if isinstance(other, (Box, Zonotope)):
+            G = np.diag(other.radius) if isinstance(other, Box) else other.G
+            G = G[:, np.linalg.norm(G, axis=0) > 0]
+            if 2 ** G.shape[1] > 2**16:
+                raise NotImplementedError(f"contains_set: {G.shape[1]} generators are too many to enumerate")
+            Z = Zonotope(G=G, c=other.center)
+            return bool(np.all(self.gauge(Z.vertices_of_generators(max_vertices=2**16)) <= 1.0 + tol))
+        return super().contains_set(other, tol)
+
+    def sample(self, n: int, rng=None) -> np.ndarray:
+        """n points uniform in the ellipsoid (uniform in the ball, mapped by L)."""
+        rng = np.random.default_rng(rng)
+        z = rng.standard_normal((int(n), self.dim))
+        z /= np.linalg.norm(z, axis=1, keepdims=True)
+        z *= rng.uniform(size=(int(n), 1)) ** (1.0 / self.dim)
+        return self.center + z @ self.L.T
+
     def contains_ellipsoid(self, other: "Ellipsoid", tol: float = 1e-9) -> bool:
         """E(c₂, Q₂) ⊆ E(c₁, Q₁), exactly: max_{‖u‖≤1} ‖L₁⁻¹(c₂ − c₁) + L₁⁻¹L₂u‖₂ ≤ 1.
 
@@ -114,33 +140,8 @@ class Ellipsoid(ConvexSet):
 
 
 def _max_norm_affine_ball(M: np.ndarray, d: np.ndarray) -> float:
-    """max_{‖u‖₂≤1} ‖d + M u‖₂ (trust-region subproblem for a convex maximisation).
-
-    The maximum is attained on ‖u‖ = 1; by Lagrange, u = (μI − MᵀM)⁻¹Mᵀd with μ ≥ σ_max²,
-    μ found by bisection on ‖u(μ)‖ = 1 (the hard case falls back to the top singular vector).
-    """
-    if not np.any(d):
-        return float(np.linalg.norm(M, 2)) if M.size else 0.0
-    U, s, Vt = np.linalg.svd(M, full_matrices=False)
-    b = U.T @ d
-    d_perp2 = max(float(d @ d - b @ b), 0.0)
-    s2 = s**2
-    c = s * b  # Mᵀd in the right-singular basis
-
-    def unorm(mu):
-        return np.sqrt(np.sum((c / (mu - s2)) ** 2))
-
-    lo = s2.max() * (1 + 1e-15) + 1e-300
-    hi = lo + np.linalg.norm(c) + 1.0
-    while unorm(hi) > 1.0:
-        hi = 2.0 * hi
-    if unorm(lo) < 1.0:  # hard case: add the top singular direction
-        u = c / (lo - s2)
-        u[np.argmax(s2)] += math.sqrt(max(1.0 - float(u @ u), 0.0))
-    else:
-        for _ in range(200):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if unorm(mid) > 1.0 else (lo, mid)
-        u = c / (hi - s2)
-    y = b + s * u
-    return float(math.sqrt(y @ y + d_perp2))
+    """max_{‖u‖₂≤1} ‖d + M u‖₂ (a trust-region subproblem; ``trust_region.trust_region_max``)."""
+    if M.size == 0:
+        return float(np.linalg.norm(d))
+    val, _, _ = trust_region_max(M.T @ M, (M.T @ d)[:, None], np.array([d @ d]))
+    return float(math.sqrt(max(float(val[0]), 0.0)))

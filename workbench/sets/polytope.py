@@ -81,6 +81,12 @@ class HPolytope(ConvexSet):
     def scaled_constraints(self, x, t):
         return [self.A @ (x - self.center) <= t * (self.b - self.A @ self.center)]
 
+    def contains_set(self, other: ConvexSet, tol: float = 1e-9) -> bool:
+        """other ⊆ {x : Ax ≤ b} ⇔ h_other(a_i) ≤ b_i for every row (exact for any inner set)."""
+        self._check_dim(other)
+        h = np.asarray(other.support(self.A), float)
+        return bool(np.all(h <= self.b + tol * np.maximum(1.0, np.abs(self.b))))
+
     def vertices(self) -> np.ndarray:
         """Vertices by half-space intersection (qhull); only up to six dimensions."""
         if self.dim > MAX_VERTEX_DIM:
