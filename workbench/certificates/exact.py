@@ -163,9 +163,11 @@ def polytope_vertices(W: ConvexSet, max_vertices: int = MAX_SIGN_VECTORS) -> np.
 
 
 def _sign_vectors(m: int) -> np.ndarray:
+    """All 2^m vectors of ±1, (2^m, m)."""
     if m == 0:
         return np.zeros((1, 0))
-    return np.array(list(itertools.product((-1.0, 1.0), repeat=m)))
+    bits = (np.arange(2**m)[:, None] >> np.arange(m)[None, :]) & 1
+    return 2.0 * bits - 1.0
 
 
 # ----------------------------------------------------------------------------------------- #
@@ -261,11 +263,22 @@ def _ellipsoid_growth_bound(E, L, M, A, W, margin, condL) -> Proof:
         return float(t1 + t2 + d @ d + y @ y)
 
     mn = float(np.linalg.norm(M, 2)) ** 2
-    kk = float(np.linalg.norm(K, 2)) ** 2
-    x0 = np.log([1.01 * kk + 1e-12, 1.01 * kk + 1e-12])  # D_τ = τI ≻ KᵀK: always feasible
-    best = scipy.optimize.minimize(lambda x: min(bound(x), 1e300), x0, method="Nelder-Mead",
-                                   options={"xatol": 1e-10, "fatol": 1e-14, "maxiter": 2000})
-    val = bound(best.x)
+    MtM, MtN, NtN = M.T @ M, M.T @ N, N.T @ N
+
+    def tau2_for(t1: float) -> float:
+        # the smallest τ₂ with D_τ ⪰ KᵀK for this τ₁ (Schur complement), nudged inside
+        S = NtN + MtN.T @ np.linalg.solve(t1 * np.eye(nz) - MtM, MtN)
+        lam = float(np.linalg.eigvalsh(0.5 * (S + S.T))[-1])
+        return lam * (1 + 1e-10) + 1e-300
+
+    def over_t1(x: float) -> float:
+        t1 = mn * (1 + math.exp(x)) + 1e-300
+        return bound(np.log([t1, tau2_for(t1)]))
+
+    # one free multiplier: τ₂ follows from τ₁, and a bounded 1-D search settles τ₁
+    res = scipy.optimize.minimize_scalar(lambda x: min(over_t1(x), 1e300), bounds=(-30.0, 6.0),
+                                         method="bounded", options={"xatol": 1e-10})
+    val = min(over_t1(res.x), over_t1(-30.0))
     g_up = math.sqrt(val) if math.isfinite(val) else math.inf
     # a lower bound from the support points in the top singular direction
     u, s, vt = np.linalg.svd(K)

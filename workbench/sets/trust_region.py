@@ -13,7 +13,7 @@ import numpy as np
 _EPS = np.finfo(float).eps
 
 
-def trust_region_max(H: np.ndarray, G: np.ndarray, beta: np.ndarray, *, iters: int = 200
+def trust_region_max(H: np.ndarray, G: np.ndarray, beta: np.ndarray, *, iters: int = 60
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """For each column g of G (and β): max_{‖z‖≤1} zᵀHz + 2gᵀz + β, H symmetric PSD.
 
@@ -37,17 +37,38 @@ def trust_region_max(H: np.ndarray, G: np.ndarray, beta: np.ndarray, *, iters: i
     psi_at_top = np.where(top[:, None], 0.0, gt2 / np.where(np.isinf(gap), 1.0, gap) ** 2).sum(axis=0)
     top_mass = gt2[top].sum(axis=0)
     hard = (top_mass <= (64 * _EPS * scale) ** 2 * np.maximum(1.0, gnorm**2)) & (psi_at_top <= 1.0)
-    for _ in range(iters):
-        mid = 0.5 * (lo + hi)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            psi = (gt2 / (mid[None, :] - h[:, None]) ** 2).sum(axis=0)
-        big = psi > 1.0
-        lo = np.where(big, mid, lo)
-        hi = np.where(big, hi, mid)
-        if np.all(hi - lo <= 4 * _EPS * np.maximum(1.0, np.abs(hi))):
-            break
-    lam = hi  # ψ(hi) ≤ 1: on the side where λ > λ_max surely holds
-    lam = np.where(hard, hmax, lam)
+    # Newton on f(λ) = ψ(λ)^(-1/2) − 1, concave and increasing on (h_max, ∞) (Moré & Sorensen
+    # 1983, Sec. 4), started left of the root: the tangent lies above f, so every iterate stays
+    # in (h_max, λ*] and increases monotonically, quadratically at the end. Start: ψ > 1 below
+    # h_i + |g̃_i| for every i; where that is h_max itself (g̃ ⊥ top eigenvector up to round-off,
+    # the near-hard case), step down geometrically from the right end until ψ > 1. Any λ > h_max
+    # is a valid dual bound and φ is flat at λ*, so the value is exact to O((λ − λ*)²).
+    def psi_of(lam):
+        return (gt2 / (lam[None, :] - h[:, None]) ** 2).sum(axis=0)
+
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        lam_n = np.maximum(lo, (h[:, None] + np.abs(gt)).max(axis=0))
+        t = hi - hmax
+        low = ~(lam_n > hmax) & ~hard
+        for _ in range(200):
+            if not low.any():
+                break
+            t = np.where(low, t / 8.0, t)
+            cand = hmax + t
+            low = low & ~(psi_of(cand) > 1.0) & (cand > hmax)
+            lam_n = np.where(~(lam_n > hmax) & ~low, cand, lam_n)
+        lam_n = np.where(lam_n > hmax, lam_n, np.nextafter(hmax, np.inf))
+        for _it in range(iters):
+            r = lam_n[None, :] - h[:, None]
+            psi = (gt2 / r**2).sum(axis=0)
+            dpsi = -2.0 * (gt2 / r**3).sum(axis=0)
+            step = (psi**-0.5 - 1.0) / (0.5 * psi**-1.5 * dpsi)  # −f/f′ (f′ = −½ψ^(−3/2)ψ′)
+            step = np.where(np.isfinite(step) & ~hard, step, 0.0)
+            lam_n = lam_n + step
+            if np.all(np.abs(step) <= 1e-13 * np.maximum(1.0, np.abs(lam_n))):
+                break
+        trust_region_max.last_iterations = _it + 1
+    lam = np.where(hard, hmax, lam_n)
     with np.errstate(divide="ignore", invalid="ignore"):
         denom = lam[None, :] - h[:, None]
         ratio = np.where(top[:, None] & hard[None, :], 0.0, gt / denom)
