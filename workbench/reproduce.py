@@ -23,7 +23,7 @@ from .scenario import Scenario
 
 #: Certificates tried for the Tube-MPC case, in order, for the scenario's disturbance model and
 #: then for the delay-induced one: the outer ε-approximation of the minimal RPI set first (the
-#: least conservative verified tube, so the least tightening), then the LMI ellipsoids.
+#: least conservative proved tube, so the least tightening), then the LMI ellipsoids.
 TUBE_CERTIFICATES = ("mrpi-eps", "lmi-logdet", "lmi-trace")
 FALLBACK_DISTURBANCE = "delay-induced"
 
@@ -35,7 +35,7 @@ def _unavailable(what: str, exc: BaseException) -> pd.DataFrame:
 
 
 def select_tube_certificate(scenario: Scenario) -> tuple[dict[str, Any] | None, Any, pd.DataFrame]:
-    """First verified certificate whose tightening X ⊖ E, U ⊖ KE is non-empty.
+    """First proved certificate whose tightening X ⊖ E, U ⊖ KE is non-empty.
 
     Returns (SimOptions fields for it or None, its set E or None, a table of every candidate
     with the reason it was taken or rejected).
@@ -48,18 +48,18 @@ def select_tube_certificate(scenario: Scenario) -> tuple[dict[str, Any] | None, 
         too_big = _minimal_rpi_does_not_fit(scenario, model)
         if too_big:
             rows.append({"disturbance model": model, "certificate": "every RPI set",
-                         "verified": None, "outcome": f"rejected: {too_big}"})
+                         "verdict": None, "outcome": f"rejected: {too_big}"})
             continue
         for name in TUBE_CERTIFICATES:
             row = {"disturbance model": model, "certificate": name}
             if chosen is not None:
-                rows.append({**row, "verified": None, "outcome": "not needed"})
+                rows.append({**row, "verdict": None, "outcome": "not needed"})
                 continue
             try:
                 cert = tube_certificate(scenario, name, model)
-                row["verified"] = bool(cert.verified)
+                row["verdict"] = cert.verdict
                 if cert.set is None or not cert.verified:
-                    row["outcome"] = f"rejected: {'no set' if cert.set is None else 'not verified'}"
+                    row["outcome"] = f"rejected: {'no set' if cert.set is None else 'not proved'}"
                 else:
                     opts = {"certificate": name, "certificate_disturbance": model}
                     tube_setup(scenario, SimOptions(controller="tube", **opts))
@@ -117,7 +117,10 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
         except Exception as exc:  # noqa: BLE001 - one failing part must not hide the others
             failures.append(name)
             tables[f"{name} (unavailable)"] = _unavailable(name, exc)
-            if not isinstance(exc, ImportError):
+            if isinstance(exc, OSError):  # e.g. disk full: one line, not a traceback
+                print(f"# reproduce: {name} failed: {exc.filename or out_dir}: "
+                      f"{exc.strerror or exc}", file=sys.stderr)
+            elif not isinstance(exc, ImportError):
                 traceback.print_exc(file=sys.stderr)
             return None
         finally:
@@ -148,6 +151,11 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
     cases = paper_cases(scenario, tube_opts)
     results = part("benchmark cases", lambda: run_cases(scenario, cases))
     if results:
+        failed = {k: r.metrics["failed_solves"] for k, r in results.items() if r.metrics["failed_solves"]}
+        if failed:  # those steps ran the fallback law: uncertified, and the run is not a reproduction
+            failures.append("closed loop with failed solves (" +
+                            ", ".join(f"{k}: {v} steps" for k, v in failed.items()) + ")")
+    if results:
         tables["Table III: attitude tracking and control effort"] = table3(results)
         tables["Sec. VIII claims beside the data"] = text_claims(results)
         tables["All metrics per case"] = summary_table(results, {c.key: c.label for c in cases})
@@ -175,8 +183,8 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
     bar.close()
     elapsed = time.perf_counter() - t_start
     tube_line = (f"Tube-MPC tightened by {chosen['certificate']!r} for W = "
-                 f"{chosen['certificate_disturbance']!r} (verified)" if chosen else
-                 "Tube-MPC untightened: no verified certificate with a non-empty tightening")
+                 f"{chosen['certificate_disturbance']!r} (proved RPI)" if chosen else
+                 "Tube-MPC untightened: no proved certificate with a non-empty tightening")
     tables["Run"] = pd.DataFrame([
         {"item": "tube set", "value": tube_line},
         {"item": "figures", "value": ", ".join(p.name for p in written) or "none"},
@@ -184,11 +192,32 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
         {"item": "elapsed (s)", "value": f"{elapsed:.1f}"},
         {"item": "failed parts", "value": ", ".join(failures) or "none"},
     ])
+    if scenario.allow_outside_state_box:
+        tables["Run"].loc[len(tables["Run"])] = {
+            "item": "override", "value": "allow_outside_state_box = true (x0 / x_ref outside "
+                                         "the state box accepted)"}
+    _print(tables, fmt, stream)  # first: the results reach stdout even if the disk is full
+    unwritten = _write_tables(tables, out_dir)
+    if unwritten:
+        print(f"# reproduce: {len(unwritten)} of {len(tables)} tables NOT written to {out_dir} "
+              f"({unwritten[0]}); the others are complete", file=sys.stderr)
+    return 1 if failures or unwritten else 0
+
+
+def _write_tables(tables: dict[str, pd.DataFrame], out_dir: Path) -> list[str]:
+    """Each table as ``<slug>.csv``, atomically (never an empty or torn file); the failures,
+    one line each (path: reason)."""
+    from .outputs import atomic_write, write_failure
+
+    failed = []
     for title, df in tables.items():
         slug = "".join(ch if ch.isalnum() else "_" for ch in title.lower()).strip("_")[:60]
-        df.to_csv(out_dir / f"{slug}.csv", index=False)
-    _print(tables, fmt, stream)
-    return 1 if failures else 0
+        path = out_dir / f"{slug}.csv"
+        try:
+            atomic_write(path, lambda tmp, df=df: df.to_csv(tmp, index=False))
+        except OSError as exc:
+            failed.append(write_failure(path, exc))
+    return failed
 
 
 def _print(tables: dict[str, pd.DataFrame], fmt: str, stream) -> None:

@@ -20,6 +20,8 @@ class Box(ConvexSet):
         hi = np.atleast_1d(np.asarray(hi, dtype=float))
         if lo.shape != hi.shape or lo.ndim != 1:
             raise ValueError(f"Box: lo and hi must be vectors of one length, got {lo.shape}, {hi.shape}")
+        if lo.size == 0:
+            raise ValueError("Box: lo and hi are empty; a box needs dimension >= 1")
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
             raise ValueError("Box: lo and hi must be finite")
         if np.any(hi < lo):
@@ -32,6 +34,8 @@ class Box(ConvexSet):
     @classmethod
     def symmetric(cls, radius: np.ndarray, center: np.ndarray | None = None) -> "Box":
         """c ± r (r ≥ 0 per coordinate, or a scalar with ``center`` giving the dimension)."""
+        if center is None and np.size(radius) == 0:
+            raise ValueError("Box.symmetric: radius is empty; a box needs dimension >= 1")
         c = np.zeros(np.size(radius)) if center is None else np.asarray(center, float).reshape(-1)
         r = np.broadcast_to(np.asarray(radius, float), c.shape)
         if np.any(r < 0):
@@ -62,6 +66,32 @@ class Box(ConvexSet):
 
     def log_volume(self) -> float:
         return float(np.sum(np.log(2.0 * self.radius))) if np.all(self.radius > 0) else -math.inf
+
+    def contains_set(self, other: ConvexSet, tol: float = 1e-9) -> bool:
+        """other ⊆ self ⇔ its interval hull lies in [lo, hi] (exact for any set with a support)."""
+        self._check_dim(other)
+        lo, hi = other.interval_hull()
+        slack = tol * np.maximum(1.0, np.abs(self.hi - self.lo))
+        return bool(np.all(lo >= self.lo - slack) and np.all(hi <= self.hi + slack))
+
+    def pontryagin_difference(self, other: ConvexSet) -> "Box":
+        """self ⊖ other = {x : x + other ⊆ self} = [lo + h_other(−e_i), hi − h_other(e_i)].
+
+        Exact for any set with a support function; raises ValueError when the result is empty.
+        """
+        self._check_dim(other)
+        I = np.eye(self.dim)
+        lo, hi = self.lo + np.asarray(other.support(-I)), self.hi - np.asarray(other.support(I))
+        bad = np.flatnonzero(lo > hi)
+        if bad.size:
+            raise ValueError(f"pontryagin_difference: empty in coordinate {int(bad[0])} (the subtracted "
+                             f"set is wider than the box there)")
+        return Box(lo=lo, hi=np.maximum(hi, lo))
+
+    def sample(self, n: int, rng=None) -> np.ndarray:
+        """n points uniform in the box."""
+        rng = np.random.default_rng(rng)
+        return self.lo + rng.uniform(size=(int(n), self.dim)) * (self.hi - self.lo)
 
     def vertices(self) -> np.ndarray:
         """All 2ⁿ vertices; only for n ≤ 10 (plots and small tests)."""
