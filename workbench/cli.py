@@ -79,6 +79,11 @@ def cmd_certificates(args: argparse.Namespace) -> int:
     scenario = _scenario(args)
     df = table1(scenario) if args.table1 else certificates_table(scenario, export_dir=args.export)
     print(render(df, args.format))
+    if args.export is not None and not args.table1:  # the switched-delay certificates (issue 10)
+        from .certificates.switched import export_switched
+
+        for path in export_switched(scenario, args.export):
+            print(f"# exported {path}", file=sys.stderr)
     return 0
 
 

@@ -286,7 +286,7 @@ class SwitchedCertificate:
                     "lower_arbitrary_max_length": self.jsr_lower.length,
                     "lower_constrained": self.jsr_lower_constrained.value,
                     "lower_constrained_sequence": list(self.jsr_lower_constrained.sequence),
-                    "upper": self.jsr_upper},
+                    "upper": self.jsr_upper if math.isfinite(self.jsr_upper) else None},
             "params": json.loads(json.dumps(self.params, default=float)),
             "compute_time": self.compute_time,
         }
@@ -497,6 +497,23 @@ def switched_certificates_json(scenario=None, d_values: Sequence[int] = (1, 2, 3
     return [switched_certificate(scenario, int(d)).to_json() for d in d_values]
 
 
+def export_switched(scenario, out_dir, d_values: Sequence[int] | None = None) -> list:
+    """Write ``switched-cqlf-d<d̄>__nominal-increment.json`` per d̄ (default 1 … scenario.delay_max + 1)."""
+    from pathlib import Path
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    d_values = d_values or tuple(range(1, int(scenario.delay_max) + 2))
+    paths = []
+    for rec in switched_certificates_json(scenario, d_values):
+        path = out / f"{rec['certificate']}__{rec['disturbance']}.json"
+        tmp = path.with_name(f".{path.name}.tmp")
+        tmp.write_text(json.dumps(rec, indent=1, allow_nan=False, default=str).replace("Infinity", "null") + "\n")
+        tmp.replace(path)
+        paths.append(path)
+    return paths
+
+
 def bench_switched_lmi(scenario=None, d_max: int = 3) -> dict[str, Any]:
     """Benchmark row: wall time of the switched certificate for d̄ = 3 (LMI, radius, exact proof)."""
     from ..scenario import Scenario
@@ -512,7 +529,7 @@ def bench_switched_lmi(scenario=None, d_max: int = 3) -> dict[str, Any]:
 
 
 __all__ = ["JSRBound", "ModeProof", "PAPER_CLAIM", "SwitchedCertificate", "api_mode_checks",
-           "bench_switched_lmi", "constant_delay_spectral", "delay_induced_certificate",
+           "bench_switched_lmi", "constant_delay_spectral", "export_switched", "delay_induced_certificate",
            "delay_margin_table", "exact_mode_checks", "jsr_lower_bound", "lifted_problem",
            "nominal_increment_bound", "switched_certificate", "switched_certificates_json",
            "switched_rpi_ellipsoid", "zonotope_vertices"]
