@@ -176,11 +176,10 @@ def tightened_bounds(scenario: Scenario, E: Any, K: np.ndarray) -> dict[str, np.
     ``K`` is the ancillary gain actually applied. Raises a ``ValueError`` (``TighteningError``)
     naming the first constraint the tube empties.
     """
-    from types import SimpleNamespace
+    from .tightening import tighten_boxes
 
-    from .tightening import tighten
-
-    t = tighten(scenario, SimpleNamespace(K=np.asarray(K, float)), E)
+    t = tighten_boxes(scenario.x_min, scenario.x_max, scenario.u_min, scenario.u_max, K, E,
+                      state_names=STATE_NAMES, input_names=INPUT_NAMES)
     return {"x_min": np.array(t.x_min), "x_max": np.array(t.x_max),
             "u_min": np.array(t.u_min), "u_max": np.array(t.u_max)}
 

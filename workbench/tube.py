@@ -84,12 +84,13 @@ class TubeDesign:
 
 
 def design_tube(A, B, W: ConvexSet, X: Box, U: Box, *, Q=None, R=None, K=None,
-                certificate: str = "lmi-logdet", require_proved: bool = True,
+                certificate: "str | Certificate" = "lmi-logdet", require_proved: bool = True,
                 certificate_options: dict | None = None, disturbance: str = "") -> TubeDesign:
     """The tube for x⁺ = Ax + Bu + w (see the module docstring); raises ValueError on bad input.
 
     Q, R default to identities; K defaults to their LQR gain. ``certificate`` is a
-    ``workbench.certificates.CERTIFICATE_NAMES`` entry ('mrpi-eps' is the least conservative).
+    ``workbench.certificates.CERTIFICATE_NAMES`` entry ('mrpi-eps' is the least conservative), or
+    a ``Certificate`` already built by ``certify`` for A − BK and W (it is checked to be one).
     """
     A, B = np.atleast_2d(np.asarray(A, float)), np.atleast_2d(np.asarray(B, float))
     n, m = B.shape
@@ -109,8 +110,14 @@ def design_tube(A, B, W: ConvexSet, X: Box, U: Box, *, Q=None, R=None, K=None,
     rho = spectral_radius(A - B @ K)
     if not rho < 1.0:
         raise ValueError(f"design_tube: K does not stabilise A - BK (rho = {rho:.4f} >= 1)")
-    cert = certify(certificate, A - B @ K, W, disturbance=disturbance, verify=False,
-                   **(certificate_options or {}))
+    if isinstance(certificate, Certificate):
+        cert = certificate
+        if cert.A_cl is None or not np.allclose(cert.A_cl, A - B @ K, rtol=0, atol=1e-12):
+            raise ValueError("design_tube: the given certificate was not built for A - BK")
+        certificate = cert.name
+    else:
+        cert = certify(certificate, A - B @ K, W, disturbance=disturbance, verify=False,
+                       **(certificate_options or {}))
     if cert.set is None:
         raise ValueError(f"design_tube: certificate {certificate!r} has no set ({cert.status})")
     if require_proved and not cert.verified:

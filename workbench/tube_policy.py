@@ -1,0 +1,157 @@
+"""The one way the spacecraft's Tube-MPC gets its tube: a policy, and ``choose_tube``.
+
+``reproduce``, every study and ``bench`` call ``choose_tube(scenario, TUBE_POLICY)``, so the main
+job, the studies and the benchmark run the same controller. The policy lists (certificate,
+disturbance model) candidates in order; a candidate qualifies when its set is *proved* RPI for
+e⁺ = (A − BK)e + w, w ∈ W (``workbench.certificates``) and the tightening X ⊖ E, U ⊖ KE leaves
+every constraint non-empty. ``select='first'`` takes the first that qualifies, ``'least-input'``
+the one that consumes the smallest share max_j of the input ranges.
+
+Before solving any LMI for a model, the minimal RPI set's inner truncation F_s = ⊕_{i<s} A_clⁱW
+is tightened: every RPI set contains it, so if it already empties a constraint no candidate for
+that model can fit and the model is skipped with that reason.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from .scenario import Scenario
+from .sets import Box
+from .tube import TubeDesign, design_tube
+
+#: (certificate, disturbance model) in order; None is the scenario's own model. The mRPI outer
+#: approximation first (the least conservative proved set, so the least tightening), then the LMI
+#: ellipsoids; the delay-induced model as the fallback W.
+DEFAULT_CANDIDATES: tuple[tuple[str, str | None], ...] = (
+    ("mrpi-eps", None), ("lmi-logdet", None), ("lmi-trace", None),
+    ("mrpi-eps", "delay-induced"), ("lmi-logdet", "delay-induced"), ("lmi-trace", "delay-induced"))
+
+
+@dataclass(frozen=True)
+class TubePolicy:
+    """Which tubes may be used, in which order, and how one is picked (module docstring)."""
+
+    candidates: tuple[tuple[str, str | None], ...] = DEFAULT_CANDIDATES
+    select: str = "first"
+    prefilter_terms: int = 100
+    """Terms of the minimal-RPI inner truncation used to skip models that cannot fit (0: off)."""
+
+    def __post_init__(self) -> None:
+        if self.select not in ("first", "least-input"):
+            raise ValueError(f"TubePolicy.select: {self.select!r} is not 'first' or 'least-input'")
+        if not self.candidates:
+            raise ValueError("TubePolicy.candidates: needs at least one (certificate, model) pair")
+
+
+#: The policy of ``reproduce``, the studies and ``bench``.
+TUBE_POLICY = TubePolicy()
+
+
+@dataclass(frozen=True)
+class TubeChoice:
+    """The chosen tube (or None), its (certificate, model), and every candidate's outcome."""
+
+    design: TubeDesign | None
+    certificate: str | None
+    disturbance: str | None
+    candidates: pd.DataFrame
+
+    def sim_options(self) -> dict[str, Any]:
+        """SimOptions fields that make ``workbench.simulate`` use this tube (empty: untightened)."""
+        if self.design is None:
+            return {}
+        return {"certificate": self.certificate, "certificate_disturbance": self.disturbance}
+
+    @property
+    def reason(self) -> str:
+        """Why nothing was chosen (the rejected candidates), or ''."""
+        if self.design is not None:
+            return ""
+        return "; ".join(f"{r.certificate} ({r.disturbance}): {r.outcome}" for r in self.candidates.itertuples())
+
+
+def _spacecraft_design(scenario: Scenario, cert: Any) -> TubeDesign:
+    from .synthesis import design
+
+    d = design(scenario)
+    X = Box(lo=np.array(scenario.x_min), hi=np.array(scenario.x_max))
+    U = Box(lo=np.array(scenario.u_min), hi=np.array(scenario.u_max))
+    return design_tube(d.A, d.B, cert.W, X, U, Q=d.Q, R=d.R, K=d.K, certificate=cert,
+                       disturbance=cert.disturbance)
+
+
+def _minimal_rpi_does_not_fit(scenario: Scenario, model: str, terms: int) -> str:
+    """Reason why *no* RPI set for W fits the boxes (its inner truncation F_s does not), or ''."""
+    from .certificates import truncated_sum
+    from .disturbances import disturbance_set
+    from .synthesis import design
+    from .tightening import tighten
+
+    d = design(scenario)
+    F = truncated_sum(d.A_cl, disturbance_set(model, scenario, d).set, terms)
+    try:
+        tighten(scenario, d, F)
+    except ValueError as exc:
+        return f"even the minimal RPI set (its {terms}-term inner truncation) does not fit: {exc}"
+    return ""
+
+
+@lru_cache(maxsize=64)
+def _choose(scenario: Scenario, policy: TubePolicy) -> TubeChoice:
+    from .simulate import tube_certificate
+    from .tightening import TighteningError
+
+    rows: list[dict[str, Any]] = []
+    fits: list[tuple[float, str, str, TubeDesign]] = []
+    blocked: dict[str, str] = {}
+    for name, model in policy.candidates:
+        model = model or scenario.disturbance_model
+        row: dict[str, Any] = {"certificate": name, "disturbance": model, "verdict": None}
+        if fits and policy.select == "first":
+            rows.append({**row, "outcome": "not needed"})
+            continue
+        if policy.prefilter_terms and model not in blocked:
+            blocked[model] = _minimal_rpi_does_not_fit(scenario, model, policy.prefilter_terms)
+        if blocked.get(model):
+            rows.append({**row, "outcome": f"rejected: {blocked[model]}"})
+            continue
+        try:
+            cert = tube_certificate(scenario, name, model)
+        except ValueError as exc:
+            rows.append({**row, "outcome": f"rejected: {exc}"})
+            continue
+        row["verdict"] = cert.verdict
+        if cert.set is None or not cert.verified:
+            rows.append({**row, "outcome": f"rejected: {'no set' if cert.set is None else cert.verdict}"})
+            continue
+        try:
+            tube = _spacecraft_design(scenario, cert)
+        except (TighteningError, ValueError) as exc:
+            rows.append({**row, "outcome": f"rejected: {exc}"})
+            continue
+        half = 0.5 * (tube.U.hi - tube.U.lo)
+        used = float(np.max(np.maximum(tube.tightened.u_consumed_lo, tube.tightened.u_consumed_hi) / half))
+        row["input_share_used"] = used
+        fits.append((used, name, model, tube))
+        rows.append({**row, "outcome": "fits"})
+    if not fits:
+        return TubeChoice(None, None, None, pd.DataFrame(rows))
+    used, name, model, tube = fits[0] if policy.select == "first" else min(fits, key=lambda f: f[0])
+    for r in rows:
+        if r["certificate"] == name and r["disturbance"] == model:
+            r["outcome"] = "used for the Tube-MPC"
+    return TubeChoice(tube, name, model, pd.DataFrame(rows))
+
+
+def choose_tube(scenario: Scenario, policy: TubePolicy = TUBE_POLICY) -> TubeChoice:
+    """The tube ``policy`` picks for the scenario (cached; the seed does not enter the design)."""
+    return _choose(scenario if scenario.seed == 0 else scenario.replace(seed=0), policy)
+
+
+__all__ = ["DEFAULT_CANDIDATES", "TUBE_POLICY", "TubeChoice", "TubePolicy", "choose_tube"]
