@@ -17,7 +17,8 @@ def test_paper_figures_are_written(tmp_path):
     results = run_cases(Scenario(sim_steps=8))
     paths = write_paper_figures(results, tmp_path)
     names = {p.name for p in paths}
-    for stem in ("fig1a_tube_states", "fig1b_deviation_norms", "fig2_baseline", "fig3_nominal_delay2"):
+    for stem in ("fig1a_tube_states", "fig1b_deviation_norms", "fig2_baseline", "fig3_nominal_delay2",
+                 "fig_inputs_tube"):
         assert f"{stem}.png" in names and f"{stem}.pdf" in names
     for p in paths:
         head = p.read_bytes()[:8]
@@ -26,9 +27,64 @@ def test_paper_figures_are_written(tmp_path):
     E = Box.symmetric(np.array([3.0, 4.0, 0.0] + [1.0] * 9))
     assert position_bound(E) == 5.0
     fig = fig1b(results["tube_random"], E)
-    levels = sorted(round(line.get_ydata()[0], 6) for line in fig.axes[0].lines
-                    if len(set(line.get_ydata())) == 1)
-    assert 5.0 in levels and 3.0668 in levels and round(np.sqrt(3.0), 6) in levels
+
+    def levels(ax):
+        return sorted(round(line.get_ydata()[0], 6) for line in ax.lines
+                      if len(set(line.get_ydata())) == 1)
+
+    # one unit per panel: the position bounds in m on top, the attitude bound in deg below
+    assert 5.0 in levels(fig.axes[0]) and 3.0668 in levels(fig.axes[0])
+    assert round(np.degrees(np.sqrt(3.0)), 6) in levels(fig.axes[1])
+    assert "(m)" in fig.axes[0].get_ylabel() and "(deg)" in fig.axes[1].get_ylabel()
+
+
+def test_figures_are_paper_sized_with_legible_fonts_and_no_titles(tmp_path):
+    from PIL import Image
+
+    from workbench.figures import DOUBLE, DPI, MIN_FONT_PT, SINGLE, fig1a, fig2, fig3, fig_inputs
+
+    results = run_cases(Scenario(sim_steps=8))
+    figs = [fig1a(results["tube_random"]), fig1b(results["tube_random"]), fig2(results["baseline"]),
+            fig3(results["nominal_delay"], results["baseline"]), fig_inputs(results["tube_random"])]
+    for fig in figs:
+        assert fig.get_figwidth() in (SINGLE, DOUBLE)
+        assert not fig._suptitle and all(not ax.get_title() for ax in fig.axes)
+        sizes = [t.get_fontsize() for t in fig.findobj(matplotlib.text.Text) if t.get_text()]
+        assert min(sizes) >= MIN_FONT_PT
+        for ax in fig.axes:  # every axis names its unit
+            assert "(" in ax.get_ylabel() and ")" in ax.get_ylabel()
+            assert "rad" not in ax.get_ylabel()
+    from workbench.figures import save
+
+    paths = save(figs[1], tmp_path, "f")
+    with Image.open(paths[0]) as im:
+        assert im.size == (round(SINGLE * DPI), round(fig1b(results["tube_random"]).get_figheight() * DPI))
+    pdf = paths[1].read_bytes()
+    assert b"CreationDate" not in pdf and b"ModDate" not in pdf
+
+
+def test_figures_are_byte_identical_when_redrawn(tmp_path):
+    from workbench.figures import save
+
+    results = run_cases(Scenario(sim_steps=8))
+    a = save(fig1b(results["tube_random"]), tmp_path / "a", "f")
+    b = save(fig1b(results["tube_random"]), tmp_path / "b", "f")
+    assert [p.read_bytes() for p in a] == [p.read_bytes() for p in b]
+
+
+def test_certificate_projection_figure_draws_every_set():
+    from types import SimpleNamespace
+
+    from workbench.figures import fig_certificates
+    from workbench.sets import Ellipsoid
+
+    sets = [SimpleNamespace(name="a", set=Box.symmetric(np.full(12, 0.5)), verified=True),
+            SimpleNamespace(name="b", set=Ellipsoid(Q=np.eye(12) * 4.0), verified=False),
+            SimpleNamespace(name="none", set=None, verified=False)]
+    fig = fig_certificates(sets)
+    assert len(fig.axes) == 2
+    styles = {line.get_label(): line.get_linestyle() for line in fig.axes[0].lines}
+    assert styles == {"a (verified)": "-", "b (heuristic, not verified)": "--"}
 
 
 @pytest.mark.slow  # computes the real certificates (mRPI, verification): ~13 s on 2 cores
@@ -42,8 +98,36 @@ def test_reproduce_writes_figures_and_machine_readable_tables(tmp_path, capsys):
     assert any(k.startswith("Table III") for k in doc)
     table3 = next(v for k, v in doc.items() if k.startswith("Table III"))
     assert table3[0]["paper nominal"] == 0.0306
-    for stem in ("fig1a_tube_states", "fig1b_deviation_norms", "fig2_baseline", "fig3_nominal_delay2"):
+    for stem in ("fig1a_tube_states", "fig1b_deviation_norms", "fig2_baseline", "fig3_nominal_delay2",
+                 "fig_inputs_tube", "fig_certificates_2d"):
         assert (tmp_path / f"{stem}.png").stat().st_size > 0
         assert (tmp_path / f"{stem}.pdf").stat().st_size > 0
     failed = next(r["value"] for r in doc["Run"] if r["item"] == "failed parts")
     assert code == (0 if failed == "none" else 1)
+
+
+@pytest.mark.slow  # two reproduce runs (the certificates are cached in-process after the first)
+def test_reproduce_reruns_are_byte_identical_and_timings_stay_out(tmp_path, capsys):
+    import json
+
+    import pandas as pd
+
+    from workbench.reproduce import ARTIFACTS, TIMING_COLUMNS, VOLATILE, reproduce
+
+    def run():
+        reproduce(Scenario(sim_steps=6), out_dir=tmp_path, fmt="csv", ablate=False, progress=False)
+        capsys.readouterr()
+        return {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.name not in VOLATILE}
+
+    first, second = run(), run()
+    assert first == second
+    for name in ARTIFACTS + VOLATILE:
+        assert (tmp_path / name).exists(), name
+    metrics = pd.read_csv(tmp_path / "all_metrics_per_case.csv")
+    assert not set(TIMING_COLUMNS) & set(metrics.columns)
+    assert "solve_time" not in pd.read_parquet(tmp_path / "trajectories.parquet").columns
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert {"numpy", "scipy", "cvxpy", "clarabel"} <= set(manifest["packages"])
+    assert "git_commit" not in manifest  # volatile: it lives in provenance.json
+    assert "git_commit" in json.loads((tmp_path / "provenance.json").read_text())
+    assert "fig1a_tube_states.pdf" in manifest["files"]

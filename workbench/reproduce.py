@@ -2,9 +2,18 @@
 
 Runs, in order: the Sec. III-B/VII diagnostics (Table II), the certificates (Table I), the three
 benchmark cases of Sec. VIII-C (Table III and the effort table), the tube-vs-nominal ablation
-(PAPER_NOTES 6), fixed vs re-linearised prediction, and writes Figures 1a, 1b, 2, 3 as PNG and
-PDF into ``out_dir`` together with every table as CSV. A part whose module is missing, or which
-fails, prints a clear row saying so; the others still run, and the exit code is then 1.
+(docs/paper_reading.md, item 6), fixed vs re-linearised prediction, and writes the figures
+(``workbench.figures.FIGURES``) as PNG and PDF into ``out_dir`` together with every table as CSV.
+A part whose module is missing, or which fails, prints a clear row saying so; the others still
+run, and the exit code is then 1.
+
+Beside them (``ARTIFACTS``): the per-step trajectories of every case (``trajectories.parquet``),
+the effective scenario (``scenario.toml``) and ``manifest.json`` (workbench version, Python and
+library versions, SHA-256 of every file written). Everything committed is a pure function of
+the code, the scenario and the library versions, so a rerun leaves the files byte-identical.
+What changes from run to run goes to two files that are *not* committed (``VOLATILE``, listed in
+.gitignore): ``timings.csv`` (solve times, elapsed time per part) and ``provenance.json`` (git
+commit, whether the tree was dirty, date, elapsed time).
 """
 
 from __future__ import annotations
@@ -95,6 +104,93 @@ def _minimal_rpi_does_not_fit(scenario: Scenario, model: str, terms: int = 100) 
     return ""
 
 
+#: Columns of the per-case metrics that are wall-clock measurements (written to timings.csv).
+TIMING_COLUMNS = ("mean_solve_time", "max_solve_time")
+#: Per-step columns of the trajectories that are wall-clock measurements (left out of the parquet).
+TIMING_FRAME_COLUMNS = ("solve_time",)
+#: Files written beside the figures and tables, committed.
+ARTIFACTS = ("trajectories.parquet", "scenario.toml", "manifest.json")
+#: Files written on every run that differ between runs; not committed (see .gitignore).
+VOLATILE = ("timings.csv", "provenance.json")
+#: Libraries whose versions the manifest records (they decide the numbers and the bytes).
+MANIFEST_PACKAGES = ("numpy", "scipy", "cvxpy", "clarabel", "pandas", "matplotlib", "pyarrow")
+#: Significant digits of floats in the committed CSV tables.
+CSV_FLOAT_FORMAT = "%.12g"
+
+
+def _slug(title: str) -> str:
+    return "".join(ch if ch.isalnum() else "_" for ch in title.lower()).strip("_")[:60]
+
+
+def _package_versions() -> dict[str, str]:
+    from importlib import metadata
+
+    out = {}
+    for name in MANIFEST_PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def _git_state() -> dict[str, Any]:
+    """The checkout's commit and whether the work tree differs from it (None outside git)."""
+    import subprocess
+
+    root = Path(__file__).resolve().parent.parent
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
+                                text=True, timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                               capture_output=True, text=True, timeout=10, check=True).stdout
+        return {"git_commit": commit, "git_dirty": bool(dirty.strip())}
+    except (OSError, subprocess.SubprocessError):
+        return {"git_commit": None, "git_dirty": None}
+
+
+def trajectories_frame(results: dict[str, Any]) -> pd.DataFrame:
+    """Every case's per-step table, one block per case (column ``case`` first), without the
+    wall-clock columns: the content of ``trajectories.parquet``."""
+    parts = []
+    for key, r in results.items():
+        f = r.frame.drop(columns=[c for c in TIMING_FRAME_COLUMNS if c in r.frame.columns])
+        parts.append(f.assign(case=key)[["case", *f.columns]])
+    return pd.concat(parts, ignore_index=True)
+
+
+def write_artifacts(scenario: Scenario, results: dict[str, Any] | None, out_dir: Path,
+                    files: list[Path]) -> list[Path]:
+    """trajectories.parquet, scenario.toml and manifest.json (with the SHA-256 of ``files``)."""
+    import hashlib
+    import platform
+
+    from . import __version__
+
+    written = []
+    if results:
+        p = out_dir / "trajectories.parquet"
+        trajectories_frame(results).to_parquet(p, index=False, engine="pyarrow",
+                                               compression="zstd")
+        written.append(p)
+    p = out_dir / "scenario.toml"
+    p.write_text(scenario.to_toml_string(comments=True), encoding="utf-8")
+    written.append(p)
+    manifest = {
+        "workbench": __version__,
+        "python": platform.python_version(),
+        "packages": _package_versions(),
+        "command": "workbench reproduce",
+        "note": ("git commit, date and timings are in provenance.json and timings.csv, which "
+                 "are not committed: they change on every run"),
+        "files": {f.name: hashlib.sha256(f.read_bytes()).hexdigest()
+                  for f in sorted(set(files + written), key=lambda f: f.name)},
+    }
+    p = out_dir / "manifest.json"
+    p.write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    return written + [p]
+
+
 def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), fmt: str = "table",
               *, ablate: bool = True, stream=None, progress: bool = True) -> int:
     """Run everything (module docstring); print tables in ``fmt``; return the exit code."""
@@ -105,13 +201,17 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
     out_dir.mkdir(parents=True, exist_ok=True)
     tables: dict[str, pd.DataFrame] = {}
     failures: list[str] = []
+    part_times: dict[str, float] = {}
     t_start = time.perf_counter()
-    n_parts = 8 if ablate else 6
-    bar = tqdm(total=n_parts, desc="reproduce", file=sys.stderr, disable=not progress,
+    names = ["diagnostics", "certificates", "tube certificate", "benchmark cases",
+             *(["ablation", "re-linearisation"] if ablate else []), "figures", "artifacts"]
+    bar = tqdm(total=len(names), desc="reproduce", file=sys.stderr, disable=not progress,
                bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}] {postfix}")
 
     def part(name: str, fn: Callable[[], Any]) -> Any:
+        assert name in names, name  # the bar's total counts exactly these parts
         bar.set_postfix_str(name)
+        t0 = time.perf_counter()
         try:
             return fn()
         except Exception as exc:  # noqa: BLE001 - one failing part must not hide the others
@@ -121,6 +221,7 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
                 traceback.print_exc(file=sys.stderr)
             return None
         finally:
+            part_times[name] = time.perf_counter() - t0
             bar.update(1)
 
     def diagnostics():
@@ -147,10 +248,14 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
     tube_opts = SimOptions(controller="tube", **(chosen or {}))
     cases = paper_cases(scenario, tube_opts)
     results = part("benchmark cases", lambda: run_cases(scenario, cases))
+    timings = pd.DataFrame()
     if results:
         tables["Table III: attitude tracking and control effort"] = table3(results)
         tables["Sec. VIII claims beside the data"] = text_claims(results)
-        tables["All metrics per case"] = summary_table(results, {c.key: c.label for c in cases})
+        summary = summary_table(results, {c.key: c.label for c in cases})
+        timed = [c for c in TIMING_COLUMNS if c in summary.columns]
+        timings = summary[["case", *timed]].rename(columns=lambda c: c.replace("_time", "_time_s"))
+        tables["All metrics per case"] = summary.drop(columns=timed)
     if ablate:
         def _ablation():
             try:
@@ -167,28 +272,77 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
             relinearization_table(scenario)))
     written: list[Path] = []
     if results:
-        from .figures import write_paper_figures
+        def _figures():
+            from .figures import write_paper_figures
 
-        written = part("figures", lambda: write_paper_figures(results, out_dir, E)) or []
+            return write_paper_figures(results, out_dir, E, _figure_certificates(scenario, chosen))
+
+        written = part("figures", _figures) or []
     else:
         part("figures", lambda: (_ for _ in ()).throw(RuntimeError("no case results")))
-    bar.close()
-    elapsed = time.perf_counter() - t_start
     tube_line = (f"Tube-MPC tightened by {chosen['certificate']!r} for W = "
                  f"{chosen['certificate_disturbance']!r} (verified)" if chosen else
                  "Tube-MPC untightened: no verified certificate with a non-empty tightening")
-    tables["Run"] = pd.DataFrame([
+    run_rows = [
         {"item": "tube set", "value": tube_line},
         {"item": "figures", "value": ", ".join(p.name for p in written) or "none"},
+        {"item": "artifacts", "value": ", ".join(ARTIFACTS)},
         {"item": "out_dir", "value": str(out_dir)},
-        {"item": "elapsed (s)", "value": f"{elapsed:.1f}"},
         {"item": "failed parts", "value": ", ".join(failures) or "none"},
-    ])
+    ]
+    tables["Run"] = pd.DataFrame(run_rows)
+    csvs = []
     for title, df in tables.items():
-        slug = "".join(ch if ch.isalnum() else "_" for ch in title.lower()).strip("_")[:60]
-        df.to_csv(out_dir / f"{slug}.csv", index=False)
+        p = out_dir / f"{_slug(title)}.csv"
+        df.to_csv(p, index=False, float_format=CSV_FLOAT_FORMAT, lineterminator="\n")
+        csvs.append(p)
+    part("artifacts", lambda: write_artifacts(scenario, results, out_dir, written + csvs))
+    if failures and failures[-1] == "artifacts":  # the Run table must say so too
+        tables["Run"].loc[tables["Run"]["item"] == "failed parts", "value"] = ", ".join(failures)
+        tables["Run"].to_csv(out_dir / "run.csv", index=False, lineterminator="\n")
+    bar.close()
+    elapsed = time.perf_counter() - t_start
+    _write_volatile(out_dir, timings, part_times, elapsed)
+    tables["Timings (not committed: timings.csv)"] = _timings_table(timings, part_times, elapsed)
     _print(tables, fmt, stream)
     return 1 if failures else 0
+
+
+def _timings_table(per_case: pd.DataFrame, part_times: dict[str, float], elapsed: float
+                   ) -> pd.DataFrame:
+    rows = [{"what": f"part: {k}", "seconds": v} for k, v in part_times.items()]
+    rows.append({"what": "total elapsed", "seconds": elapsed})
+    for r in per_case.to_dict(orient="records"):
+        for k, v in r.items():
+            if k != "case":
+                rows.append({"what": f"{r['case']}: {k.removesuffix('_s')} per step", "seconds": v})
+    return pd.DataFrame(rows, columns=["what", "seconds"])
+
+
+def _write_volatile(out_dir: Path, per_case: pd.DataFrame, part_times: dict[str, float],
+                    elapsed: float) -> None:
+    """timings.csv and provenance.json: what changes between runs (not committed)."""
+    import datetime
+
+    _timings_table(per_case, part_times, elapsed).to_csv(out_dir / "timings.csv", index=False)
+    prov = {**_git_state(), "elapsed_s": round(elapsed, 3),
+            "finished_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
+    (out_dir / "provenance.json").write_text(json.dumps(prov, indent=2) + "\n", encoding="utf-8")
+
+
+def _figure_certificates(scenario: Scenario, chosen: dict[str, Any] | None) -> list[Any]:
+    """Every certificate for the disturbance model of the Tube-MPC case (for the 2-D figure)."""
+    from .certificates import CERTIFICATE_NAMES
+    from .simulate import tube_certificate
+
+    model = (chosen or {}).get("certificate_disturbance") or scenario.disturbance_model
+    out = []
+    for name in CERTIFICATE_NAMES:
+        try:
+            out.append(tube_certificate(scenario, name, model))
+        except (ValueError, RuntimeError):
+            continue
+    return out
 
 
 def _print(tables: dict[str, pd.DataFrame], fmt: str, stream) -> None:
@@ -201,4 +355,5 @@ def _print(tables: dict[str, pd.DataFrame], fmt: str, stream) -> None:
         print(render(df, fmt), file=stream)
 
 
-__all__ = ["FALLBACK_DISTURBANCE", "TUBE_CERTIFICATES", "reproduce", "select_tube_certificate"]
+__all__ = ["ARTIFACTS", "FALLBACK_DISTURBANCE", "MANIFEST_PACKAGES", "TIMING_COLUMNS", "TUBE_CERTIFICATES",
+           "VOLATILE", "reproduce", "select_tube_certificate", "trajectories_frame", "write_artifacts"]
