@@ -15,7 +15,7 @@ wrapper included). Sections:
   controller, the rest (delay channel, logging, metrics); the vectorised plant step per run.
 * ``montecarlo`` — closed-loop runs per second with 1 and 2 worker processes.
 
-Results: ``<out>/bench.csv`` and ``<out>/bench.md`` (with the targets of issue 6, met or missed
+Results: ``<out>/bench.csv`` and ``<out>/bench.md`` (with the performance targets, met or missed
 by how much); ``--format json`` prints the rows on standard output.
 """
 
@@ -692,7 +692,7 @@ def bench_montecarlo(scenario, cfg: BenchConfig) -> pd.DataFrame:
 
 # ---------------------------------------------------------------------- targets and output
 def targets(df: pd.DataFrame) -> pd.DataFrame:
-    """Each target of issue 6 with the measured value, met or missed, and by what factor."""
+    """Each performance target with the measured value, met or missed, and by what factor."""
     rows = []
 
     def add(name, value, limit, unit, better="lower", detail=""):
@@ -774,7 +774,7 @@ def to_markdown(df: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
-SECTION_TITLES = {"targets": "Targets of issue 6", "solve": "Per-step solve time over a closed loop",
+SECTION_TITLES = {"targets": "Performance targets", "solve": "Per-step solve time over a closed loop",
                   "scaling": "Horizon scaling", "certificates": "Certificates",
                   "loop": "Closed loop and its parts", "montecarlo": "Monte Carlo throughput"}
 

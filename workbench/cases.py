@@ -1,5 +1,5 @@
 """The paper's three benchmark cases (Sec. VIII-C), Table III beside the paper, and the ablation
-of PAPER_NOTES 6: what makes Tube-MPC and nominal MPC differ at all.
+of docs/paper_reading.md, item 6: what makes Tube-MPC and nominal MPC differ at all.
 
 Cases (all on the nonlinear plant from x0, actuator delay unless the scenario says otherwise):
   baseline       nominal MPC, no delay                               (Fig. 2)
@@ -99,7 +99,7 @@ def _tube_reason(tr: SimResult, nr: SimResult) -> str:
     if gap < 1e-6:
         return ("tube and nominal MPC apply identical inputs under the same delays (max |du| = "
                 f"{gap:.1e}): LQR ancillary gain, DARE terminal cost and no active bound give "
-                "u = -Kx for both (PAPER_NOTES 6); the gap to the d = 2 column is the delay schedule")
+                "u = -Kx for both (docs/paper_reading.md, item 6); the gap to the d = 2 column is the delay schedule")
     b = tr.tube.bounds if tr.tube else None
     box = (f"; the tightened QP box is |F| <= {np.min(b['u_max'][:3]):.3g} N, "
            f"|tau| <= {np.min(b['u_max'][3:]):.3g} N m against an unconstrained LQR peak of "
@@ -143,7 +143,7 @@ def table3(results: dict[str, SimResult]) -> pd.DataFrame:
                                       if tr.metrics["rms_effort"] < nr.metrics["rms_effort"] else
                                       "The tube uses at least as much effort as nominal MPC")),
         "peak_effort": ("max_k ||u_k||_2; the paper's 6.34 is below its own |u_F|max = 7.58 N, "
-                        "impossible for any norm over channels that include F (PAPER_NOTES 8)"),
+                        "impossible for any norm over channels that include F (docs/paper_reading.md, item 8)"),
     }
     for key, (pn, pt) in PAPER_EFFORT.items():
         wn, wt, wr = nd.metrics[key], tr.metrics[key], nr.metrics[key]
@@ -238,7 +238,7 @@ def summary_table(results: dict[str, SimResult], labels: dict[str, str] | None =
     return pd.DataFrame(rows)
 
 
-# ---------------------------------------------------------------------- ablation (PAPER_NOTES 6)
+# ---------------------------------------------------------------------- ablation (docs/paper_reading.md, item 6)
 def ablation_variants(scenario: Scenario, certified: dict | None = None
                       ) -> tuple[tuple[str, SimOptions, SimOptions], ...]:
     """(label, nominal options, tube options) pairs under the same random delay realisation.

@@ -1,4 +1,4 @@
-"""Delay channel between controller and plant (Sec. II, VIII; PAPER_NOTES "the delay model").
+"""Delay channel between controller and plant (Sec. II, VIII; docs/paper_reading.md, item 15).
 
 Semantics, one index per sample k:
 

@@ -1,4 +1,4 @@
-"""Closed-loop metrics, each defined exactly (Sec. VIII and Table III; PAPER_NOTES 8).
+"""Closed-loop metrics, each defined exactly (Sec. VIII and Table III; docs/paper_reading.md, item 8).
 
 Over a run with samples k = 0 … T (states x_k; inputs u_k for k < T, the *applied* inputs):
 

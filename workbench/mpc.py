@@ -9,7 +9,7 @@ Nominal QP, in the notation of ``qp_types``:
 x_init, x_ref, the bounds and (with ``parametric_model=True``) A, B and the affine term c are
 ``cp.Parameter``s, so re-solving, tightening and re-linearising never rebuild the problem.
 
-Tube-MPC, with the sign convention of PAPER_NOTES 7 (the paper prints a plus sign):
+Tube-MPC, with the sign convention of docs/paper_reading.md, item 7 (the paper prints a plus sign):
 
     u = u_nom − K (x − x_nom),   so   e⁺ = (A − BK) e + w = A_cl e + w   for e = x − x_nom,
 

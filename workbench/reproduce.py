@@ -304,7 +304,7 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
     elapsed = time.perf_counter() - t_start
     _write_volatile(out_dir, timings, part_times, elapsed)
     tables["Timings (not committed: timings.csv)"] = _timings_table(timings, part_times, elapsed)
-    _print(tables, fmt, stream)
+    _print(tables, fmt, stream, out_dir)
     return 1 if failures else 0
 
 
@@ -345,10 +345,18 @@ def _figure_certificates(scenario: Scenario, chosen: dict[str, Any] | None) -> l
     return out
 
 
-def _print(tables: dict[str, pd.DataFrame], fmt: str, stream) -> None:
+def _print(tables: dict[str, pd.DataFrame], fmt: str, stream, out_dir: Path | None = None) -> None:
+    """json: one object {title: [rows]}; csv: one CSV, the index of the tables and their files
+    (each table is in its own CSV file in out_dir); table: every table under its title."""
     if fmt == "json":
         doc = {title: json.loads(render(df, "json")) for title, df in tables.items()}
         print(json.dumps(doc, indent=2), file=stream)
+        return
+    if fmt == "csv":
+        index = pd.DataFrame([{"table": t, "file": str(Path(out_dir or ".") / (
+            "timings.csv" if t.startswith("Timings") else f"{_slug(t)}.csv")), "rows": len(df)}
+            for t, df in tables.items()])
+        print(render(index, "csv"), end="", file=stream)
         return
     for title, df in tables.items():
         print(f"\n# {title}", file=stream)

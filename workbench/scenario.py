@@ -1,7 +1,7 @@
 """The scenario: every parameter of the paper's setup in one frozen, validated object.
 
 Defaults are the paper's values where it states them (Sections III-B, VII) and documented
-choices where it does not (see ``../shared/PAPER_NOTES.md``); each unstated one says so in
+choices where it does not (see ``docs/paper_reading.md``); each unstated one says so in
 ``UNSTATED`` so reports can flag it. Construct with keyword overrides, ``Scenario(N=30)``,
 derive with ``scenario.replace(mass=600.0)``, persist with ``to_toml`` / ``from_toml``.
 """
@@ -40,7 +40,7 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "disturbance_model": ("paper-box", "delay-induced", "linearization-residual", "ellipsoidal"),
 }
 
-#: Parameters the paper does not state, with the reason for the default (PAPER_NOTES).
+#: Parameters the paper does not state, with the reason for the default (docs/paper_reading.md, items 9-15).
 UNSTATED: dict[str, str] = {
     "mass": "from ||B_v|| ~ Ts/m ~ 4e-3 (Sec. III-B)",
     "inertia": "isotropic 100 kg m^2, from ||B_w|| ~ Ts/J ~ 2e-2 (Sec. III-B)",
@@ -106,7 +106,7 @@ class Scenario:
     fd_step: float = 1e-5
     """Relative central finite-difference step for the Jacobians."""
     linearization: str = "target"
-    """'target': the docking equilibrium at rest; 'x0': the paper's literal x0 (PAPER_NOTES 1)."""
+    """'target': the docking equilibrium at rest; 'x0': the paper's literal x0 (docs/paper_reading.md, item 1)."""
 
     # --- manoeuvre (Sec. II, III-B, VII) ---
     x0: tuple[float, ...] = PAPER_X0
@@ -137,7 +137,7 @@ class Scenario:
     pole_rotation: tuple[float, float] = (0.8507, 0.0682)
     """Target closed-loop pole a ± bi for the rotational pairs (Sec. VII)."""
     gramian_horizon: int = 0
-    """Steps of the finite-horizon Gramian; 0 means the MPC horizon N (PAPER_NOTES 2)."""
+    """Steps of the finite-horizon Gramian; 0 means the MPC horizon N (docs/paper_reading.md, item 2)."""
     gramian_eps: float = 1e-9
     """Regularisation ε in S = diag(1/√(diag W_c + ε))."""
 

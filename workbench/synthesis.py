@@ -2,7 +2,7 @@
 
 Gramian-normalised state weight   Q = α_Q · Q_bias SᵀS Q_bias,   S = diag(1/√(diag W_c + ε)),
 with W_c the controllability Gramian over a finite horizon (the infinite-horizon Lyapunov
-form W_c = A W_c Aᵀ + BBᵀ has no solution here: every eigenvalue of A is 1, PAPER_NOTES 2).
+form W_c = A W_c Aᵀ + BBᵀ has no solution here: every eigenvalue of A is 1, docs/paper_reading.md, item 2).
 Input weight R = α_R diag(r). LQR from the DARE P = AᵀPA − AᵀPB(BᵀPB + R)⁻¹BᵀPA + Q:
 K = (BᵀPB + R)⁻¹BᵀPA, law u = −Kx, closed loop A_cl = A − BK.
 
