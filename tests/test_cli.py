@@ -35,3 +35,59 @@ def test_bad_input_is_one_clean_line(argv, needle, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert needle in err and err.count("\n") == 1
+
+
+def test_version(capsys):
+    import workbench
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.strip() == f"workbench {workbench.__version__}"
+
+
+def test_table_output_fits_100_columns_with_numbered_footnotes(capsys):
+    assert main(["diagnose"]) == 0
+    out = capsys.readouterr().out
+    assert max(len(line) for line in out.splitlines()) <= 100
+    assert "[1]" in out and "\n[1] " in out  # a marker in the table and its note below it
+    assert main(["diagnose", "--wide"]) == 0
+    wide = capsys.readouterr().out
+    assert max(len(line) for line in wide.splitlines()) > 100  # today's layout, notes inline
+    assert "[1]" not in wide
+
+
+def test_narrow_table_splits_wide_tables_into_blocks():
+    import pandas as pd
+
+    from workbench.report import render
+
+    df = pd.DataFrame([{"key": f"row{i}", **{f"column_{j}": 1.0 / (i + j + 1) for j in range(30)},
+                        "note": "a long note that cannot fit into a narrow column " * 2}
+                       for i in range(3)])
+    out = render(df, "table", width=100)
+    assert max(len(line) for line in out.splitlines()) <= 100
+    assert out.count("row1") >= 2  # the key column is repeated in every block
+    assert "column_29" in out and "[1] a long note" in out
+    assert max(len(line) for line in render(df, "table", width=None).splitlines()) > 100
+
+
+def test_study_json_is_one_document_and_csv_one_table(tmp_path, capsys):
+    import json
+
+    import pandas as pd
+
+    from workbench.studies import _print_result
+
+    class Res:  # the part of StudyResult that is printed
+        summary = pd.DataFrame({"a": [1.0, float("nan")], "b": ["x", "y"]})
+        tables = {"Exits per set": pd.DataFrame({"set": ["E"], "exits": [0]})}
+        directory = tmp_path
+
+    _print_result(Res(), "json")
+    doc = json.loads(capsys.readouterr().out)  # fails on two concatenated documents
+    assert doc["summary"][1] == {"a": None, "b": "y"} and doc["Exits per set"] == [{"set": "E", "exits": 0}]
+    _print_result(Res(), "csv")
+    cap = capsys.readouterr()
+    assert pd.read_csv(__import__("io").StringIO(cap.out)).columns.tolist() == ["a", "b"]
+    assert (tmp_path / "exits_per_set.csv").is_file() and "exits_per_set.csv" in cap.err

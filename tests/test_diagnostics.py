@@ -20,7 +20,11 @@ REQUIRED = [
 def test_diagnose_json_is_a_list_of_rows_with_every_quantity(capsys):
     assert main(["diagnose", "--format", "json"]) == 0
     rows = json.loads(capsys.readouterr().out)
-    assert all(set(r) == {"quantity", "paper", "workbench", "note"} for r in rows)
+    assert all(set(r) == {"quantity", "paper", "paper_text", "workbench", "workbench_text", "note"}
+               for r in rows)
+    # typed columns: numbers or null in paper/workbench, the printed value as text beside them
+    assert all(r["paper"] is None or isinstance(r["paper"], float) for r in rows)
+    assert all(isinstance(r["paper_text"], str) and r["paper_text"] for r in rows)
     by_name = {r["quantity"]: r for r in rows}
     assert set(REQUIRED) <= set(by_name)
     assert round(by_name["rho(A_cl)"]["workbench"], 3) == 0.964
@@ -34,7 +38,8 @@ def test_diagnose_json_is_a_list_of_rows_with_every_quantity(capsys):
 
 def test_diagnose_reports_the_gramian_that_does_not_exist(scenario):
     df = diagnostics_table(scenario).set_index("quantity")
-    assert df.loc["Wc = A Wc A^T + B B^T", "workbench"] == "no solution"
+    assert df.loc["Wc = A Wc A^T + B B^T", "workbench_text"] == "no solution"
+    assert np.isnan(df.loc["Wc = A Wc A^T + B B^T", "workbench"])
 
 
 def test_bad_scenario_file_gives_one_line_error_naming_the_field(tmp_path):

@@ -68,3 +68,15 @@ def test_api_reference_builds(tmp_path):
     assert index.is_file()
     page = (tmp_path / "workbench" / "figures.html").read_text(encoding="utf-8")
     assert "write_paper_figures" in page
+
+
+def test_every_metric_has_a_documented_unit():
+    from workbench.metrics import METRIC_UNITS
+    from workbench.scenario import Scenario
+    from workbench.simulate import SimOptions, simulate
+
+    r = simulate(Scenario(sim_steps=3), SimOptions())
+    assert set(r.metrics) == set(METRIC_UNITS)
+    units_doc = (ROOT / "docs" / "units.md").read_text(encoding="utf-8")
+    for name in METRIC_UNITS:
+        assert f"`{name}`" in units_doc, name

@@ -24,6 +24,7 @@ from __future__ import annotations
 import gc
 import math
 import os
+import sys
 import time
 import warnings
 from concurrent.futures import ProcessPoolExecutor
@@ -779,8 +780,9 @@ SECTION_TITLES = {"targets": "Performance targets", "solve": "Per-step solve tim
                   "loop": "Closed loop and its parts", "montecarlo": "Monte Carlo throughput"}
 
 
-def run_benchmarks(quick: bool, out_dir: Path, fmt: str) -> int:
-    """Run every section, write ``bench.csv`` and ``bench.md`` to ``out_dir``, print ``fmt``."""
+def run_benchmarks(quick: bool, out_dir: Path, fmt: str, progress: bool = True) -> int:
+    """Run every section, write ``bench.csv`` and ``bench.md`` to ``out_dir``, print ``fmt``
+    (progress bar on stderr unless ``progress`` is false)."""
     from .report import FORMATS, render
     from .scenario import Scenario
 
@@ -789,9 +791,21 @@ def run_benchmarks(quick: bool, out_dir: Path, fmt: str) -> int:
     cfg = BenchConfig(quick=bool(quick))
     scenario = Scenario()
     t_start = time.perf_counter()
-    solve, seqs = bench_solve(scenario, cfg)
-    parts = [solve, bench_scaling(seqs[1], cfg), bench_certificates(scenario, cfg),
-             bench_loop(scenario, cfg), bench_montecarlo(scenario, cfg)]
+    from tqdm import tqdm
+
+    with tqdm(total=5, desc="bench", file=sys.stderr, disable=not progress,
+              bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}] {postfix}") as bar:
+        def timed(name, fn, *a):
+            bar.set_postfix_str(name)
+            out = fn(*a)
+            bar.update(1)
+            return out
+
+        solve, seqs = timed("solve", bench_solve, scenario, cfg)
+        parts = [solve, timed("scaling", bench_scaling, seqs[1], cfg),
+                 timed("certificates", bench_certificates, scenario, cfg),
+                 timed("loop", bench_loop, scenario, cfg),
+                 timed("monte carlo", bench_montecarlo, scenario, cfg)]
     df = pd.concat(parts, ignore_index=True)
     df = pd.concat([targets(df), df], ignore_index=True)
     out_dir = Path(out_dir)

@@ -1,6 +1,8 @@
-"""Command-line interface: ``workbench <command> [--format table|csv|json]``.
+"""Command-line interface: ``workbench <command> [--format table|csv|json] [--wide]``.
 
-Commands import their module lazily so that ``workbench diagnose`` stays fast.
+Commands import their module lazily so that ``workbench diagnose`` stays fast. ``table`` output
+fits 100 columns (long notes as numbered footnotes below the table; ``--wide`` for one unwrapped
+line per row); ``json`` is exactly one JSON document; ``csv`` exactly one CSV table.
 """
 
 from __future__ import annotations
@@ -46,6 +48,8 @@ def _add_common(p: argparse.ArgumentParser, *, table: bool = True) -> None:
                    help="override one scenario field (repeatable), e.g. --set N=30")
     if table:
         p.add_argument("--format", choices=FORMATS, default="table")
+        p.add_argument("--wide", action="store_true",
+                       help="table format: one unwrapped line per row, notes inline")
 
 
 def cmd_scenario(args: argparse.Namespace) -> int:
@@ -62,24 +66,45 @@ def cmd_diagnose(args: argparse.Namespace) -> int:
 
 
 def cmd_certificates(args: argparse.Namespace) -> int:
-    # owned by the certificates module (issue 3)
-    from .certificates.report import certificates_table, table1
+    from .certificates.report import table1
 
     scenario = _scenario(args)
-    df = table1(scenario) if args.table1 else certificates_table(scenario)
+    df = table1(scenario) if args.table1 else _certificates_with_progress(scenario)
     print(render(df, args.format))
     return 0
 
 
+def _certificates_with_progress(scenario, progress: bool = True):
+    """``certificates_table`` one (disturbance model, certificate) pair at a time, with a bar."""
+    import pandas as pd
+    from tqdm import tqdm
+
+    from .certificates import CERTIFICATE_NAMES
+    from .certificates.report import certificates_table
+    from .disturbances import DISTURBANCE_MODELS
+    from .synthesis import design
+
+    d = design(scenario)
+    pairs = [(m, c) for m in DISTURBANCE_MODELS for c in CERTIFICATE_NAMES]
+    parts = []
+    with tqdm(pairs, desc="certificates", file=sys.stderr, disable=not progress,
+              bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}] {postfix}") as bar:
+        for model, cert in bar:
+            bar.set_postfix_str(f"{model}: {cert}")
+            parts.append(certificates_table(scenario, certificates=(cert,), disturbances=(model,),
+                                            design=d))
+    full = pd.concat(parts, ignore_index=True)
+    order = list(dict.fromkeys(c for part in parts for c in part.columns))
+    return full.reindex(columns=order)
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    # owned by the reproduce module (issue 4)
     from .reproduce import reproduce
 
     return int(reproduce(_scenario(args), out_dir=args.out, fmt=args.format) or 0)
 
 
 def cmd_study(args: argparse.Namespace) -> int:
-    # owned by the studies package (issue 5)
     from .studies import run_study
 
     base = _scenario(args) if (args.scenario or args.set) else None
@@ -89,14 +114,17 @@ def cmd_study(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    # owned by the bench module (issue 6)
     from .bench import run_benchmarks
 
     return int(run_benchmarks(quick=args.quick, out_dir=args.out, fmt=args.format) or 0)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="workbench", description=__doc__)
+    from . import __version__
+
+    parser = argparse.ArgumentParser(prog="workbench", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("scenario", help="print the effective scenario as TOML (a template for --scenario)")
     _add_common(p, table=False)
@@ -136,6 +164,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    from . import report
+
+    report.TABLE_WIDTH = None if getattr(args, "wide", False) else 100
     try:
         return int(args.func(args) or 0)
     except ValueError as exc:  # bad input: one line naming the parameter, no traceback

@@ -107,7 +107,27 @@ def diagnostics_rows(scenario: Scenario) -> list[Row]:
     return rows
 
 
+def _number(v: Any) -> float:
+    """The value as a float, NaN when it is not one number (a range, a list, a word)."""
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+        return float("nan")
+    return float(v)
+
+
+def _text(v: Any) -> str:
+    if isinstance(v, (float, np.floating)):
+        return f"{float(v):.6g}"
+    return str(v)
+
+
+#: Columns of ``diagnostics_table``: ``paper`` and ``workbench`` are numeric (NaN where the value
+#: is not a single number), ``paper_text`` and ``workbench_text`` always hold the value as text.
+COLUMNS = ("quantity", "paper", "paper_text", "workbench", "workbench_text", "note")
+
+
 def diagnostics_table(scenario: Scenario) -> pd.DataFrame:
-    """The rows as a DataFrame with columns quantity | paper | workbench | note."""
-    return pd.DataFrame([r.__dict__ for r in diagnostics_rows(scenario)],
-                        columns=["quantity", "paper", "workbench", "note"])
+    """The rows as a DataFrame with the typed columns ``COLUMNS``."""
+    rows = [{"quantity": r.quantity, "paper": _number(r.paper), "paper_text": _text(r.paper),
+             "workbench": _number(r.workbench), "workbench_text": _text(r.workbench),
+             "note": r.note} for r in diagnostics_rows(scenario)]
+    return pd.DataFrame(rows, columns=list(COLUMNS))

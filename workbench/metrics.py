@@ -34,6 +34,21 @@ from .state import ATT, INPUT_NAMES, POS, STATE_NAMES
 PAPER_TUBE_RADIUS = 3.0668
 ATTITUDE_AXES = ("roll", "pitch", "yaw")
 
+#: Unit of every metric ``compute_metrics`` returns (the columns of ``all_metrics_per_case.csv``
+#: and of the study tables; the same table is in docs/units.md). Attitude metrics are in rad, as
+#: the paper's Table III is.
+METRIC_UNITS: dict[str, str] = {
+    **{f"{kind}_{axis}": "rad" for kind in ("rms", "max") for axis in ATTITUDE_AXES},
+    "rms_effort": "SI (N and N·m in one 2-norm)", "peak_effort": "SI (N and N·m in one 2-norm)",
+    "peak_force": "N", "peak_torque": "N·m", "ss_pos_error": "m", "ss_att_error": "rad",
+    "entry_time": "s", "contained_fraction": "1 (fraction of steps)",
+    "input_violations": "steps", "state_violations": "steps",
+    "max_input_violation": "N or N·m (the channel's unit)",
+    "max_state_violation": "m, m/s, rad or rad/s (the state's unit)",
+    "failed_solves": "steps", "fallback_steps": "steps",
+    "mean_solve_time": "s (wall clock)", "max_solve_time": "s (wall clock)",
+}
+
 
 def entry_time(time: np.ndarray, norm: np.ndarray, bound: float) -> float:
     """First time after which ``norm`` stays ≤ bound for good (NaN if the last sample is outside)."""

@@ -63,11 +63,7 @@ def run_study(name: str, quick: bool = False, workers: int = 1, scheduler: str |
         print(f"# note: the study sets {k!r} itself; the scenario's value is not used", file=sys.stderr)
     res = execute(study, quick=quick, workers=workers, scheduler=scheduler, out_dir=out_dir,
                   progress=progress, scenario=scenario)
-    print(render(res.summary, fmt))
-    for tname, df in res.tables.items():
-        if fmt == "table":
-            print(f"\n{tname}:")
-        print(render(df, fmt))
+    _print_result(res, fmt)
     print(f"# {name}: {len(res.table)} runs ({res.sweep.ran} run now, {res.sweep.skipped} "
           f"already done, {res.sweep.errors} errors) -> {res.directory}", file=sys.stderr)
     for p in res.figures:
@@ -75,6 +71,35 @@ def run_study(name: str, quick: bool = False, workers: int = 1, scheduler: str |
     for f in res.failures:
         print(f"# CHECK FAILED: {f}", file=sys.stderr)
     return 1 if res.failures else 0
+
+
+def _print_result(res: StudyResult, fmt: str) -> None:
+    """The summary and the study's other tables: one document per format.
+
+    json: one object {"summary": [rows], "<table name>": [rows], ...}; csv: the summary only,
+    each other table written beside the results as ``<slug>.csv`` (named on stderr); table: all
+    of them, each under its name.
+    """
+    import json
+
+    from ..report import render
+
+    if fmt == "json":
+        doc = {"summary": json.loads(render(res.summary, "json"))}
+        doc.update({t: json.loads(render(df, "json")) for t, df in res.tables.items()})
+        print(json.dumps(doc, indent=2))
+    elif fmt == "csv":
+        print(render(res.summary, "csv"), end="")
+        for tname, df in res.tables.items():
+            slug = "".join(ch if ch.isalnum() else "_" for ch in tname.lower()).strip("_")[:60]
+            path = res.directory / f"{slug}.csv"
+            df.to_csv(path, index=False)
+            print(f"# table {tname!r}: {path}", file=sys.stderr)
+    else:
+        print(render(res.summary, fmt))
+        for tname, df in res.tables.items():
+            print(f"\n{tname}:")
+            print(render(df, fmt))
 
 
 __all__ = ["MODULES", "Study", "StudyResult", "execute", "get_study", "load_or_run", "run_study",
