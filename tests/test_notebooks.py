@@ -1,12 +1,18 @@
-"""Every notebook executes top to bottom (nbclient), reading study results from a scratch directory.
+"""Every notebook executes top to bottom (nbclient), and its stored outputs are not stale.
 
-The notebooks find stored study results through ``WORKBENCH_RESULTS``; here it points at one
-session-wide temporary directory, so a quick study that one notebook runs is reused by the next
-and nothing is written into the repository's ``results/``.
+The notebooks are committed *with* their outputs (plots show on a code host without running
+anything; ``python scripts/run_notebooks.py`` refreshes them). Each one is executed here exactly
+as that script does it: a kernel that imports this checkout's ``workbench``, study results read
+from one session-wide scratch directory (``WORKBENCH_RESULTS``), so a quick study that one
+notebook runs is reused by the next and nothing is written into the repository's ``results/``.
+The same execution then serves the staleness check: the key numbers the stored notebook printed
+(the cell tagged ``key-numbers``) must match the fresh ones.
 """
 
 from __future__ import annotations
 
+import importlib.util
+import math
 from pathlib import Path
 
 import pytest
@@ -14,9 +20,17 @@ import pytest
 nbformat = pytest.importorskip("nbformat")
 nbclient = pytest.importorskip("nbclient")
 
-NOTEBOOKS = Path(__file__).resolve().parent.parent / "notebooks"
-EXPECTED = ("table1_rpi_extents", "table2_conditioning", "table3_attitude_tracking",
-            "certificate_conservatism", "ablations")
+ROOT = Path(__file__).resolve().parent.parent
+NOTEBOOKS = ROOT / "notebooks"
+_spec = importlib.util.spec_from_file_location("run_notebooks", ROOT / "scripts" / "run_notebooks.py")
+run_notebooks = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(run_notebooks)
+EXPECTED = run_notebooks.ORDER
+
+
+def _images(nb) -> int:
+    return sum("image/png" in o.get("data", {}) for c in nb.cells if c.cell_type == "code"
+               for o in c.get("outputs", []))
 
 
 @pytest.fixture(scope="session")
@@ -28,22 +42,35 @@ def test_the_five_notebooks_exist():
     assert sorted(p.stem for p in NOTEBOOKS.glob("*.ipynb")) == sorted(EXPECTED)
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("name", EXPECTED)
-def test_notebook_executes(name, results_dir, monkeypatch):
-    path = NOTEBOOKS / f"{name}.ipynb"
-    if not path.exists():
-        pytest.fail(f"{path} is missing")
-    monkeypatch.setenv("WORKBENCH_RESULTS", str(results_dir))
-    # CI exports MPLBACKEND=Agg; the kernel needs the inline backend to emit the figures
-    monkeypatch.setenv("MPLBACKEND", "module://matplotlib_inline.backend_inline")
-    nb = nbformat.read(path, as_version=4)
-    # a hang guard, not a timing assertion
-    client = nbclient.NotebookClient(nb, timeout=300, kernel_name="python3",
-                                     resources={"metadata": {"path": str(NOTEBOOKS)}})
-    client.execute()
+def test_notebook_is_stored_with_its_outputs(name):
+    nb = nbformat.read(NOTEBOOKS / f"{name}.ipynb", as_version=4)
+    assert _images(nb) >= 1, "store the notebook with its outputs: python scripts/run_notebooks.py"
+    assert run_notebooks.key_numbers(nb), "the key-numbers cell has no stored output"
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
               if o.get("output_type") == "error"]
     assert not errors
-    shown = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
-    assert any("image/png" in o.get("data", {}) for o in shown), "every notebook plots something"
+
+
+def _close(a, b) -> bool:
+    if isinstance(a, float) or isinstance(b, float):
+        return math.isclose(float(a), float(b), rel_tol=1e-4, abs_tol=1e-12)
+    return a == b
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", EXPECTED)
+def test_notebook_executes_and_its_stored_numbers_are_current(name, results_dir):
+    path = NOTEBOOKS / f"{name}.ipynb"
+    stored = run_notebooks.key_numbers(nbformat.read(path, as_version=4))
+    nb = run_notebooks.execute(path, results_dir)
+    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
+              if o.get("output_type") == "error"]
+    assert not errors
+    assert _images(nb) >= 1, "every notebook plots something"
+    fresh = run_notebooks.key_numbers(nb)
+    assert fresh, "the key-numbers cell printed nothing"
+    stale = {k: (stored.get(k) if stored else None, v) for k, v in fresh.items()
+             if not stored or k not in stored or not _close(stored[k], v)}
+    assert not stale, (f"{name}: stored outputs are stale (stored, fresh): {stale}; "
+                       "rerun python scripts/run_notebooks.py and commit the notebooks")
