@@ -356,8 +356,10 @@ def _light_reproduce(monkeypatch) -> pd.DataFrame:
     monkeypatch.setattr(cases, "paper_cases", lambda s, t: [])
     fake_run = types.SimpleNamespace(metrics={"failed_solves": 0})  # stands in for a SimResult
     monkeypatch.setattr(cases, "run_cases", lambda s, c: {"case": fake_run})
-    for fn in ("table3", "text_claims", "summary_table", "ablation", "relinearization_table"):
+    for fn in ("table3", "text_claims", "ablation", "relinearization_table"):
         monkeypatch.setattr(cases, fn, lambda *a, **k: df)
+    monkeypatch.setattr(cases, "summary_table", lambda *a, **k: pd.DataFrame({"case": ["case"], "value": [1.0]}))
+    monkeypatch.setattr(reproduce, "write_artifacts", lambda *a, **k: [])  # needs real runs
     return df
 
 

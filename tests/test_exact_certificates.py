@@ -315,9 +315,9 @@ def test_reproduce_exits_non_zero_and_says_why_when_solves_fail(monkeypatch, tmp
 
     _fail_every_seventh_solve(monkeypatch)
     out = io.StringIO()
-    code = reproduce(scenario.replace(sim_steps=30), out_dir=tmp_path, fmt="csv", ablate=False,
+    code = reproduce(scenario.replace(sim_steps=30), out_dir=tmp_path, fmt="json", ablate=False,
                      stream=out, progress=False)
-    text = out.getvalue()
+    text = out.getvalue()  # one JSON document holding every table
     assert code != 0
     assert "closed loop with failed solves" in text
     assert "steps uncertified" in text  # the containment claim counts certified steps only

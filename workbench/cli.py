@@ -82,7 +82,7 @@ def cmd_certificates(args: argparse.Namespace) -> int:
     scenario = _scenario(args)
     df = table1(scenario) if args.table1 else _certificates_with_progress(scenario, export_dir=args.export)
     print(render(df, args.format))
-    if args.export is not None and not args.table1:  # the switched-delay certificates (issue 10)
+    if args.export is not None and not args.table1:  # and the switched-delay certificates
         from .certificates.switched import export_switched
 
         for path in export_switched(scenario, args.export):

@@ -48,7 +48,8 @@ METRIC_UNITS: dict[str, str] = {
     "input_violations": "steps", "state_violations": "steps",
     "max_input_violation": "N or N·m (the channel's unit)",
     "max_state_violation": "m, m/s, rad or rad/s (the state's unit)",
-    "failed_solves": "steps", "fallback_steps": "steps",
+    "failed_solves": "steps", "fallback_steps": "steps", "certified_steps": "steps",
+    "uncertified_steps": "steps",
     "mean_solve_time": "s (wall clock)", "max_solve_time": "s (wall clock)",
 }
 
