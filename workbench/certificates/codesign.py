@@ -1,0 +1,333 @@
+"""Gain co-design: the ancillary K and an RPI ellipsoid jointly, under an input-tightening bound.
+
+Error dynamics e⁺ = (A − BK) e + w, w ∈ W = c + {Gξ : ‖ξ‖∞ ≤ 1} (box or zonotope), and
+E = {e : eᵀX⁻¹e ≤ 1}. With the change of variables Y = K X (Kothare, Balakrishnan & Morari,
+Automatica 32(10), 1996; Boyd et al., *LMIs in System and Control Theory*, SIAM 1994, §7.2) the
+S-procedure RPI condition of ``lmi.py`` (contraction λ, multipliers μ ≥ 0, Σμ ≤ 1 − λ) becomes
+linear in (X, Y, μ) for fixed λ:
+
+    [[λX, 0, (AX − BY)ᵀ], [0, D_μ, Gᵀ], [AX − BY, G, X]] ⪰ 0,     Σ μ ≤ 1 − λ,
+
+and the input tightening |K_j e| ≤ f·u_max,j for all e ∈ E (so U ⊖ KE keeps a (1 − f) share
+of every channel) is, by a Schur complement of Y_j X⁻¹ Y_jᵀ ≤ (f u_max,j)²,
+
+    [[f² u_max,j², Y_j], [Y_jᵀ, X]] ⪰ 0,   j = 1 … 6.
+
+Objective: min trace(diag(1/s²) X) = Σ_i (extent_i / s_i)² with s the state-bound half-widths
+(the tube measured as a fraction of the state box). λ is line-searched (grid + golden section,
+as in ``lmi.py``); coordinates are scaled (states by the covariance-form error size of the LQR
+loop, inputs by u_max) before the solve; the solver is CLARABEL and its status is checked.
+Every result is checked exactly (``exact_check``: trust-region subproblem per vertex of W, or
+``certificates.exact.check_rpi`` when present) and, when the check fails by a small amount,
+repaired by the smallest scaling of E that passes; otherwise it is rejected. A fixed K (the
+LQR marker on the Pareto curve) gives the same program with Y = K X.
+
+Precondition: (A, B) stabilisable (checked). With K free there is no ρ² lower limit on λ;
+with K fixed, λ must exceed ρ(A − BK)².
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Any
+
+import cvxpy as cp
+import numpy as np
+
+from ..sets import Box, ConvexSet, Ellipsoid, Zonotope
+from ..synthesis import spectral_radius
+from .base import centred_generators, error_scale
+
+#: Largest number of generators for which the exact check enumerates the 2^m vertices of W.
+MAX_EXACT_GENERATORS = 16
+LAMBDA_GRID = (0.3, 0.55, 0.75, 0.9, 0.97)
+
+
+# ------------------------------------------------------------------------------ exact check
+
+@dataclass(frozen=True)
+class ExactCheck:
+    """γ = min{t : A_cl E ⊕ W ⊆ c + t(E − c)} bracketed by [growth_lower, growth_upper]."""
+
+    verdict: str  # 'proved' | 'refuted' | 'undecided'
+    growth_upper: float
+    growth_lower: float
+    method: str
+    vertices: int
+    reason: str = ""
+
+    @property
+    def proved(self) -> bool:
+        return self.verdict == "proved"
+
+    @property
+    def growth(self) -> float:
+        return self.growth_upper
+
+    def to_json(self) -> dict[str, Any]:
+        return {"verdict": self.verdict, "growth": self.growth_upper, "growth_upper": self.growth_upper,
+                "growth_lower": self.growth_lower, "method": self.method, "vertices": self.vertices,
+                "reason": self.reason}
+
+
+def _vertices(c: np.ndarray, G: np.ndarray) -> np.ndarray:
+    m = G.shape[1]
+    signs = ((np.arange(2 ** m)[:, None] >> np.arange(m)[None, :]) & 1) * 2.0 - 1.0
+    return c + signs @ G.T
+
+
+def trs_bounds(M: np.ndarray, Bv: np.ndarray, iters: int = 100) -> tuple[np.ndarray, np.ndarray]:
+    """(upper, lower) of max_{‖z‖≤1} ‖Mz + b‖² for every row b of ``Bv`` (vectorised).
+
+    Upper: the Lagrange dual λ + ‖b‖² + gᵀ(λI − MᵀM)⁻¹g (g = Mᵀb) at a λ > λ_max(MᵀM) found by
+    bisection on its derivative; any such λ gives an upper bound (weak duality, exact at the
+    optimum by the S-lemma). Lower: ‖Mz + b‖² at the feasible z = (λI − MᵀM)⁻¹g clipped to the
+    unit ball, and at ±(top eigenvector).
+    """
+    s, V = np.linalg.eigh(M.T @ M)
+    smax = float(s[-1])
+    g = (Bv @ M) @ V  # rows: Vᵀ Mᵀ b
+    bb = np.einsum("ij,ij->i", Bv, Bv)
+    gn = np.sqrt(np.einsum("ij,ij->i", g, g))
+    tiny = 1e-12 * max(smax, 1e-300)
+    lo = np.full(len(Bv), smax + tiny)
+    hi = smax + gn + 2 * tiny
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        d = 1.0 - np.sum(g ** 2 / (mid[:, None] - s[None, :]) ** 2, axis=1)
+        pos = d >= 0
+        hi = np.where(pos, mid, hi)
+        lo = np.where(pos, lo, mid)
+    lam = hi
+
+    def dual(l):
+        return l + bb + np.sum(g ** 2 / (l[:, None] - s[None, :]), axis=1)
+
+    upper = np.minimum(dual(lam), dual(np.maximum(lo, smax + tiny)))
+    zt = g / (lam[:, None] - s[None, :])
+    nz = np.linalg.norm(zt, axis=1)
+    zt = zt / np.maximum(nz, 1.0)[:, None]
+    z = zt @ V.T
+    lower = np.sum((z @ M.T + Bv) ** 2, axis=1)
+    top = V[:, -1]
+    for sg in (1.0, -1.0):
+        lower = np.maximum(lower, np.sum(((sg * (M @ top))[None, :] + Bv) ** 2, axis=1))
+    return upper, lower
+
+
+def exact_check(E: Ellipsoid, A_cl: np.ndarray, W: ConvexSet, *, margin: float = 1e-9) -> ExactCheck:
+    """Exact RPI test of an ellipsoid for a box/zonotope W with ≤ MAX_EXACT_GENERATORS generators.
+
+    γ² = max over vertices w of W of max_{‖z‖≤1} ‖L⁻¹(A_cl(c + Lz) + w − c)‖² (convex in w, so
+    the maximum over W is at a vertex; each inner problem is a trust-region subproblem,
+    ``trs_bounds``). 'proved' when the upper bound on γ is ≤ 1 − margin·0 (with a relative
+    safety of 1e-9 on the floating-point dual), 'refuted' when the lower bound exceeds 1.
+    """
+    try:  # the shared exact checker, when this checkout has it
+        from .exact import check_rpi  # type: ignore
+
+        p = check_rpi(E, A_cl, W, margin=margin)
+        return ExactCheck(verdict=p.verdict, growth_upper=float(p.growth_upper),
+                          growth_lower=float(p.growth_lower), method=f"certificates.exact ({p.method})",
+                          vertices=-1, reason=str(p.reason))
+    except ImportError:
+        pass
+    c, G, norm = centred_generators(W)
+    if norm != "inf" or G.shape[1] > MAX_EXACT_GENERATORS:
+        return ExactCheck("undecided", math.inf, 0.0, "not applicable", 0,
+                          f"needs a box/zonotope W with <= {MAX_EXACT_GENERATORS} generators")
+    A = np.asarray(A_cl, float)
+    L = np.linalg.cholesky(0.5 * (E.Q + E.Q.T))
+    M = np.linalg.solve(L, A @ L)
+    Wv = _vertices(c, G)
+    Bv = np.linalg.solve(L, (A @ E.center - E.center)[:, None] + Wv.T).T
+    up, low = trs_bounds(M, Bv)
+    gu = math.sqrt(max(float(up.max()), 0.0)) * (1 + 1e-9) + 1e-12
+    gl = math.sqrt(max(float(low.max()), 0.0))
+    verdict = "proved" if gu <= 1.0 - margin else ("refuted" if gl > 1.0 else "undecided")
+    return ExactCheck(verdict, gu, gl, "trust-region dual per vertex (vectorised bisection)", len(Wv))
+
+
+def repair(E: Ellipsoid, A_cl: np.ndarray, W: ConvexSet, *, max_scale: float = 1.2,
+           iters: int = 12) -> tuple[Ellipsoid | None, ExactCheck, float]:
+    """Smallest scaling s ∈ [1, max_scale] (bisection) with s·(E − c) + c passing ``exact_check``.
+
+    Scaling E by s divides the disturbance term of the successor gauge by s, so γ(s) decreases
+    in s; (None, last check, s) when even ``max_scale`` fails.
+    """
+    chk = exact_check(E, A_cl, W)
+    if chk.proved:
+        return E, chk, 1.0
+    big = Ellipsoid(c=E.center, Q=E.Q * max_scale ** 2)
+    cb = exact_check(big, A_cl, W)
+    if not cb.proved:
+        return None, cb, max_scale
+    lo, hi, best = 1.0, max_scale, (big, cb)
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        Em = Ellipsoid(c=E.center, Q=E.Q * mid ** 2)
+        cm = exact_check(Em, A_cl, W)
+        if cm.proved:
+            hi, best = mid, (Em, cm)
+        else:
+            lo = mid
+    return best[0], best[1], hi
+
+
+# ------------------------------------------------------------------------------ the LMI
+
+@dataclass(frozen=True)
+class CodesignResult:
+    X: np.ndarray
+    K: np.ndarray
+    lam: float
+    objective: float
+    status: str
+    solves: int
+    seconds: float
+    f: float
+    fixed_gain: bool
+
+
+class _CodesignProgram:
+    """The co-design SDP in scaled coordinates around the Parameter λ (compiled once)."""
+
+    def __init__(self, As, Bs, Gs, f, weights, K_fixed=None):
+        n, nu, m = As.shape[0], Bs.shape[1], Gs.shape[1]
+        self.lam = cp.Parameter(nonneg=True)
+        X = self.X = cp.Variable((n, n), symmetric=True)
+        if K_fixed is None:
+            Y = self.Y = cp.Variable((nu, n))
+        else:
+            Y = self.Y = K_fixed @ X
+        mu = cp.Variable(m, nonneg=True)
+        AXBY = As @ X - Bs @ Y
+        M = cp.bmat([[self.lam * X, np.zeros((n, m)), AXBY.T],
+                     [np.zeros((m, n)), cp.diag(mu), Gs.T],
+                     [AXBY, Gs, X]])
+        cons = [0.5 * (M + M.T) >> 0, cp.sum(mu) <= 1 - self.lam, X >> 1e-9 * np.eye(n)]
+        if f is not None:
+            for j in range(nu):
+                yj = cp.reshape(Y[j, :], (1, n), order="C")
+                Mj = cp.bmat([[np.array([[f * f]]), yj], [yj.T, X]])
+                cons.append(0.5 * (Mj + Mj.T) >> 0)
+        self.problem = cp.Problem(cp.Minimize(cp.trace(np.diag(weights) @ X)), cons)
+
+    def solve(self, lam: float) -> tuple[str, float]:
+        self.lam.value = lam
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)
+                self.problem.solve(solver="CLARABEL")
+        except cp.SolverError as exc:
+            return f"solver_error: {exc}", math.inf
+        st = self.problem.status
+        if st not in ("optimal", "optimal_inaccurate"):
+            return st, math.inf
+        return st, float(self.problem.value)
+
+
+def codesign(A: np.ndarray, B: np.ndarray, W: ConvexSet, f: float | None, u_max: np.ndarray,
+             x_scale: np.ndarray, *, K_fixed: np.ndarray | None = None, K_ref: np.ndarray | None = None,
+             lam_grid: tuple[float, ...] = LAMBDA_GRID, refine: int = 2) -> CodesignResult:
+    """Min Σ(extent_i/x_scale_i)² ellipsoid and gain with |K_j e| ≤ f·u_max,j on E (f None: no bound).
+
+    ``K_fixed``: keep K (Y = K X; the LQR marker), then λ ∈ (ρ(A − BK)², 1). ``K_ref`` (default
+    ``K_fixed``, else LQR-free scaling by the open-loop size) sets the coordinate scaling only.
+    """
+    from ..synthesis import is_stabilizable
+
+    t0 = time.perf_counter()
+    A, B = np.asarray(A, float), np.asarray(B, float)
+    if not is_stabilizable(A, B):
+        raise ValueError("codesign: (A, B) is not stabilisable; no ancillary gain exists")
+    if f is not None and not f > 0:
+        raise ValueError(f"codesign: the input fraction f must be > 0, got {f!r}")
+    c, G, norm = centred_generators(W)
+    if norm != "inf":
+        raise ValueError("codesign: W must be a box or zonotope")
+    u_max = np.asarray(u_max, float)
+    Kr = K_fixed if K_fixed is not None else K_ref
+    sig = error_scale(A - B @ Kr, np.abs(G).sum(axis=1)) if Kr is not None else np.asarray(x_scale, float)
+    T, Ti = np.diag(1.0 / sig), np.diag(sig)
+    Du, Dui = np.diag(u_max), np.diag(1.0 / u_max)
+    As, Bs, Gs = T @ A @ Ti, T @ B @ Du, T @ G
+    Ks = None if K_fixed is None else Dui @ K_fixed @ Ti
+    weights = (sig / np.asarray(x_scale, float)) ** 2
+    prog = _CodesignProgram(As, Bs, Gs, f, weights, Ks)
+    lams = list(lam_grid)
+    if K_fixed is not None:
+        r2 = spectral_radius(A - B @ K_fixed) ** 2
+        lams = list(r2 + (1 - r2) * np.array([0.1, 0.3, 0.5, 0.7, 0.9]))
+    best = {"val": math.inf}
+    solves = 0
+
+    def fval(l):
+        nonlocal solves
+        solves += 1
+        st, v = prog.solve(l)
+        if v < best["val"]:
+            Xv = np.array(prog.X.value)
+            Yv = np.array(prog.Y.value)
+            best.update(val=v, lam=l, status=st, X=Xv, Y=Yv)
+        return v
+
+    vals = [fval(l) for l in lams]
+    k = int(np.argmin(vals))
+    if not math.isfinite(vals[k]):
+        raise RuntimeError("codesign: infeasible on every multiplier of the grid "
+                           f"(f = {f}, lambda grid {np.round(lams, 4).tolist()})")
+    a = lams[k - 1] if k > 0 else 0.5 * lams[0]
+    b = lams[k + 1] if k < len(lams) - 1 else 0.5 * (1 + lams[-1])
+    from .lmi import _golden
+
+    _golden(fval, a, b, refine)
+    Xs = 0.5 * (best["X"] + best["X"].T)
+    X = Ti @ Xs @ Ti
+    K = Du @ (best["Y"] @ np.linalg.inv(Xs)) @ T if K_fixed is None else np.asarray(K_fixed, float)
+    return CodesignResult(X=0.5 * (X + X.T), K=K, lam=float(best["lam"]), objective=float(best["val"]),
+                          status=str(best["status"]), solves=solves, seconds=time.perf_counter() - t0,
+                          f=float(f) if f is not None else math.nan, fixed_gain=K_fixed is not None)
+
+
+# ------------------------------------------------------------------------------ W handling
+
+def reduce_generators(W: ConvexSet, max_generators: int = MAX_EXACT_GENERATORS,
+                      scale: np.ndarray | None = None) -> Zonotope | Box:
+    """A zonotope ⊇ W with ≤ ``max_generators`` generators (Girard, HSCC 2005): the non-axis
+    generators with the smallest ‖g‖₁ − ‖g‖∞ (in ``scale``d coordinates) are replaced by the box
+    Σ|g|, merged with the axis-aligned ones. A box is returned unchanged."""
+    if isinstance(W, Box):
+        return W
+    c, G, _ = centred_generators(W)
+    n = G.shape[0]
+    s = np.ones(n) if scale is None else np.asarray(scale, float)
+    Gs = G / s[:, None]
+    axis = np.sum(np.abs(Gs) > 1e-14 * np.abs(Gs).max(axis=0, keepdims=True), axis=0) <= 1
+    box = np.abs(G[:, axis]).sum(axis=1)
+    rest = G[:, ~axis]
+    budget = max_generators - n
+    if rest.shape[1] > budget:
+        crit = np.abs(rest / s[:, None]).sum(axis=0) - np.abs(rest / s[:, None]).max(axis=0)
+        order = np.argsort(crit)
+        fold = order[: rest.shape[1] - budget]
+        box = box + np.abs(rest[:, fold]).sum(axis=1)
+        rest = rest[:, np.sort(order[rest.shape[1] - budget:])]
+    return Zonotope(c=c, G=np.hstack([np.diag(box)[:, box > 0], rest]))
+
+
+def add_box(W: ConvexSet, r: np.ndarray) -> ConvexSet:
+    """W ⊕ Box(−r, r) as a box (W a box) or a zonotope."""
+    r = np.asarray(r, float)
+    if isinstance(W, Box):
+        return Box.symmetric(W.radius + r, W.center)
+    c, G, _ = centred_generators(W)
+    keep = r > 0
+    return Zonotope(c=c, G=np.hstack([G, np.diag(r)[:, keep]]))
+
+
+__all__ = ["CodesignResult", "ExactCheck", "MAX_EXACT_GENERATORS", "add_box", "codesign",
+           "exact_check", "reduce_generators", "repair", "trs_bounds"]
