@@ -49,6 +49,10 @@ from .state import ATT, GROUPS, NU, NX, RATE
 MODELS = ("paper-box", "delay-induced")
 F_GRID = (0.1, 0.15, 0.2, 0.25, 0.3, 0.4)
 F_GRID_QUICK = (0.15, 0.3)
+#: The torque channels' tightening is capped at min(f, TORQUE_CAP): torque authority enlarges the
+#: attitude residual (ω changes by τ·Ts/J within a sample). 1.0: no cap (caps 0.05 and 0.1 made
+#: the LMI infeasible or the attitude tube ~1 rad on the default scenario).
+TORQUE_CAP = 1.0
 
 
 @dataclass(frozen=True)
@@ -129,7 +133,7 @@ class FixedPoint:
 
 def fixed_point(scenario: Scenario, model: str, f: float | None, region: NominalRegion = NominalRegion(), *,
                 lqr: bool = False, max_iter: int = 8, margin: float = 0.05, splits: dict | None = None,
-                sample_check: int = 0) -> FixedPoint:
+                sample_check: int = 0, torque_cap: float = TORQUE_CAP) -> FixedPoint:
     """The residual–tube fixed point of the module docstring for one disturbance model and f.
 
     ``lqr``: keep the design's LQR gain (the Pareto marker; f is then not imposed). Each iterate
@@ -150,7 +154,8 @@ def fixed_point(scenario: Scenario, model: str, f: float | None, region: Nominal
     for k in range(max_iter):
         W = reduce_generators(add_box(W_model, (1.0 + margin) * r))
         try:
-            res = codesign(d.A, d.B, W, None if lqr else f, u_max, x_max,
+            fv = None if lqr else np.r_[[f] * 3, [min(f, torque_cap)] * 3]
+            res = codesign(d.A, d.B, W, fv, u_max, x_max,
                            K_fixed=np.array(d.K) if lqr else None, K_ref=np.array(d.K))
         except (RuntimeError, ValueError) as exc:
             fp.reason = f"iteration {k}: LMI infeasible ({exc})"

@@ -130,7 +130,7 @@ def exact_check(E: Ellipsoid, A_cl: np.ndarray, W: ConvexSet, *, margin: float =
         from .exact import check_rpi  # type: ignore
 
         p = check_rpi(E, A_cl, W, margin=margin)
-        return ExactCheck(verdict=p.verdict, growth_upper=float(p.growth_upper),
+        return ExactCheck(verdict=p.verdict, growth_upper=float(getattr(p, "growth_upper", p.growth)),
                           growth_lower=float(p.growth_lower), method=f"certificates.exact ({p.method})",
                           vertices=-1, reason=str(p.reason))
     except ImportError:
@@ -210,9 +210,10 @@ class _CodesignProgram:
                      [AXBY, Gs, X]])
         cons = [0.5 * (M + M.T) >> 0, cp.sum(mu) <= 1 - self.lam, X >> 1e-9 * np.eye(n)]
         if f is not None:
+            fv = np.broadcast_to(np.asarray(f, float), (nu,))
             for j in range(nu):
                 yj = cp.reshape(Y[j, :], (1, n), order="C")
-                Mj = cp.bmat([[np.array([[f * f]]), yj], [yj.T, X]])
+                Mj = cp.bmat([[np.array([[fv[j] ** 2]]), yj], [yj.T, X]])
                 cons.append(0.5 * (Mj + Mj.T) >> 0)
         self.problem = cp.Problem(cp.Minimize(cp.trace(np.diag(weights) @ X)), cons)
 
@@ -244,7 +245,7 @@ def codesign(A: np.ndarray, B: np.ndarray, W: ConvexSet, f: float | None, u_max:
     A, B = np.asarray(A, float), np.asarray(B, float)
     if not is_stabilizable(A, B):
         raise ValueError("codesign: (A, B) is not stabilisable; no ancillary gain exists")
-    if f is not None and not f > 0:
+    if f is not None and not np.all(np.asarray(f, float) > 0):
         raise ValueError(f"codesign: the input fraction f must be > 0, got {f!r}")
     c, G, norm = centred_generators(W)
     if norm != "inf":
@@ -290,7 +291,7 @@ def codesign(A: np.ndarray, B: np.ndarray, W: ConvexSet, f: float | None, u_max:
     K = Du @ (best["Y"] @ np.linalg.inv(Xs)) @ T if K_fixed is None else np.asarray(K_fixed, float)
     return CodesignResult(X=0.5 * (X + X.T), K=K, lam=float(best["lam"]), objective=float(best["val"]),
                           status=str(best["status"]), solves=solves, seconds=time.perf_counter() - t0,
-                          f=float(f) if f is not None else math.nan, fixed_gain=K_fixed is not None)
+                          f=float(np.max(f)) if f is not None else math.nan, fixed_gain=K_fixed is not None)
 
 
 # ------------------------------------------------------------------------------ W handling

@@ -4,6 +4,7 @@
 ``disturbance-model``  each disturbance model: certificates, tightening, closed loop (``disturbance_model``)
 ``monte-carlo``        ≥ 500 randomised runs; metric distributions and exits from each set (``monte_carlo``)
 ``conservatism``       every certificate: its size and what it does to the closed loop (``conservatism``)
+``tube-codesign``      co-designed tube certified for the nonlinear plant, Pareto curve (``tube_codesign``)
 
 ``run_study`` is what ``workbench study NAME`` calls; a path to a sweep TOML file instead of a
 name runs that sweep and prints its table.
@@ -23,6 +24,7 @@ MODULES = {
     "disturbance-model": "disturbance_model",
     "monte-carlo": "monte_carlo",
     "conservatism": "conservatism",
+    "tube-codesign": "tube_codesign",
 }
 
 
