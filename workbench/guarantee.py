@@ -37,7 +37,9 @@ from typing import Any
 
 import numpy as np
 
-from .certificates.codesign import add_box, codesign, exact_check, reduce_generators, repair
+from .certificates.codesign import (AXIS_BLOCKS, JOINT_BLOCKS, ProductTube, add_box, codesign, codesign_product,
+                                   exact_check, exact_check_product, reduce_generators, repair,
+                                   repair_product)
 from .linearize import nominal_model
 from .plant import Plant
 from .residual import proved_residual_bound, sampled_residual
@@ -86,35 +88,59 @@ def region_boxes(scenario: Scenario, region: NominalRegion, E_ext: np.ndarray, f
 
 @dataclass
 class FixedPoint:
+    """The outcome of the residual–tube fixed point for one (model, f, region, structure).
+
+    Two flags, never merged: ``proved_model`` — the last tube passed the exact check for the W it
+    was designed for (W_model ⊕ Box(r_in), r_in = (1 + δ)·r̄ of the previous iterate; at
+    iteration 0 that is W_model alone, i.e. a linear-model certificate); ``certified_nonlinear`` —
+    additionally the fixed point converged, so that W contains the proved residual over R(E).
+    """
+
     model: str
     f: float | None
     gain: str
+    structure: str
     converged: bool
     reason: str
     iterations: list[dict] = field(default_factory=list)
-    E: Ellipsoid | None = None
+    tube: ProductTube | None = None
     K: np.ndarray | None = None
     W: Any = None
     proof: Any = None
+    r_in: np.ndarray | None = None
     residual: np.ndarray | None = None
     sampled: np.ndarray | None = None
+    region_box: tuple | None = None
     lam: float = math.nan
     seconds: float = 0.0
 
+    @property
+    def proved_model(self) -> bool:
+        return bool(self.tube is not None and self.proof is not None and self.proof.proved)
+
+    @property
+    def certified_nonlinear(self) -> bool:
+        return bool(self.converged and self.proved_model)
+
     def row(self, scenario: Scenario, region: NominalRegion) -> dict[str, Any]:
         """Flat metrics: tube size (max_i extent_i / x_max,i), group extents, input consumed, fit."""
-        out: dict[str, Any] = {"model": self.model, "gain": self.gain, "f": self.f if self.f is not None else math.nan,
+        out: dict[str, Any] = {"model": self.model, "gain": self.gain, "structure": self.structure,
+                               "f": self.f if self.f is not None else math.nan,
+                               "region_attitude": region.attitude, "region_rate": region.rate,
+                               "region_force": region.force_fraction, "region_torque": region.torque_fraction,
                                "converged": self.converged, "reason": self.reason,
-                               "iterations": len(self.iterations), "proved": bool(self.proof is not None and self.proof.proved),
+                               "iterations": len(self.iterations),
+                               "proved_model": self.proved_model,
+                               "certified_nonlinear": self.certified_nonlinear,
                                "lambda": self.lam, "seconds": self.seconds}
-        if self.E is None:
+        if self.tube is None:
             return out
-        ext = self.E.extents()
+        ext = self.tube.extents()
         xmax = np.array(scenario.x_max)
         out["tube_size"] = float(np.max(ext / xmax))
         for g, sl in GROUPS.items():
             out[f"extent_{g}"] = float(np.max(ext[sl]))
-        cons = np.sqrt(np.einsum("ij,jk,ik->i", self.K, self.E.Q, self.K)) / np.array(scenario.u_max)
+        cons = self.tube.consumption() / np.array(scenario.u_max)
         out["input_consumed"] = float(cons.max())
         out["input_consumed_force"] = float(cons[:3].max())
         out["input_consumed_torque"] = float(cons[3:].max())
@@ -125,81 +151,93 @@ class FixedPoint:
         fits_u = bool(np.all(region.input_fraction() + cons <= 1.0))
         out["fits"] = fits_x and fits_u
         out["growth_upper"] = float(self.proof.growth_upper) if self.proof is not None else math.nan
-        if self.residual is not None:
+        if self.r_in is not None:
             for g, sl in GROUPS.items():
-                out[f"residual_{g}"] = float(np.max(self.residual[sl]))
+                out[f"r_in_{g}"] = float(np.max(self.r_in[sl]))
+        last = self.iterations[-1] if self.iterations else {}
+        r_out = np.asarray(last.get("r_out", [math.nan] * NX))
+        for g, sl in GROUPS.items():
+            out[f"residual_{g}"] = float(np.max(r_out[sl]))
         return out
 
 
 def fixed_point(scenario: Scenario, model: str, f: float | None, region: NominalRegion = NominalRegion(), *,
-                lqr: bool = False, max_iter: int = 8, margin: float = 0.05, splits: dict | None = None,
-                sample_check: int = 0, torque_cap: float = TORQUE_CAP) -> FixedPoint:
+                lqr: bool = False, structure: str = "axis", max_iter: int = 8, margin: float = 0.05,
+                splits: dict | None = None, sample_check: int = 0, torque_cap: float = TORQUE_CAP) -> FixedPoint:
     """The residual–tube fixed point of the module docstring for one disturbance model and f.
 
-    ``lqr``: keep the design's LQR gain (the Pareto marker; f is then not imposed). Each iterate
-    is proved by ``exact_check`` (repaired by the smallest inflation, else rejected).
+    ``structure``: 'axis' — E a product of 2-D ellipsoids, one per axis and subsystem
+    (``certificates.codesign.AXIS_BLOCKS``; proved per block with the exact cross-coupling hull);
+    'joint' — one 12-D ellipsoid. ``lqr``: keep the design's LQR gain (the Pareto marker; f is
+    then not imposed). Each iterate is proved by the exact check (repaired by the smallest
+    inflation, else rejected).
     """
     from .disturbances import disturbance_set
     from .synthesis import design
 
+    if structure not in ("axis", "joint"):
+        raise ValueError(f"fixed_point: structure must be 'axis' or 'joint', got {structure!r}")
+    blocks = AXIS_BLOCKS if structure == "axis" else JOINT_BLOCKS
     t0 = time.perf_counter()
     d = design(scenario)
     lin = nominal_model(scenario)
     plant = Plant.from_scenario(scenario)
     W_model = disturbance_set(model, scenario, d).set
     u_max, x_max = np.array(scenario.u_max), np.array(scenario.x_max)
-    fp = FixedPoint(model=model, f=None if lqr else f, gain="lqr" if lqr else "codesign",
+    fp = FixedPoint(model=model, f=None if lqr else f, gain="lqr" if lqr else "codesign", structure=structure,
                     converged=False, reason="")
     r = np.zeros(NX)
     for k in range(max_iter):
-        W = reduce_generators(add_box(W_model, (1.0 + margin) * r))
+        r_in = (1.0 + margin) * r
+        W = reduce_generators(add_box(W_model, r_in)) if structure == "joint" else add_box(W_model, r_in)
+        fv = None if lqr else np.r_[[f] * 3, [min(f, torque_cap)] * 3]
         try:
-            fv = None if lqr else np.r_[[f] * 3, [min(f, torque_cap)] * 3]
-            res = codesign(d.A, d.B, W, fv, u_max, x_max,
-                           K_fixed=np.array(d.K) if lqr else None, K_ref=np.array(d.K))
+            tube0, results = codesign_product(d.A, d.B, W, fv, u_max, x_max, blocks=blocks,
+                                              K_fixed=np.array(d.K) if lqr else None, K_ref=np.array(d.K))
         except (RuntimeError, ValueError) as exc:
+            fp.iterations.append({"iteration": k, "r_in": r_in.tolist(), "lmi_status": "infeasible"})
             fp.reason = f"iteration {k}: LMI infeasible ({exc})"
             break
-        A_cl = np.asarray(d.A) - np.asarray(d.B) @ res.K
-        E0 = Ellipsoid(Q=res.X)
-        E, chk, scale = repair(E0, A_cl, W)
-        it = {"iteration": k, "r_in": ((1.0 + margin) * r).tolist(), "lmi_status": res.status,
-              "lambda": res.lam, "solves": res.solves, "check": chk.verdict,
-              "growth_upper": chk.growth_upper, "repair_scale": scale}
-        if E is None:
+        A_cl = np.asarray(d.A) - np.asarray(d.B) @ tube0.K
+        tube, chk, scale = repair_product(tube0, A_cl, W)
+        it = {"iteration": k, "r_in": r_in.tolist(), "lmi_status": ",".join(sorted({x.status for x in results})),
+              "lambda": [x.lam for x in results], "solves": int(sum(x.solves for x in results)),
+              "check": chk.verdict, "growth_upper": chk.growth_upper, "repair_scale": np.asarray(scale).tolist()}
+        if tube is None:
             fp.iterations.append(it)
-            fp.reason = f"iteration {k}: the LMI ellipsoid fails the exact check (growth {chk.growth_upper:.6f})"
+            fp.reason = f"iteration {k}: the LMI tube fails the exact check (growth {chk.growth_upper:.6f})"
             break
-        ext = E.extents()
-        cons = np.sqrt(np.einsum("ij,jk,ik->i", res.K, E.Q, res.K)) / u_max
+        ext = tube.extents()
+        cons = tube.consumption() / u_max
         x_lo, x_hi, u_lo, u_hi = region_boxes(scenario, region, ext, cons)
         it.update(extent_attitude=float(ext[ATT].max()), extent_rate=float(ext[RATE].max()),
                   extent_position=float(ext[:3].max()), extent_velocity=float(ext[3:6].max()),
-                  input_consumed=float(cons.max()))
-        fp.E, fp.K, fp.W, fp.proof, fp.lam = E, res.K, W, chk, res.lam
+                  input_consumed=float(cons.max()), input_consumed_force=float(cons[:3].max()),
+                  input_consumed_torque=float(cons[3:].max()))
+        fp.tube, fp.K, fp.W, fp.proof, fp.r_in = tube, tube.K, W, chk, r_in
+        fp.lam = float(np.mean([x.lam for x in results]))
         if x_hi[7] >= 0.5 * math.pi - 1e-3 or np.any(ext[6:] > x_max[6:]):
             fp.iterations.append(it)
             fp.reason = (f"iteration {k}: the tube leaves the state box (attitude {x_hi[7]:.3f} rad, "
                          f"rate {x_hi[10]:.3f} rad/s); the residual grows faster than the tube can absorb it")
-            fp.E = None
             break
         rb = proved_residual_bound(plant, lin, x_lo, x_hi, u_lo, u_hi, splits=splits)
         r_new = rb.bound
         it.update(r_out=r_new.tolist(), residual_seconds=rb.seconds, residual_boxes=rb.boxes)
         fp.iterations.append(it)
-        if np.all(r_new <= (1.0 + margin) * r + 1e-300) and k > 0:
+        fp.region_box = (x_lo, x_hi, u_lo, u_hi)
+        if k > 0 and np.all(r_new <= r_in):
             fp.converged, fp.residual = True, r_new
             fp.reason = (f"converged at iteration {k}: proved r̄ over R(E) ≤ the (1 + {margin:g})·r̄ "
                          "E was certified for")
-            if sample_check:
-                fp.sampled = sampled_residual(plant, lin, x_lo, x_hi, u_lo, u_hi, samples=sample_check,
-                                              corners=sample_check)
             break
         r = r_new
     else:
         fp.reason = f"no convergence in {max_iter} iterations"
-    if not fp.converged:
-        fp.E = fp.E if fp.E is not None and fp.reason.startswith("no convergence") else fp.E
+    if sample_check and fp.region_box is not None:
+        fp.sampled = sampled_residual(plant, lin, *fp.region_box, samples=sample_check, corners=sample_check)
+        if fp.residual is None:
+            fp.residual = np.asarray(fp.iterations[-1].get("r_out", np.full(NX, np.nan)))
     fp.seconds = time.perf_counter() - t0
     return fp
 
@@ -217,16 +255,24 @@ def export(fp: FixedPoint, scenario: Scenario) -> dict[str, Any]:
         wj = {"type": "zonotope", "center": W.center.tolist(), "generators": W.G.tolist()}
     else:
         wj = None
+    if fp.certified_nonlinear:
+        status = "certified-nonlinear"
+    elif fp.proved_model:
+        status = "proved for W_model + r_in only; NOT certified for the nonlinear plant (fixed point not converged)"
+    else:
+        status = "not certified"
     return {
-        "certificate": f"codesign-{fp.gain}" + (f"-f{fp.f:g}" if fp.f is not None else ""),
+        "certificate": f"codesign-{fp.gain}-{fp.structure}" + (f"-f{fp.f:g}" if fp.f is not None else ""),
         "disturbance": f"{fp.model} + proved linearisation residual",
-        "status": "certified-nonlinear" if fp.converged and fp.proof is not None and fp.proof.proved else "not certified",
+        "status": status, "proved_model": fp.proved_model, "certified_nonlinear": fp.certified_nonlinear,
         "A_cl": None if A_cl is None else A_cl.tolist(),
         "K": None if fp.K is None else np.asarray(fp.K).tolist(),
         "W": wj,
-        "set": None if fp.E is None else {"type": "ellipsoid", "center": fp.E.center.tolist(), "shape": fp.E.Q.tolist()},
+        "set": None if fp.tube is None else fp.tube.to_json(),
         "proof": None if fp.proof is None else fp.proof.to_json(),
-        "residual_bound": None if fp.residual is None else fp.residual.tolist(),
+        "residual_bound": None if fp.residual is None else np.asarray(fp.residual).tolist(),
+        "region": None if fp.region_box is None else {k: np.asarray(v).tolist() for k, v in
+                                                       zip(("x_lo", "x_hi", "u_lo", "u_hi"), fp.region_box)},
         "fixed_point": {"converged": fp.converged, "reason": fp.reason, "iterations": fp.iterations},
     }
 
@@ -238,35 +284,61 @@ def pareto(scenario: Scenario, model: str, f_grid=F_GRID, region: NominalRegion 
     return pts
 
 
+#: The region grid of the search (nominal attitude rad, rate rad/s, force fraction), torque fraction 0.02.
+REGION_GRID = tuple(NominalRegion(a, b, s, 0.02) for a, b in ((0.1, 0.01), (0.06, 0.005), (0.02, 0.002))
+                    for s in (0.5, 0.2, 0.05))
+
+
+def region_search(scenario: Scenario, model: str, f_grid=(0.3, 0.5), regions=REGION_GRID, **kw) -> list[dict]:
+    """Rows of ``fixed_point`` over regions × f (largest region first); 'converged' marks success."""
+    rows = []
+    for reg in regions:
+        for f in f_grid:
+            fp = fixed_point(scenario, model, f, reg, **kw)
+            rows.append(fp.row(scenario, reg))
+    return rows
+
+
 # ------------------------------------------------------------------------------ Monte Carlo
 
+def _initial_state(scenario: Scenario, region: NominalRegion) -> tuple[np.ndarray, float]:
+    """The scenario's x0, its attitude and rate scaled by s ≤ 1 into the nominal region (s reported)."""
+    x0 = np.array(scenario.x0, float)
+    need = max(np.max(np.abs(x0[ATT])) / region.attitude, np.max(np.abs(x0[RATE])) / region.rate, 1.0)
+    s = 1.0 / need * (1 - 1e-6) if need > 1.0 else 1.0
+    x0[6:] *= s
+    return x0, s
+
+
 def nominal_policy(scenario: Scenario, fp: FixedPoint, region: NominalRegion):
-    """(x_nom (T+1, 12), u_nom (T, 6), bounds, status): the rigid Tube-MPC nominal trajectory.
+    """(x_nom (T+1, 12), u_nom (T, 6), bounds, status, x0 scale): the rigid Tube-MPC nominal trajectory.
 
     The nominal MPC runs on the nominal model with the state bounds X_nom (attitude, rate of the
     region; p, v: x_max − extent of E) and input bounds σ·U; in the rigid tube the nominal
     trajectory does not depend on the disturbance, so it is computed once per initial state.
+    When the paper's x0 lies outside the nominal region, its attitude and rate are scaled into it
+    (the scale is returned and reported: the certificate then covers a smaller manoeuvre).
     """
     from .mpc import build_controller
 
-    ext = fp.E.extents()
+    ext = fp.tube.extents()
     x_hi = np.array(scenario.x_max, float) - ext
     x_hi[ATT], x_hi[RATE] = region.attitude, region.rate
     u_hi = region.input_fraction() * np.array(scenario.u_max)
     bounds = {"x_min": -x_hi, "x_max": x_hi, "u_min": -u_hi, "u_max": u_hi}
     ctrl = build_controller(scenario, kind="tube", solver="CLARABEL", K=fp.K, bounds=bounds)
     T = scenario.sim_steps
+    lin = nominal_model(scenario)
     xs, us, st = np.zeros((T + 1, NX)), np.zeros((T, NU)), []
-    x = np.array(scenario.x0, float)
+    x, scale = _initial_state(scenario, region)
     xs[0] = x
     for k in range(T):
         step = ctrl.command(x)  # e = 0: x follows the nominal exactly
         us[k] = step.u_nom
         st.append(step.fallback)
-        lin = nominal_model(scenario)
         x = np.asarray(lin.A) @ x + np.asarray(lin.B) @ step.u_nom
         xs[k + 1] = x
-    return xs, us, bounds, st
+    return xs, us, bounds, st, scale
 
 
 def monte_carlo(scenario: Scenario, fp: FixedPoint, region: NominalRegion, *, runs: int = 500, seed: int = 0,
@@ -277,34 +349,41 @@ def monte_carlo(scenario: Scenario, fp: FixedPoint, region: NominalRegion, *, ru
     rule of ``workbench.delay``): 'none', 'random' d_k ~ U{0…d̄}, or 'adversarial' (per run and
     step, the admissible applied command — any of the last d̄ + 1 not older than the one in
     force — that maximises the next gauge). Additive w (paper-box model only): 'random' uniform
-    in W_model, or 'adversarial' (the vertex along the outward normal of E at the successor).
-    Counts: steps outside E (gauge > 1 + 1e-9), and assumption violations (Δu bound for the
-    delay-induced model; nominal out of X_nom or U_nom).
+    in W_model, or 'adversarial' (the vertex along the outward normal of the block of E with the
+    largest gauge at the successor). Counts, per step: exits (gauge > 1 + 1e-9) and every
+    assumption of the certificate — Δu: |c_k − c_{k−1}| ≤ Δu_max (delay-induced model only),
+    nominal: x_nom in X_nom and u_nom in σ·U, input: |u_applied| ≤ u_max, region: (x, u_applied)
+    inside the box R(E) the residual was proved on.
     """
     from .disturbances import disturbance_set
     from .synthesis import design
 
     d = design(scenario)
     plant = Plant.from_scenario(scenario)
-    A, B = np.asarray(d.A), np.asarray(d.B)
-    K, E = np.asarray(fp.K), fp.E
-    Pinv = np.linalg.inv(E.Q)
+    K, tube = np.asarray(fp.K), fp.tube
     if x_nom is None:
-        x_nom, u_nom, _, _ = nominal_policy(scenario, fp, region)
+        x_nom, u_nom, _, _, _ = nominal_policy(scenario, fp, region)
     T = len(u_nom)
     rng = np.random.default_rng([seed, 7])
     W_model = disturbance_set(fp.model, scenario, d).set
     additive = fp.model == "paper-box"
     dbar = scenario.delay_max if fp.model != "paper-box" else 0
     du_max = np.array(scenario.du_max)
+    u_max = np.array(scenario.u_max)
+    if fp.region_box is not None:
+        x_lo, x_hi, u_lo, u_hi = fp.region_box
+    else:
+        x_lo, x_hi, u_lo, u_hi = region_boxes(scenario, region, tube.extents(), tube.consumption() / u_max)
     e = np.zeros((runs, NX))
     x = x_nom[0][None, :] + e
     cmds = np.zeros((runs, T, NU))
     applied_idx = np.full(runs, -1)
     exits = np.zeros(runs, int)
     worst = 0.0
-    du_viol = 0
-    prev_u = np.zeros((runs, NU))
+    du_viol = input_viol = region_viol = 0
+    prev_u = np.tile(u_nom[0], (runs, 1))  # the command before k = 0 (no jump assumed at start)
+    rows = np.arange(runs)
+    Qinv = [np.linalg.inv(Q) for Q in tube.Qs]
     for k in range(T):
         c = u_nom[k][None, :] - e @ K.T
         cmds[:, k] = c
@@ -313,27 +392,35 @@ def monte_carlo(scenario: Scenario, fp: FixedPoint, region: NominalRegion, *, ru
         elif delays == "random":
             dk = rng.integers(0, dbar + 1, runs)
             idx = np.maximum(applied_idx, k - dk)
-        else:  # adversarial: try every admissible index, keep the worst next gauge (linear prediction)
+        else:  # adversarial: try every admissible index, keep the worst next gauge
             cands = [np.maximum(applied_idx, k - j) for j in range(dbar + 1)]
             best, bestg = cands[0], np.full(runs, -np.inf)
             for cnd in cands:
-                ua = np.where(cnd[:, None] >= 0, cmds[np.arange(runs), np.maximum(cnd, 0)], 0.0)
-                xn = plant.step(x, ua, scenario.Ts)
-                en = xn - x_nom[k + 1]
-                g = np.einsum("ij,jk,ik->i", en, Pinv, en)
+                ua = np.where(cnd[:, None] >= 0, cmds[rows, np.maximum(cnd, 0)], 0.0)
+                g = tube.gauge(plant.step(x, ua, scenario.Ts) - x_nom[k + 1])
                 better = g > bestg
                 best, bestg = np.where(better, cnd, best), np.where(better, g, bestg)
             idx = best
         applied_idx = idx
-        ua = np.where(idx[:, None] >= 0, cmds[np.arange(runs), np.maximum(idx, 0)], 0.0)
+        ua = np.where(idx[:, None] >= 0, cmds[rows, np.maximum(idx, 0)], 0.0)
         if dbar > 0:
             du_viol += int(np.sum(np.any(np.abs(c - prev_u) > du_max + 1e-12, axis=1)))
         prev_u = c
+        input_viol += int(np.sum(np.any(np.abs(ua) > u_max + 1e-9, axis=1)))
+        out_x = np.any((x < x_lo - 1e-12) | (x > x_hi + 1e-12), axis=1)
+        out_u = np.any((ua < u_lo - 1e-12) | (ua > u_hi + 1e-12), axis=1)
+        region_viol += int(np.sum(out_x | out_u))
         xn = plant.step(x, ua, scenario.Ts)
         if additive:
             if disturbance == "adversarial":
                 y = xn - x_nom[k + 1]
-                dirs = y @ Pinv
+                dirs = np.zeros_like(y)
+                gb = np.stack([np.einsum("ij,jk,ik->i", y[:, list(sx)], Qi, y[:, list(sx)])
+                               for (sx, _), Qi in zip(tube.blocks, Qinv)], axis=1)
+                worst_b = np.argmax(gb, axis=1)
+                for b, ((sx, _), Qi) in enumerate(zip(tube.blocks, Qinv)):
+                    sel = worst_b == b
+                    dirs[np.ix_(sel, list(sx))] = y[np.ix_(sel, list(sx))] @ Qi
                 small = np.linalg.norm(dirs, axis=1) < 1e-14
                 dirs[small] = rng.standard_normal((int(small.sum()), NX))
                 w = np.atleast_2d(W_model.support_point(dirs))
@@ -342,15 +429,18 @@ def monte_carlo(scenario: Scenario, fp: FixedPoint, region: NominalRegion, *, ru
             xn = xn + w
         x = xn
         e = x - x_nom[k + 1]
-        g = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", e, Pinv, e), 0.0))
+        g = tube.gauge(e)
         exits += g > 1.0 + 1e-9
         worst = max(worst, float(g.max()))
+    nom_x = int(np.sum(np.any(np.abs(x_nom[1:, ATT]) > region.attitude + 1e-9, axis=1)
+                       | np.any(np.abs(x_nom[1:, RATE]) > region.rate + 1e-9, axis=1)))
+    nom_u = int(np.sum(np.any(np.abs(u_nom) > region.input_fraction() * u_max + 1e-9, axis=1)))
     return {"runs": runs, "steps": T, "delays": delays if dbar else "none (not in the model)",
             "disturbance": disturbance if additive else "none (not in the model)",
             "exit_steps": int(exits.sum()), "runs_with_exit": int((exits > 0).sum()),
-            "worst_gauge": worst, "du_violations": du_viol,
-            "nominal_violations": int(np.sum(np.any(np.abs(x_nom[1:, 6:9]) > region.attitude + 1e-9, axis=1))
-                                      + np.sum(np.any(np.abs(x_nom[1:, 9:12]) > region.rate + 1e-9, axis=1)))}
+            "worst_gauge": worst, "du_violations": du_viol, "input_violations": input_viol,
+            "region_violations": region_viol, "nominal_violations": nom_x + nom_u,
+            "run_steps": runs * T}
 
 
 # ------------------------------------------------------------------------------ benchmark
@@ -374,4 +464,4 @@ def bench_pareto_point() -> dict[str, Any]:
 
 
 __all__ = ["F_GRID", "FixedPoint", "MODELS", "NominalRegion", "bench_pareto_point", "export", "fixed_point",
-           "monte_carlo", "nominal_policy", "pareto", "region_boxes"]
+           "monte_carlo", "nominal_policy", "pareto", "region_boxes", "region_search", "REGION_GRID"]

@@ -332,3 +332,214 @@ def add_box(W: ConvexSet, r: np.ndarray) -> ConvexSet:
 
 __all__ = ["CodesignResult", "ExactCheck", "MAX_EXACT_GENERATORS", "add_box", "codesign",
            "exact_check", "reduce_generators", "repair", "trs_bounds"]
+
+
+# ------------------------------------------------------------------------------ product tubes
+
+#: Per-axis blocks of the 6-DOF error state at the rest linearisation: (states, inputs) with
+#: translation axis i = (p_i, v_i; F_i) and rotation axis i = (Θ_i, ω_i; τ_i). A is block-diagonal
+#: in this partition (checked by ``block_coupling``); B couples only through the thruster
+#: offset (F → τ), which the proof bounds exactly (below).
+AXIS_BLOCKS: tuple[tuple[tuple[int, ...], tuple[int, ...]], ...] = tuple(
+    [((i, 3 + i), (i,)) for i in range(3)] + [((6 + i, 9 + i), (3 + i,)) for i in range(3)])
+JOINT_BLOCKS = ((tuple(range(12)), tuple(range(6))),)
+
+
+@dataclass
+class ProductTube:
+    """E = E_1 × … × E_p, E_b = {e_b : e_bᵀ Q_b⁻¹ e_b ≤ 1} on the state blocks, K block-diagonal.
+
+    One block (``JOINT_BLOCKS``) is the ordinary ellipsoidal tube. The gauge of e is
+    max_b √(e_bᵀQ_b⁻¹e_b) (e ∈ E ⇔ gauge ≤ 1); the interval hull is exact per block; the input
+    consumed, max_{e∈E} |K_j e| = Σ_b √(K_jb Q_b K_jbᵀ), is exact for a product.
+    """
+
+    blocks: tuple
+    Qs: list
+    K: np.ndarray
+    n: int = 12
+
+    def extents(self) -> np.ndarray:
+        out = np.zeros(self.n)
+        for (sx, _), Q in zip(self.blocks, self.Qs):
+            out[list(sx)] = np.sqrt(np.diag(Q))
+        return out
+
+    def gauge(self, e: np.ndarray) -> np.ndarray:
+        e = np.atleast_2d(e)
+        g = np.zeros(len(e))
+        for (sx, _), Q in zip(self.blocks, self.Qs):
+            eb = e[:, list(sx)]
+            g = np.maximum(g, np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", eb, np.linalg.inv(Q), eb), 0.0)))
+        return g
+
+    def consumption(self) -> np.ndarray:
+        """max_{e∈E} |K_j e| = Σ_b √(K_jb Q_b K_jbᵀ) per input channel (absolute units; exact for
+        a product, the support of K_j over each factor adds)."""
+        out = np.zeros(self.K.shape[0])
+        for (sx, _), Q in zip(self.blocks, self.Qs):
+            Kb = self.K[:, list(sx)]
+            out += np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", Kb, Q, Kb), 0.0))
+        return out
+
+    def scaled(self, s: np.ndarray) -> "ProductTube":
+        return ProductTube(self.blocks, [Q * float(sb) ** 2 for Q, sb in zip(self.Qs, s)], self.K, self.n)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"type": "product of ellipsoids", "center": [0.0] * self.n,
+                "blocks": [{"states": list(sx), "inputs": list(su), "shape": np.asarray(Q).tolist()}
+                           for (sx, su), Q in zip(self.blocks, self.Qs)]}
+
+
+@dataclass(frozen=True)
+class ProductCheck:
+    """Per-block exact checks of A_cl E ⊕ W ⊆ E for a product tube (all must be 'proved')."""
+
+    checks: tuple
+    verdict: str
+    growth_upper: float
+    growth_lower: float
+
+    @property
+    def proved(self) -> bool:
+        return self.verdict == "proved"
+
+    def to_json(self) -> dict[str, Any]:
+        return {"verdict": self.verdict, "growth_upper": self.growth_upper, "growth_lower": self.growth_lower,
+                "method": "per-block exact check: A_bb E_b ⊕ hull(Σ_c≠b A_bc E_c) ⊕ proj_b W ⊆ E_b",
+                "blocks": [c.to_json() for c in self.checks]}
+
+
+def _merge_parallel(G: np.ndarray, tol: float = 1e-12) -> np.ndarray:
+    """Columns of G with parallel columns summed (same zonotope), zero columns dropped."""
+    cols: list[np.ndarray] = []
+    for g in G.T:
+        if np.max(np.abs(g)) <= tol * max(1e-300, np.max(np.abs(G))):
+            continue
+        for k, h in enumerate(cols):
+            u, v = g / np.linalg.norm(g), h / np.linalg.norm(h)
+            if abs(abs(u @ v) - 1.0) < 1e-12:
+                cols[k] = h + np.sign(u @ v) * g
+                break
+        else:
+            cols.append(g.copy())
+    return np.array(cols).T if cols else np.zeros((G.shape[0], 0))
+
+
+def block_disturbance(tube: ProductTube, A_cl: np.ndarray, W: ConvexSet, b: int) -> Zonotope:
+    """proj_b W ⊕ Box(hull of Σ_{c≠b} A_cl[b, c] E_c): what block b's error sees, exactly bounded.
+
+    The support of A_bc E_c along the unit vector e_i is √(a_iᵀ Q_c a_i) (a_i row i of A_bc), so
+    the box is the exact interval hull of the cross-coupling term (sound over-approximation)."""
+    c, G, norm = centred_generators(W)
+    if norm != "inf":
+        raise ValueError("block_disturbance: W must be a box or zonotope")
+    sx = list(tube.blocks[b][0])
+    hull = np.zeros(len(sx))
+    for k, ((sy, _), Q) in enumerate(zip(tube.blocks, tube.Qs)):
+        if k == b:
+            continue
+        Abc = np.asarray(A_cl)[np.ix_(sx, list(sy))]
+        if np.any(Abc):
+            hull += np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", Abc, Q, Abc), 0.0))
+    Gb = G[sx]
+    if np.any(hull > 0):
+        Gb = np.hstack([Gb, np.diag(hull * (1 + 1e-12))])
+    return Zonotope(c=c[sx], G=_merge_parallel(Gb))
+
+
+def exact_check_product(tube: ProductTube, A_cl: np.ndarray, W: ConvexSet) -> ProductCheck:
+    """E = ΠE_b is RPI for e⁺ = A_cl e + w iff every block's successor stays in E_b; block b's
+    successor is A_bb e_b + Σ_c A_bc e_c + w_b ∈ A_bb E_b ⊕ hull(Σ A_bc E_c) ⊕ proj_b W, and the
+    exact ellipsoid check (``exact_check``) of that (sufficient) inclusion is run per block."""
+    checks = []
+    for b, ((sx, _), Q) in enumerate(zip(tube.blocks, tube.Qs)):
+        Wb = block_disturbance(tube, A_cl, W, b)
+        Abb = np.asarray(A_cl)[np.ix_(list(sx), list(sx))]
+        checks.append(exact_check(Ellipsoid(Q=Q), Abb, Wb))
+    verdicts = {c.verdict for c in checks}
+    if verdicts == {"proved"}:
+        v = "proved"
+    elif len(checks) == 1:  # one block: the check is the exact one
+        v = checks[0].verdict
+    else:  # a block inclusion is sufficient, not necessary, for the product: no refutation
+        v = "not proved"
+    return ProductCheck(tuple(checks), v, max(c.growth_upper for c in checks), max(c.growth_lower for c in checks))
+
+
+def repair_product(tube: ProductTube, A_cl: np.ndarray, W: ConvexSet, *, max_scale: float = 1.2,
+                   rounds: int = 3) -> tuple[ProductTube | None, ProductCheck, np.ndarray]:
+    """Per-block smallest inflation (``repair``) against the block's disturbance, repeated because
+    inflating E_c enlarges the coupling seen by the others; (None, check, scales) if it fails."""
+    s = np.ones(len(tube.blocks))
+    cur = tube
+    for _ in range(rounds):
+        chk = exact_check_product(cur, A_cl, W)
+        if chk.proved:
+            return cur, chk, s
+        for b, ((sx, _), Q) in enumerate(zip(cur.blocks, cur.Qs)):
+            if chk.checks[b].proved:
+                continue
+            Abb = np.asarray(A_cl)[np.ix_(list(sx), list(sx))]
+            Eb, _, sb = repair(Ellipsoid(Q=Q), Abb, block_disturbance(cur, A_cl, W, b), max_scale=max_scale)
+            if Eb is None:
+                return None, chk, s
+            s[b] *= sb * (1 + 1e-6)
+        cur = tube.scaled(s)
+    chk = exact_check_product(cur, A_cl, W)
+    return (cur if chk.proved else None), chk, s
+
+
+def codesign_product(A: np.ndarray, B: np.ndarray, W: ConvexSet, f, u_max: np.ndarray, x_scale: np.ndarray, *,
+                     blocks=AXIS_BLOCKS, K_fixed: np.ndarray | None = None, K_ref: np.ndarray | None = None,
+                     **kw) -> tuple[ProductTube, list[CodesignResult]]:
+    """``codesign`` per block (A_bb, B_b, proj_b W ⊕ hull of the coupling at the bound f), K block-diagonal.
+
+    The coupling A_bc − B_b K_c (c ≠ b; here only F → τ through the thruster offset) is bounded in
+    the design by |K_c e_c| ≤ f u_max (the input bound), i.e. the box Σ_c |B_b,c| f u_max,c added to
+    block b's W — or, for inputs of blocks already designed (translation comes first in
+    ``AXIS_BLOCKS``), the exact Σ_c |B_b,c| max_E|K_c e|; the proof (``exact_check_product``)
+    uses the exact hull of the closed-loop coupling. Identical blocks
+    (same A_bb, B_b, W_b, f) are solved once.
+    """
+    A, B = np.asarray(A, float), np.asarray(B, float)
+    nu = B.shape[1]
+    fv = None if f is None else np.broadcast_to(np.asarray(f, float), (nu,))
+    c, G, norm = centred_generators(W)
+    Kfull = np.zeros((nu, A.shape[0]))
+    Qs, results, cache = [], [], {}
+    for sx, su in blocks:
+        sx, su = list(sx), list(su)
+        other = [j for j in range(nu) if j not in su]
+        Gb = G[sx]
+        if fv is not None and other:
+            # coupling through inputs of blocks designed before: exact hull of B_b,j K_j E (known);
+            # of blocks not yet designed: the bound |K_j e| <= f_j u_max,j
+            done = [j for j in other if np.any(Kfull[j])]
+            todo = [j for j in other if j not in done]
+            cpl = np.abs(B[np.ix_(sx, todo)]) @ (fv[todo] * np.asarray(u_max, float)[todo]) if todo else 0.0
+            if done:
+                part = ProductTube(tuple((tuple(a), tuple(b)) for a, b in blocks[:len(Qs)]), Qs, Kfull, A.shape[0])
+                cons = part.consumption()
+                cpl = cpl + np.abs(B[np.ix_(sx, done)]) @ cons[done]
+            if np.any(np.asarray(cpl) > 0):
+                Gb = np.hstack([Gb, np.diag(np.broadcast_to(cpl, (len(sx),)))])
+        Gb = _merge_parallel(Gb)
+        Wb = Zonotope(c=np.zeros(len(sx)), G=Gb)
+        Ab, Bb = A[np.ix_(sx, sx)], B[np.ix_(sx, su)]
+        Kf = None if K_fixed is None else np.asarray(K_fixed, float)[np.ix_(su, sx)]
+        Kr = None if K_ref is None else np.asarray(K_ref, float)[np.ix_(su, sx)]
+        key = (Ab.tobytes(), Bb.tobytes(), np.round(Gb, 15).tobytes(), None if fv is None else fv[su].tobytes(),
+               None if Kf is None else Kf.tobytes())
+        if key not in cache:
+            cache[key] = codesign(Ab, Bb, Wb, None if fv is None else fv[su], np.asarray(u_max, float)[su],
+                                  np.asarray(x_scale, float)[sx], K_fixed=Kf, K_ref=Kr if Kf is None else Kf, **kw)
+        res = cache[key]
+        results.append(res)
+        Qs.append(res.X)
+        Kfull[np.ix_(su, sx)] = res.K
+    return ProductTube(tuple((tuple(a), tuple(b)) for a, b in blocks), Qs, Kfull, A.shape[0]), results
+
+
+__all__ += ["AXIS_BLOCKS", "JOINT_BLOCKS", "ProductCheck", "ProductTube", "block_disturbance",
+            "codesign_product", "exact_check_product", "repair_product"]
