@@ -49,8 +49,8 @@ from .state import ATT, GROUPS, NU, NX, RATE
 
 #: Disturbance models the co-design is run for (``workbench.disturbances`` names).
 MODELS = ("paper-box", "delay-induced")
-F_GRID = (0.1, 0.15, 0.2, 0.25, 0.3, 0.4)
-F_GRID_QUICK = (0.15, 0.3)
+F_GRID = (0.2, 0.25, 0.3, 0.4, 0.5, 0.7)
+F_GRID_QUICK = (0.2, 0.3)
 #: The torque channels' tightening is capped at min(f, TORQUE_CAP): torque authority enlarges the
 #: attitude residual (ω changes by τ·Ts/J within a sample). 1.0: no cap (caps 0.05 and 0.1 made
 #: the LMI infeasible or the attitude tube ~1 rad on the default scenario).
@@ -446,21 +446,23 @@ def monte_carlo(scenario: Scenario, fp: FixedPoint, region: NominalRegion, *, ru
 # ------------------------------------------------------------------------------ benchmark
 
 def bench_pareto_point() -> dict[str, Any]:
-    """One Pareto point (co-design LMI line search + exact check) at the converged W of the
-    delay-induced model, f = 0.3; target ≤ 2 s (a benchmark row, not a timed test)."""
+    """One Pareto point: the per-axis co-design (``codesign_product``: six 2-D LMI line searches,
+    identical axes solved once) and its exact per-block check, for the delay-induced model plus a
+    residual box of the size the fixed point reaches, f = 0.3; target ≤ 2 s (a benchmark row)."""
     from .disturbances import disturbance_set
     from .synthesis import design
 
     s = Scenario()
     d = design(s)
-    W = reduce_generators(add_box(disturbance_set("delay-induced", s, d).set,
-                                  np.r_[[5e-4] * 3, [6e-4] * 3, [3e-4] * 3, [1e-9] * 3]))
+    W = add_box(disturbance_set("delay-induced", s, d).set,
+                np.r_[[2.5e-3] * 3, [3e-3] * 3, [4.5e-3] * 3, [1e-9] * 3])
     t0 = time.perf_counter()
-    res = codesign(d.A, d.B, W, 0.3, np.array(s.u_max), np.array(s.x_max), K_ref=np.array(d.K))
-    chk = exact_check(Ellipsoid(Q=res.X), np.asarray(d.A) - np.asarray(d.B) @ res.K, W)
+    tube, res = codesign_product(d.A, d.B, W, 0.3, np.array(s.u_max), np.array(s.x_max), K_ref=np.array(d.K))
+    chk = exact_check_product(tube, np.asarray(d.A) - np.asarray(d.B) @ tube.K, W)
     dt = time.perf_counter() - t0
-    return {"case": f"pareto point (codesign f=0.3, delay-induced, {res.solves} SDPs + exact check: {chk.verdict})",
-            "value": dt, "target": 2.0, "unit": "s", "met": bool(dt <= 2.0)}
+    solves = sum(r.solves for r in {id(r): r for r in res}.values())
+    return {"case": f"pareto point (per-axis codesign f=0.3, delay-induced + residual, {solves} SDPs + exact "
+                    f"check: {chk.verdict})", "value": dt, "target": 2.0, "unit": "s", "met": bool(dt <= 2.0)}
 
 
 __all__ = ["F_GRID", "FixedPoint", "MODELS", "NominalRegion", "bench_pareto_point", "export", "fixed_point",

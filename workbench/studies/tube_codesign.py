@@ -19,6 +19,7 @@ import numpy as np
 import pandas as pd
 
 from ..scenario import Scenario
+from ..state import GROUPS
 from ..sweep import SweepSpec
 from .base import Study
 from .common import new_figure, ok_rows, save
@@ -28,56 +29,91 @@ REGION = {"attitude": 0.07, "rate": 0.006, "force_fraction": 0.1, "torque_fracti
 
 
 def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
+    """One fixed point (model, f, region) and, when asked (``mc``), the nonlinear Monte Carlo.
+
+    Flags, kept apart: ``proved_model`` — E passed the exact check for the W it was designed for
+    (at iteration 0 that is W_model alone: a linear-model certificate); ``certified_nonlinear`` —
+    the fixed point converged as well. The Monte Carlo runs for a certified point, or for a point
+    with ``mc`` set (the best linear-model-proved tube), labelled by ``mc_status``.
+    """
+    import json
+
     from ..guarantee import NominalRegion, fixed_point, monte_carlo, nominal_policy
 
     region = NominalRegion(**{**REGION, **dict(options.get("region", {}))})
     lqr = bool(options.get("lqr", False))
     fp = fixed_point(scenario, options["model"], None if lqr else float(options["f"]), region, lqr=lqr,
+                     structure=str(options.get("structure", "axis")),
+                     max_iter=int(options.get("max_iter", 8)),
                      sample_check=int(options.get("sample_check", 2048)))
     row = fp.row(scenario, region)
     row.pop("seconds", None)  # rows hold no wall-clock values
     row["f"] = float(options["f"]) if not lqr else row.get("input_consumed", math.nan)
+    row["iterations_json"] = json.dumps([{k: v for k, v in it.items() if k not in ("residual_seconds",)}
+                                         for it in fp.iterations], default=float)
     if fp.sampled is not None and fp.residual is not None:
-        ratio = fp.residual / np.maximum(fp.sampled, 1e-300)
-        row["proved_over_sampled_max"] = float(np.max(ratio[:9]))
+        for g, sl in GROUPS.items():
+            row[f"sampled_{g}"] = float(np.max(fp.sampled[sl]))
+            row[f"proved_{g}"] = float(np.max(fp.residual[sl]))
+        ratio = fp.residual[:9] / np.maximum(fp.sampled[:9], 1e-300)
+        row["proved_over_sampled_max"] = float(np.max(ratio))
         row["sample_exceeds_proof"] = int(np.sum(fp.sampled > fp.residual))
     runs = int(options.get("mc_runs", 0))
-    row["certified"] = bool(fp.converged and row.get("proved", False))
-    if row["certified"] and runs > 0:
-        xs, us, _, st = nominal_policy(scenario, fp, region)
+    want = fp.certified_nonlinear or (bool(options.get("mc", False)) and fp.proved_model)
+    if want and runs > 0:
+        row["mc_status"] = ("certified for the nonlinear plant" if fp.certified_nonlinear else
+                            "not certified for the nonlinear plant (proved for the linear model + r_in only)")
+        xs, us, _, st, x0_scale = nominal_policy(scenario, fp, region)
         row["nominal_fallbacks"] = int(sum(s != "none" for s in st))
-        tot_exit = tot_du = 0
+        row["x0_scale"] = x0_scale
+        tot = {"exit_steps": 0, "runs_with_exit": 0, "du_violations": 0, "input_violations": 0,
+               "region_violations": 0, "run_steps": 0}
         for mode in ("random", "adversarial"):
             mc = monte_carlo(scenario, fp, region, runs=runs, seed=scenario.seed, delays=mode,
                              disturbance=mode, x_nom=xs, u_nom=us)
-            row[f"mc_exit_steps[{mode}]"] = mc["exit_steps"]
+            for key in tot:
+                row[f"mc_{key}[{mode}]"] = mc[key]
+                tot[key] += mc[key]
             row[f"mc_worst_gauge[{mode}]"] = mc["worst_gauge"]
-            row[f"mc_du_violations[{mode}]"] = mc["du_violations"]
-            tot_exit += mc["exit_steps"]
-            tot_du += mc["du_violations"]
+            row["mc_nominal_violations"] = mc["nominal_violations"]
         row["mc_runs"] = 2 * runs
-        row["mc_exit_steps"] = tot_exit
-        row["mc_du_violations"] = tot_du
+        for key, v in tot.items():
+            row[f"mc_{key}"] = v
     return row
 
 
+def _region_options(r) -> dict:
+    return {"attitude": r.attitude, "rate": r.rate, "force_fraction": r.force_fraction,
+            "torque_fraction": r.torque_fraction}
+
+
 def spec(quick: bool) -> SweepSpec:
-    from ..guarantee import F_GRID, F_GRID_QUICK, MODELS
+    from ..guarantee import F_GRID, F_GRID_QUICK, MODELS, REGION_GRID
 
     models = ("delay-induced",) if quick else MODELS
     fs = F_GRID_QUICK if quick else F_GRID
-    points = [{"label": f"{m} f={f:g}", "options": {"model": m, "f": f}} for m in models for f in fs]
+    points = [{"label": f"{m} f={f:g}", "options": {"model": m, "f": f, "mc": (m == "delay-induced" and f == 0.3)}}
+              for m in models for f in fs]
     points += [{"label": f"{m} LQR", "options": {"model": m, "f": 0.0, "lqr": True}} for m in models]
+    grid = REGION_GRID[-1:] if quick else REGION_GRID
+    fr = (0.3,) if quick else (0.3, 0.5)
+    points += [{"label": f"delay-induced f={f:g} region {r.attitude:g}/{r.rate:g}/{r.force_fraction:g}",
+                "options": {"model": "delay-induced", "f": f, "region": _region_options(r)}}
+               for r in grid for f in fr]
     return SweepSpec(name="tube-codesign-quick" if quick else "tube-codesign", job=f"{__name__}:job",
                      seeds=(0,), points=tuple(points),
-                     options={"mc_runs": 50 if quick else 500, "sample_check": 1024 if quick else 4096},
+                     options={"mc_runs": 25 if quick else 500, "sample_check": 512 if quick else 4096,
+                              "max_iter": 4 if quick else 8},
                      scenario={"sim_steps": 30} if quick else {"sim_steps": 60})
 
 
-SUMMARY_COLUMNS = ("model", "gain", "f", "certified", "proved", "converged", "iterations", "tube_size",
+SUMMARY_COLUMNS = ("model", "gain", "structure", "f", "region_attitude", "region_rate", "region_force",
+                   "proved_model", "certified_nonlinear", "converged", "iterations", "tube_size",
                    "extent_position", "extent_velocity", "extent_attitude", "extent_rate", "input_consumed",
-                   "fits", "residual_velocity", "residual_attitude", "proved_over_sampled_max",
-                   "mc_runs", "mc_exit_steps", "mc_du_violations", "reason")
+                   "fits", "r_in_velocity", "r_in_attitude", "residual_velocity", "residual_attitude",
+                   "proved_over_sampled_max", "mc_status", "mc_runs", "mc_exit_steps", "mc_runs_with_exit",
+                   "mc_du_violations", "mc_input_violations", "mc_region_violations", "mc_nominal_violations",
+                   "mc_run_steps", "reason")
 
 
 def summarise(table: pd.DataFrame) -> pd.DataFrame:
@@ -88,14 +124,17 @@ def summarise(table: pd.DataFrame) -> pd.DataFrame:
 
 
 def check(table: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
+    """A set certified for the nonlinear plant with exits fails the study unless an assumption of
+    the certificate failed (then the failing assumption and its step count are named)."""
     out = []
     if "mc_exit_steps" not in summary:
         return out
     for r in summary.itertuples():
-        if bool(getattr(r, "certified", False)) and pd.notna(r.mc_exit_steps) and r.mc_exit_steps > 0:
-            du = getattr(r, "mc_du_violations", 0)
+        if bool(getattr(r, "certified_nonlinear", False)) and pd.notna(r.mc_exit_steps) and r.mc_exit_steps > 0:
             out.append(f"{r.model} {r.gain} f={r.f:.3g}: {int(r.mc_exit_steps)} exit steps from a set certified for "
-                       f"the nonlinear plant; assumption |u_k - u_(k-1)| <= du_max failed on {int(du)} steps")
+                       f"the nonlinear plant; assumption violations (steps): du {int(r.mc_du_violations)}, "
+                       f"input {int(r.mc_input_violations)}, region {int(r.mc_region_violations)}, "
+                       f"nominal {int(r.mc_nominal_violations)}")
     return out
 
 
@@ -105,8 +144,12 @@ def figures(table: pd.DataFrame, summary: pd.DataFrame, where: Path) -> list[Pat
     for model, part in summary.groupby("model", sort=False):
         if "tube_size" not in part:
             continue
-        cd = part[(part["gain"] == "codesign") & part["certified"].astype(bool)]
-        a.plot(cd["input_consumed"], cd["tube_size"], "o-", label=f"{model} (certified)")
+        base = part[part["region_force"] == REGION["force_fraction"]] if "region_force" in part else part
+        cd = base[(base["gain"] == "codesign") & base["proved_model"].astype(bool)].sort_values("input_consumed")
+        a.plot(cd["input_consumed"], cd["tube_size"], "o-", label=f"{model} (proved, linear model + r_in)")
+        nl = cd[cd["certified_nonlinear"].astype(bool)]
+        if len(nl):
+            a.plot(nl["input_consumed"], nl["tube_size"], "gs", mfc="none", ms=10, label=f"{model} certified nonlinear")
         lq = part[part["gain"] == "lqr"]
         if len(lq) and "input_consumed" in lq and pd.notna(lq["input_consumed"]).any():
             a.plot(lq["input_consumed"], lq["tube_size"], "k*", ms=10, label=f"{model} LQR")
