@@ -16,7 +16,7 @@ nbclient = pytest.importorskip("nbclient")
 
 NOTEBOOKS = Path(__file__).resolve().parent.parent / "notebooks"
 EXPECTED = ("table1_rpi_extents", "table2_conditioning", "table3_attitude_tracking",
-            "certificate_conservatism", "ablations")
+            "certificate_conservatism", "ablations", "nonlinear_guarantee")
 
 
 @pytest.fixture(scope="session")
@@ -24,7 +24,7 @@ def results_dir(tmp_path_factory):
     return tmp_path_factory.mktemp("notebook_results")
 
 
-def test_the_five_notebooks_exist():
+def test_the_notebooks_exist():
     assert sorted(p.stem for p in NOTEBOOKS.glob("*.ipynb")) == sorted(EXPECTED)
 
 

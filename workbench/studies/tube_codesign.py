@@ -43,7 +43,7 @@ def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
     region = NominalRegion(**{**REGION, **dict(options.get("region", {}))})
     lqr = bool(options.get("lqr", False))
     fp = fixed_point(scenario, options["model"], None if lqr else float(options["f"]), region, lqr=lqr,
-                     structure=str(options.get("structure", "axis")),
+                     structure=str(options.get("structure", "joint" if lqr else "axis")),
                      max_iter=int(options.get("max_iter", 8)),
                      sample_check=int(options.get("sample_check", 2048)))
     row = fp.row(scenario, region)
