@@ -22,6 +22,18 @@ stops, **certified**, at the first k with r̄_{k+1} ≤ (1 + δ) r̄_k component
 E_k was proved RPI for contains the true one), or reports that it does not converge (the tube
 leaves the state box, pitch reaches ±π/2, the LMI is infeasible, or ``max_iter`` is reached).
 
+Tube structure (default 'axis'): E = Π_b E_b, one 2-D ellipsoid per axis and subsystem
+((p_i, v_i; F_i), (Θ_i, ω_i; τ_i)), K block-diagonal, each block co-designed by its own LMI (own
+contraction λ_b) and proved by the exact check of A_bb E_b ⊕ hull(Σ_{c≠b} A_bc E_c) ⊕ proj_b W ⊆ E_b
+(``certificates.codesign.exact_check_product``). One shared ellipsoid with one λ ('joint') is
+≈ 1.5–7× larger per axis on the default scenario, which is what stopped the fixed point before.
+
+Outcome on the default scenario (delay-induced W, d̄ = 3, T_s = 2 s): no nominal region of
+``REGION_GRID`` × f converges — already at iteration 0 the proved attitude residual (≈ 4e-3 rad
+for the smallest region) exceeds the attitude part of W_model (3.6e-3 rad), and the loop gain of
+r̄ → E → r̄ through |Θ|·|ω| exceeds 1. With Δu_max / 10 and the region (0.02 rad, 0.002 rad/s, 5 %
+force, 1 % torque) it converges in 3 iterations (``tests/test_guarantee.py``).
+
 Assumptions of the certificate (counted in the Monte Carlo): the nominal state stays in X_nom and
 the nominal input in σ·U (constraints of the nominal MPC, so a violation is a failed solve); for
 the delay-induced model, |u_k − u_{k−1}| ≤ Δu_max per channel; e₀ ∈ E.
@@ -154,8 +166,8 @@ class FixedPoint:
         if self.r_in is not None:
             for g, sl in GROUPS.items():
                 out[f"r_in_{g}"] = float(np.max(self.r_in[sl]))
-        last = self.iterations[-1] if self.iterations else {}
-        r_out = np.asarray(last.get("r_out", [math.nan] * NX))
+        with_r = [it for it in self.iterations if "r_out" in it]  # the last iterate with a proved residual
+        r_out = np.asarray(with_r[-1]["r_out"] if with_r else [math.nan] * NX)
         for g, sl in GROUPS.items():
             out[f"residual_{g}"] = float(np.max(r_out[sl]))
         return out
@@ -236,8 +248,8 @@ def fixed_point(scenario: Scenario, model: str, f: float | None, region: Nominal
         fp.reason = f"no convergence in {max_iter} iterations"
     if sample_check and fp.region_box is not None:
         fp.sampled = sampled_residual(plant, lin, *fp.region_box, samples=sample_check, corners=sample_check)
-        if fp.residual is None:
-            fp.residual = np.asarray(fp.iterations[-1].get("r_out", np.full(NX, np.nan)))
+        if fp.residual is None:  # the proved bound over the same region (last iterate with a region)
+            fp.residual = np.asarray([it for it in fp.iterations if "r_out" in it][-1]["r_out"])
     fp.seconds = time.perf_counter() - t0
     return fp
 
