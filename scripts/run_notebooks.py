@@ -21,7 +21,7 @@ NOTEBOOKS = ROOT / "notebooks"
 KEY_TAG = "key-numbers"
 #: The order CI executes them in (a quick study one notebook runs is reused by the next).
 ORDER = ("table1_rpi_extents", "table2_conditioning", "table3_attitude_tracking",
-         "certificate_conservatism", "ablations", "certified_delay")
+         "certificate_conservatism", "ablations", "certified_delay", "nonlinear_guarantee")
 
 
 def kernel_env(results_dir: Path) -> dict[str, str]:

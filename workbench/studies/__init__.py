@@ -5,6 +5,7 @@
 ``monte-carlo``        ≥ 500 randomised runs; metric distributions and exits from each set (``monte_carlo``)
 ``conservatism``       every certificate: its size and what it does to the closed loop (``conservatism``)
 ``certified-delay``    certified delay margin of the lifted switched model; Monte Carlo (``certified_delay``)
+``tube-codesign``      co-designed tube certified for the nonlinear plant, Pareto curve (``tube_codesign``)
 
 ``run_study`` is what ``workbench study NAME`` calls; a path to a sweep TOML file instead of a
 name runs that sweep and prints its table.
@@ -25,6 +26,7 @@ MODULES = {
     "monte-carlo": "monte_carlo",
     "conservatism": "conservatism",
     "certified-delay": "certified_delay",
+    "tube-codesign": "tube_codesign",
 }
 
 

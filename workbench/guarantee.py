@@ -1,0 +1,481 @@
+"""A tube certified for the nonlinear plant: residual fixed point, Pareto curve, export, Monte Carlo.
+
+Error dynamics on the nonlinear plant. With the nominal model x⁺ ≈ A x + B u (linearised at the
+target at rest, Φ(0, 0) = 0), the Tube-MPC law u = u_nom − K e, e = x − x_nom, and the plant
+x⁺ = Φ(x, u_applied) + w,
+
+    e⁺ = (A − BK) e + [B(u_applied − u) + w] + r(x, u_applied),
+
+r the linearisation residual (``workbench.residual``). So E is certified for the nonlinear plant
+when it is RPI for W = W_model ⊕ Box(r̄) with r̄ a *proved* bound of r over the region the
+closed loop can occupy:
+
+    region R(E) = X_nom ⊕ hull(E)  (states),     U_R = min(1, σ + f)·U  (inputs),
+
+X_nom the box the nominal MPC is constrained to (``NominalRegion``: |Θ| ≤ a, |ω| ≤ b; p and v
+enter Φ affinely, so their range does not change r), σ the nominal input fraction per group and
+f the tightening fraction (|K e| ≤ f·u_max on E). R depends on E, E on W, W on R: the fixed point
+
+    r̄₀ = 0;   E_k = codesign(W_model ⊕ Box((1 + δ) r̄_k), f);   r̄_{k+1} = proved bound over R(E_k)
+
+stops, **certified**, at the first k with r̄_{k+1} ≤ (1 + δ) r̄_k componentwise (then the W that
+E_k was proved RPI for contains the true one), or reports that it does not converge (the tube
+leaves the state box, pitch reaches ±π/2, the LMI is infeasible, or ``max_iter`` is reached).
+
+Tube structure (default 'axis'): E = Π_b E_b, one 2-D ellipsoid per axis and subsystem
+((p_i, v_i; F_i), (Θ_i, ω_i; τ_i)), K block-diagonal, each block co-designed by its own LMI (own
+contraction λ_b) and proved by the exact check of A_bb E_b ⊕ hull(Σ_{c≠b} A_bc E_c) ⊕ proj_b W ⊆ E_b
+(``certificates.codesign.exact_check_product``). One shared ellipsoid with one λ ('joint') is
+≈ 1.5–7× larger per axis on the default scenario, which is what stopped the fixed point before.
+
+Outcome on the default scenario (delay-induced W, d̄ = 3, T_s = 2 s): no nominal region of
+``REGION_GRID`` × f converges — already at iteration 0 the proved attitude residual (≈ 4e-3 rad
+for the smallest region) exceeds the attitude part of W_model (3.6e-3 rad), and the loop gain of
+r̄ → E → r̄ through |Θ|·|ω| exceeds 1. With Δu_max / 10 and the region (0.02 rad, 0.002 rad/s, 5 %
+force, 1 % torque) it converges in 3 iterations (``tests/test_guarantee.py``).
+
+Assumptions of the certificate (counted in the Monte Carlo): the nominal state stays in X_nom and
+the nominal input in σ·U (constraints of the nominal MPC, so a violation is a failed solve); for
+the delay-induced model, |u_k − u_{k−1}| ≤ Δu_max per channel; e₀ ∈ E.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .certificates.codesign import (AXIS_BLOCKS, JOINT_BLOCKS, ProductTube, add_box, codesign, codesign_product,
+                                   exact_check, exact_check_product, reduce_generators, repair,
+                                   repair_product)
+from .linearize import nominal_model
+from .plant import Plant
+from .residual import proved_residual_bound, sampled_residual
+from .scenario import Scenario
+from .sets import Box, Ellipsoid, Zonotope
+from .state import ATT, GROUPS, NU, NX, RATE
+
+#: Disturbance models the co-design is run for (``workbench.disturbances`` names).
+MODELS = ("paper-box", "delay-induced")
+F_GRID = (0.2, 0.25, 0.3, 0.4, 0.5, 0.7)
+F_GRID_QUICK = (0.2, 0.3)
+#: The torque channels' tightening is capped at min(f, TORQUE_CAP): torque authority enlarges the
+#: attitude residual (ω changes by τ·Ts/J within a sample). 1.0: no cap (caps 0.05 and 0.1 made
+#: the LMI infeasible or the attitude tube ~1 rad on the default scenario).
+TORQUE_CAP = 1.0
+
+
+@dataclass(frozen=True)
+class NominalRegion:
+    """Where the nominal MPC may steer (x_nom, u_nom): |Θ_i| ≤ attitude (rad), |ω_i| ≤ rate
+    (rad/s), |F_i| ≤ force_fraction·u_max, |τ_i| ≤ torque_fraction·u_max. Enforced as the nominal
+    MPC's state and input bounds; the paper's manoeuvre needs |Θ| ≤ 0.06, |ω| ≤ 0.005,
+    |F| ≤ 10.1 N, |τ| ≤ 0.19 N·m (nominal run from the paper's x0)."""
+
+    attitude: float = 0.1
+    rate: float = 0.01
+    force_fraction: float = 0.6
+    torque_fraction: float = 0.05
+
+    def scaled(self, s: float) -> "NominalRegion":
+        return NominalRegion(self.attitude * s, self.rate * s, self.force_fraction, self.torque_fraction)
+
+    def input_fraction(self) -> np.ndarray:
+        return np.repeat([self.force_fraction, self.torque_fraction], 3)
+
+
+def region_boxes(scenario: Scenario, region: NominalRegion, E_ext: np.ndarray, f_used: np.ndarray):
+    """(x_lo, x_hi, u_lo, u_hi) of R(E): nominal box ⊕ interval hull of E; inputs min(1, σ + f)·U."""
+    x_hi = np.array(scenario.x_max, float).copy()
+    x_hi[ATT] = region.attitude + E_ext[ATT]
+    x_hi[RATE] = region.rate + E_ext[RATE]
+    x_hi[:6] = np.array(scenario.x_max)[:6]  # p, v: affine in Φ, any range gives the same bound
+    u_hi = np.minimum(1.0, region.input_fraction() + f_used) * np.array(scenario.u_max)
+    return -x_hi, x_hi, -u_hi, u_hi
+
+
+@dataclass
+class FixedPoint:
+    """The outcome of the residual–tube fixed point for one (model, f, region, structure).
+
+    Two flags, never merged: ``proved_model`` — the last tube passed the exact check for the W it
+    was designed for (W_model ⊕ Box(r_in), r_in = (1 + δ)·r̄ of the previous iterate; at
+    iteration 0 that is W_model alone, i.e. a linear-model certificate); ``certified_nonlinear`` —
+    additionally the fixed point converged, so that W contains the proved residual over R(E).
+    """
+
+    model: str
+    f: float | None
+    gain: str
+    structure: str
+    converged: bool
+    reason: str
+    iterations: list[dict] = field(default_factory=list)
+    tube: ProductTube | None = None
+    K: np.ndarray | None = None
+    W: Any = None
+    proof: Any = None
+    r_in: np.ndarray | None = None
+    residual: np.ndarray | None = None
+    sampled: np.ndarray | None = None
+    region_box: tuple | None = None
+    lam: float = math.nan
+    seconds: float = 0.0
+
+    @property
+    def proved_model(self) -> bool:
+        return bool(self.tube is not None and self.proof is not None and self.proof.proved)
+
+    @property
+    def certified_nonlinear(self) -> bool:
+        return bool(self.converged and self.proved_model)
+
+    def row(self, scenario: Scenario, region: NominalRegion) -> dict[str, Any]:
+        """Flat metrics: tube size (max_i extent_i / x_max,i), group extents, input consumed, fit."""
+        out: dict[str, Any] = {"model": self.model, "gain": self.gain, "structure": self.structure,
+                               "f": self.f if self.f is not None else math.nan,
+                               "region_attitude": region.attitude, "region_rate": region.rate,
+                               "region_force": region.force_fraction, "region_torque": region.torque_fraction,
+                               "converged": self.converged, "reason": self.reason,
+                               "iterations": len(self.iterations),
+                               "proved_model": self.proved_model,
+                               "certified_nonlinear": self.certified_nonlinear,
+                               "lambda": self.lam, "seconds": self.seconds}
+        if self.tube is None:
+            return out
+        ext = self.tube.extents()
+        xmax = np.array(scenario.x_max)
+        out["tube_size"] = float(np.max(ext / xmax))
+        for g, sl in GROUPS.items():
+            out[f"extent_{g}"] = float(np.max(ext[sl]))
+        cons = self.tube.consumption() / np.array(scenario.u_max)
+        out["input_consumed"] = float(cons.max())
+        out["input_consumed_force"] = float(cons[:3].max())
+        out["input_consumed_torque"] = float(cons[3:].max())
+        room = xmax.copy()
+        room[ATT] -= region.attitude
+        room[RATE] -= region.rate
+        fits_x = bool(np.all(ext < room))
+        fits_u = bool(np.all(region.input_fraction() + cons <= 1.0))
+        out["fits"] = fits_x and fits_u
+        out["growth_upper"] = float(self.proof.growth_upper) if self.proof is not None else math.nan
+        if self.r_in is not None:
+            for g, sl in GROUPS.items():
+                out[f"r_in_{g}"] = float(np.max(self.r_in[sl]))
+        with_r = [it for it in self.iterations if "r_out" in it]  # the last iterate with a proved residual
+        r_out = np.asarray(with_r[-1]["r_out"] if with_r else [math.nan] * NX)
+        for g, sl in GROUPS.items():
+            out[f"residual_{g}"] = float(np.max(r_out[sl]))
+        return out
+
+
+def fixed_point(scenario: Scenario, model: str, f: float | None, region: NominalRegion = NominalRegion(), *,
+                lqr: bool = False, structure: str = "axis", max_iter: int = 8, margin: float = 0.05,
+                splits: dict | None = None, sample_check: int = 0, torque_cap: float = TORQUE_CAP) -> FixedPoint:
+    """The residual–tube fixed point of the module docstring for one disturbance model and f.
+
+    ``structure``: 'axis' — E a product of 2-D ellipsoids, one per axis and subsystem
+    (``certificates.codesign.AXIS_BLOCKS``; proved per block with the exact cross-coupling hull);
+    'joint' — one 12-D ellipsoid. ``lqr``: keep the design's LQR gain (the Pareto marker; f is
+    then not imposed). Each iterate is proved by the exact check (repaired by the smallest
+    inflation, else rejected).
+    """
+    from .disturbances import disturbance_set
+    from .synthesis import design
+
+    if structure not in ("axis", "joint"):
+        raise ValueError(f"fixed_point: structure must be 'axis' or 'joint', got {structure!r}")
+    blocks = AXIS_BLOCKS if structure == "axis" else JOINT_BLOCKS
+    t0 = time.perf_counter()
+    d = design(scenario)
+    lin = nominal_model(scenario)
+    plant = Plant.from_scenario(scenario)
+    W_model = disturbance_set(model, scenario, d).set
+    u_max, x_max = np.array(scenario.u_max), np.array(scenario.x_max)
+    fp = FixedPoint(model=model, f=None if lqr else f, gain="lqr" if lqr else "codesign", structure=structure,
+                    converged=False, reason="")
+    r = np.zeros(NX)
+    for k in range(max_iter):
+        r_in = (1.0 + margin) * r
+        W = reduce_generators(add_box(W_model, r_in)) if structure == "joint" else add_box(W_model, r_in)
+        fv = None if lqr else np.r_[[f] * 3, [min(f, torque_cap)] * 3]
+        try:
+            tube0, results = codesign_product(d.A, d.B, W, fv, u_max, x_max, blocks=blocks,
+                                              K_fixed=np.array(d.K) if lqr else None, K_ref=np.array(d.K))
+        except (RuntimeError, ValueError) as exc:
+            fp.iterations.append({"iteration": k, "r_in": r_in.tolist(), "lmi_status": "infeasible"})
+            fp.reason = f"iteration {k}: LMI infeasible ({exc})"
+            break
+        A_cl = np.asarray(d.A) - np.asarray(d.B) @ tube0.K
+        tube, chk, scale = repair_product(tube0, A_cl, W)
+        it = {"iteration": k, "r_in": r_in.tolist(), "lmi_status": ",".join(sorted({x.status for x in results})),
+              "lambda": [x.lam for x in results], "solves": int(sum(x.solves for x in results)),
+              "check": chk.verdict, "growth_upper": chk.growth_upper, "repair_scale": np.asarray(scale).tolist()}
+        if tube is None:
+            fp.iterations.append(it)
+            fp.reason = f"iteration {k}: the LMI tube fails the exact check (growth {chk.growth_upper:.6f})"
+            break
+        ext = tube.extents()
+        cons = tube.consumption() / u_max
+        x_lo, x_hi, u_lo, u_hi = region_boxes(scenario, region, ext, cons)
+        it.update(extent_attitude=float(ext[ATT].max()), extent_rate=float(ext[RATE].max()),
+                  extent_position=float(ext[:3].max()), extent_velocity=float(ext[3:6].max()),
+                  input_consumed=float(cons.max()), input_consumed_force=float(cons[:3].max()),
+                  input_consumed_torque=float(cons[3:].max()))
+        fp.tube, fp.K, fp.W, fp.proof, fp.r_in = tube, tube.K, W, chk, r_in
+        fp.lam = float(np.mean([x.lam for x in results]))
+        if x_hi[7] >= 0.5 * math.pi - 1e-3 or np.any(ext[6:] > x_max[6:]):
+            fp.iterations.append(it)
+            fp.reason = (f"iteration {k}: the tube leaves the state box (attitude {x_hi[7]:.3f} rad, "
+                         f"rate {x_hi[10]:.3f} rad/s); the residual grows faster than the tube can absorb it")
+            break
+        rb = proved_residual_bound(plant, lin, x_lo, x_hi, u_lo, u_hi, splits=splits)
+        r_new = rb.bound
+        it.update(r_out=r_new.tolist(), residual_seconds=rb.seconds, residual_boxes=rb.boxes)
+        fp.iterations.append(it)
+        fp.region_box = (x_lo, x_hi, u_lo, u_hi)
+        if k > 0 and np.all(r_new <= r_in):
+            fp.converged, fp.residual = True, r_new
+            fp.reason = (f"converged at iteration {k}: proved r̄ over R(E) ≤ the (1 + {margin:g})·r̄ "
+                         "E was certified for")
+            break
+        r = r_new
+    else:
+        fp.reason = f"no convergence in {max_iter} iterations"
+    if sample_check and fp.region_box is not None:
+        fp.sampled = sampled_residual(plant, lin, *fp.region_box, samples=sample_check, corners=sample_check)
+        if fp.residual is None:  # the proved bound over the same region (last iterate with a region)
+            fp.residual = np.asarray([it for it in fp.iterations if "r_out" in it][-1]["r_out"])
+    fp.seconds = time.perf_counter() - t0
+    return fp
+
+
+def export(fp: FixedPoint, scenario: Scenario) -> dict[str, Any]:
+    """One JSON document for a certificate (the shared export format)."""
+    from .synthesis import design
+
+    d = design(scenario)
+    A_cl = np.asarray(d.A) - np.asarray(d.B) @ fp.K if fp.K is not None else None
+    W = fp.W
+    if isinstance(W, Box):
+        wj = {"type": "box", "center": W.center.tolist(), "radius": W.radius.tolist()}
+    elif isinstance(W, Zonotope):
+        wj = {"type": "zonotope", "center": W.center.tolist(), "generators": W.G.tolist()}
+    else:
+        wj = None
+    if fp.certified_nonlinear:
+        status = "certified-nonlinear"
+    elif fp.proved_model:
+        status = "proved for W_model + r_in only; NOT certified for the nonlinear plant (fixed point not converged)"
+    else:
+        status = "not certified"
+    return {
+        "certificate": f"codesign-{fp.gain}-{fp.structure}" + (f"-f{fp.f:g}" if fp.f is not None else ""),
+        "disturbance": f"{fp.model} + proved linearisation residual",
+        "status": status, "proved_model": fp.proved_model, "certified_nonlinear": fp.certified_nonlinear,
+        "A_cl": None if A_cl is None else A_cl.tolist(),
+        "K": None if fp.K is None else np.asarray(fp.K).tolist(),
+        "W": wj,
+        "set": None if fp.tube is None else fp.tube.to_json(),
+        "proof": None if fp.proof is None else fp.proof.to_json(),
+        "residual_bound": None if fp.residual is None else np.asarray(fp.residual).tolist(),
+        "region": None if fp.region_box is None else {k: np.asarray(v).tolist() for k, v in
+                                                       zip(("x_lo", "x_hi", "u_lo", "u_hi"), fp.region_box)},
+        "fixed_point": {"converged": fp.converged, "reason": fp.reason, "iterations": fp.iterations},
+    }
+
+
+def pareto(scenario: Scenario, model: str, f_grid=F_GRID, region: NominalRegion = NominalRegion(), **kw) -> list[FixedPoint]:
+    """The Pareto curve (tube size against input fraction) for one model; the LQR marker last."""
+    pts = [fixed_point(scenario, model, f, region, **kw) for f in f_grid]
+    pts.append(fixed_point(scenario, model, None, region, lqr=True, **kw))
+    return pts
+
+
+#: The region grid of the search (nominal attitude rad, rate rad/s, force fraction), torque fraction 0.02.
+REGION_GRID = tuple(NominalRegion(a, b, s, 0.02) for a, b in ((0.1, 0.01), (0.06, 0.005), (0.02, 0.002))
+                    for s in (0.5, 0.2, 0.05))
+
+
+def region_search(scenario: Scenario, model: str, f_grid=(0.3, 0.5), regions=REGION_GRID, **kw) -> list[dict]:
+    """Rows of ``fixed_point`` over regions × f (largest region first); 'converged' marks success."""
+    rows = []
+    for reg in regions:
+        for f in f_grid:
+            fp = fixed_point(scenario, model, f, reg, **kw)
+            rows.append(fp.row(scenario, reg))
+    return rows
+
+
+# ------------------------------------------------------------------------------ Monte Carlo
+
+def _initial_state(scenario: Scenario, region: NominalRegion) -> tuple[np.ndarray, float]:
+    """The scenario's x0, its attitude and rate scaled by s ≤ 1 into the nominal region (s reported)."""
+    x0 = np.array(scenario.x0, float)
+    need = max(np.max(np.abs(x0[ATT])) / region.attitude, np.max(np.abs(x0[RATE])) / region.rate, 1.0)
+    s = 1.0 / need * (1 - 1e-6) if need > 1.0 else 1.0
+    x0[6:] *= s
+    return x0, s
+
+
+def nominal_policy(scenario: Scenario, fp: FixedPoint, region: NominalRegion):
+    """(x_nom (T+1, 12), u_nom (T, 6), bounds, status, x0 scale): the rigid Tube-MPC nominal trajectory.
+
+    The nominal MPC runs on the nominal model with the state bounds X_nom (attitude, rate of the
+    region; p, v: x_max − extent of E) and input bounds σ·U; in the rigid tube the nominal
+    trajectory does not depend on the disturbance, so it is computed once per initial state.
+    When the paper's x0 lies outside the nominal region, its attitude and rate are scaled into it
+    (the scale is returned and reported: the certificate then covers a smaller manoeuvre).
+    """
+    from .mpc import build_controller
+
+    ext = fp.tube.extents()
+    x_hi = np.array(scenario.x_max, float) - ext
+    x_hi[ATT], x_hi[RATE] = region.attitude, region.rate
+    u_hi = region.input_fraction() * np.array(scenario.u_max)
+    bounds = {"x_min": -x_hi, "x_max": x_hi, "u_min": -u_hi, "u_max": u_hi}
+    ctrl = build_controller(scenario, kind="tube", solver="CLARABEL", K=fp.K, bounds=bounds)
+    T = scenario.sim_steps
+    lin = nominal_model(scenario)
+    xs, us, st = np.zeros((T + 1, NX)), np.zeros((T, NU)), []
+    x, scale = _initial_state(scenario, region)
+    xs[0] = x
+    for k in range(T):
+        step = ctrl.command(x)  # e = 0: x follows the nominal exactly
+        us[k] = step.u_nom
+        st.append(step.fallback)
+        x = np.asarray(lin.A) @ x + np.asarray(lin.B) @ step.u_nom
+        xs[k + 1] = x
+    return xs, us, bounds, st, scale
+
+
+def monte_carlo(scenario: Scenario, fp: FixedPoint, region: NominalRegion, *, runs: int = 500, seed: int = 0,
+                delays: str = "random", disturbance: str = "random", x_nom=None, u_nom=None) -> dict[str, Any]:
+    """``runs`` nonlinear closed loops of the tube policy u = u_nom − K e in one batch.
+
+    Plant: ``Plant.step`` (RK4) on all runs at once; e₀ = 0. Delays (actuator, newest-arrived
+    rule of ``workbench.delay``): 'none', 'random' d_k ~ U{0…d̄}, or 'adversarial' (per run and
+    step, the admissible applied command — any of the last d̄ + 1 not older than the one in
+    force — that maximises the next gauge). Additive w (paper-box model only): 'random' uniform
+    in W_model, or 'adversarial' (the vertex along the outward normal of the block of E with the
+    largest gauge at the successor). Counts, per step: exits (gauge > 1 + 1e-9) and every
+    assumption of the certificate — Δu: |c_k − c_{k−1}| ≤ Δu_max (delay-induced model only),
+    nominal: x_nom in X_nom and u_nom in σ·U, input: |u_applied| ≤ u_max, region: (x, u_applied)
+    inside the box R(E) the residual was proved on.
+    """
+    from .disturbances import disturbance_set
+    from .synthesis import design
+
+    d = design(scenario)
+    plant = Plant.from_scenario(scenario)
+    K, tube = np.asarray(fp.K), fp.tube
+    if x_nom is None:
+        x_nom, u_nom, _, _, _ = nominal_policy(scenario, fp, region)
+    T = len(u_nom)
+    rng = np.random.default_rng([seed, 7])
+    W_model = disturbance_set(fp.model, scenario, d).set
+    additive = fp.model == "paper-box"
+    dbar = scenario.delay_max if fp.model != "paper-box" else 0
+    du_max = np.array(scenario.du_max)
+    u_max = np.array(scenario.u_max)
+    if fp.region_box is not None:
+        x_lo, x_hi, u_lo, u_hi = fp.region_box
+    else:
+        x_lo, x_hi, u_lo, u_hi = region_boxes(scenario, region, tube.extents(), tube.consumption() / u_max)
+    e = np.zeros((runs, NX))
+    x = x_nom[0][None, :] + e
+    cmds = np.zeros((runs, T, NU))
+    applied_idx = np.full(runs, -1)
+    exits = np.zeros(runs, int)
+    worst = 0.0
+    du_viol = input_viol = region_viol = 0
+    prev_u = np.tile(u_nom[0], (runs, 1))  # the command before k = 0 (no jump assumed at start)
+    rows = np.arange(runs)
+    Qinv = [np.linalg.inv(Q) for Q in tube.Qs]
+    for k in range(T):
+        c = u_nom[k][None, :] - e @ K.T
+        cmds[:, k] = c
+        if delays == "none" or dbar == 0:
+            idx = np.full(runs, k)
+        elif delays == "random":
+            dk = rng.integers(0, dbar + 1, runs)
+            idx = np.maximum(applied_idx, k - dk)
+        else:  # adversarial: try every admissible index, keep the worst next gauge
+            cands = [np.maximum(applied_idx, k - j) for j in range(dbar + 1)]
+            best, bestg = cands[0], np.full(runs, -np.inf)
+            for cnd in cands:
+                ua = np.where(cnd[:, None] >= 0, cmds[rows, np.maximum(cnd, 0)], 0.0)
+                g = tube.gauge(plant.step(x, ua, scenario.Ts) - x_nom[k + 1])
+                better = g > bestg
+                best, bestg = np.where(better, cnd, best), np.where(better, g, bestg)
+            idx = best
+        applied_idx = idx
+        ua = np.where(idx[:, None] >= 0, cmds[rows, np.maximum(idx, 0)], 0.0)
+        if dbar > 0:
+            du_viol += int(np.sum(np.any(np.abs(c - prev_u) > du_max + 1e-12, axis=1)))
+        prev_u = c
+        input_viol += int(np.sum(np.any(np.abs(ua) > u_max + 1e-9, axis=1)))
+        out_x = np.any((x < x_lo - 1e-12) | (x > x_hi + 1e-12), axis=1)
+        out_u = np.any((ua < u_lo - 1e-12) | (ua > u_hi + 1e-12), axis=1)
+        region_viol += int(np.sum(out_x | out_u))
+        xn = plant.step(x, ua, scenario.Ts)
+        if additive:
+            if disturbance == "adversarial":
+                y = xn - x_nom[k + 1]
+                dirs = np.zeros_like(y)
+                gb = np.stack([np.einsum("ij,jk,ik->i", y[:, list(sx)], Qi, y[:, list(sx)])
+                               for (sx, _), Qi in zip(tube.blocks, Qinv)], axis=1)
+                worst_b = np.argmax(gb, axis=1)
+                for b, ((sx, _), Qi) in enumerate(zip(tube.blocks, Qinv)):
+                    sel = worst_b == b
+                    dirs[np.ix_(sel, list(sx))] = y[np.ix_(sel, list(sx))] @ Qi
+                small = np.linalg.norm(dirs, axis=1) < 1e-14
+                dirs[small] = rng.standard_normal((int(small.sum()), NX))
+                w = np.atleast_2d(W_model.support_point(dirs))
+            else:
+                w = W_model.center + W_model.radius * rng.uniform(-1, 1, (runs, NX))
+            xn = xn + w
+        x = xn
+        e = x - x_nom[k + 1]
+        g = tube.gauge(e)
+        exits += g > 1.0 + 1e-9
+        worst = max(worst, float(g.max()))
+    nom_x = int(np.sum(np.any(np.abs(x_nom[1:, ATT]) > region.attitude + 1e-9, axis=1)
+                       | np.any(np.abs(x_nom[1:, RATE]) > region.rate + 1e-9, axis=1)))
+    nom_u = int(np.sum(np.any(np.abs(u_nom) > region.input_fraction() * u_max + 1e-9, axis=1)))
+    return {"runs": runs, "steps": T, "delays": delays if dbar else "none (not in the model)",
+            "disturbance": disturbance if additive else "none (not in the model)",
+            "exit_steps": int(exits.sum()), "runs_with_exit": int((exits > 0).sum()),
+            "worst_gauge": worst, "du_violations": du_viol, "input_violations": input_viol,
+            "region_violations": region_viol, "nominal_violations": nom_x + nom_u,
+            "run_steps": runs * T}
+
+
+# ------------------------------------------------------------------------------ benchmark
+
+def bench_pareto_point() -> dict[str, Any]:
+    """One Pareto point: the per-axis co-design (``codesign_product``: six 2-D LMI line searches,
+    identical axes solved once) and its exact per-block check, for the delay-induced model plus a
+    residual box of the size the fixed point reaches, f = 0.3; target ≤ 2 s (a benchmark row)."""
+    from .disturbances import disturbance_set
+    from .synthesis import design
+
+    s = Scenario()
+    d = design(s)
+    W = add_box(disturbance_set("delay-induced", s, d).set,
+                np.r_[[2.5e-3] * 3, [3e-3] * 3, [4.5e-3] * 3, [1e-9] * 3])
+    t0 = time.perf_counter()
+    tube, res = codesign_product(d.A, d.B, W, 0.3, np.array(s.u_max), np.array(s.x_max), K_ref=np.array(d.K))
+    chk = exact_check_product(tube, np.asarray(d.A) - np.asarray(d.B) @ tube.K, W)
+    dt = time.perf_counter() - t0
+    solves = sum(r.solves for r in {id(r): r for r in res}.values())
+    return {"case": f"pareto point (per-axis codesign f=0.3, delay-induced + residual, {solves} SDPs + exact "
+                    f"check: {chk.verdict})", "value": dt, "target": 2.0, "unit": "s", "met": bool(dt <= 2.0)}
+
+
+__all__ = ["F_GRID", "FixedPoint", "MODELS", "NominalRegion", "bench_pareto_point", "export", "fixed_point",
+           "monte_carlo", "nominal_policy", "pareto", "region_boxes", "region_search", "REGION_GRID"]
