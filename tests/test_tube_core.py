@@ -60,3 +60,24 @@ def test_scenario_tightening_is_the_array_tightening(scenario, paper_design):
     a = tighten(scenario, paper_design, E)
     b = tighten_boxes(scenario.x_min, scenario.x_max, scenario.u_min, scenario.u_max, paper_design.K, E)
     assert np.array_equal(a.x_max, b.x_max) and np.array_equal(a.u_min, b.u_min)
+
+
+def test_reproduce_studies_and_bench_share_one_tube_design(scenario):
+    """The main job, the studies and the benchmark obtain the same TubeDesign for the same policy."""
+    from workbench.reproduce import select_tube_certificate
+    from workbench.studies.certs import tube_tightening
+    from workbench.tube_policy import TUBE_POLICY, choose_tube
+
+    choice = choose_tube(scenario, TUBE_POLICY)
+    assert choice.design is not None and choice.design.verdict == "proved"
+    assert choose_tube(scenario.replace(seed=7), TUBE_POLICY) is choice  # the seed is not part of it
+    opts, E, table = select_tube_certificate(scenario)
+    assert opts == choice.sim_options() and E is choice.design.E
+    name, t = tube_tightening(scenario)
+    assert name == choice.certificate
+    assert np.allclose(t.x_margin, np.maximum(choice.design.tightened.x_consumed_lo,
+                                              choice.design.tightened.x_consumed_hi))
+    import workbench.bench as bench
+
+    if hasattr(bench, "tube_choice"):
+        assert bench.tube_choice(scenario) is choice

@@ -29,12 +29,7 @@ import pandas as pd
 
 from .report import render
 from .scenario import Scenario
-
-#: Certificates tried for the Tube-MPC case, in order, for the scenario's disturbance model and
-#: then for the delay-induced one: the outer ε-approximation of the minimal RPI set first (the
-#: least conservative proved tube, so the least tightening), then the LMI ellipsoids.
-TUBE_CERTIFICATES = ("mrpi-eps", "lmi-logdet", "lmi-trace")
-FALLBACK_DISTURBANCE = "delay-induced"
+from .tube_policy import TUBE_POLICY, choose_tube
 
 
 def _unavailable(what: str, exc: BaseException) -> pd.DataFrame:
@@ -44,78 +39,14 @@ def _unavailable(what: str, exc: BaseException) -> pd.DataFrame:
 
 
 def select_tube_certificate(scenario: Scenario) -> tuple[dict[str, Any] | None, Any, pd.DataFrame]:
-    """First proved certificate whose tightening X ⊖ E, U ⊖ KE is non-empty.
+    """The Tube-MPC case's tube: ``workbench.tube_policy.choose_tube`` with the shared policy.
 
     Returns (SimOptions fields for it or None, its set E or None, a table of every candidate
     with the reason it was taken or rejected).
     """
-    from .simulate import SimOptions, tube_certificate, tube_setup
-
-    models = list(dict.fromkeys([scenario.disturbance_model, FALLBACK_DISTURBANCE]))
-    rows, chosen, E = [], None, None
-    for model in models:
-        too_big = _minimal_rpi_does_not_fit(scenario, model)
-        if too_big:
-            rows.append({"disturbance model": model, "certificate": "every RPI set",
-                         "verdict": None, "outcome": f"rejected: {too_big}"})
-            continue
-        for name in TUBE_CERTIFICATES:
-            row = {"disturbance model": model, "certificate": name}
-            if chosen is not None:
-                rows.append({**row, "verdict": None, "outcome": "not needed"})
-                continue
-            try:
-                cert = tube_certificate(scenario, name, model)
-                row["verdict"] = cert.verdict
-                if cert.set is None or not cert.verified:
-                    row["outcome"] = f"rejected: {'no set' if cert.set is None else 'not proved'}"
-                else:
-                    opts = {"certificate": name, "certificate_disturbance": model}
-                    tube_setup(scenario, SimOptions(controller="tube", **opts))
-                    chosen, E = opts, cert.set
-                    row["outcome"] = "used for the Tube-MPC case"
-            except ValueError as exc:
-                row["outcome"] = f"rejected: {exc}"
-            rows.append(row)
-        if chosen is not None:
-            break
-    return chosen, E, pd.DataFrame(rows)
-
-
-def _minimal_rpi_does_not_fit(scenario: Scenario, model: str, terms: int = 100) -> str:
-    """Reason why *no* RPI set for W can be tightened into the boxes, or '' if that may work.
-
-    Every closed RPI set contains F_s = W ⊕ A_cl W ⊕ … ⊕ A_cl^{s−1} W for every s (e_0 = 0
-    reaches each point of F_s), so the tightening by F_s is a lower bound for all of them:
-    if it empties a constraint, no certificate can fit and the LMIs need not be solved.
-    """
-    from .certificates import truncated_sum
-    from .disturbances import disturbance_set
-    from .simulate import tightened_bounds
-    from .synthesis import design
-
-    d = design(scenario)
-    F = truncated_sum(d.A_cl, disturbance_set(model, scenario, d).set, terms)
-    try:
-        tightened_bounds(scenario, F, d.K)
-    except ValueError as exc:
-        return (f"even the minimal RPI set (its {terms}-term inner truncation) does not fit: "
-                f"{exc}")
-    return ""
-
-
-#: Columns of the per-case metrics that are wall-clock measurements (written to timings.csv).
-TIMING_COLUMNS = ("mean_solve_time", "max_solve_time")
-#: Per-step columns of the trajectories that are wall-clock measurements (left out of the parquet).
-TIMING_FRAME_COLUMNS = ("solve_time",)
-#: Files written beside the figures and tables, committed.
-ARTIFACTS = ("trajectories.parquet", "scenario.toml", "manifest.json")
-#: Files written on every run that differ between runs; not committed (see .gitignore).
-VOLATILE = ("timings.csv", "provenance.json")
-#: Libraries whose versions the manifest records (they decide the numbers and the bytes).
-MANIFEST_PACKAGES = ("numpy", "scipy", "cvxpy", "clarabel", "pandas", "matplotlib", "pyarrow")
-#: Significant digits of floats in the committed CSV tables.
-CSV_FLOAT_FORMAT = "%.12g"
+    choice = choose_tube(scenario, TUBE_POLICY)
+    return (choice.sim_options() or None, None if choice.design is None else choice.design.E,
+            choice.candidates)
 
 
 def _slug(title: str) -> str:
@@ -396,5 +327,5 @@ def _print(tables: dict[str, pd.DataFrame], fmt: str, stream, out_dir: Path | No
         print(render(df, fmt), file=stream)
 
 
-__all__ = ["ARTIFACTS", "FALLBACK_DISTURBANCE", "MANIFEST_PACKAGES", "TIMING_COLUMNS", "TUBE_CERTIFICATES",
+__all__ = ["ARTIFACTS", "MANIFEST_PACKAGES", "TIMING_COLUMNS",
            "VOLATILE", "reproduce", "select_tube_certificate", "trajectories_frame", "write_artifacts"]

@@ -4,8 +4,10 @@
 job, the studies and the benchmark run the same controller. The policy lists (certificate,
 disturbance model) candidates in order; a candidate qualifies when its set is *proved* RPI for
 e⁺ = (A − BK)e + w, w ∈ W (``workbench.certificates``) and the tightening X ⊖ E, U ⊖ KE leaves
-every constraint non-empty. ``select='first'`` takes the first that qualifies, ``'least-input'``
-the one that consumes the smallest share max_j of the input ranges.
+every constraint non-empty. Models are tried in the order they first appear, a later one only
+when no candidate of an earlier one qualifies; within a model ``select='first'`` takes the first
+that qualifies, ``'least-input'`` the one that consumes the smallest share max_j of the input
+ranges.
 
 Before solving any LMI for a model, the minimal RPI set's inner truncation F_s = ⊕_{i<s} A_clⁱW
 is tightened: every RPI set contains it, so if it already empties a constraint no candidate for
@@ -108,41 +110,49 @@ def _choose(scenario: Scenario, policy: TubePolicy) -> TubeChoice:
     from .tightening import TighteningError
 
     rows: list[dict[str, Any]] = []
-    fits: list[tuple[float, str, str, TubeDesign]] = []
-    blocked: dict[str, str] = {}
-    for name, model in policy.candidates:
-        model = model or scenario.disturbance_model
-        row: dict[str, Any] = {"certificate": name, "disturbance": model, "verdict": None}
-        if fits and policy.select == "first":
-            rows.append({**row, "outcome": "not needed"})
+    models = list(dict.fromkeys(m or scenario.disturbance_model for _, m in policy.candidates))
+    chosen: tuple[float, str, str, TubeDesign] | None = None
+    for model in models:  # a later model is a fallback: used only when no earlier one fits
+        names = [n for n, m in policy.candidates if (m or scenario.disturbance_model) == model]
+        if chosen is not None:
+            rows += [{"certificate": n, "disturbance": model, "verdict": None, "outcome": "not needed"}
+                     for n in names]
             continue
-        if policy.prefilter_terms and model not in blocked:
-            blocked[model] = _minimal_rpi_does_not_fit(scenario, model, policy.prefilter_terms)
-        if blocked.get(model):
-            rows.append({**row, "outcome": f"rejected: {blocked[model]}"})
-            continue
-        try:
-            cert = tube_certificate(scenario, name, model)
-        except ValueError as exc:
-            rows.append({**row, "outcome": f"rejected: {exc}"})
-            continue
-        row["verdict"] = cert.verdict
-        if cert.set is None or not cert.verified:
-            rows.append({**row, "outcome": f"rejected: {'no set' if cert.set is None else cert.verdict}"})
-            continue
-        try:
-            tube = _spacecraft_design(scenario, cert)
-        except (TighteningError, ValueError) as exc:
-            rows.append({**row, "outcome": f"rejected: {exc}"})
-            continue
-        half = 0.5 * (tube.U.hi - tube.U.lo)
-        used = float(np.max(np.maximum(tube.tightened.u_consumed_lo, tube.tightened.u_consumed_hi) / half))
-        row["input_share_used"] = used
-        fits.append((used, name, model, tube))
-        rows.append({**row, "outcome": "fits"})
-    if not fits:
+        blocked = (_minimal_rpi_does_not_fit(scenario, model, policy.prefilter_terms)
+                   if policy.prefilter_terms else "")
+        fits: list[tuple[float, str, str, TubeDesign]] = []
+        for name in names:
+            row: dict[str, Any] = {"certificate": name, "disturbance": model, "verdict": None}
+            if blocked:
+                rows.append({**row, "outcome": f"rejected: {blocked}"})
+                continue
+            if fits and policy.select == "first":
+                rows.append({**row, "outcome": "not needed"})
+                continue
+            try:
+                cert = tube_certificate(scenario, name, model)
+            except ValueError as exc:
+                rows.append({**row, "outcome": f"rejected: {exc}"})
+                continue
+            row["verdict"] = cert.verdict
+            if cert.set is None or not cert.verified:
+                rows.append({**row, "outcome": f"rejected: {'no set' if cert.set is None else cert.verdict}"})
+                continue
+            try:
+                tube = _spacecraft_design(scenario, cert)
+            except (TighteningError, ValueError) as exc:
+                rows.append({**row, "outcome": f"rejected: {exc}"})
+                continue
+            half = 0.5 * (tube.U.hi - tube.U.lo)
+            used = float(np.max(np.maximum(tube.tightened.u_consumed_lo, tube.tightened.u_consumed_hi) / half))
+            row["input_share_used"] = used
+            fits.append((used, name, model, tube))
+            rows.append({**row, "outcome": "fits"})
+        if fits:
+            chosen = fits[0] if policy.select == "first" else min(fits, key=lambda f: f[0])
+    if chosen is None:
         return TubeChoice(None, None, None, pd.DataFrame(rows))
-    used, name, model, tube = fits[0] if policy.select == "first" else min(fits, key=lambda f: f[0])
+    _, name, model, tube = chosen
     for r in rows:
         if r["certificate"] == name and r["disturbance"] == model:
             r["outcome"] = "used for the Tube-MPC"

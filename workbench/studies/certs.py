@@ -30,8 +30,8 @@ CERTIFICATES = ("box-iteration", "lyapunov-paper", "lyapunov-covariance", "lmi-t
 #: Certificates whose membership test is one LP per point (implicit zonotopes with thousands of
 #: generators): studies evaluate their containment on a documented subsample only.
 EXPENSIVE_MEMBERSHIP = ("mrpi-eps",)
-#: Certificates a Tube-MPC may be tightened with (verified ones only; ``tube_tightening``).
-TUBE_CANDIDATES = ("lmi-trace", "lmi-logdet", "mrpi-eps")
+#: Certificates a Tube-MPC may be tightened with (proved ones only; ``tube_tightening``).
+TUBE_CANDIDATES = ("mrpi-eps", "lmi-logdet", "lmi-trace")
 
 
 def _seedless(scenario: Scenario) -> Scenario:
@@ -102,30 +102,19 @@ def tightening(scenario: Scenario, E) -> Tightening:
                       feasible=True, reason="")
 
 
-def tube_tightening(scenario: Scenario, candidates: tuple[str, ...] = TUBE_CANDIDATES
+def tube_tightening(scenario: Scenario, candidates: tuple[str, ...] | None = None
                     ) -> tuple[str, "Tightening | str"]:
-    """(name, Tightening) of the verified ``TUBE_CANDIDATES`` certificate whose tightened sets
-    are non-empty and that leaves the most input authority (smallest max_j of U ⊖ KE consumed);
-    ('none', reasons) when none qualifies — the caller then runs the tube untightened."""
-    reasons, fits = [], []
-    for name in candidates:
-        try:
-            cert = certificate(scenario, name)
-        except ValueError as exc:  # e.g. W = {0} (d̄ = 0): the RPI set is a point, no tube needed
-            reasons.append(f"{name}: {exc}")
-            continue
-        if not (cert.verified and cert.set is not None):
-            reasons.append(f"{name}: not verified ({cert.status})")
-            continue
-        t = tightening(scenario, cert.set)
-        if t.feasible:
-            fits.append((float(np.max(t.u_consumed)), name, t))
-        else:
-            reasons.append(f"{name}: {t.reason}")
-    if fits:
-        _, name, t = min(fits, key=lambda f: f[0])
-        return name, t
-    return "none", "; ".join(reasons)
+    """(name, Tightening) of the tube ``workbench.tube_policy.choose_tube`` picks (the policy of
+    reproduce and bench); ``candidates`` restricts it to those certificates for the scenario's own
+    disturbance model. ('none', reasons) when none qualifies: the caller runs untightened."""
+    from ..tube_policy import TUBE_POLICY, TubePolicy, choose_tube
+
+    policy = TUBE_POLICY if candidates is None else TubePolicy(
+        candidates=tuple((name, None) for name in candidates))
+    choice = choose_tube(scenario, policy)
+    if choice.design is None:
+        return "none", choice.reason
+    return choice.certificate, tightening(scenario, choice.design.E)
 
 
 def position_radius(E) -> float:

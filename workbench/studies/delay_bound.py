@@ -3,9 +3,10 @@
 Grid: d̄ × schedule {constant d = d̄, random d_k ~ U{0…d̄}} × controller {nominal, tube} ×
 predictor {none, linear} × seeds, on the actuator channel of the nonlinear plant, with the
 'delay-induced' disturbance model W = B·{|Δ| ≤ min(d̄ Δu_max, u_max − u_min)}, so the certified
-tube grows with d̄. The Tube-MPC is tightened by the verified certificate that fits and leaves
-the most input authority for that d̄ (``certs.tube_tightening``), or runs untightened when none
-fits (d̄ = 0 gives W = {0}); column ``tube_certificate`` says which. Summary per cell: mean and
+tube grows with d̄. The Tube-MPC is tightened by the tube the shared policy picks for that d̄
+(``certs.tube_tightening`` → ``workbench.tube_policy.choose_tube``: the first proved certificate
+that fits), or runs untightened when none fits (d̄ = 0 gives W = {0}); column
+``tube_certificate`` says which. Summary per cell: mean and
 worst of the Table III attitude errors, effort, constraint violations, failed solves.
 """
 
@@ -20,7 +21,7 @@ import pandas as pd
 from ..scenario import Scenario
 from ..sweep import SweepSpec
 from .base import Study
-from .certs import TUBE_CANDIDATES, tube_tightening
+from .certs import tube_tightening
 from .common import closed_loop, new_figure, ok_rows, save
 
 SCHEDULES = ("constant", "random")
@@ -31,7 +32,8 @@ def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
     opts = dict(options)
     name = "-"
     if opts.get("controller") == "tube" and opts.pop("tighten", True):
-        name, t = tube_tightening(scenario, tuple(opts.pop("tube_candidates", TUBE_CANDIDATES)))
+        cands = opts.pop("tube_candidates", None)
+        name, t = tube_tightening(scenario, None if cands is None else tuple(cands))
         if name != "none":
             opts.update(x_tighten=tuple(t.x_margin), u_tighten=tuple(t.u_margin))
     row = closed_loop(scenario, opts)

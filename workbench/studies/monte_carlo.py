@@ -7,8 +7,8 @@ Each run (one seed) draws, from its own seeded streams:
   * for the 'paper-box' setting, additive disturbances w_k ~ U(W) on the plant state — inside
     the model, since W is that box (Table I w̄ as printed).
 Settings (points): 'paper-box' with additive disturbances, and 'delay-induced' (the delay itself
-is the modelled disturbance, w = B(u_{k−d} − u_k)); the Tube-MPC is tightened by the smallest
-verified certificate that fits and leaves the most input authority (``certs.tube_tightening``),
+is the modelled disturbance, w = B(u_{k−d} − u_k)); the Tube-MPC is tightened by the
+proved certificate the shared tube policy picks (``certs.tube_tightening``, ``workbench.tube_policy``),
 otherwise run untightened; the row says which.
 
 Containment, per certificate E (columns ``<what>[<certificate>]``):
