@@ -116,8 +116,10 @@ def _trs_max(M: np.ndarray, B: np.ndarray, iters: int = 200) -> tuple[np.ndarray
     lo = np.full(B.shape[1], hmax)
     hi = hmax + np.maximum(gn, 1e-300) * (1 + 1e-12) + 1e-15 * max(1.0, hmax)
     gap = lambda mu: (hmax - h[:, None]) + (mu - hmax)[None, :]  # μ − h_i, computed stably
-    for _ in range(iters):
+    for it in range(iters):
         mid = 0.5 * (lo + hi)
+        if it % 8 == 7 and np.all((mid == lo) | (mid == hi)):
+            break  # every bracket is down to adjacent doubles: further halving changes nothing
         d = np.maximum(gap(mid), 1e-300)
         dphi = 1.0 - np.sum(G ** 2 / d ** 2, axis=0)
         pos = dphi > 0
@@ -203,7 +205,59 @@ def _scaling(modes: Sequence[np.ndarray], G: np.ndarray, iters: int = 3000) -> n
     return np.where(sig > 0, sig, pos.min() if pos.size else 1.0)
 
 
+def _solve_clarabel(prob) -> None:
+    """Solve with Clarabel's supernodal LDL (faer, one thread) where the build has it, else with
+    its default: the KKT systems of the CQLF LMI have dense 465 × 465 cone blocks (d̄ = 3), on
+    which the default scalar QDLDL is about 2× slower (measured, ``bench_switched_lmi``)."""
+    import cvxpy as cp
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        try:
+            prob.solve(solver=SOLVER, direct_solve_method="faer", max_threads=1)
+        except (cp.SolverError, ValueError, TypeError, AttributeError):
+            prob.solve(solver=SOLVER)
+
+
+def _cqlf_dual(modes_s: Sequence[np.ndarray], lam: float) -> tuple[str, np.ndarray | None]:
+    """P of the CQLF LMI from its conic dual (same optimum, a smaller KKT system).
+
+    Primal: min tr P s.t. P − I ⪰ 0 (multiplier Z_0), λP − A_σᵀPA_σ ⪰ 0 (multipliers Z_σ).
+    Dual:   max tr Z_0 s.t. Z_0 + Σ_σ (λ Z_σ − A_σ Z_σ A_σᵀ) = I, Z_0, Z_σ ⪰ 0,
+    and P is the multiplier of the (symmetric) equality, read off its upper triangle: cvxpy's
+    dual of the strict upper triangle is 2P_ij (each off-diagonal entry appears twice in ⟨P, ·⟩).
+    Here the constraint matrix is sparse (A_σ Z A_σᵀ touches few entries per row), unlike the
+    primal's A_σᵀPA_σ, whose every entry depends on all of P. Nothing rests on the solver's
+    accuracy: P is symmetrised, and ``switched_rpi_ellipsoid`` checks it exactly.
+    """
+    import cvxpy as cp
+
+    N = modes_s[0].shape[0]
+    Z0 = cp.Variable((N, N), PSD=True)
+    Zs = [cp.Variable((N, N), PSD=True) for _ in modes_s]
+    expr = Z0 + sum(lam * Z - M @ Z @ M.T for Z, M in zip(Zs, modes_s))
+    off, diag = cp.upper_tri(expr) == 0, cp.diag(expr) == 1
+    prob = cp.Problem(cp.Maximize(cp.trace(Z0)), [off, diag])
+    try:
+        _solve_clarabel(prob)
+    except cp.SolverError as exc:
+        return f"solver_error: {exc}", None
+    if prob.status not in ("optimal", "optimal_inaccurate") or diag.dual_value is None:
+        return str(prob.status), None
+    iu = np.triu_indices(N, 1)
+    P = np.diag(np.asarray(diag.dual_value, float).ravel())
+    P[iu] = 0.5 * np.asarray(off.dual_value, float).ravel()
+    P = np.triu(P) + np.triu(P, 1).T
+    if np.trace(P) < 0:  # the sign convention of equality multipliers
+        P = -P
+    return str(prob.status), P
+
+
 def _cqlf(modes_s: Sequence[np.ndarray], lam: float) -> tuple[str, np.ndarray | None]:
+    """min tr P s.t. λP − A_σᵀPA_σ ⪰ 0 ∀σ, P ⪰ I: the dual form first, the primal if it fails."""
+    st, P = _cqlf_dual(modes_s, lam)
+    if P is not None and np.all(np.isfinite(P)):
+        return st, P
     import cvxpy as cp
 
     N = modes_s[0].shape[0]
@@ -214,13 +268,11 @@ def _cqlf(modes_s: Sequence[np.ndarray], lam: float) -> tuple[str, np.ndarray | 
         cons.append(0.5 * (Lm + Lm.T) >> 0)
     prob = cp.Problem(cp.Minimize(cp.trace(P)), cons)
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)
-            prob.solve(solver=SOLVER)
+        _solve_clarabel(prob)
     except cp.SolverError as exc:
-        return f"solver_error: {exc}", None
+        return f"dual: {st}; primal: solver_error: {exc}", None
     if prob.status not in ("optimal", "optimal_inaccurate") or P.value is None:
-        return str(prob.status), None
+        return f"dual: {st}; primal: {prob.status}", None
     return str(prob.status), np.array(P.value)
 
 
