@@ -32,6 +32,13 @@ since the optimum of a relaxation that is feasible for the full problem is its o
 
 Bounds may be one vector per signal or one row per stage (Tube-MPC tightens stage-wise);
 ``update_bounds`` changes them without rebuilding anything.
+
+Rate limit (``MPCProblemData.rate_limit`` = r): the rows u_prev − r ≤ u_0 ≤ u_prev + r and
+−r ≤ u_{i+1} − u_i ≤ r are general linear inequalities D U ∈ [lo, hi], which the active-set
+guesses of stage 0 do not handle. With a rate limit a solve takes its own route
+(``_solve_rate``): the unconstrained optimum if it satisfies every bound and rate row (exact, as
+above), else DAQP on the QP with the rows [D; Γ] (Γ only with state bounds), warm-started from
+its last active set. ``set_previous_input`` moves u_prev.
 """
 
 from __future__ import annotations
@@ -259,6 +266,10 @@ class FastMPC:
         self._cond = None
         self.stats = {"solves": 0, "unconstrained": 0, "guess": 0, "qp": 0, "qp_iterations": 0}
         self._active: tuple[np.ndarray, np.ndarray] | None = None  # last active input bounds
+        self._rate = None if data.rate_limit is None else np.asarray(data.rate_limit, float).reshape(-1)
+        if self._rate is not None and (self._rate.shape != (nu,) or not np.all(self._rate >= 0)):
+            raise ValueError(f"FastMPC: rate_limit must have {nu} entries >= 0")
+        self._u_prev = np.zeros(nu)
         self.update_bounds(x_min=data.x_min, x_max=data.x_max, u_min=data.u_min,
                            u_max=data.u_max)
         if prepare_fallback and fallback == "daqp":
@@ -317,6 +328,8 @@ class FastMPC:
             return self._failed("infeasible", t0, "x_init violates the bound on x_0")
         dx0 = x_init - self._x_ref
         z = self._M[:, : self.nx] @ dx0 + self._M[:, self.nx]
+        if self._rate is not None:
+            return self._solve_rate(dx0, t0, z)
         tol = self._feas_tol
         # z = [U; dx_0; dx_1…dx_N]: check U and dx_1…dx_N in one comparison
         check = np.concatenate([z[: self._nU], z[self._nU + self.nx:]])
@@ -509,6 +522,62 @@ class FastMPC:
         return self._accept(U, DXs, dx0, t0, {"path": stage,
                                               "iterations": int(info.get("iterations", 0)),
                                               "max_violation": viol})
+
+    # ------------------------------------------------------------------ rate limit
+    def set_previous_input(self, u_prev: np.ndarray) -> None:
+        """u_prev of the rate row |u_0 − u_prev| ≤ r (module docstring)."""
+        self._u_prev = np.asarray(u_prev, dtype=float).reshape(self.nu).copy()
+
+    def _rate_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(D, lo, hi) with D U = [u_0; u_1 − u_0; …; u_{N−1} − u_{N−2}] ∈ [lo, hi]."""
+        nU, nu = self._nU, self.nu
+        D = np.eye(nU) - np.eye(nU, k=-nu)
+        r = np.tile(self._rate, self.N)
+        lo, hi = -r.copy(), r.copy()
+        lo[:nu] += self._u_prev
+        hi[:nu] += self._u_prev
+        return D, lo, hi
+
+    def _solve_rate(self, dx0: np.ndarray, t0: float, z: np.ndarray) -> MPCResult:
+        """The QP with rate rows: the unconstrained optimum if feasible, else DAQP on [D; Γ]."""
+        D, rlo, rhi = self._rate_rows()
+        U = z[: self._nU]
+        DXs = z[self._nU + self.nx:]
+        tol = self._feas_tol
+        dU = D @ U
+        if (np.all(U >= self._U_lo - tol) and np.all(U <= self._U_hi + tol)
+                and np.all(DXs >= self._dx_lo - tol) and np.all(DXs <= self._dx_hi + tol)
+                and np.all(dU >= rlo - tol) and np.all(dU <= rhi + tol)):
+            self.stats["unconstrained"] += 1
+            return self._result(U.reshape(self.N, self.nu), np.vstack([dx0, DXs.reshape(self.N, self.nx)]),
+                                "unconstrained-optimal", "fast-unconstrained", t0,
+                                {"path": "unconstrained", "active_bounds": 0},
+                                objective=self._unconstrained_objective(dx0))
+        if self._fallback == "none":
+            return self._failed("bound_active", t0, "rate or bound active and fallback='none'")
+        cd = self._condense()
+        free = cd["Phi"] @ dx0 + cd["C"]
+        f = cd["F"] @ dx0 + cd["f0"]
+        rows, hi, lo = [D], [self._U_hi, rhi], [self._U_lo, rlo]
+        if self._has_state_bounds:
+            rows.append(cd["Gamma"])
+            hi.append(self._dx_hi - free)
+            lo.append(self._dx_lo - free)
+        U, flag, info = self._daqp_solve("rate", f, np.vstack(rows), np.concatenate(hi),
+                                         np.concatenate(lo))
+        if U is None:
+            return self._failed(_DAQP_STATUS.get(flag, f"daqp_exit_{flag}"), t0,
+                                f"DAQP exit flag {flag}")
+        DXs = free + cd["Gamma"] @ U
+        dU = D @ U
+        viol = max(float(np.max(self._U_lo - U, initial=0.0)), float(np.max(U - self._U_hi, initial=0.0)),
+                   float(np.max(self._dx_lo - DXs, initial=0.0)), float(np.max(DXs - self._dx_hi, initial=0.0)),
+                   float(np.max(rlo - dU, initial=0.0)), float(np.max(dU - rhi, initial=0.0)))
+        scale = 1.0 + max(np.abs(U).max(initial=0.0), np.abs(DXs).max(initial=0.0))
+        if viol > 1e-6 * scale:
+            return self._failed("inaccurate", t0, f"DAQP point violates a bound by {viol:.3g}")
+        return self._accept(U, DXs, dx0, t0, {"path": "qp-rate", "max_violation": viol,
+                                              "iterations": int(info.get("iterations", 0))})
 
     def _accept(self, U: np.ndarray, DXs: np.ndarray, dx0: np.ndarray, t0: float,
                 info: dict) -> MPCResult:

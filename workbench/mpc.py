@@ -4,7 +4,8 @@ Nominal QP, in the notation of ``qp_types``:
 
     min  Σ_{i<N} ‖x_i − x_ref‖²_Q + ‖u_i‖²_R + ‖x_N − x_ref‖²_P
     s.t. x_0 = x_init,  x_{i+1} = A x_i + B u_i + c,
-         x_min ≤ x_i ≤ x_max (i = 1…N),  u_min ≤ u_i ≤ u_max,  [x_N ∈ X_f]
+         x_min ≤ x_i ≤ x_max (i = 1…N),  u_min ≤ u_i ≤ u_max,  [x_N ∈ X_f],
+         [|u_0 − u_prev| ≤ r,  |u_{i+1} − u_i| ≤ r (i = 0…N−2)]      (``rate_limit`` = r)
 
 x_init, x_ref, the bounds and (with ``parametric_model=True``) A, B and the affine term c are
 ``cp.Parameter``s, so re-solving, tightening and re-linearising never rebuild the problem.
@@ -17,6 +18,17 @@ the nominal problem solved on tightened bounds X ⊖ E, U ⊖ KE. Two variants:
 'rigid' — x_nom is propagated by the prediction model from the previous solution
 (x_nom,k+1 = x_pred[1]); 'msr' — Mayne, Seron & Raković (2005): x_nom,0 is a decision
 variable with x − x_nom,0 ∈ E.
+
+Rate limit (optional, ``build_controller(rate_limit=r)``): the rows above bound the increments of
+the *nominal* inputs over the horizon and against the nominal input v_{k−1} of the previous step
+(the ``u_prev`` Parameter, 0 before the first step, so |v_0| ≤ r as the lifted delay model's
+v_{−1} = 0 requires). This enforces the one exogenous assumption of the switched delay
+certificate (``workbench.certificates.switched``), |Δv_k| = |v_k − v_{k−1}| ≤ Δv_max, whenever the
+QP solves. The applied input u_k = v_k − K(x_k − z_k) changes by Δv_k − K(e_k − e_{k−1}); the
+tube's share −KΔe is not limited by these rows but is accounted for by the certificate itself
+(the buffered commands c_{k−j} − v_k are the lifted state, bounded by its set E). On a fallback
+step (shifted plan or clipped ancillary law) the increment is not enforced; the closed loop
+(``workbench.simulate``) monitors it on every step.
 """
 
 from __future__ import annotations
@@ -104,6 +116,13 @@ def _containment(E: Any, z: cp.Expression) -> list[cp.Constraint]:
     return list(out) if isinstance(out, (list, tuple)) else [out]
 
 
+def _rate_vector(rate_limit: Any, nu: int) -> np.ndarray:
+    r = np.asarray(rate_limit, float).reshape(-1)
+    if r.shape != (nu,) or not np.all(np.isfinite(r)) or np.any(r < 0):
+        raise ValueError(f"rate_limit: expected {nu} finite entries >= 0, got {np.shape(rate_limit)}")
+    return r
+
+
 class NominalMPC:
     """The QP (5)–(7) compiled once around Parameters; ``solve(x_init)`` returns ``MPCResult``.
 
@@ -171,6 +190,15 @@ class NominalMPC:
             cons += _containment(initial_set, self.x_init - self.X[:, 0])
         if terminal_set is not None:  # any set with constraints(expr), in x − x_ref coordinates
             cons += _containment(terminal_set, self.X[:, N] - self.x_ref)
+        self.u_prev = None
+        if d.rate_limit is not None:
+            r = _rate_vector(d.rate_limit, nu)
+            self.u_prev = cp.Parameter(nu, name="u_prev", value=np.zeros(nu))
+            dU0 = self.U[:, 0] - self.u_prev
+            cons += [dU0 <= r, dU0 >= -r]
+            if N > 1:
+                dU = self.U[:, 1:] - self.U[:, :-1]
+                cons += [dU <= r[:, None], dU >= -r[:, None]]
         self.problem = cp.Problem(cp.Minimize(cost), cons)
         self.initial_set = initial_set
         if not self.problem.is_dcp(dpp=True):  # a rebuild per solve would follow silently
@@ -198,6 +226,22 @@ class NominalMPC:
                 raise ValueError(f"NominalMPC.set_bounds: {name}_min[{i}] = {lo[i]:g} exceeds "
                                  f"{name}_max[{i}] = {hi[i]:g}; the (tightened) set is empty")
             lo_p.value, hi_p.value = lo, hi
+
+    @property
+    def has_rate_limit(self) -> bool:
+        return self.data.rate_limit is not None
+
+    def set_previous_input(self, u_prev: np.ndarray) -> None:
+        """u_prev of the rate row |u_0 − u_prev| ≤ r (no recompilation); ignored without a rate limit."""
+        if self.data.rate_limit is None:
+            return
+        u_prev = np.asarray(u_prev, float).reshape(self.data.nu)
+        if not np.all(np.isfinite(u_prev)):
+            raise ValueError("NominalMPC.set_previous_input: u_prev must be finite")
+        if self._fast is not None:
+            self._fast.set_previous_input(u_prev)
+        else:
+            self.u_prev.value = u_prev
 
     def set_model(self, A: np.ndarray, B: np.ndarray, c: np.ndarray | None = None) -> None:
         """New prediction model x⁺ = A x + B u + c (needs ``parametric_model=True``)."""
@@ -255,6 +299,10 @@ class NominalMPC:
         us = 1.0 + float(np.abs(np.concatenate([self.u_lo.value, self.u_hi.value])).max())
         info = {"dynamics_residual": float(dyn), "state_violation": xv / xs,
                 "input_violation": uv / us, "initial_residual": x0v}
+        if self.u_prev is not None:
+            r = _rate_vector(self.data.rate_limit, self.data.nu)
+            dU = np.diff(np.column_stack([self.u_prev.value, U]), axis=1)
+            info["rate_violation"] = float(max(0.0, np.max(np.abs(dU) - r[:, None]))) / us
         info["max_violation"] = max(info.values())
         return info
 
@@ -313,6 +361,17 @@ class _PlanFollower:
         self.plan: MPCResult | None = None
         self.plan_age = 0
         self.u_last = np.zeros(self.K.shape[0])
+        self.qp.set_previous_input(np.zeros(self.K.shape[0]))  # v_{−1} = 0
+
+    def _rate_step(self, u_nom: np.ndarray) -> None:
+        """With a rate limit: the next QP's u_prev is this step's nominal input v_k, projected
+        onto the QP's input box (after a fallback v_k may lie outside it, and an input box that
+        excludes [u_prev − r, u_prev + r] entirely would make every later QP infeasible; the
+        increment against the true v_k is then not enforced, and the closed loop counts it)."""
+        if self.qp.has_rate_limit:
+            d = self.qp.data
+            self.qp.set_previous_input(np.clip(u_nom, np.min(np.atleast_2d(d.u_min), axis=0),
+                                               np.max(np.atleast_2d(d.u_max), axis=0)))
 
     def _maybe_relinearize(self, x: np.ndarray) -> None:
         # About (x, 0) by default: with ū = u_last ≠ 0 the model gains the bilinear term
@@ -352,6 +411,7 @@ class NominalController(_PlanFollower):
             u = self._clip(-self.K @ (x - self.x_ref))
         self.k += 1
         self.u_last = u
+        self._rate_step(u)
         return ControlStep(u=u, u_nom=u, x_nom=x, status=res.status, solve_time=res.solve_time,
                            objective=res.objective, fallback=fb, info=res.info)
 
@@ -389,6 +449,7 @@ class TubeController(_PlanFollower):
         self.x_nom = x_next  # None after the last resort: the tube restarts on the next state
         self.k += 1
         self.u_last = u
+        self._rate_step(np.asarray(u_nom))
         return ControlStep(u=u, u_nom=np.asarray(u_nom), x_nom=np.asarray(x_nom),
                            status=res.status, solve_time=res.solve_time, objective=res.objective,
                            fallback=fb, info=res.info)
@@ -416,8 +477,8 @@ def build_controller(scenario: Scenario, *, kind: str = "nominal", variant: str 
                      solver: str = "CLARABEL", solver_options: dict | None = None,
                      K: np.ndarray | None = None, bounds: dict[str, np.ndarray] | None = None,
                      tube_set: Any = None, relinearize_every: int = 0,
-                     relinearize_input: str = "zero",
-                     terminal_set: bool = False) -> NominalController | TubeController:
+                     relinearize_input: str = "zero", terminal_set: bool = False,
+                     rate_limit: np.ndarray | None = None) -> NominalController | TubeController:
     """A nominal or Tube-MPC controller for the scenario's nominal design.
 
     ``bounds``: tightened x_min/x_max/u_min/u_max for the QP (Tube-MPC); the fallback law is
@@ -425,6 +486,8 @@ def build_controller(scenario: Scenario, *, kind: str = "nominal", variant: str 
     ``tube_set``: E for the MSR variant. ``terminal_set``: add the LQR level set of P.
     ``relinearize_every``/``relinearize_input``: re-linearise the prediction model about
     (x_k, 0) or (x_k, u_{k−1}) every k steps; K, P and the tightening stay on (A_nom, B_nom).
+    ``rate_limit``: per-channel r, |v_0 − v_{k−1}| ≤ r and |v_{i+1} − v_i| ≤ r on the nominal
+    inputs (module docstring; e.g. ``scenario.du_max``); None (default) adds no rate rows.
     """
     from .synthesis import design as _design
 
@@ -444,6 +507,8 @@ def build_controller(scenario: Scenario, *, kind: str = "nominal", variant: str 
                 raise ValueError(f"build_controller: tightened {lo}[{i}] exceeds {hi}[{i}]; the "
                                  "tube is larger than the constraint set (choose a smaller "
                                  "certificate or disturbance model)")
+    if rate_limit is not None:
+        data = replace(data, rate_limit=_rate_vector(rate_limit, data.nu))
     K = np.array(d.K) if K is None else np.asarray(K, float)
     if K.shape != np.shape(d.K):
         raise ValueError(f"build_controller: K must have shape {np.shape(d.K)}, got {K.shape}")

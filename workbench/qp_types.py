@@ -3,7 +3,8 @@
 The QP (eqs. (5)–(7) of the paper) in deviation from the reference x_ref:
 
     min  Σ_{i<N} ‖x_i − x_ref‖²_Q + ‖u_i‖²_R + ‖x_N − x_ref‖²_P
-    s.t. x_0 = x_init,  x_{i+1} = A x_i + B u_i,  x_min ≤ x_i ≤ x_max,  u_min ≤ u_i ≤ u_max.
+    s.t. x_0 = x_init,  x_{i+1} = A x_i + B u_i,  x_min ≤ x_i ≤ x_max,  u_min ≤ u_i ≤ u_max,
+         [ |u_0 − u_prev| ≤ r,  |u_{i+1} − u_i| ≤ r ]   (optional rate rows, ``rate_limit`` = r).
 
 Every solver path (cvxpy reference, direct QP solvers, the pre-factored fast path) takes an
 ``MPCProblemData`` and returns an ``MPCResult`` of the same shape.
@@ -34,6 +35,10 @@ class MPCProblemData:
     u_min: np.ndarray
     u_max: np.ndarray
     x_ref: np.ndarray
+    rate_limit: np.ndarray | None = None
+    """Optional per-channel bound r (n_u,) on the input increments: |u_{i+1} − u_i| ≤ r for
+    i = 0…N−2 and |u_0 − u_prev| ≤ r against the previous (nominal) input u_prev, which the
+    solver holds as a parameter (``set_previous_input``; 0 until set). None: no rate rows."""
 
     @property
     def nx(self) -> int:
