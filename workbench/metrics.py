@@ -17,6 +17,12 @@ Over a run with samples k = 0 … T (states x_k; inputs u_k for k < T, the *appl
   (a fallback step never counts; NaN without a set); ``certified_steps`` / ``uncertified_steps``
   count the steps with a proved set and a solved QP, and the rest (a failed solve, the fallback
   law, or a set that is not proved RPI)
+* ``dv_violations`` / ``delay_violations`` / ``law_violations`` / ``residual_violations``: steps
+  k < T breaking one premise of the switched delay certificate (``simulate`` module docstring:
+  |v_k − v_{k−1}| ≤ du_max, d_k ≤ d̄, the unclipped rigid tube law, the linear-model residual);
+  ``assumption_violations`` the steps breaking any; ``delay_certified_steps`` /
+  ``delay_uncertified_steps`` the steps whose premises held on every step so far, and the rest
+  (both 0 for a loop the switched certificate does not model). Absent columns count 0.
 * ``input_violations`` / ``state_violations`` = number of steps with any applied input / any
   state outside the scenario's box by more than 1e-9 (relative); ``max_*_violation`` the size
 * ``failed_solves`` = steps whose solver status was not a usable optimum
@@ -79,6 +85,19 @@ def compute_metrics(frame: pd.DataFrame, scenario: Scenario,
     out["contained_fraction"] = float(np.mean(c[counted])) if counted.any() else float("nan")
     out["certified_steps"] = int(certified.sum())
     out["uncertified_steps"] = int((has_set & ~certified).sum())
+    def _count_bad(col: str) -> int:
+        if col not in frame:
+            return 0
+        v = frame[col].to_numpy()[:-1]
+        return int(np.sum(np.isfinite(v) & (v != 1.0)))
+
+    for col, key in (("dv_ok", "dv_violations"), ("delay_ok", "delay_violations"),
+                     ("law_ok", "law_violations"), ("residual_ok", "residual_violations"),
+                     ("assumption_ok", "assumption_violations")):
+        out[key] = _count_bad(col)
+    dc = frame["delay_certified"].to_numpy()[:-1] if "delay_certified" in frame else np.full(T, np.nan)
+    out["delay_certified_steps"] = int(np.sum(dc == 1.0))
+    out["delay_uncertified_steps"] = int(np.sum(np.isfinite(dc) & (dc != 1.0)))
     u_lo, u_hi = np.array(scenario.u_min), np.array(scenario.u_max)
     x_lo, x_hi = np.array(scenario.x_min), np.array(scenario.x_max)
     uv = np.maximum(np.maximum(U - u_hi, u_lo - U), 0.0) / (1.0 + np.abs(u_hi))

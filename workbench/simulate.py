@@ -19,6 +19,31 @@ is applied. Such a step is *uncertified* (``certified`` = 0), as is every step o
 set is not proved RPI; ``contained`` (x_k − x_nom,k ∈ E) is evaluated only on steps whose QP
 solved (NaN on the others), so a fallback step never counts as contained. The returned ``SimResult.frame`` has one row per sample k = 0 … T (inputs NaN on
 the last row, which only carries x_T).
+
+**Premises of the switched delay certificate, monitored on every step** (cheap: a few vector
+comparisons and one 12 × 12 product per step; ``workbench.certificates.switched`` proves η_k ∈ E
+for every delay sequence under them). Columns, for k < T:
+
+* ``vnom_<input>``: the nominal input v_k (``ControlStep.u_nom``; = the command for nominal MPC).
+* ``dv_ok``: |v_k − v_{k−1}| ≤ Δv_max component-wise (v = the nominal input ``u_nom``,
+  v_{−1} = 0, Δv_max = ``scenario.du_max``, relative slack 1e-9). Enforced by the QP with
+  ``SimOptions.rate_limit``; a fallback step can still break it.
+* ``delay_ok``: d_k ≤ d̄ = ``scenario.delay_max`` (the certified bound).
+* ``law_ok``: the command is the tube law c_k = v_k − K(x_k − z_k) of the lifted model, unclipped,
+  with z propagated by the nominal model: a rigid tube on the actuator channel, no predictor, a
+  fixed prediction model, a solved QP (fallback 'none'), and c_k inside U (no saturation).
+* ``model_residual`` = ‖x_{k+1} − (A x_k + B u_k + c)‖_∞ for the nominal linear model
+  (``linearize.nominal_model``), plant nonlinearity and w_k included; ``residual_ok`` iff it is
+  ≤ 1e-9·(1 + ‖x_{k+1}‖_∞). The certificate covers the linear plant only (its W holds Δv alone),
+  so on the nonlinear plant this premise fails wherever the linearisation is inexact — a bound of
+  the residual in the certificate's W is what would certify those steps, and is not built here.
+* ``assumption_ok`` = all four; ``delay_certified`` = 1 iff ``assumption_ok`` held on every step
+  0 … k (invariance is inductive: one broken step voids the guarantee for the rest of the run),
+  NaN for a loop that is not a rigid tube. It is a statement about the *premises*; the conclusion
+  η_k ∈ E needs the certificate for d̄ to be proved, ``switched_certificate(scenario, d̄).proved``
+  (seconds to compute, so not done per run).
+
+``certified`` keeps its meaning for the tube's own set E (proved set and solved QP).
 """
 
 from __future__ import annotations
@@ -79,6 +104,9 @@ class SimOptions:
     disturbance_mode: str = "uniform"
     """'uniform' draws inside W, 'extreme' on its boundary (see ``sample_set``)."""
     steps: int | None = None
+    rate_limit: bool = False
+    """Add the rate rows |v_0 − v_{k−1}| ≤ du_max, |v_{i+1} − v_i| ≤ du_max on the nominal inputs
+    to the QP (``mpc.build_controller(rate_limit=scenario.du_max)``); default off."""
 
     def __post_init__(self) -> None:
         if self.controller not in ("nominal", "tube"):
@@ -298,8 +326,18 @@ class _ClosedLoop:
                                      tube_set=tube.E if tube else None,
                                      relinearize_every=options.relinearize_every,
                                      relinearize_input=options.relinearize_input,
-                                     terminal_set=options.terminal_set)
+                                     terminal_set=options.terminal_set,
+                                     rate_limit=np.array(scenario.du_max) if options.rate_limit else None)
         self.model = nominal_model(scenario)
+        # premises of the switched delay certificate (module docstring)
+        self.lifted_applies = (options.controller == "tube" and options.tube_variant == "rigid"
+                               and self.channel == "actuator" and options.predictor == "none"
+                               and int(options.relinearize_every) == 0)
+        self.du_max = np.array(scenario.du_max, float)
+        self.v_prev = np.zeros(NU)
+        self.dv_ok, self.delay_ok, self.law_ok, self.residual_ok = (np.full(T + 1, np.nan) for _ in range(4))
+        self.residual = np.full(T + 1, np.nan)
+        self.V = np.full((T + 1, NU), np.nan)
         self.w_draw = _disturbance_sampler(scenario, options)
         self.w_rng = np.random.default_rng([scenario.seed, 1])  # independent of the delay stream
         zeros = np.zeros(T, int)
@@ -346,6 +384,15 @@ class _ClosedLoop:
             self.certified[k] = float(solved and self.tube.verdict == "proved")
             if solved:
                 self.contained[k] = float(bool(self.tube.E.contains(x - step.x_nom)))
+        v = np.asarray(step.u_nom, float)
+        self.dv_ok[k] = float(np.all(np.abs(v - self.v_prev) <= self.du_max * (1 + 1e-9)))
+        self.v_prev = v
+        self.V[k] = v
+        self.delay_ok[k] = float(self.delays[k] <= self.scenario.delay_max)
+        sc = self.scenario
+        in_U = np.all(step.u >= np.asarray(sc.u_min) - 1e-9) and np.all(step.u <= np.asarray(sc.u_max) + 1e-9)
+        self.law_ok[k] = float(self.lifted_applies and step.fallback == "none"
+                               and step.status in OK_STATUSES and bool(in_U))
         self.Xn[k], self.C[k], self.U[k] = step.x_nom, step.u, u
         self.W[k] = np.zeros(NX) if self.w_draw is None else self.w_draw(self.w_rng)
         self.A_idx[k], self.M_idx[k] = a, m
@@ -355,7 +402,12 @@ class _ClosedLoop:
 
     def advance(self, k: int, x_next: np.ndarray) -> None:
         """x_{k+1} = Φ(x_k, u_k) + w_k (``x_next`` is Φ(x_k, u_k) from the shared plant call)."""
+        x_k = self.X[k]
         self.x = x_next + self.W[k]
+        m = self.model
+        r = self.x - (m.A @ (x_k - m.x_op) + m.B @ (self.U[k] - m.u_op) + m.x_next_op)
+        self.residual[k] = float(np.max(np.abs(r)))
+        self.residual_ok[k] = float(self.residual[k] <= 1e-9 * (1.0 + float(np.max(np.abs(self.x)))))
         if not np.all(np.isfinite(self.x)):
             self.status[k] += " | plant state not finite"
             self.done = True
@@ -378,6 +430,13 @@ class _ClosedLoop:
                      "status": self.status, "fallback": self.fallback, "solve_time": self.solve_t,
                      "objective": self.obj, "contained": self.contained,
                      "certified": self.certified})
+        ok = self.dv_ok * self.delay_ok * self.law_ok * self.residual_ok  # NaN where not run
+        running = np.cumprod(np.where(np.isfinite(ok), ok, 1.0)) * np.where(np.isfinite(ok), 1.0, np.nan)
+        cols.update({"vnom_" + n: self.V[:, i] for i, n in enumerate(INPUT_NAMES)})
+        cols.update({"dv_ok": self.dv_ok, "delay_ok": self.delay_ok, "law_ok": self.law_ok,
+                     "model_residual": self.residual, "residual_ok": self.residual_ok,
+                     "assumption_ok": ok,
+                     "delay_certified": running if self.lifted_applies else np.full(T + 1, np.nan)})
         frame = pd.DataFrame(cols).iloc[:last + 1].reset_index(drop=True)
         notes = [f"tube: {self.tube.source}"] if self.tube else []
         return SimResult(frame=frame, metrics=compute_metrics(frame, self.scenario),
