@@ -14,7 +14,8 @@ of the channel's sequences, so what it proves holds for every delay sequence d_k
    ≥ 1 the lifted system is not stable at all and no certificate of any kind can exist.
 2. LMI over all modes (cvxpy, solver CLARABEL, coordinates scaled by the mean-square error size
    under uniform switching): min tr P s.t. λ P − A_σᵀ P A_σ ⪰ 0 for every σ, P ⪰ I; λ is searched
-   on a short grid in (ρ̂², 1) and the first feasible (smallest) value is kept.
+   on a short grid in (ρ̂², 1) and the first feasible (smallest) value is kept. Solved in its
+   conic dual (``_cqlf_dual``: P is the equality's multiplier), whose constraint map is sparse.
 3. S-procedure for the radius, lossless: for each mode σ and vertex w of W,
    max_{ηᵀPη ≤ r²} ‖A_σ η + w‖_P = r·max_{‖z‖≤1} ‖M_σ z + b/r‖ with M_σ = L⁻¹A_σL, b = L⁻¹w,
    P⁻¹ = LLᵀ: a trust-region subproblem whose dual is the 1-D multiplier search
@@ -567,7 +568,14 @@ def export_switched(scenario, out_dir, d_values: Sequence[int] | None = None) ->
 
 
 def bench_switched_lmi(scenario=None, d_max: int = 3) -> dict[str, Any]:
-    """Benchmark row: wall time of the switched certificate for d̄ = 3 (LMI, radius, exact proof)."""
+    """Benchmark row: wall time of the switched certificate for d̄ = 3 (LMI, radius, exact proof).
+
+    Measured on the 2-core workbench machine (shared, so wall times vary with load): the primal
+    LMI took 9.0 s wall / 8.1 s CPU in one back-to-back comparison, the dual with faer 6.5 s /
+    4.8 s; the Clarabel solve (18 interior-point iterations on five 30 × 30 PSD cones) is ~75 %
+    of it, the JSR lower bounds ~0.9 s, the radius bisection ~0.7 s. The 5 s target is met on an
+    idle core at best, so ``met`` reports honestly whatever this run measured.
+    """
     from ..scenario import Scenario
 
     scenario = scenario or Scenario()
