@@ -41,22 +41,20 @@ the delay-induced model, |u_k − u_{k−1}| ≤ Δu_max per channel; e₀ ∈ E
 
 from __future__ import annotations
 
-import json
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from .certificates.codesign import (AXIS_BLOCKS, JOINT_BLOCKS, ProductTube, add_box, codesign, codesign_product,
-                                   exact_check, exact_check_product, reduce_generators, repair,
-                                   repair_product)
+from .certificates.codesign import (AXIS_BLOCKS, JOINT_BLOCKS, ProductTube, add_box, codesign_product,
+                                   exact_check_product, reduce_generators, repair_product)
 from .linearize import nominal_model
 from .plant import Plant
 from .residual import proved_residual_bound, sampled_residual
 from .scenario import Scenario
-from .sets import Box, Ellipsoid, Zonotope
+from .sets import Box, Zonotope
 from .state import ATT, GROUPS, NU, NX, RATE
 
 #: Disturbance models the co-design is run for (``workbench.disturbances`` names).

@@ -49,6 +49,20 @@ def select_tube_certificate(scenario: Scenario) -> tuple[dict[str, Any] | None, 
             choice.candidates)
 
 
+#: Columns of the per-case metrics that are wall-clock measurements (written to timings.csv).
+TIMING_COLUMNS = ("mean_solve_time", "max_solve_time")
+#: Per-step columns of the trajectories that are wall-clock measurements (left out of the parquet).
+TIMING_FRAME_COLUMNS = ("solve_time",)
+#: Files written beside the figures and tables, committed.
+ARTIFACTS = ("trajectories.parquet", "scenario.toml", "manifest.json")
+#: Files written on every run that differ between runs; not committed (see .gitignore).
+VOLATILE = ("timings.csv", "provenance.json")
+#: Libraries whose versions the manifest records (they decide the numbers and the bytes).
+MANIFEST_PACKAGES = ("numpy", "scipy", "cvxpy", "clarabel", "pandas", "matplotlib", "pyarrow")
+#: Significant digits of floats in the committed CSV tables.
+CSV_FLOAT_FORMAT = "%.12g"
+
+
 def _slug(title: str) -> str:
     return "".join(ch if ch.isalnum() else "_" for ch in title.lower()).strip("_")[:60]
 

@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import cvxpy as cp
@@ -40,6 +40,7 @@ import numpy as np
 from ..sets import Box, ConvexSet, Ellipsoid, Zonotope
 from ..synthesis import spectral_radius
 from .base import centred_generators, error_scale
+from .exact import check_rpi
 
 #: Largest number of generators for which the exact check enumerates the 2^m vertices of W.
 MAX_EXACT_GENERATORS = 16
@@ -73,82 +74,17 @@ class ExactCheck:
                 "reason": self.reason}
 
 
-def _vertices(c: np.ndarray, G: np.ndarray) -> np.ndarray:
-    m = G.shape[1]
-    signs = ((np.arange(2 ** m)[:, None] >> np.arange(m)[None, :]) & 1) * 2.0 - 1.0
-    return c + signs @ G.T
-
-
-def trs_bounds(M: np.ndarray, Bv: np.ndarray, iters: int = 100) -> tuple[np.ndarray, np.ndarray]:
-    """(upper, lower) of max_{‖z‖≤1} ‖Mz + b‖² for every row b of ``Bv`` (vectorised).
-
-    Upper: the Lagrange dual λ + ‖b‖² + gᵀ(λI − MᵀM)⁻¹g (g = Mᵀb) at a λ > λ_max(MᵀM) found by
-    bisection on its derivative; any such λ gives an upper bound (weak duality, exact at the
-    optimum by the S-lemma). Lower: ‖Mz + b‖² at the feasible z = (λI − MᵀM)⁻¹g clipped to the
-    unit ball, and at ±(top eigenvector).
-    """
-    s, V = np.linalg.eigh(M.T @ M)
-    smax = float(s[-1])
-    g = (Bv @ M) @ V  # rows: Vᵀ Mᵀ b
-    bb = np.einsum("ij,ij->i", Bv, Bv)
-    gn = np.sqrt(np.einsum("ij,ij->i", g, g))
-    tiny = 1e-12 * max(smax, 1e-300)
-    lo = np.full(len(Bv), smax + tiny)
-    hi = smax + gn + 2 * tiny
-    for _ in range(iters):
-        mid = 0.5 * (lo + hi)
-        d = 1.0 - np.sum(g ** 2 / (mid[:, None] - s[None, :]) ** 2, axis=1)
-        pos = d >= 0
-        hi = np.where(pos, mid, hi)
-        lo = np.where(pos, lo, mid)
-    lam = hi
-
-    def dual(l):
-        return l + bb + np.sum(g ** 2 / (l[:, None] - s[None, :]), axis=1)
-
-    upper = np.minimum(dual(lam), dual(np.maximum(lo, smax + tiny)))
-    zt = g / (lam[:, None] - s[None, :])
-    nz = np.linalg.norm(zt, axis=1)
-    zt = zt / np.maximum(nz, 1.0)[:, None]
-    z = zt @ V.T
-    lower = np.sum((z @ M.T + Bv) ** 2, axis=1)
-    top = V[:, -1]
-    for sg in (1.0, -1.0):
-        lower = np.maximum(lower, np.sum(((sg * (M @ top))[None, :] + Bv) ** 2, axis=1))
-    return upper, lower
-
-
 def exact_check(E: Ellipsoid, A_cl: np.ndarray, W: ConvexSet, *, margin: float = 1e-9) -> ExactCheck:
     """Exact RPI test of an ellipsoid for a box/zonotope W with ≤ MAX_EXACT_GENERATORS generators.
 
     γ² = max over vertices w of W of max_{‖z‖≤1} ‖L⁻¹(A_cl(c + Lz) + w − c)‖² (convex in w, so
     the maximum over W is at a vertex; each inner problem is a trust-region subproblem,
-    ``trs_bounds``). 'proved' when the upper bound on γ is ≤ 1 − margin·0 (with a relative
-    safety of 1e-9 on the floating-point dual), 'refuted' when the lower bound exceeds 1.
+    ``workbench.certificates.exact.check_rpi``): its three-valued verdict with the margin.
     """
-    try:  # the shared exact checker, when this checkout has it
-        from .exact import check_rpi  # type: ignore
-
-        p = check_rpi(E, A_cl, W, margin=margin)
-        return ExactCheck(verdict=p.verdict, growth_upper=float(getattr(p, "growth_upper", p.growth)),
-                          growth_lower=float(p.growth_lower), method=f"certificates.exact ({p.method})",
-                          vertices=-1, reason=str(p.reason))
-    except ImportError:
-        pass
-    c, G, norm = centred_generators(W)
-    if norm != "inf" or G.shape[1] > MAX_EXACT_GENERATORS:
-        return ExactCheck("undecided", math.inf, 0.0, "not applicable", 0,
-                          f"needs a box/zonotope W with <= {MAX_EXACT_GENERATORS} generators")
-    A = np.asarray(A_cl, float)
-    L = np.linalg.cholesky(0.5 * (E.Q + E.Q.T))
-    M = np.linalg.solve(L, A @ L)
-    Wv = _vertices(c, G)
-    Bv = np.linalg.solve(L, (A @ E.center - E.center)[:, None] + Wv.T).T
-    up, low = trs_bounds(M, Bv)
-    gu = math.sqrt(max(float(up.max()), 0.0)) * (1 + 1e-9) + 1e-12
-    gl = math.sqrt(max(float(low.max()), 0.0))
-    verdict = "proved" if gu <= 1.0 - margin else ("refuted" if gl > 1.0 else "undecided")
-    return ExactCheck(verdict, gu, gl, "trust-region dual per vertex (vectorised bisection)", len(Wv))
+    p = check_rpi(E, A_cl, W, margin=margin)
+    return ExactCheck(verdict=p.verdict, growth_upper=float(p.growth), growth_lower=float(p.growth_lower),
+                      method=f"certificates.exact ({p.method})", vertices=int(p.details.get("vertices", -1)),
+                      reason=str(p.reason))
 
 
 def repair(E: Ellipsoid, A_cl: np.ndarray, W: ConvexSet, *, max_scale: float = 1.2,
@@ -331,7 +267,7 @@ def add_box(W: ConvexSet, r: np.ndarray) -> ConvexSet:
 
 
 __all__ = ["CodesignResult", "ExactCheck", "MAX_EXACT_GENERATORS", "add_box", "codesign",
-           "exact_check", "reduce_generators", "repair", "trs_bounds"]
+           "exact_check", "reduce_generators", "repair"]
 
 
 # ------------------------------------------------------------------------------ product tubes

@@ -23,9 +23,8 @@ of the channel's sequences, so what it proves holds for every delay sequence d_k
    because the S-procedure is lossless for one quadratic constraint). Convexity in w puts the
    worst w at a vertex. The smallest r with growth ≤ 1 is found by bisection on these exact values.
 4. Proof mode by mode: the growth γ_σ = max_{η∈E, w∈W} gauge_E(A_σ η + w) is bracketed by the dual
-   (upper) and a primal point (lower); ``proved`` iff every γ_σ upper bound ≤ 1 − margin. When
-   ``workbench.certificates.exact.check_rpi`` is available it is called per mode as well and
-   must agree.
+   (upper) and a primal point (lower); ``proved`` iff every γ_σ upper bound ≤ 1 − margin, and
+   ``workbench.certificates.exact.check_rpi`` per mode must agree.
 
 **JSR bounds.** Lower: max over products Π of length k ≤ L of ρ(Π)^{1/k} (every product for
 arbitrary switching; periodic admissible sequences, wrap-around included, for the channel's
@@ -41,12 +40,18 @@ import math
 import time
 import warnings
 from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
 from typing import Any, Sequence
 
+import cvxpy as cp
 import numpy as np
 
+from ..delay_lifted import lifted_error_modes
 from ..sets import Ellipsoid, Zonotope
-from ..synthesis import spectral_radius
+from ..sets.trust_region import ball_max_sq_norm
+from ..synthesis import design, spectral_radius
+from .exact import check_rpi
 
 SOLVER = "CLARABEL"
 #: λ grid for the CQLF, as fractions t of (ρ̂², 1): λ = ρ̂² + t(1 − ρ̂²), smallest first.
@@ -100,43 +105,10 @@ def jsr_lower_bound(modes: Sequence[np.ndarray], max_length: int = 6, *, d_max: 
 
 # ----------------------------------------------------------------------------- exact check
 
-def _trs_max(M: np.ndarray, B: np.ndarray, iters: int = 200) -> tuple[np.ndarray, np.ndarray]:
-    """For each column b of B: (upper, lower) bounds of max_{‖z‖≤1} ‖Mz + b‖² (trust-region subproblem).
-
-    Dual: f(μ) = μ + ‖b‖² + Σ g'_i²/(μ − h_i) on μ > h_max, with MᵀM = V diag(h) Vᵀ and
-    g' = VᵀMᵀb; the minimiser lies in (h_max, h_max + ‖g‖] (there f' ≥ 0), found by bisection
-    on f' (increasing). Any μ > h_max gives an upper bound (weak duality). Lower: the primal
-    point z = (μI − MᵀM)⁻¹g scaled into the ball, and ± the top eigenvector (hard case).
-    """
-    H = M.T @ M
-    h, V = np.linalg.eigh(0.5 * (H + H.T))
-    hmax = float(h[-1])
-    G = V.T @ (M.T @ B)                       # (N, J)
-    gn = np.linalg.norm(G, axis=0)
-    bb = np.sum(B * B, axis=0)
-    lo = np.full(B.shape[1], hmax)
-    hi = hmax + np.maximum(gn, 1e-300) * (1 + 1e-12) + 1e-15 * max(1.0, hmax)
-    gap = lambda mu: (hmax - h[:, None]) + (mu - hmax)[None, :]  # μ − h_i, computed stably
-    for it in range(iters):
-        mid = 0.5 * (lo + hi)
-        if it % 8 == 7 and np.all((mid == lo) | (mid == hi)):
-            break  # every bracket is down to adjacent doubles: further halving changes nothing
-        d = np.maximum(gap(mid), 1e-300)
-        dphi = 1.0 - np.sum(G ** 2 / d ** 2, axis=0)
-        pos = dphi > 0
-        hi = np.where(pos, mid, hi)
-        lo = np.where(pos, lo, mid)
-    mu = hi
-    d = np.maximum(gap(mu), 1e-300)
-    upper = mu + bb + np.sum(G ** 2 / d, axis=0)
-    Z = V @ (G / d)                           # primal candidate, shape (N, J)
-    nz = np.linalg.norm(Z, axis=0)
-    Z = Z / np.maximum(nz, 1.0)
-    lower = np.sum((M @ Z + B) ** 2, axis=0)
-    top = V[:, -1:]
-    for s in (1.0, -1.0):
-        lower = np.maximum(lower, np.sum((M @ (s * top) + B) ** 2, axis=0))
-    return upper, lower
+def _trs_max(M: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each column b of B: (upper, lower) bounds of max_{‖z‖≤1} ‖Mz + b‖² (trust-region
+    subproblem, ``workbench.sets.trust_region``: exact dual value and a primal point)."""
+    return ball_max_sq_norm(M, B)
 
 
 @dataclass(frozen=True)
@@ -181,12 +153,8 @@ def exact_mode_checks(E: Ellipsoid, modes: Sequence[np.ndarray], W: Zonotope, *,
     return out
 
 
-def api_mode_checks(E: Ellipsoid, modes: Sequence[np.ndarray], W: Zonotope) -> list[Any] | None:
-    """``workbench.certificates.exact.check_rpi(E, A_σ, W)`` per mode, or None where it is absent."""
-    try:
-        from .exact import check_rpi  # lands on main in a parallel change
-    except ImportError:
-        return None
+def api_mode_checks(E: Ellipsoid, modes: Sequence[np.ndarray], W: Zonotope) -> list[Any]:
+    """``workbench.certificates.exact.check_rpi(E, A_σ, W)`` per mode (the shared exact check)."""
     return [check_rpi(E, np.asarray(A, float), W) for A in modes]
 
 
@@ -210,7 +178,6 @@ def _solve_clarabel(prob) -> None:
     """Solve with Clarabel's supernodal LDL (faer, one thread) where the build has it, else with
     its default: the KKT systems of the CQLF LMI have dense 465 × 465 cone blocks (d̄ = 3), on
     which the default scalar QDLDL is about 2× slower (measured, ``bench_switched_lmi``)."""
-    import cvxpy as cp
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
@@ -231,7 +198,6 @@ def _cqlf_dual(modes_s: Sequence[np.ndarray], lam: float) -> tuple[str, np.ndarr
     primal's A_σᵀPA_σ, whose every entry depends on all of P. Nothing rests on the solver's
     accuracy: P is symmetrised, and ``switched_rpi_ellipsoid`` checks it exactly.
     """
-    import cvxpy as cp
 
     N = modes_s[0].shape[0]
     Z0 = cp.Variable((N, N), PSD=True)
@@ -259,7 +225,6 @@ def _cqlf(modes_s: Sequence[np.ndarray], lam: float) -> tuple[str, np.ndarray | 
     st, P = _cqlf_dual(modes_s, lam)
     if P is not None and np.all(np.isfinite(P)):
         return st, P
-    import cvxpy as cp
 
     N = modes_s[0].shape[0]
     P = cp.Variable((N, N), symmetric=True)
@@ -351,7 +316,6 @@ def switched_rpi_ellipsoid(modes: Sequence[np.ndarray], W: Zonotope, *, d_max: i
     """The common-quadratic RPI ellipsoid of the module docstring (steps 1–4), never unverified."""
     t0 = time.perf_counter()
     modes = tuple(np.asarray(M, float) for M in modes)
-    N = modes[0].shape[0]
     dm = len(modes) - 1 if d_max is None else int(d_max)
     lb = jsr_lower_bound(modes, jsr_length)
     lbc = jsr_lower_bound(modes, jsr_length, d_max=len(modes) - 1)
@@ -452,8 +416,6 @@ def nominal_increment_bound(scenario) -> np.ndarray:
 
 def lifted_problem(scenario, d_max: int, K: np.ndarray | None = None):
     """(modes, W) of the lifted error model for the scenario's design (A, B) and gain K."""
-    from ..delay_lifted import lifted_error_modes
-    from ..synthesis import design
 
     d = design(scenario)
     K = np.asarray(d.K if K is None else K, float)
@@ -469,7 +431,6 @@ def switched_certificate(scenario, d_max: int, K: np.ndarray | None = None) -> S
     return switched_rpi_ellipsoid(modes, W, d_max=d_max, name=f"switched-cqlf-d{d_max}")
 
 
-from functools import lru_cache  # noqa: E402
 
 
 @lru_cache(maxsize=16)
@@ -481,7 +442,6 @@ def _cached(scenario, d_max: int) -> SwitchedCertificate:
 def delay_induced_certificate(scenario, d_max: int) -> SwitchedCertificate:
     """Single-mode certificate of e⁺ = A_cl e + w, w ∈ W_d = B·box(min(d̄ Δu_max, u_max − u_min))
     (the 'delay-induced' model), built and proved by the same steps as the switched one."""
-    from ..synthesis import design
 
     d = design(scenario)
     du = np.minimum(d_max * np.asarray(scenario.du_max), np.asarray(scenario.u_max) - np.asarray(scenario.u_min))
@@ -552,7 +512,6 @@ def switched_certificates_json(scenario=None, d_values: Sequence[int] = (1, 2, 3
 
 def export_switched(scenario, out_dir, d_values: Sequence[int] | None = None) -> list:
     """Write ``switched-cqlf-d<d̄>__nominal-increment.json`` per d̄ (default 1 … scenario.delay_max + 1)."""
-    from pathlib import Path
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

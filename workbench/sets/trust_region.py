@@ -83,3 +83,14 @@ def trust_region_max(H: np.ndarray, G: np.ndarray, beta: np.ndarray, *, iters: i
     nz = np.linalg.norm(Z, axis=0)
     Z = Z / np.maximum(nz, 1.0)
     return value, lam, Z
+
+
+def ball_max_sq_norm(M: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(upper, lower) of max_{‖z‖≤1} ‖Mz + b‖² for every column b of B.
+
+    Upper: the dual value of ``trust_region_max`` (H = MᵀM, g = Mᵀb, β = ‖b‖²); lower: the
+    objective at its primal point, evaluated from scratch.
+    """
+    M, B = np.asarray(M, float), np.asarray(B, float)
+    value, _, Z = trust_region_max(M.T @ M, M.T @ B, (B * B).sum(axis=0))
+    return value, ((M @ Z + B) ** 2).sum(axis=0)
