@@ -234,3 +234,11 @@ def test_a_base_scenario_applies_to_a_study_except_what_the_study_sets(capsys):
     assert {c.resolved().delay_max for c in cfgs} == {0, 3}  # the study's own axis wins
     with pytest.raises(ValueError, match="seed"):
         study_spec(delay_bound.STUDY, True, Scenario(seed=4))
+
+
+def test_every_registered_study_job_runs_without_allow_import():
+    from workbench.studies import MODULES, get_study
+    from workbench.sweep import registered_jobs
+
+    for name in MODULES:
+        assert get_study(name).spec(True).job in registered_jobs(), name

@@ -57,13 +57,17 @@ _SCENARIO_FIELDS = frozenset(f.name for f in fields(Scenario))
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 _JOB_RE = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
 
-#: Jobs a sweep may name without ``allow_import``: the study jobs (``register_job`` adds one).
-#: Anything else is an arbitrary import, refused unless asked for explicitly.
-REGISTERED_JOBS: set[str] = {
-    "workbench.studies.conservatism:job",
-    "workbench.studies.delay_bound:job",
-    "workbench.studies.monte_carlo:job",
-}
+#: Jobs a sweep may name without ``allow_import`` besides the registered studies' own jobs
+#: (``registered_jobs``; ``register_job`` adds one). Anything else is an arbitrary import,
+#: refused unless asked for explicitly.
+REGISTERED_JOBS: set[str] = set()
+
+
+def registered_jobs() -> set[str]:
+    """``workbench.studies.<module>:job`` for every study of the registry, plus ``REGISTERED_JOBS``."""
+    from .studies import MODULES  # local: the studies package imports this module
+
+    return REGISTERED_JOBS | {f"workbench.studies.{m}:job" for m in MODULES.values()}
 
 
 def register_job(job: str | Callable) -> str:
@@ -546,7 +550,7 @@ def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out_dir: str | P
     Dask address such as ``tcp://host:8786``, or a ``distributed.Client``) uses that cluster,
     whose workers must be able to import the job. ``retry_errors`` re-runs rows that
     previously ended with ``status='error'``. Only the registered study jobs
-    (``REGISTERED_JOBS``) run by default; any other job is an arbitrary import and needs
+    (``registered_jobs()``) run by default; any other job is an arbitrary import and needs
     ``allow_import=True``, and the run records it (``spec.json`` → ``imported_job``, stderr).
 
     Ctrl-C raises ``Interrupted`` and a failed write (disk full) ``OutputError``; a broken
@@ -558,10 +562,11 @@ def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out_dir: str | P
         spec = SweepSpec.from_dict(spec)
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
         raise ValueError(f"workers: expected an integer >= 1, got {workers!r}")
-    imported = spec.job not in REGISTERED_JOBS
+    allowed = registered_jobs()
+    imported = spec.job not in allowed
     if imported and not allow_import:
         raise ValueError(f"SweepSpec.job: {spec.job!r} is not a registered study job "
-                         f"({sorted(REGISTERED_JOBS)}); importing and running any other "
+                         f"({sorted(allowed)}); importing and running any other "
                          f"function needs an explicit --allow-import (allow_import=True)")
     configs = spec.configurations()
     resolve_job(spec.job)  # fail before any work if the job cannot be imported
@@ -640,7 +645,7 @@ def metric_columns(table: pd.DataFrame) -> list[str]:
 
 
 __all__ = [
-    "Config", "Job", "REGISTERED_JOBS", "SweepResult", "SweepSpec", "code_version",
+    "Config", "Job", "REGISTERED_JOBS", "registered_jobs", "SweepResult", "SweepSpec", "code_version",
     "config_columns", "finished_keys", "job_path", "load_table", "metric_columns",
     "register_job", "resolve_job", "run_config", "run_sweep", "sweep_dir",
 ]
