@@ -60,9 +60,11 @@ _JOB_RE = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
 #: Jobs a sweep may name without ``allow_import``: the study jobs (``register_job`` adds one).
 #: Anything else is an arbitrary import, refused unless asked for explicitly.
 REGISTERED_JOBS: set[str] = {
+    "workbench.studies.certified_delay:job",
     "workbench.studies.conservatism:job",
     "workbench.studies.delay_bound:job",
     "workbench.studies.monte_carlo:job",
+    "workbench.studies.tube_codesign:job",
 }
 
 

@@ -427,7 +427,13 @@ def _cached(scenario, d_max: int) -> SwitchedCertificate:
 
 def delay_induced_certificate(scenario, d_max: int) -> SwitchedCertificate:
     """Single-mode certificate of e⁺ = A_cl e + w, w ∈ W_d = B·box(min(d̄ Δu_max, u_max − u_min))
-    (the 'delay-induced' model), built and proved by the same steps as the switched one."""
+    (the 'delay-induced' model), built and proved by the same steps as the switched one (cached
+    per scenario and d̄, like ``switched_certificate``)."""
+    return _cached_delay_induced(scenario.replace(seed=0), int(d_max))
+
+
+@lru_cache(maxsize=16)
+def _cached_delay_induced(scenario, d_max: int) -> SwitchedCertificate:
     from ..synthesis import design
 
     d = design(scenario)
