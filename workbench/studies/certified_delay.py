@@ -224,7 +224,9 @@ def summarise(table: pd.DataFrame) -> pd.DataFrame:
                      "shown": f">= {v} (every d̄ tested)" if v >= top else str(v),
                      "paper_claim": "d_k in [0, 3] (Ts = 2 s)",
                      "covers_paper_claim": v >= 3,
-                     "guarantee_for_running_loop": {"lifted_switched_model": "yes (monitored assumptions)",
+                     "guarantee_for_running_loop": {"lifted_switched_model":
+                                                    "linear plant: yes (assumptions monitored); nonlinear "
+                                                    "plant: no (the linearisation residual is not in W)",
                                                     "constant_delay_spectral_test": "constant delays only",
                                                     "delay_induced": "no (premise broken, see Monte Carlo)"}[key],
                      "note": r[f"note[{key}]"]})
