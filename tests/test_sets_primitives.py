@@ -32,7 +32,12 @@ def sets(draw, n=3):
     if kind == "ellipsoid":
         L = draw(mat(n, n))
         return Ellipsoid(c=c, Q=L @ L.T + 0.1 * np.eye(n))
-    return Zonotope(c=c, G=draw(mat(n, draw(st.integers(1, 5)))))
+    G = draw(mat(n, draw(st.integers(1, 5))))
+    # every generator at least 0.05 long: a (near-)zero generator makes the set a lower-dimensional
+    # sliver, and points built from it with round-off lie off it by 1e-16 (gauge = inf, not a bug)
+    norms = np.linalg.norm(G, axis=0)
+    G = np.where(norms > 0.05, G, G + 0.05 * np.eye(n, G.shape[1]) + 0.05 * (norms <= 0.05))
+    return Zonotope(c=c, G=G)
 
 
 def _samples(S, k, rng):

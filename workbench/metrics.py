@@ -56,6 +56,8 @@ METRIC_UNITS: dict[str, str] = {
     "max_state_violation": "m, m/s, rad or rad/s (the state's unit)",
     "failed_solves": "steps", "fallback_steps": "steps", "certified_steps": "steps",
     "uncertified_steps": "steps",
+    **{k: "steps" for k in ("dv_violations", "delay_violations", "law_violations", "residual_violations",
+                            "assumption_violations", "delay_certified_steps", "delay_uncertified_steps")},
     "mean_solve_time": "s (wall clock)", "max_solve_time": "s (wall clock)",
 }
 

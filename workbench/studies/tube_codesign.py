@@ -1,4 +1,4 @@
-"""Study 'tube-codesign' (issue 11): a tube certified for the nonlinear plant, and its price.
+"""Study 'tube-codesign': a tube certified for the nonlinear plant, and its price.
 
 One row per (disturbance model, input fraction f) plus the LQR marker per model: the
 residual–tube fixed point of ``workbench.guarantee`` (co-designed K and E, proved residual bound,
