@@ -58,3 +58,11 @@ def test_table1_tube_radius_rows_show_the_inconsistency(t1):
     heur = df.loc["tube radius ||w||inf/(1-rho)"]
     assert heur.workbench_upper < 3.0668
     assert df.loc["rigorous sup ||e||inf (minimal RPI set)", "workbench_lower"] > 3.0668
+
+
+def test_table1_paper_column_is_numeric_with_the_printed_text_beside_it(t1):
+    assert t1["paper"].dtype == float
+    ranges = t1[t1.quantity == "wbar"]
+    assert ranges["paper"].isna().all() and ranges["paper_text"].str.contains("–").all()
+    sbar = t1[t1.quantity.str.startswith("sbar [paper form, axis, angles in deg]")]
+    assert np.allclose(sbar["paper"], [0.16, 6.67, 0.09, 0.74])

@@ -196,7 +196,16 @@ def table1(scenario: Scenario, design=None) -> pd.DataFrame:
                                        + ("outer eps-approximation of the minimal RPI set" if cname == "mrpi-eps"
                                           else "minimum-volume LMI ellipsoid")}
     df = df.drop(columns=["_key", "_err"])
-    return pd.concat([df, _tube_radius_rows(A, W)], ignore_index=True)
+    return _typed_paper(pd.concat([df, _tube_radius_rows(A, W)], ignore_index=True))
+
+
+def _typed_paper(df: pd.DataFrame) -> pd.DataFrame:
+    """``paper`` as a float column (NaN where the paper prints a range or words) beside
+    ``paper_text``, the value as printed."""
+    text = df["paper"].map(lambda v: v if isinstance(v, str) else f"{v:g}")
+    out = df.assign(paper=pd.to_numeric(df["paper"], errors="coerce").astype(float))
+    out.insert(out.columns.get_loc("paper") + 1, "paper_text", text)
+    return out
 
 
 def _tube_radius_rows(A: np.ndarray, W) -> pd.DataFrame:
