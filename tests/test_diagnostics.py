@@ -50,3 +50,17 @@ def test_bad_scenario_file_gives_one_line_error_naming_the_field(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0
     assert "Scenario.mass" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_notes_are_computed_from_the_data_not_typed():
+    """'reproduces' follows the numbers: doubling the mass halves ‖B_v‖ and the note says so."""
+    from workbench.diagnostics import diagnostics_table
+    from workbench.scenario import Scenario
+
+    base = diagnostics_table(Scenario()).set_index("quantity")
+    heavy = diagnostics_table(Scenario(mass=1000.0)).set_index("quantity")
+    assert base.loc["||B_v||", "note"].startswith("reproduces")
+    assert heavy.loc["||B_v||", "note"].startswith("differs (x0.5)")
+    assert base.loc["QP decision variables", "note"].startswith("reproduces")
+    short = diagnostics_table(Scenario(N=30)).set_index("quantity")
+    assert short.loc["QP decision variables", "note"].startswith("differs")

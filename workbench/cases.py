@@ -21,23 +21,14 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
+from . import paper_values
 from .metrics import ATTITUDE_AXES, improvement
 from .scenario import Scenario
 from .simulate import SimOptions, SimResult, simulate_many
 from .state import INPUT_NAMES
 
-#: Table III as printed: metric -> (nominal, tube, improvement %).
-PAPER_TABLE3: dict[str, tuple[float, float, float]] = {
-    "rms_roll": (0.0306, 0.0234, 23.3), "rms_pitch": (0.0258, 0.0198, 23.4),
-    "rms_yaw": (0.0189, 0.0171, 9.2), "max_roll": (0.0761, 0.0647, 15.0),
-    "max_pitch": (0.0667, 0.0600, 10.0), "max_yaw": (0.0521, 0.0511, 1.9),
-}
-#: The control-effort trade-off table as printed: metric -> (nominal, tube).
-PAPER_EFFORT: dict[str, tuple[float, float]] = {
-    "rms_effort": (1.4157, 2.2030), "peak_effort": (6.3394, 10.5778),
-}
-#: Sec. VII peaks: |u_F|max = 7.58 N, |u_τ|max = 0.13 N·m (the paper does not say which case).
-PAPER_PEAKS: dict[str, float] = {"peak_force": 7.58, "peak_torque": 0.13}
+#: Table III, the control-effort table and the Sec. VII peaks as printed (``paper_values``).
+PAPER_TABLE3, PAPER_EFFORT, PAPER_PEAKS = paper_values.TABLE3, paper_values.EFFORT, paper_values.PEAKS
 
 Progress = Callable[[str], None] | None
 

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from . import paper_values as PV
 from .linearize import block, controllability_rank, largest_coupling, nominal_model
 from .scenario import Scenario
 from .synthesis import Design, controllability_gramian, design, spectral_radius
@@ -61,48 +62,59 @@ def diagnostics_rows(scenario: Scenario) -> list[Row]:
         gram_note = (f"rho(A) = {spectral_radius(A):.6f}: W = A W A^T + B B^T has no solution; "
                      f"the workbench uses the {scenario.gramian_steps}-step finite Gramian")
 
+    BN = PV.BLOCK_NORMS
+    a_pp, a_pv = (float(np.linalg.norm(block(A, "p", c), 2)) for c in ("p", "v"))
+    a_tt, a_tw = (float(np.linalg.norm(block(A, "Θ", c), 2)) for c in ("Θ", "ω"))
+    b_v, b_w = float(np.linalg.norm(B[3:6], 2)), float(np.linalg.norm(B[9:12], 2))
+    rank = controllability_rank(A, B)
+    coupling_text = f"{PV.COUPLING_RANGE[0]:g} to {PV.COUPLING_RANGE[1]:g}"
     rows = [
-        Row("||A_pp||", 1.00, float(np.linalg.norm(block(A, "p", "p"), 2)), "reproduces"),
-        Row("||A_pv||", 2.00, float(np.linalg.norm(block(A, "p", "v"), 2)), "reproduces (= Ts)"),
-        Row("||A_ThTh||", 1.00, float(np.linalg.norm(block(A, "Θ", "Θ"), 2)),
+        Row("||A_pp||", BN["A_pp"], a_pp, PV.agreement(BN["A_pp"], a_pp)),
+        Row("||A_pv||", BN["A_pv"], a_pv, f"{PV.agreement(BN['A_pv'], a_pv)} (= Ts = {Ts:g} s)"),
+        Row("||A_ThTh||", BN["A_ThTh"], a_tt, f"{PV.agreement(BN['A_ThTh'], a_tt)}; "
             f"{np.linalg.norm(block(A_other, 'Θ', 'Θ'), 2):.4f} {at_other}"),
-        Row("||A_Thw||", 2.00, float(np.linalg.norm(block(A, "Θ", "ω"), 2)), "reproduces (= Ts)"),
-        Row("max|A_pTh|", "1e-3 to 1e-2", largest_coupling(A, "p", "Θ"),
+        Row("||A_Thw||", BN["A_Thw"], a_tw, f"{PV.agreement(BN['A_Thw'], a_tw)} (= Ts = {Ts:g} s)"),
+        Row("max|A_pTh|", coupling_text, largest_coupling(A, "p", "Θ"),
             "zero at u0 = 0 at any point: dR(Θ)F/dΘ vanishes when F = 0; the paper's value "
             "needs a non-zero operating force"),
-        Row("max|A_vw|", "1e-3 to 1e-2", largest_coupling(A, "v", "ω"),
+        Row("max|A_vw|", coupling_text, largest_coupling(A, "v", "ω"),
             "zero at u0 = 0 for the same reason; "
             f"{largest_coupling(A_other, 'v', 'ω'):.2e} {at_other}"),
-        Row("||B_v||", 4e-3, float(np.linalg.norm(B[3:6], 2)),
-            f"Ts/m with m = {m:g} kg (unstated mass chosen to match)"),
-        Row("||B_w||", 2e-2, float(np.linalg.norm(B[9:12], 2)),
-            "Ts/J plus the r_off x F column (unstated J = 100 kg m^2 chosen to match)"),
-        Row("rank C", 12, controllability_rank(A, B), "reproduces"),
-        Row("cond(A)", 5.83, float(np.linalg.cond(A)),
+        Row("||B_v||", BN["B_v"], b_v, f"{PV.agreement(BN['B_v'], b_v, 0.05)} at the paper's 1-digit "
+            f"precision; Ts/m with m = {m:g} kg (unstated mass)"),
+        Row("||B_w||", BN["B_w"], b_w, f"{PV.agreement(BN['B_w'], b_w, 0.05)} at the paper's 1-digit "
+            f"precision; Ts/J plus the r_off x F column (unstated J)"),
+        Row("rank C", PV.RANK_C, rank, PV.agreement(PV.RANK_C, rank, 0.0)),
+        Row("cond(A)", PV.COND_A, float(np.linalg.cond(A)),
             f"(1+sqrt2)^2 for Ts=2 double integrators; {np.linalg.cond(A_other):.3f} {at_other}"),
-        Row("row norms of A", "0.999, 1.618, 2.236", _row_norm_text(A),
+        Row("row norms of A", ", ".join(f"{v:g}" for v in PV.ROW_NORMS), _row_norm_text(A),
             "1.618 = ||[[1, 1], [0, 1]]||_2, the Ts = 1 double integrator; with "
             f"Ts = {Ts:g} the rows are [1, Ts] and [0, 1]; {_row_norm_text(A_other)} {at_other}"),
         Row("Wc = A Wc A^T + B B^T", "solved", gram_val, gram_note),
         Row("q_bias (p, v, Th, w)", "not stated", ", ".join(f"{q:.4g}" for q in d.q_bias),
             ("calibrated to the paper's poles (named step 'calibrate-poles'), "
              f"max pole error {cal.max_pole_error:.1e}") if cal else "given by the scenario"),
-        Row("lambda(A_cl)", "0.9639±0.0182i (×6), 0.8507±0.0682i (×6)",
+        Row("lambda(A_cl)", ", ".join(f"{r:g}±{i:g}i (×6)" for r, i in PV.POLES.values()),
             _poles_text(d.closed_loop_poles),
             "matches by calibration of Q_bias, not independently" if cal and cal.success
             else "Q_bias given, not calibrated" if not cal else "calibration did not converge"),
-        Row("rho(A_cl)", 0.964, d.rho,
+        Row("rho(A_cl)", PV.TABLE2["rho_A_cl"], d.rho,
             "matches by calibration" if cal and cal.success else "see lambda(A_cl)"),
-        Row("cond(Q)", 3.20e3, float(np.linalg.cond(d.Q)),
+        Row("cond(Q)", PV.TABLE2["cond_Q"], float(np.linalg.cond(d.Q)),
             "follows from the calibrated Q_bias and the Gramian scaling; not forced"),
-        Row("cond(R)", 10.0, float(np.linalg.cond(d.R)), "forces weighted 10x torques (assumed)"),
-        Row("lambda_min(P)", 0.0398, float(ev_P[0]),
+        Row("cond(R)", PV.TABLE2["cond_R"], float(np.linalg.cond(d.R)),
+            f"{PV.agreement(PV.TABLE2['cond_R'], float(np.linalg.cond(d.R)))}: forces weighted "
+            f"{np.linalg.cond(d.R):g}x torques (assumed)"),
+        Row("lambda_min(P)", PV.TABLE2["lambda_min_P"], float(ev_P[0]),
             "depends on the unstated absolute scale of R (and of Q); only ratios are comparable"),
-        Row("lambda_max(P)", 528.68, float(ev_P[-1]),
-            f"same; cond(P) = {ev_P[-1] / ev_P[0]:.4g} vs the paper's {528.68 / 0.0398:.4g}"),
-        Row("alpha_Q, alpha_R", "20, 1", f"{scenario.alpha_Q:g}, {scenario.alpha_R:g}", "as stated"),
-        Row("QP decision variables", 822, scenario.decision_variables,
-            "N n_u + (N+1) n_x, counting the initial state"),
+        Row("lambda_max(P)", PV.TABLE2["lambda_max_P"], float(ev_P[-1]),
+            f"same; cond(P) = {ev_P[-1] / ev_P[0]:.4g} vs the paper's "
+            f"{PV.TABLE2['lambda_max_P'] / PV.TABLE2['lambda_min_P']:.4g}"),
+        Row("alpha_Q, alpha_R", f"{PV.ALPHA['Q']:g}, {PV.ALPHA['R']:g}", f"{scenario.alpha_Q:g}, {scenario.alpha_R:g}",
+            "as stated" if (scenario.alpha_Q, scenario.alpha_R) == (PV.ALPHA["Q"], PV.ALPHA["R"]) else "changed"),
+        Row("QP decision variables", PV.TABLE2["decision_variables"], scenario.decision_variables,
+            f"{PV.agreement(PV.TABLE2['decision_variables'], scenario.decision_variables, 0.0)}: "
+            f"N n_u + (N+1) n_x = {scenario.N}·{B.shape[1]} + {scenario.N + 1}·{A.shape[0]}, counting the initial state"),
     ]
     return rows
 

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from . import paper_values
 from .linearize import nominal_model
 from .plant import Plant
 from .scenario import Scenario
@@ -30,10 +31,7 @@ DISTURBANCE_MODELS: tuple[str, ...] = ("paper-box", "delay-induced", "linearizat
                                        "ellipsoidal")
 
 #: Table I w̄ ranges as printed, per group (position, velocity, attitude, rate).
-PAPER_WBAR_RANGES: dict[str, tuple[float, float]] = {
-    "position": (0.051, 0.052), "velocity": (0.051, 0.052),
-    "attitude": (0.060, 0.083), "rate": (0.060, 0.083),
-}
+PAPER_WBAR_RANGES: dict[str, tuple[float, float]] = paper_values.WBAR_RANGES
 
 
 @dataclass(frozen=True)

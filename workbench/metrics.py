@@ -36,11 +36,12 @@ import math
 import numpy as np
 import pandas as pd
 
+from . import paper_values
 from .qp_types import OK_STATUSES
 from .scenario import Scenario
 from .state import ATT, INPUT_NAMES, POS, STATE_NAMES
 
-PAPER_TUBE_RADIUS = 3.0668
+PAPER_TUBE_RADIUS = paper_values.TUBE_RADIUS
 ATTITUDE_AXES = ("roll", "pitch", "yaw")
 
 #: Unit of every metric ``compute_metrics`` returns (the columns of ``all_metrics_per_case.csv``

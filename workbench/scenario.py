@@ -19,12 +19,11 @@ from typing import Any, Literal
 
 import numpy as np
 
+from . import paper_values
 from .state import NU, NX, STATE_NAMES
 
 #: The paper's literal initial state (Section III-B), SI units and rad.
-PAPER_X0: tuple[float, ...] = (
-    -50.0, 40.3, -10.5, 0.01, 0.02, 0.04, 0.03, -0.06, 0.01, 0.005, 0.003, 0.002,
-)
+PAPER_X0: tuple[float, ...] = paper_values.X0
 
 LinearizationPoint = Literal["target", "x0"]
 QBiasMode = Literal["calibrate-poles", "given"]
@@ -162,7 +161,7 @@ class Scenario:
     """Euler convention: R(Θ) = Rz(ψ) Ry(θ) Rx(φ). Only ZYX is implemented."""
 
     # --- discretisation and integration (Sec. III-B) ---
-    Ts: float = 2.0
+    Ts: float = paper_values.TS
     """Sampling period (s)."""
     substeps: int = 20
     """Fixed-step RK4 sub-steps per sample (h = Ts/substeps)."""
@@ -176,8 +175,8 @@ class Scenario:
     """Initial state (the paper's literal x0)."""
     x_ref: tuple[float, ...] = (0.0,) * NX
     """Reference: the docking equilibrium at the origin."""
-    u_min: tuple[float, ...] = (-20.0, -20.0, -20.0, -5.0, -5.0, -5.0)
-    u_max: tuple[float, ...] = (20.0, 20.0, 20.0, 5.0, 5.0, 5.0)
+    u_min: tuple[float, ...] = tuple(-u for u in paper_values.U_MAX)
+    u_max: tuple[float, ...] = paper_values.U_MAX
     x_min: tuple[float, ...] = (-200.0,) * 3 + (-2.0,) * 3 + (-1.0,) * 3 + (-0.2,) * 3
     """State lower bounds. Unstated; inactive on the paper's manoeuvre."""
     x_max: tuple[float, ...] = (200.0,) * 3 + (2.0,) * 3 + (1.0,) * 3 + (0.2,) * 3
@@ -185,19 +184,19 @@ class Scenario:
     """Closed-loop simulation length in samples (150 × 2 s = 300 s)."""
 
     # --- weights and synthesis (Sec. V, VII) ---
-    N: int = 45
+    N: int = paper_values.HORIZON
     """MPC horizon (steps)."""
-    alpha_Q: float = 20.0
-    alpha_R: float = 1.0
+    alpha_Q: float = paper_values.ALPHA["Q"]
+    alpha_R: float = paper_values.ALPHA["R"]
     r_weights: tuple[float, ...] = (10.0, 10.0, 10.0, 1.0, 1.0, 1.0)
     """Diagonal of R before α_R; cond(R) = 10 as in Table II."""
     q_bias_mode: str = "calibrate-poles"
     """'calibrate-poles': fit Q_bias to the paper's poles (a named step); 'given': use q_bias."""
     q_bias: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
     """Q_bias per group (position, velocity, attitude, rate); initial guess when calibrating."""
-    pole_translation: tuple[float, float] = (0.9639, 0.0182)
+    pole_translation: tuple[float, float] = paper_values.POLES["translation"]
     """Target closed-loop pole a ± bi for the translational pairs (Sec. VII)."""
-    pole_rotation: tuple[float, float] = (0.8507, 0.0682)
+    pole_rotation: tuple[float, float] = paper_values.POLES["rotation"]
     """Target closed-loop pole a ± bi for the rotational pairs (Sec. VII)."""
     gramian_horizon: int = 0
     """Steps of the finite-horizon Gramian; 0 means the MPC horizon N (docs/paper_reading.md, item 2)."""

@@ -15,6 +15,7 @@ import time
 import numpy as np
 import pandas as pd
 
+from .. import paper_values
 from ..disturbances import DISTURBANCE_MODELS, PAPER_WBAR_RANGES, disturbance_set, paper_wbar
 from ..scenario import Scenario
 from ..state import GROUP_DISPLAY_SCALE, GROUP_UNITS, GROUPS, INPUT_NAMES
@@ -26,7 +27,7 @@ from .lyapunov import lyapunov_matrix
 GROUP_COLUMNS = {"position": "position_m", "velocity": "velocity_m_s", "attitude": "attitude_deg",
                  "rate": "rate_deg_s"}
 #: Table I s̄ as printed (display units).
-PAPER_SBAR = {"position": 0.16, "velocity": 6.67, "attitude": 0.09, "rate": 0.74}
+PAPER_SBAR = paper_values.SBAR
 
 
 def group_extents(extents: np.ndarray) -> dict[str, float]:

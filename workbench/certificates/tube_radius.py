@@ -12,12 +12,13 @@ import time
 
 import numpy as np
 
+from .. import paper_values
 from ..sets import Box, ConvexSet
 from ..synthesis import spectral_radius
 from .base import Certificate
 from .mrpi import mrpi_outer, truncated_sum
 
-PAPER_TUBE_RADIUS = 3.0668
+PAPER_TUBE_RADIUS = paper_values.TUBE_RADIUS
 
 
 def power_norm_sums(A_cl: np.ndarray, tol: float = 1e-12, k_max: int = 100000) -> tuple[float, float]:

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..paper_values import TUBE_RADIUS
 from ..disturbances import DISTURBANCE_MODELS
 from ..sweep import SweepSpec
 from .base import Study
@@ -54,7 +55,7 @@ def figures(table: pd.DataFrame, summary: pd.DataFrame, where: Path) -> list[Pat
                      label=c)
         ax[0, 1].bar(x + off, pd.to_numeric(part["u_consumed_force"], errors="coerce"), width=width,
                      label=c)
-    ax[0, 0].axhline(3.0668, color="k", ls=":", lw=1, label="paper radius 3.0668")
+    ax[0, 0].axhline(TUBE_RADIUS, color="k", ls=":", lw=1, label=f"paper radius {TUBE_RADIUS:g}")
     ax[0, 1].axhline(1.0, color="k", ls="--", lw=1, label="all of the force range")
     for a, title in ((ax[0, 0], "max ‖e_p‖₂ over E (m)"),
                      (ax[0, 1], "force half-range consumed by K·E")):
