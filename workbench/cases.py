@@ -90,7 +90,8 @@ def _tube_reason(tr: SimResult, nr: SimResult) -> str:
     if gap < 1e-6:
         return ("tube and nominal MPC apply identical inputs under the same delays (max |du| = "
                 f"{gap:.1e}): LQR ancillary gain, DARE terminal cost and no active bound give "
-                "u = -Kx for both (docs/paper_reading.md, item 6); the gap to the d = 2 column is the delay schedule")
+                f"u = -Kx for both (docs/paper_reading.md, item 6); the gap to the d = "
+                f"{tr.scenario.delay_constant} column is the delay schedule")
     b = tr.tube.bounds if tr.tube else None
     box = (f"; the tightened QP box is |F| <= {np.min(b['u_max'][:3]):.3g} N, "
            f"|tau| <= {np.min(b['u_max'][3:]):.3g} N m against an unconstrained LQR peak of "
@@ -182,11 +183,14 @@ def text_claims(results: dict[str, SimResult]) -> pd.DataFrame:
     def add(claim: str, paper: str, wb: str, note: str) -> None:
         rows.append({"claim (paper)": claim, "paper": paper, "workbench": wb, "note": note})
 
-    add("Fig. 1b: ||p - p_ref|| enters the radius 3.0668 and stays", "t ~ 200 s",
+    sc = tr.scenario
+    p0 = float(np.linalg.norm(np.array(sc.x0[:3]) - np.array(sc.x_ref[:3])))
+    add(f"Fig. 1b: ||p - p_ref|| enters the radius {paper_values.TUBE_RADIUS:g} and stays", "t ~ 200 s",
         f"tube {tr.metrics['entry_time']:g} s, nominal (same d_k) {nr.metrics['entry_time']:g} s, "
         f"delay-free {b.metrics['entry_time']:g} s",
-        "set by the translational poles 0.9639 +/- 0.0182i (calibrated) and |p0| = 65 m; the "
-        "tube's tightened force box slows the approach when it is active")
+        f"set by the translational poles {sc.pole_translation[0]:g} +/- {sc.pole_translation[1]:g}i "
+        f"({'calibrated' if sc.q_bias_mode == 'calibrate-poles' else 'given Q_bias'}) and "
+        f"|p0 - p_ref| = {p0:.3g} m; the tube's tightened force box slows the approach when it is active")
     X = tr.states() - np.array(tr.scenario.x_ref)
     ratio = np.max(np.linalg.norm(X[:, 6:9], axis=1)) / np.max(np.linalg.norm(X[:, 0:3], axis=1))
     add("Fig. 1b: rotational deviations an order of magnitude smaller", "<= 0.1",
