@@ -36,6 +36,9 @@ SOLVERS = ("CLARABEL", "SCS")
 #: SCS at its default tolerances returns "optimal" matrices that are not PSD; these are honest.
 SCS_OPTIONS = {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 200000}
 MAX_VERTEX_LMIS = 8
+#: Relative accuracy of the multiplier search on the objective (first-order bound, see
+#: ``_secant_search``); the former 10-solve grid + golden search landed within ~5e-6.
+SEARCH_RTOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -59,6 +62,10 @@ class _Program:
         one_minus = cp.reshape(1 - lam, (1, 1), order="C")
         cons: list = []
         self.blocks: list = []
+        #: per block, the constant part of d(block)/dλ besides the λ·V top-left corner (the
+        #: −1 of the 1 − λ entry in the vertex form), to get f'(λ) from the duals (``derivative``)
+        self.dlam_const: list[np.ndarray] = []
+        self.n = n
         if objective == "trace":
             V = self.var = cp.Variable((n, n), symmetric=True)
             if vertices is not None:
@@ -68,6 +75,7 @@ class _Program:
                                  [np.zeros((1, n)), one_minus, w.T],
                                  [A @ V, w, V]])
                     self.blocks.append(M)
+                    self.dlam_const.append(_unit_entry(2 * n + 1, n))
             else:
                 mu = cp.Variable(m if norm == "inf" else 1, nonneg=True)
                 Dmu = cp.diag(mu) if norm == "inf" else mu[0] * np.eye(m)
@@ -75,6 +83,7 @@ class _Program:
                              [np.zeros((m, n)), Dmu, G.T],
                              [A @ V, G, V]])
                 self.blocks.append(M)
+                self.dlam_const.append(np.zeros((2 * n + m, 2 * n + m)))
                 cons.append(cp.sum(mu) <= 1 - lam)
             obj = cp.Minimize(cp.trace(V))
         else:
@@ -86,14 +95,20 @@ class _Program:
                     M = cp.bmat([[lyap, -A.T @ V @ w],
                                  [-(w.T @ V @ A), one_minus - w.T @ V @ w]])
                     self.blocks.append(M)
+                    self.dlam_const.append(_unit_entry(n + 1, n))
             else:
                 mu = cp.Variable(m if norm == "inf" else 1, nonneg=True)
                 Dmu = cp.diag(mu) if norm == "inf" else mu[0] * np.eye(m)
                 M = cp.bmat([[lyap, -A.T @ V @ G], [-(G.T @ V @ A), Dmu - G.T @ V @ G]])
                 self.blocks.append(M)
+                self.dlam_const.append(np.zeros((n + m, n + m)))
                 cons.append(cp.sum(mu) <= 1 - lam)
             obj = cp.Maximize(cp.log_det(V))
-        cons += [0.5 * (M + M.T) >> 0 for M in self.blocks]
+        self.budget = cons[0] if cons else None  # Σμ ≤ 1 − λ (multiplier form only)
+        self.lmis = [0.5 * (M + M.T) >> 0 for M in self.blocks]
+        cons += self.lmis
+        # V ≻ 0 is implied (log det, or the LMI's last block), but without it Clarabel fails on
+        # the paper's log-det program at most multipliers: kept
         cons.append(V >> 1e-9 * np.eye(n))
         self.objective = objective
         self.problem = cp.Problem(obj, cons)
@@ -113,6 +128,20 @@ class _Program:
         val = float(self.problem.value)
         return st, (val if self.objective == "trace" else -val)
 
+    def derivative(self) -> float:
+        """f'(λ) at the current solution, by the envelope theorem: the Lagrangian's λ-derivative
+        y − Σ_b ⟨Z_b, ∂F_b/∂λ⟩ (y the dual of Σμ ≤ 1 − λ, Z_b of each LMI block; ∂F_b/∂λ has V in
+        its top-left corner, and −1 at the 1 − λ entry of a vertex LMI). NaN without duals."""
+        try:
+            V = np.asarray(self.var.value, float)
+            g = float(self.budget.dual_value) if self.budget is not None else 0.0
+            for con, const in zip(self.lmis, self.dlam_const):
+                Z = np.asarray(con.dual_value, float)
+                g -= float(np.sum(Z[: self.n, : self.n] * V) + np.sum(Z * const))
+            return g if math.isfinite(g) else math.nan
+        except (TypeError, ValueError):
+            return math.nan
+
     def min_eigenvalue(self) -> float:
         """min λ(LMI)/max|LMI| at the current solution (negative means the LMI is violated)."""
         worst = math.inf
@@ -121,6 +150,55 @@ class _Program:
             Mv = 0.5 * (Mv + Mv.T)
             worst = min(worst, float(np.linalg.eigvalsh(Mv).min() / max(np.abs(Mv).max(), 1e-300)))
         return worst
+
+
+def _unit_entry(size: int, i: int) -> np.ndarray:
+    E = np.zeros((size, size))
+    E[i, i] = -1.0
+    return E
+
+
+def _secant_search(f, lo: float, hi: float, *, rtol: float = SEARCH_RTOL, max_evals: int = 12) -> None:
+    """Minimise a smooth unimodal f on (lo, hi) from values and derivatives (f returns both).
+
+    Starting at the midpoint, steps of a tenth of the interval go downhill until f' changes
+    sign; from then on the next point is the secant (regula falsi) root of f' between the
+    bracket ends [a, b], f'(a) < 0 < f'(b). Stops when the first-order estimate of what the
+    next step could still gain, ½|f'(best)|·|step|, is at most ``rtol``·|f(best)|. f keeps the
+    best point itself; an infeasible λ (value +inf) moves the bracket end on its side.
+    """
+    a, b = lo, hi
+    ga = gb = math.nan  # f' at the bracket ends, once they are evaluated points
+    best = (math.inf, math.nan, math.nan)  # (f, λ, f')
+    last: tuple[float, float] | None = None  # the last finite (λ, f')
+    x = lo + 0.5 * (hi - lo)
+    for _ in range(max_evals):
+        val, g = f(x)
+        if not (math.isfinite(val) and math.isfinite(g)):
+            # infeasible (or no duals): the end on this side moves here, then halfway back to
+            # the last finite point (to the upper end if none yet: infeasibility shows first
+            # next to rho^2)
+            ref = last[0] if last else b
+            if x < ref:
+                a, ga = x, math.nan
+            else:
+                b, gb = x, math.nan
+            x = 0.5 * (x + ref)
+            continue
+        last = (x, g)
+        if val < best[0]:
+            best = (val, x, g)
+        if g < 0:
+            a, ga = x, g
+        else:
+            b, gb = x, g
+        if math.isfinite(ga) and math.isfinite(gb):
+            nxt = a - ga * (b - a) / (gb - ga)
+        else:
+            nxt = x - math.copysign(0.1 * (hi - lo), g)
+        if 0.5 * abs(best[2]) * abs(nxt - best[1]) <= rtol * max(abs(best[0]), 1.0) or b - a <= 1e-12:
+            return
+        x = nxt if a < nxt < b else 0.5 * (a + b)
 
 
 def _golden(f, a: float, b: float, iters: int) -> tuple[float, float]:
@@ -140,13 +218,16 @@ def _golden(f, a: float, b: float, iters: int) -> tuple[float, float]:
 
 
 def rpi_ellipsoid_lmi(A_cl: np.ndarray, W: ConvexSet, objective: str = "logdet", *,
-                      lam: float | None = None, solver: str = "CLARABEL", grid: int = 4,
-                      refine: int = 4, formulation: str = "auto") -> LMIResult:
+                      lam: float | None = None, solver: str = "CLARABEL", grid: int | None = None,
+                      refine: int | None = None, formulation: str = "auto") -> LMIResult:
     """Minimum-trace or minimum-volume RPI ellipsoid for a centred box/zonotope/ellipsoid W.
 
-    ``lam`` fixes the multiplier (must exceed ρ(A_cl)²); otherwise a grid of ``grid`` values on
-    (ρ², 1) is followed by ``refine`` golden-section steps (the objective is flat near its
-    optimum: on the paper's scenario 10 solves land within 1e-5 of a 16-solve search). ``formulation``: 'vertices',
+    ``lam`` fixes the multiplier (must exceed ρ(A_cl)²). Otherwise λ is searched on (ρ², 1),
+    the program compiled once (λ a DPP Parameter): by default a safeguarded secant search on
+    f'(λ), which every solve gives from its duals (``_Program.derivative``), to the relative
+    accuracy SEARCH_RTOL (4–6 solves on the paper's scenario, where the former 10-solve grid
+    search agreed to ~5e-6); with ``grid`` and/or ``refine`` the former search, a grid of
+    ``grid`` values followed by ``refine`` golden-section steps. ``formulation``: 'vertices',
     'multipliers' or 'auto' (vertices when W has at most 2·MAX_VERTEX_LMIS vertices).
     """
     if objective not in OBJECTIVES:
@@ -191,19 +272,29 @@ def rpi_ellipsoid_lmi(A_cl: np.ndarray, W: ConvexSet, objective: str = "logdet",
                         min_eig=prog.min_eigenvalue())
         return val
 
-    if lam is None:
+    lo, hi = rho2 + 1e-6 * (1 - rho2), 1.0 - 1e-6 * (1 - rho2)
+    if lam is not None:
+        if not math.isfinite(f(lam)):
+            raise RuntimeError(f"lmi: infeasible at lam = {lam:g} (status {statuses[lam]})")
+    elif grid is not None or refine is not None:  # the former grid + golden-section search
+        grid, refine = int(grid or 4), int(refine or 4)
         ts = np.linspace(0.0, 1.0, grid + 2)[1:-1]
         lams = rho2 + (1.0 - rho2) * ts
         vals = [f(l) for l in lams]
         k = int(np.argmin(vals))
         if not math.isfinite(vals[k]):
             raise RuntimeError(f"lmi: infeasible for every multiplier on the grid; statuses {set(statuses.values())}")
-        a = lams[k - 1] if k > 0 else rho2 + 1e-6 * (1 - rho2)
-        b = lams[k + 1] if k < len(lams) - 1 else 1.0 - 1e-6 * (1 - rho2)
+        a = lams[k - 1] if k > 0 else lo
+        b = lams[k + 1] if k < len(lams) - 1 else hi
         _golden(f, a, b, refine)  # f records the best of every evaluation, grid included
     else:
-        if not math.isfinite(f(lam)):
-            raise RuntimeError(f"lmi: infeasible at lam = {lam:g} (status {statuses[lam]})")
+        def fg(l: float) -> tuple[float, float]:
+            val = f(l)
+            return val, (prog.derivative() if math.isfinite(val) else math.nan)
+
+        _secant_search(fg, lo, hi)
+        if not math.isfinite(best["val"]):
+            raise RuntimeError(f"lmi: infeasible at every multiplier tried; statuses {set(statuses.values())}")
     Vs = best["var"]
     Vs = 0.5 * (Vs + Vs.T)
     X = Ti @ Vs @ Ti if objective == "trace" else np.linalg.inv(T @ Vs @ T)
@@ -223,7 +314,9 @@ def lmi_certificate(A_cl: np.ndarray, W: ConvexSet, objective: str = "logdet", *
               "objective_value": res.objective, "lmi_min_eigenvalue": res.lmi_min_eigenvalue,
               "scaling": "covariance-form error size"}
     params["solver_options"] = dict(SCS_OPTIONS) if kw.get("solver") == "SCS" else "Clarabel defaults"
-    params["line_search"] = "fixed" if kw.get("lam") is not None else \
-        f"grid {kw.get('grid', 4)} on (rho^2, 1) + {kw.get('refine', 4)} golden-section steps"
+    params["line_search"] = "fixed" if kw.get("lam") is not None else (
+        f"grid {kw.get('grid') or 4} on (rho^2, 1) + {kw.get('refine') or 4} golden-section steps"
+        if kw.get("grid") is not None or kw.get("refine") is not None else
+        f"secant on f'(lambda) from the duals, rtol {SEARCH_RTOL:g}")
     return Certificate(f"lmi-{objective}", E, heuristic=False, params=params, status=res.status,
                        compute_time=time.perf_counter() - t0, disturbance=disturbance)
