@@ -3,6 +3,9 @@
 import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# No on-disk certificate cache in tests (each session computes what it checks); the cache's own
+# tests point WORKBENCH_CACHE at a temporary directory.
+os.environ["WORKBENCH_CACHE"] = "off"
 
 import pytest
 

@@ -288,10 +288,12 @@ def ablation_variants(scenario: Scenario, certified: dict | None = None
 
 
 def ablation(scenario: Scenario, variants=None, progress: Progress = None,
-             solver: str | None = None, certified: dict | None = None) -> pd.DataFrame:
+             solver: str | None = None, certified: dict | None = None,
+             runs_out: dict | None = None) -> pd.DataFrame:
     """For each pair: how much the applied inputs differ and what it does to Table III's metrics.
 
     ``solver`` overrides every variant's solver path (e.g. 'fast', tested against Clarabel).
+    ``runs_out``, if given, receives every run (SimOptions -> SimResult), e.g. to cross-check.
     """
     pairs = []
     for label, nom_opts, tube_opts in variants or ablation_variants(scenario, certified):
@@ -299,6 +301,8 @@ def ablation(scenario: Scenario, variants=None, progress: Progress = None,
             nom_opts, tube_opts = nom_opts.replace(solver=solver), tube_opts.replace(solver=solver)
         pairs.append((label, nom_opts, tube_opts))
     runs = _run_unique(scenario, [o for _, n, t in pairs for o in (n, t)])
+    if runs_out is not None:
+        runs_out.update(runs)
     rows = []
     for label, nom_opts, tube_opts in pairs:
         nom, tube = runs[nom_opts], runs[tube_opts]

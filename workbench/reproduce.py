@@ -5,11 +5,21 @@ benchmark cases of Sec. VIII-C (Table III and the effort table), the tube-vs-nom
 (PAPER_NOTES 6), fixed vs re-linearised prediction, and writes Figures 1a, 1b, 2, 3 as PNG and
 PDF into ``out_dir`` together with every table as CSV. A part whose module is missing, or which
 fails, prints a clear row saying so; the others still run, and the exit code is then 1.
+
+How the cases run: every closed loop that the fast path supports (``SimOptions(solver='fast')``,
+``workbench.fastmpc``: the fixed-model rigid QP) uses it, and a sample of each run's steps is
+solved again by cvxpy + Clarabel (``workbench.crosscheck``; the largest deviation is in the
+"Run" table, and one above ``crosscheck.TOLERANCE`` fails the run). The re-linearised
+prediction rows need cvxpy (their model changes each step); they run in a pool of
+``WORKERS`` processes, beside the rest. Certificates come from the on-disk cache
+(``workbench.certificates.cache``) when it holds them.
 """
 
 from __future__ import annotations
 
 import json
+import multiprocessing
+import os
 import sys
 import time
 import traceback
@@ -26,6 +36,37 @@ from .scenario import Scenario
 #: least conservative proved tube, so the least tightening), then the LMI ellipsoids.
 TUBE_CERTIFICATES = ("mrpi-eps", "lmi-logdet", "lmi-trace")
 FALLBACK_DISTURBANCE = "delay-induced"
+#: Closed loops on the fast path (each cross-checked against cvxpy on CROSSCHECK_STEPS steps).
+SOLVER = "fast"
+CROSSCHECK_STEPS = 4
+#: Worker processes for the parts that can run beside the main sequence (0: none).
+WORKERS = 2
+
+
+def _pool(workers: int):
+    """A process pool (fork: the workers inherit the imported modules), or None."""
+    if workers <= 0:
+        return None
+    from concurrent.futures import ProcessPoolExecutor
+
+    try:
+        ctx = multiprocessing.get_context("fork")
+    except ValueError:  # no fork on this platform
+        ctx = None
+    return ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+
+
+def _relinearization_rows(scenario: Scenario, variant: tuple) -> pd.DataFrame:
+    from .cases import relinearization_table
+
+    return relinearization_table(scenario, variants=(variant,))
+
+
+def _on_fast_path(options):
+    """The options with the fast solver wherever it supports them (fixed model, rigid tube)."""
+    if options.relinearize_every or options.tube_variant != "rigid" or options.terminal_set:
+        return options
+    return options.replace(solver=SOLVER)
 
 
 def _unavailable(what: str, exc: BaseException) -> pd.DataFrame:
@@ -133,6 +174,15 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
 
         tables["Table I: disturbance bounds and RPI extents"] = t1(scenario)
 
+    workers = int(os.environ.get("WORKBENCH_REPRODUCE_WORKERS", WORKERS))
+    pool = _pool(workers) if ablate else None
+    relin_futures = []
+    if pool is not None:  # independent of everything else: start first, collect at the end
+        from .cases import RELINEARIZATION_VARIANTS
+
+        relin_futures = [pool.submit(_relinearization_rows, scenario, v)
+                         for v in RELINEARIZATION_VARIANTS]
+
     part("diagnostics", diagnostics)
     part("certificates", table1)
     chosen, E, candidates = part("tube certificate", lambda: select_tube_certificate(scenario)) \
@@ -144,9 +194,12 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
                         table3, text_claims)
     from .simulate import SimOptions
 
+    from dataclasses import replace as _replace
+
     tube_opts = SimOptions(controller="tube", **(chosen or {}))
-    cases = paper_cases(scenario, tube_opts)
+    cases = tuple(_replace(c, options=_on_fast_path(c.options)) for c in paper_cases(scenario, tube_opts))
     results = part("benchmark cases", lambda: run_cases(scenario, cases))
+    checked: list = list(results.values()) if results else []
     if results:
         failed = {k: r.metrics["failed_solves"] for k, r in results.items() if r.metrics["failed_solves"]}
         if failed:  # those steps ran the fallback law: uncertified, and the run is not a reproduction
@@ -163,13 +216,34 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
                 solver = "fast"
             except ImportError:
                 solver = None
+            runs: dict = {}
             tables["Ablation: what makes Tube-MPC differ from nominal MPC (same delays)"] = \
-                ablation(scenario, solver=solver, certified=chosen)
+                ablation(scenario, solver=solver, certified=chosen, runs_out=runs)
+            checked.extend(runs.values())
 
         part("ablation", _ablation)
-        part("re-linearisation", lambda: tables.__setitem__(
-            "Fixed vs re-linearised prediction (Tube-MPC, random delay)",
-            relinearization_table(scenario)))
+
+        def _relinearization():
+            if relin_futures:
+                df = pd.concat([f.result() for f in relin_futures], ignore_index=True)
+            else:
+                df = relinearization_table(scenario)
+            tables["Fixed vs re-linearised prediction (Tube-MPC, random delay)"] = df
+    crosscheck_result: dict = {}
+    from .crosscheck import crosscheck
+
+    check_future = pool.submit(crosscheck, scenario, checked, CROSSCHECK_STEPS) if pool else None
+
+    def _crosscheck():
+        from .crosscheck import TOLERANCE
+
+        crosscheck_result.update(check_future.result() if check_future else
+                                 crosscheck(scenario, checked, CROSSCHECK_STEPS))
+        if crosscheck_result["max_rel_dev"] > TOLERANCE or crosscheck_result["failed_reference"]:
+            raise RuntimeError("the fast path disagrees with cvxpy + Clarabel: "
+                               f"max relative deviation {crosscheck_result['max_rel_dev']:.2e} "
+                               f"> {TOLERANCE:g} ({crosscheck_result['worst']})")
+
     written: list[Path] = []
     if results:
         from .figures import write_paper_figures
@@ -177,6 +251,11 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
         written = part("figures", lambda: write_paper_figures(results, out_dir, E)) or []
     else:
         part("figures", lambda: (_ for _ in ()).throw(RuntimeError("no case results")))
+    part("fast path vs cvxpy", _crosscheck)
+    if ablate:
+        part("re-linearisation", _relinearization)
+    if pool is not None:
+        pool.shutdown(wait=True, cancel_futures=True)
     bar.close()
     elapsed = time.perf_counter() - t_start
     tube_line = (f"Tube-MPC tightened by {chosen['certificate']!r} for W = "
@@ -186,6 +265,9 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
         {"item": "tube set", "value": tube_line},
         {"item": "figures", "value": ", ".join(p.name for p in written) or "none"},
         {"item": "out_dir", "value": str(out_dir)},
+        {"item": "closed loops", "value": f"solver {SOLVER!r} where supported (fixed-model rigid "
+                                          "QP); cvxpy + Clarabel for the re-linearised rows"},
+        {"item": "fast path vs cvxpy", "value": _crosscheck_line(crosscheck_result)},
         {"item": "elapsed (s)", "value": f"{elapsed:.1f}"},
         {"item": "failed parts", "value": ", ".join(failures) or "none"},
     ])
@@ -194,6 +276,12 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
         df.to_csv(out_dir / f"{slug}.csv", index=False)
     _print(tables, fmt, stream)
     return 1 if failures else 0
+
+
+def _crosscheck_line(result: dict) -> str:
+    from .crosscheck import summary
+
+    return summary(result) if result else "not run"
 
 
 def _print(tables: dict[str, pd.DataFrame], fmt: str, stream) -> None:

@@ -147,12 +147,13 @@ def tube_certificate(scenario: Scenario, name: str, disturbance: str | None = No
     e⁺ = (A − BK)e + w, w ∈ W, with K the *ancillary* gain in use (the design's K by default).
 
     W is the disturbance model ``disturbance`` (default: the scenario's). Cached per process:
-    it depends on the design and W only, so the seed is dropped from the key.
+    it depends on the design and W only, so the seed is dropped from the key; and on disk by
+    content (``workbench.certificates.cache``), so a new process reuses it.
     """
     if scenario.seed != 0:
         return tube_certificate(scenario.replace(seed=0), name, disturbance, q_scale, r_scale)
     try:
-        from .certificates import CERTIFICATE_NAMES, certify
+        from .certificates import CERTIFICATE_NAMES
         from .disturbances import disturbance_set
     except ImportError as exc:
         raise ValueError("SimOptions.certificate needs the certificates package, which is not "
@@ -165,7 +166,9 @@ def tube_certificate(scenario: Scenario, name: str, disturbance: str | None = No
     d = design(scenario)
     A_cl = np.asarray(d.A) - np.asarray(d.B) @ ancillary_gain(d, q_scale, r_scale)
     model = disturbance_set(disturbance or scenario.disturbance_model, scenario, d)
-    return certify(name, A_cl, model.set, disturbance=model.name)
+    from .certificates.cache import cached_certify  # on disk by content ($WORKBENCH_CACHE)
+
+    return cached_certify(name, A_cl, model.set, disturbance=model.name)
 
 
 def tightened_bounds(scenario: Scenario, E: Any, K: np.ndarray) -> dict[str, np.ndarray]:

@@ -53,10 +53,14 @@ def disturbance(scenario: Scenario):
 
 @lru_cache(maxsize=128)
 def _certificate(scenario: Scenario, name: str):
-    from ..certificates import compute_certificate
+    from ..certificates import CERTIFICATE_NAMES
+    from ..certificates.cache import cached_certify
     from ..synthesis import design
 
-    return compute_certificate(name, scenario, _disturbance(scenario), design(scenario))
+    if name not in CERTIFICATE_NAMES:
+        raise ValueError(f"certificate {name!r} is not one of {list(CERTIFICATE_NAMES)}")
+    model = _disturbance(scenario)  # compute_certificate(name, scenario, model), cached on disk
+    return cached_certify(name, design(scenario).A_cl, model.set, disturbance=model.name)
 
 
 def certificate(scenario: Scenario, name: str):
