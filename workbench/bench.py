@@ -50,6 +50,8 @@ class BenchConfig:
     """What to run: ``quick`` shortens every section (fewer steps, horizons, runs)."""
 
     quick: bool = False
+    full: bool = False
+    """Opt-in long cases: the 10,000-run Dask Monte Carlo and the test-suite timings."""
 
     @property
     def steps(self) -> int | None:
@@ -70,7 +72,18 @@ class BenchConfig:
 
     @property
     def mc_runs(self) -> int:
-        return 4 if self.quick else 24
+        """Runs of the 1-worker Monte Carlo rate (the single-process reference)."""
+        return 8 if self.quick else 100
+
+    @property
+    def mc_runs_2(self) -> int:
+        """Runs with 2 local workers: the issue's 1000, measured, except with ``quick``."""
+        return 24 if self.quick else 1000
+
+    @property
+    def dask_runs(self) -> int:
+        """Runs on a Dask LocalCluster of 2 workers: 10,000 with ``full``, else a smaller count."""
+        return 10000 if self.full else (40 if self.quick else 400)
 
     @property
     def loop_repeats(self) -> int:
@@ -666,29 +679,206 @@ def _one_run(args: tuple) -> float:
         return time.perf_counter() - t
 
 
-def bench_montecarlo(scenario, cfg: BenchConfig) -> pd.DataFrame:
-    """Closed-loop runs per second (random delays, fast path) with 1 and 2 worker processes.
+def _mc_jobs(scenario, opts, runs: int, first_seed: int) -> list[tuple]:
+    return [(scenario, opts, first_seed + seed) for seed in range(runs)]
 
-    Each run is a new seed, as in a Monte Carlo study (the design cache ignores the seed, and
-    the tube containment is settled by LP-free gauge bounds wherever they decide it).
+
+def _mc_pool(scenario, opts, runs: int, workers: int) -> tuple[float, float]:
+    """(end-to-end wall, wall of the runs alone) of ``runs`` tube loops on a local process pool.
+
+    End to end: the pool's start (workers import the package and build the design and the
+    certificate once each) up to the last result; the runs alone exclude that warm-up.
+    """
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=workers) as ex:
+        list(ex.map(_one_run, [(scenario, opts, 0)] * workers))  # imports, design, certificate
+        t1 = time.perf_counter()
+        list(ex.map(_one_run, _mc_jobs(scenario, opts, runs, 1000), chunksize=max(1, runs // (8 * workers))))
+        t2 = time.perf_counter()
+    return t2 - t0, t2 - t1
+
+
+def _mc_dask(scenario, opts, runs: int, workers: int) -> tuple[float, float]:
+    """The same on a Dask ``LocalCluster`` (processes, one thread each); raises ImportError."""
+    from dask.distributed import Client, LocalCluster
+
+    t0 = time.perf_counter()
+    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        client.gather(client.map(_one_run, [(scenario, opts, 0)] * workers, pure=False))
+        t1 = time.perf_counter()
+        # batches: one task per run would put ~10k tasks through the scheduler
+        jobs = _mc_jobs(scenario, opts, runs, 1000)
+        size = max(1, runs // (16 * workers))
+        batches = [jobs[i:i + size] for i in range(0, len(jobs), size)]
+        client.gather(client.map(_run_batch, batches, pure=False))
+        t2 = time.perf_counter()
+    return t2 - t0, t2 - t1
+
+
+def _run_batch(jobs: list[tuple]) -> float:
+    return sum(_one_run(j) for j in jobs)
+
+
+def bench_montecarlo(scenario, cfg: BenchConfig) -> pd.DataFrame:
+    """Closed-loop runs per second (random delays, fast path): 1 worker, 2 local workers, Dask.
+
+    Each run is a new seed, as in a Monte Carlo study (the design cache ignores the seed, the
+    certificate comes from the on-disk cache, and the tube containment is settled by LP-free
+    gauge bounds wherever they decide it). The 2-worker pool runs ``cfg.mc_runs_2`` loops
+    (1000 unless ``--quick``) end to end; the parallel efficiency is rate(2) / (2 · rate(1)),
+    both on the runs alone.
     """
     opts = _tube_options(scenario)[0]
     rows = []
-    runs = cfg.mc_runs
-    for workers in (1, 2):
-        jobs = [(scenario, opts, 1000 + seed) for seed in range(runs)]
-        with ProcessPoolExecutor(max_workers=workers) as ex:
-            list(ex.map(_one_run, [(scenario, opts, 0)] * (2 * workers)))  # imports
-            t = time.perf_counter()
-            list(ex.map(_one_run, jobs))
-            wall = time.perf_counter() - t
+    cores = os.cpu_count()
+    note = f"process pool on {cores} cores; fast path; random delay; a new seed per run"
+    rates: dict[str, float] = {}
+    for workers, runs in ((1, cfg.mc_runs), (2, cfg.mc_runs_2)):
+        total, wall = _mc_pool(scenario, opts, runs, workers)
         rate = runs / wall
-        label = f"{workers} worker(s)"
-        note = f"process pool on {os.cpu_count()} cores; fast path; random delay; a new seed per run"
-        rows.append({"section": "montecarlo", "case": f"{runs} tube runs", "path": label,
+        rates[str(workers)] = rate
+        rows.append({"section": "montecarlo", "case": f"{runs} tube runs", "path": f"{workers} worker(s)",
                      "n": runs, "median_ms": wall / runs * 1e3, "runs_per_s": rate,
-                     "projected_1000_s": 1000 / rate, "note": note})
+                     "runs_per_s_per_core": rate / workers, "end_to_end_s": total,
+                     "projected_1000_s": 1000 / rate + (total - wall),
+                     "measured_1000": runs >= 1000, "note": note})
+    rows[-1]["parallel_efficiency"] = rates["2"] / (2 * rates["1"])
+    runs = cfg.dask_runs
+    try:
+        total, wall = _mc_dask(scenario, opts, runs, 2)
+        rate = runs / wall
+        rows.append({"section": "montecarlo", "case": f"{runs} tube runs", "path": "dask LocalCluster, 2 workers",
+                     "n": runs, "median_ms": wall / runs * 1e3, "runs_per_s": rate,
+                     "runs_per_s_per_core": rate / 2, "end_to_end_s": total,
+                     "parallel_efficiency": rate / (2 * rates["1"]),
+                     "note": ("10,000 runs (--full)" if runs >= 10000 else
+                              f"{runs} runs; the 10,000-run case is opt-in (--full)")
+                             + "; batches of runs per task; efficiency against the 1-worker rate"})
+    except ImportError as exc:
+        rows.append({"section": "montecarlo", "case": f"{runs} tube runs", "path": "dask LocalCluster, 2 workers",
+                     "note": f"skipped: {exc} (pip install -e '.[distributed]')"})
     return pd.DataFrame(rows)
+
+
+# ---------------------------------------------------------------------- reproduce, hooks, tests
+def _timed_subprocess(cmd: list[str], env: dict[str, str], timeout: float) -> tuple[float, int, str]:
+    import subprocess
+    import sys
+
+    t = time.perf_counter()
+    try:
+        p = subprocess.run([sys.executable, *cmd], env=env, capture_output=True, text=True,
+                           timeout=timeout, cwd=str(Path(__file__).resolve().parents[1]))
+        rc, tail = p.returncode, (p.stderr or p.stdout).strip().splitlines()[-1:] or [""]
+    except subprocess.TimeoutExpired:
+        rc, tail = -1, [f"timed out after {timeout:.0f} s"]
+    return time.perf_counter() - t, rc, tail[0][:160]
+
+
+def bench_reproduce(scenario, cfg: BenchConfig) -> pd.DataFrame:
+    """``python -m workbench reproduce`` in a fresh process: empty certificate cache, then warm.
+
+    The cache is a private temporary directory (``WORKBENCH_CACHE``), so the first run computes
+    every certificate and the second finds them on disk; both are new interpreters (imports
+    included). Also the bare import time of the heavy dependencies, as a floor.
+    """
+    import tempfile
+
+    rows = []
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS", "1"),
+           "MPLBACKEND": "Agg"}
+    with tempfile.TemporaryDirectory(prefix="workbench-bench-") as tmp:
+        env["WORKBENCH_CACHE"] = str(Path(tmp) / "cache")
+        wall, rc, _ = _timed_subprocess(["-c", "import cvxpy, scipy.optimize, pandas, matplotlib.pyplot, "
+                                               "clarabel, daqp, workbench.simulate"], env, 300)
+        rows.append({"section": "reproduce", "case": "imports (fresh process)", "path": "python -c import",
+                     "n": 1, "median_ms": wall * 1e3,
+                     "note": "cvxpy, scipy.optimize, pandas, matplotlib.pyplot, clarabel, daqp, workbench.simulate"})
+        for label in ("empty certificate cache", "warm certificate cache"):
+            wall, rc, tail = _timed_subprocess(["-m", "workbench", "reproduce", "--out", str(Path(tmp) / "out"),
+                                                "--format", "csv"], env, 1800)
+            rows.append({"section": "reproduce", "case": f"workbench reproduce, fresh process, {label}",
+                         "path": "python -m workbench reproduce", "n": 1, "median_ms": wall * 1e3,
+                         "exit_code": rc, "note": "" if rc == 0 else f"exit {rc}: {tail}"})
+    return pd.DataFrame(rows)
+
+
+#: Optional benchmarks other modules provide: (module, function, case, target, unit). Each
+#: function returns a row {case, value, target, unit, met}; absent modules are reported.
+HOOKS = (
+    ("workbench.certificates.switched", "bench_switched_lmi", "switched-delay LMI, dbar = 3", 5.0, "s"),
+    ("workbench.certificates.codesign", "bench_pareto_point", "one Pareto point of the tube co-design", 2.0, "s"),
+)
+#: A study timed end to end in a fresh process (``workbench study NAME --quick``) if registered.
+HOOK_STUDIES = (("certified-delay", 60.0),)
+
+
+def bench_hooks(scenario, cfg: BenchConfig) -> pd.DataFrame:
+    """Rows from the optional modules' own bench functions (``HOOKS``), or why there are none."""
+    import importlib
+
+    rows = []
+    for module, fn, case, target, unit in HOOKS:
+        row = {"section": "hooks", "case": case, "path": f"{module}.{fn}", "target": target, "unit": unit}
+        try:
+            mod = importlib.import_module(module)
+        except ImportError:
+            rows.append({**row, "note": "not measured: module not present"})
+            continue
+        f = getattr(mod, fn, None)
+        if f is None:
+            rows.append({**row, "note": f"not measured: {module} has no {fn}()"})
+            continue
+        try:
+            with _quiet():
+                got = dict(f())
+            rows.append({**row, **{k: got[k] for k in ("case", "value", "target", "unit", "met") if k in got},
+                         "note": str(got.get("note", ""))})
+        except Exception as exc:  # noqa: BLE001 - a failing hook is a row
+            rows.append({**row, "note": f"error: {type(exc).__name__}: {exc}"[:160]})
+    from .studies import MODULES
+
+    for name, target in HOOK_STUDIES:
+        row = {"section": "hooks", "case": f"{name} study --quick", "path": f"workbench study {name} --quick",
+               "target": target, "unit": "s"}
+        if name not in MODULES:
+            rows.append({**row, "note": "not measured: study not present"})
+            continue
+        import tempfile
+
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS", "1"),
+               "MPLBACKEND": "Agg"}
+        with tempfile.TemporaryDirectory(prefix="workbench-bench-") as tmp:
+            wall, rc, tail = _timed_subprocess(["-m", "workbench", "study", name, "--quick", "--out", tmp,
+                                                "--format", "csv"], env, 1800)
+        rows.append({**row, "value": wall, "met": rc == 0 and wall <= target,
+                     "note": "fresh process, end to end" + ("" if rc == 0 else f"; exit {rc}: {tail}")})
+    return pd.DataFrame(rows)
+
+
+def bench_tests(scenario, cfg: BenchConfig) -> pd.DataFrame:
+    """Wall time of the fast test tier and of the full suite (``--full`` only; as ``.ci/run``)."""
+    if not cfg.full:
+        return pd.DataFrame([{"section": "tests", "case": c, "path": "pytest",
+                              "note": "not measured: opt-in (--full); .ci/run runs both tiers"}
+                             for c in ("fast tier (-m 'not slow')", "full suite")])
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
+    rows = []
+    for case, args in (("fast tier (-m 'not slow')", ["-m", "not slow"]), ("full suite", [])):
+        wall, rc, tail = _timed_subprocess(["-m", "pytest", "-q", "-p", "no:cacheprovider", *args,
+                                            *(_xdist_args())], env, 1800)
+        rows.append({"section": "tests", "case": case, "path": "pytest", "n": 1, "median_ms": wall * 1e3,
+                     "exit_code": rc, "note": tail})
+    return pd.DataFrame(rows)
+
+
+def _xdist_args() -> list[str]:
+    try:
+        import xdist  # noqa: F401
+    except ImportError:
+        return []
+    return ["-n", "2"]
 
 
 # ---------------------------------------------------------------------- targets and output
@@ -750,13 +940,18 @@ def targets(df: pd.DataFrame) -> pd.DataFrame:
             None if loop is None else loop / 1e3, 0.3, "s", detail=detail)
     cert = df[(df.section == "certificates") & (df.case == "lmi-logdet")
               & (df.path == "W = paper-box")]
-    lmi_t = float(cert.median_ms.max()) / 1e3 if "median_ms" in cert and cert.median_ms.notna().any() else None
-    detail = ""
-    if lmi_t is not None and lmi_t > 1.0 and "solves" in cert and cert.solves.notna().any():
-        n_sdp = int(cert.solves.max())
-        detail = (f"missed by {lmi_t:.2f}x: the multiplier line search solves {n_sdp} SDPs "
-                  f"(cvxpy + Clarabel), {lmi_t / n_sdp * 1e3:.0f} ms each")
-    add("LMI min-volume RPI ellipsoid", lmi_t, 1.0, "s", detail=detail)
+    lmi_t, detail = None, ""
+    if "median_ms" in cert and cert.median_ms.notna().any():
+        c = cert.iloc[0]
+        extra = sum(float(c[k]) for k in ("exact_ms", "repair_ms") if k in c and pd.notna(c[k]))
+        lmi_t = (float(c.median_ms) + extra) / 1e3
+        n_sdp = int(c.solves) if "solves" in c and pd.notna(c.solves) else 0
+        if lmi_t > 0.25 and n_sdp:
+            detail = (f"missed by {lmi_t / 0.25:.2f}x: {n_sdp} SDP solves (cvxpy + Clarabel, one "
+                      f"compiled DPP program), {float(c.median_ms) / n_sdp:.0f} ms each with the "
+                      f"compilation, + {extra:.0f} ms exact check and repair; Clarabel's interior "
+                      "point per 24 x 24 LMI solve is the floor")
+    add("LMI min-volume RPI ellipsoid, incl. exact verification", lmi_t, 0.25, "s", detail=detail)
     certs = df[df.section == "certificates"]
     if "exact_ms" in certs and certs.exact_ms.notna().any():
         worst = certs.loc[certs.exact_ms.idxmax()]
@@ -765,9 +960,61 @@ def targets(df: pd.DataFrame) -> pd.DataFrame:
                    "inflation) is timed separately as repair_ms")
     else:
         add("exact RPI check per certificate (worst)", None, 50.0, "ms")
+    rep = df[df.section == "reproduce"]
+    imports = get("reproduce", "imports (fresh process)", "python -c import", "median_ms")
+    for label in ("warm certificate cache", "empty certificate cache"):
+        case = f"workbench reproduce, fresh process, {label}"
+        v = get("reproduce", case, "python -m workbench reproduce", "median_ms")
+        code = get("reproduce", case, "python -m workbench reproduce", "exit_code")
+        detail = ""
+        if v is not None and v / 1e3 > 10:
+            detail = (f"missed by {v / 1e4:.2f}x: imports alone take {imports / 1e3:.1f} s in a fresh "
+                      "process; then the closed loops, the figures (matplotlib) and the "
+                      "re-linearised rows (cvxpy: their model changes every step) on "
+                      f"{os.cpu_count()} shared cores" if imports else "")
+        if code not in (None, 0):
+            detail = f"reproduce exited {code:.0f}; " + detail
+        add(f"workbench reproduce, {label} (fresh process)", None if v is None else v / 1e3, 10.0, "s",
+            detail=detail if len(rep) else "not measured")
     mc = df[(df.section == "montecarlo") & (df.path == "2 worker(s)")]
-    mc_v = float(mc.projected_1000_s.iloc[0]) if len(mc) else None
-    add("1000-run Monte Carlo, 2 workers (projected)", mc_v, 180.0, "s")
+    if len(mc) and "end_to_end_s" in mc:
+        m = mc.iloc[0]
+        measured = bool(m.get("measured_1000", False))
+        v = float(m.end_to_end_s) if measured else float(m.projected_1000_s)
+        how = "measured, end to end" if measured else f"projected from {int(m.n)} runs (--quick)"
+        add("1000-run Monte Carlo, 2 local workers", v, 60.0, "s",
+            detail=("met" if v <= 60 else f"missed by {v / 60:.2f}x") + f" ({how}; "
+                   f"{float(m.runs_per_s_per_core):.1f} runs/s/core)")
+        eff = float(m.parallel_efficiency) if "parallel_efficiency" in m and pd.notna(m.parallel_efficiency) else None
+        add("Monte Carlo parallel efficiency, 2 local workers", eff, 0.8, "-", better="higher",
+            detail="" if eff is None or eff >= 0.8 else (
+                f"missed by {0.8 / eff:.2f}x: rate(2 workers) / (2 x rate(1)); the 2 cores are "
+                "shared with other processes, so a second worker does not get a whole core"))
+    else:
+        add("1000-run Monte Carlo, 2 local workers", None, 60.0, "s")
+    dk = df[(df.section == "montecarlo") & (df.path == "dask LocalCluster, 2 workers")]
+    if len(dk) and "parallel_efficiency" in dk and dk.parallel_efficiency.notna().any():
+        d = dk.iloc[0]
+        eff = float(d.parallel_efficiency)
+        add("Monte Carlo on a Dask LocalCluster (2 workers): parallel efficiency", eff, 0.8, "-",
+            better="higher", detail=("met" if eff >= 0.8 else f"missed by {0.8 / eff:.2f}x")
+            + f": {int(d.n)} runs, {float(d.runs_per_s_per_core):.1f} runs/s/core vs "
+              f"{float(df[(df.section == 'montecarlo') & (df.path == '1 worker(s)')].runs_per_s.iloc[0]):.1f} "
+              "runs/s in one process" + ("" if int(d.n) >= 10000 else "; 10,000 runs with --full"))
+    else:
+        add("Monte Carlo on a Dask LocalCluster (2 workers): parallel efficiency", None, 0.8, "-",
+            better="higher", detail=str(dk.note.iloc[0]) if len(dk) else "not measured")
+    for _, h in df[df.section == "hooks"].iterrows():
+        v = h.get("value")
+        if v is None or pd.isna(v):
+            add(str(h.case), None, float(h.target), str(h.unit), detail=str(h.note))
+        else:
+            add(str(h.case), float(v), float(h.target), str(h.unit), detail=str(h.get("note") or ""))
+    for case, limit in (("fast tier (-m 'not slow')", 30.0), ("full suite", 120.0)):
+        v = get("tests", case, "pytest", "median_ms")
+        t = df[(df.section == "tests") & (df.case == case)]
+        add(f"test suite, {case}", None if v is None else v / 1e3, limit, "s",
+            detail="" if v is not None else (str(t.note.iloc[0]) if len(t) else "not measured"))
     return pd.DataFrame(rows)
 
 
@@ -783,40 +1030,120 @@ def to_markdown(df: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
-SECTION_TITLES = {"targets": "Targets of issue 6", "solve": "Per-step solve time over a closed loop",
+SECTION_TITLES = {"targets": "Targets (issues 6 and 15)", "solve": "Per-step solve time over a closed loop",
                   "scaling": "Horizon scaling", "certificates": "Certificates",
-                  "loop": "Closed loop and its parts", "montecarlo": "Monte Carlo throughput"}
+                  "loop": "Closed loop and its parts", "montecarlo": "Monte Carlo throughput",
+                  "reproduce": "workbench reproduce in a fresh process",
+                  "hooks": "Optional modules (other branches)", "tests": "Test suite"}
+
+#: The committed results (``benchmarks/results``): written only with ``update_committed``.
+COMMITTED = Path(__file__).resolve().parents[1] / "benchmarks" / "results"
+#: Where ``workbench bench`` writes by default (not committed; ``/results/`` is git-ignored).
+DEFAULT_OUT = Path("results") / "bench"
 
 
-def run_benchmarks(quick: bool, out_dir: Path, fmt: str) -> int:
-    """Run every section, write ``bench.csv`` and ``bench.md`` to ``out_dir``, print ``fmt``."""
+def resolve_out(out_dir: Path | str | None, update_committed: bool) -> Path:
+    """The output directory: ``out_dir``, else DEFAULT_OUT; the committed results only on request.
+
+    Raises ValueError if ``out_dir`` is the committed directory without ``update_committed``
+    (a benchmark run never silently replaces the committed tables).
+    """
+    if update_committed:
+        if out_dir is not None and Path(out_dir).resolve() != COMMITTED:
+            raise ValueError(f"--update-committed writes {COMMITTED}; do not combine it with --out {out_dir}")
+        return COMMITTED
+    out = Path(out_dir) if out_dir is not None else DEFAULT_OUT
+    if out.resolve() == COMMITTED:
+        raise ValueError(f"--out {out}: that is the committed benchmark directory; pass "
+                         "--update-committed to refresh it on purpose")
+    return out
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _header(quick: bool, full: bool, scenario, elapsed: float) -> list[str]:
+    load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
+    flags = (" --quick" if quick else "") + (" --full" if full else "")
+    return [f"# workbench bench{flags}",
+            f"{os.cpu_count()} cores, load average at the end {load} (a shared machine: maxima "
+            f"are the most sensitive to other processes); OPENBLAS_NUM_THREADS="
+            f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}; total {elapsed:.0f} s; "
+            f"scenario defaults (N = {scenario.N}, {scenario.sim_steps} steps).", ""]
+
+
+def run_benchmarks(quick: bool, out_dir: Path | str | None, fmt: str, *, full: bool = False,
+                   update_committed: bool = False, progress: bool = True,
+                   sections: tuple[str, ...] | None = None) -> int:
+    """Run every section, write ``bench.csv`` and ``bench.md`` to the output directory, print ``fmt``.
+
+    ``out_dir`` None means ``results/bench``; the committed ``benchmarks/results`` only with
+    ``update_committed``. ``bench.csv`` is rewritten after every section (a failure later keeps
+    what was measured; ``bench.md`` and the targets follow at the end). Progress on stderr.
+    ``sections`` restricts the run (names of SECTION_TITLES, for partial reruns).
+    """
+    import sys
+
+    from tqdm import tqdm
+
     from .report import FORMATS, render
     from .scenario import Scenario
 
     if fmt not in FORMATS:
         raise ValueError(f"run_benchmarks: fmt must be one of {list(FORMATS)}, got {fmt!r}")
-    cfg = BenchConfig(quick=bool(quick))
+    out_dir = resolve_out(out_dir, update_committed)
+    cfg = BenchConfig(quick=bool(quick), full=bool(full))
     scenario = Scenario()
     t_start = time.perf_counter()
-    solve, seqs = bench_solve(scenario, cfg)
-    parts = [solve, bench_scaling(seqs[1], cfg), bench_certificates(scenario, cfg),
-             bench_loop(scenario, cfg), bench_montecarlo(scenario, cfg)]
+    out_dir.mkdir(parents=True, exist_ok=True)
+    seqs: list[QPSequence] = []
+
+    def solve():
+        df, got = bench_solve(scenario, cfg)
+        seqs.extend(got)
+        return df
+
+    plan: list[tuple[str, Callable[[], pd.DataFrame]]] = [
+        ("solve", solve),
+        ("scaling", lambda: bench_scaling(seqs[1], cfg) if len(seqs) > 1 else pd.DataFrame()),
+        ("certificates", lambda: bench_certificates(scenario, cfg)),
+        ("loop", lambda: bench_loop(scenario, cfg)),
+        ("montecarlo", lambda: bench_montecarlo(scenario, cfg)),
+        ("reproduce", lambda: bench_reproduce(scenario, cfg)),
+        ("hooks", lambda: bench_hooks(scenario, cfg)),
+        ("tests", lambda: bench_tests(scenario, cfg)),
+    ]
+    if sections:
+        unknown = set(sections) - {name for name, _ in plan}
+        if unknown:
+            raise ValueError(f"run_benchmarks: unknown sections {sorted(unknown)}")
+        plan = [(n, f) for n, f in plan if n in sections or (n == "solve" and "scaling" in sections)]
+    parts: list[pd.DataFrame] = []
+    bar = tqdm(total=len(plan), desc="bench", file=sys.stderr, disable=not progress,
+               bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}] {postfix}")
+    for name, fn in plan:
+        bar.set_postfix_str(name)
+        try:
+            part = fn()
+        except Exception as exc:  # noqa: BLE001 - a failing section is a row; the rest still runs
+            part = pd.DataFrame([{"section": name, "case": "-", "path": "-",
+                                  "note": f"error: {type(exc).__name__}: {exc}"[:200]}])
+        parts.append(part)
+        bar.update(1)
+        _write_atomic(out_dir / "bench.csv", pd.concat(parts, ignore_index=True).to_csv(index=False))
+    bar.close()
     df = pd.concat(parts, ignore_index=True)
     df = pd.concat([targets(df), df], ignore_index=True)
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    df.to_csv(out_dir / "bench.csv", index=False)
-    load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
-    md = [f"# workbench bench{' --quick' if quick else ''}",
-          f"{os.cpu_count()} cores, load average at the end {load} (a shared machine: maxima "
-          f"are the most sensitive to other processes); OPENBLAS_NUM_THREADS="
-          f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}; total {time.perf_counter() - t_start:.0f} s; "
-          f"scenario defaults (N = {scenario.N}, {scenario.sim_steps} steps).", ""]
+    _write_atomic(out_dir / "bench.csv", df.to_csv(index=False))
+    md = _header(quick, full, scenario, time.perf_counter() - t_start)
     for sec, title in SECTION_TITLES.items():
         part = df[df.section == sec].drop(columns="section")
         if len(part):
             md += [f"## {title}", "", to_markdown(part.reset_index(drop=True)), ""]
-    (out_dir / "bench.md").write_text("\n".join(md))
+    _write_atomic(out_dir / "bench.md", "\n".join(md))
     if fmt == "table":
         for sec, title in SECTION_TITLES.items():
             part = df[df.section == sec].drop(columns="section")
@@ -828,7 +1155,7 @@ def run_benchmarks(quick: bool, out_dir: Path, fmt: str) -> int:
     return 0
 
 
-__all__ = ["BenchConfig", "DirectClarabel", "DirectDAQP", "DirectOSQP", "DirectPIQP",
+__all__ = ["COMMITTED", "DEFAULT_OUT", "HOOKS", "BenchConfig", "DirectClarabel", "DirectDAQP", "DirectOSQP", "DirectPIQP",
            "DirectProxQP", "QPSequence", "WorkbenchPath", "bench_certificates", "bench_loop",
-           "bench_montecarlo", "bench_scaling", "bench_solve", "closed_loop_sequences", "replay",
-           "run_benchmarks", "targets", "to_markdown"]
+           "bench_hooks", "bench_montecarlo", "bench_reproduce", "bench_scaling", "bench_tests", "bench_solve", "closed_loop_sequences", "replay",
+           "resolve_out", "run_benchmarks", "targets", "to_markdown"]

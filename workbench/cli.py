@@ -92,7 +92,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
     # owned by the bench module (issue 6)
     from .bench import run_benchmarks
 
-    return int(run_benchmarks(quick=args.quick, out_dir=args.out, fmt=args.format) or 0)
+    return int(run_benchmarks(quick=args.quick, out_dir=args.out, fmt=args.format, full=args.full,
+                              update_committed=args.update_committed) or 0)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -130,8 +131,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("bench", help="benchmarks: solve times, scaling, certificates, throughput")
     _add_common(p)
-    p.add_argument("--quick", action="store_true")
-    p.add_argument("--out", type=Path, default=Path("benchmarks/results"))
+    p.add_argument("--quick", action="store_true", help="a short version of every section")
+    p.add_argument("--full", action="store_true",
+                   help="also the opt-in long cases (10,000-run Dask Monte Carlo, test-suite timings)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output directory (default results/bench; never the committed benchmarks/results)")
+    p.add_argument("--update-committed", action="store_true",
+                   help="write benchmarks/results (the committed tables) on purpose")
     p.set_defaults(func=cmd_bench)
     return parser
 
