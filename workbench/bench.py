@@ -331,8 +331,11 @@ class WorkbenchPath:
         self.qp.set_bounds(**b)
 
     def solve(self, x_init):
-        with _quiet():
+        if self.qp._fast is not None:  # the fast path never warns: called as a caller calls it
             r = self.qp.solve(x_init)
+        else:  # cvxpy's "solution may be inaccurate" warnings off (13 us per call; status checked)
+            with _quiet():
+                r = self.qp.solve(x_init)
         return np.asarray(r.u), r.ok
 
 

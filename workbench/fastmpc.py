@@ -248,6 +248,8 @@ class FastMPC:
         self.policy = policy
         # one stacked map for inputs and states: a single matvec per solve
         self._M = np.vstack([policy.U, policy.X])
+        self._Mx = np.ascontiguousarray(self._M[:, :nx])  # contiguous: the matvec of every solve
+        self._m0 = np.ascontiguousarray(self._M[:, nx])
         # the objective of the roll-out as a quadratic form in [dx_0; 1] (13 × 13 here)
         MU = policy.U.reshape(N, nu, nx + 1)
         MX = policy.X.reshape(N + 1, nx, nx + 1)
@@ -299,8 +301,11 @@ class FastMPC:
         self._dx_lo = (self._x_lo[1:] - self._x_ref).reshape(-1)
         self._dx_hi = (self._x_hi[1:] - self._x_ref).reshape(-1)
         self._U_lo, self._U_hi = self._u_lo.reshape(-1), self._u_hi.reshape(-1)
-        self._lo = np.concatenate([self._U_lo, self._dx_lo])
-        self._hi = np.concatenate([self._U_hi, self._dx_hi])
+        # aligned with z = [U; dx_0; dx_1…dx_N] (dx_0 is free here: ±inf), tolerance included
+        free0 = np.full(self.nx, np.inf)
+        tol = self._feas_tol
+        self._z_lo = np.concatenate([self._U_lo, -free0, self._dx_lo]) - tol
+        self._z_hi = np.concatenate([self._U_hi, free0, self._dx_hi]) + tol
         self._has_state_bounds = bool(np.isfinite(self._dx_lo).any() or np.isfinite(self._dx_hi).any())
 
     # ------------------------------------------------------------------ solve
@@ -316,11 +321,9 @@ class FastMPC:
         if self._bound_x0 and (np.any(x_init < self._x_lo[0]) or np.any(x_init > self._x_hi[0])):
             return self._failed("infeasible", t0, "x_init violates the bound on x_0")
         dx0 = x_init - self._x_ref
-        z = self._M[:, : self.nx] @ dx0 + self._M[:, self.nx]
-        tol = self._feas_tol
-        # z = [U; dx_0; dx_1…dx_N]: check U and dx_1…dx_N in one comparison
-        check = np.concatenate([z[: self._nU], z[self._nU + self.nx:]])
-        if np.all(check >= self._lo - tol) and np.all(check <= self._hi + tol):
+        z = self._Mx @ dx0 + self._m0
+        # z = [U; dx_0; dx_1…dx_N]: U and dx_1…dx_N against their bounds in one comparison
+        if (z >= self._z_lo).all() and (z <= self._z_hi).all():
             self.stats["unconstrained"] += 1
             self._active = None
             U = z[: self._nU].reshape(self.N, self.nu)
@@ -396,8 +399,8 @@ class FastMPC:
         U = U_unc - mu @ rows
         raw = U.copy()
         U[A] = b
-        ok = (np.all(mu[: up.size] >= 0.0) and np.all(mu[up.size:] <= 0.0)
-              and np.all(U >= self._U_lo) and np.all(U <= self._U_hi))
+        ok = bool((mu[: up.size] >= 0.0).all() and (mu[up.size:] <= 0.0).all()
+                  and (U >= self._U_lo).all() and (U <= self._U_hi).all())
         # J(U) − J(U_unc) = ½ΔUᵀHΔU = ½ μᵀ(H⁻¹)_AA μ: the objective without re-evaluating it
         return (U if ok else None), raw, mu, 0.5 * float(mu @ S @ mu)
 
@@ -412,16 +415,16 @@ class FastMPC:
         the active (upper, lower) indices, μ, J(U) − J(U_unc)).
         """
         nu, nU = self.nu, self._nU
-        guesses = []
-        if self._active is not None:
-            up, lo = self._active
-            last = nU - nu  # the new last stage repeats the old last stage
-            guesses.append(("shifted", np.concatenate([up[up >= nu] - nu, up[up >= last]]),
-                            np.concatenate([lo[lo >= nu] - nu, lo[lo >= last]])))
-            guesses.append(("previous", up, lo))
-        guesses.append(("violated", np.flatnonzero(U_unc > self._U_hi),
-                        np.flatnonzero(U_unc < self._U_lo)))
-        for name, up, lo in guesses:
+        def guesses():  # lazily: the first one usually holds
+            if self._active is not None:
+                up, lo = self._active
+                last = nU - nu  # the new last stage repeats the old last stage
+                yield ("shifted", np.concatenate([up[up >= nu] - nu, up[up >= last]]),
+                       np.concatenate([lo[lo >= nu] - nu, lo[lo >= last]]))
+                yield ("previous", up, lo)
+            yield ("violated", np.flatnonzero(U_unc > self._U_hi), np.flatnonzero(U_unc < self._U_lo))
+
+        for name, up, lo in guesses():
             U, raw, mu, dJ = self._try_active_set(U_unc, up, lo)
             if U is not None:
                 return U, name, (up, lo), mu, dJ
@@ -467,7 +470,7 @@ class FastMPC:
 
         U, how, active, mu, dJ = self._guess_active_set(z[: self._nU])
         if U is not None:
-            A = np.concatenate(active)
+            A = np.concatenate(active) if active[1].size else active[0]
             DXs = z[self._nU + self.nx:] - mu @ cd["HinvGt"][A]  # Γ(U − U_unc) = −ΓH⁻¹_{:,A}μ
             if states_ok(DXs):
                 self.stats["guess"] += 1
@@ -531,8 +534,8 @@ class FastMPC:
 
     def _unconstrained_objective(self, dx0: np.ndarray) -> float:
         """J(U_unc) as the quadratic form [dx_0; 1]ᵀ J_z [dx_0; 1] of the Riccati roll-out."""
-        zt = np.append(dx0, 1.0)
-        return float(zt @ self._Jz @ zt)
+        Jz, n = self._Jz, self.nx
+        return float(dx0 @ (Jz[:n, :n] @ dx0 + 2.0 * Jz[:n, n]) + Jz[n, n])
 
     def _result(self, U, DX, status, solver, t0, info, objective: float | None = None) -> MPCResult:
         X = DX + self._x_ref
