@@ -861,16 +861,17 @@ def bench_hooks(scenario, cfg: BenchConfig) -> pd.DataFrame:
 
 
 def bench_tests(scenario, cfg: BenchConfig) -> pd.DataFrame:
-    """Wall time of the fast test tier and of the full suite (``--full`` only; as ``.ci/run``)."""
+    """Wall time of the fast test tier (one process) and of the full suite (``-n 2`` with
+    pytest-xdist), ``--full`` only, as ``.ci/run`` runs them."""
     if not cfg.full:
         return pd.DataFrame([{"section": "tests", "case": c, "path": "pytest",
                               "note": "not measured: opt-in (--full); .ci/run runs both tiers"}
                              for c in ("fast tier (-m 'not slow')", "full suite")])
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
     rows = []
-    for case, args in (("fast tier (-m 'not slow')", ["-m", "not slow"]), ("full suite", [])):
-        wall, rc, tail = _timed_subprocess(["-m", "pytest", "-q", "-p", "no:cacheprovider", *args,
-                                            *(_xdist_args())], env, 1800)
+    for case, args in (("fast tier (-m 'not slow')", ["-m", "not slow"]), ("full suite", _xdist_args())):
+        wall, rc, tail = _timed_subprocess(["-m", "pytest", "-q", "-p", "no:cacheprovider", *args],
+                                           env, 1800)
         rows.append({"section": "tests", "case": case, "path": "pytest", "n": 1, "median_ms": wall * 1e3,
                      "exit_code": rc, "note": tail})
     return pd.DataFrame(rows)
