@@ -10,8 +10,8 @@ How the cases run: every closed loop that the fast path supports (``SimOptions(s
 ``workbench.fastmpc``: the fixed-model rigid QP) uses it, and a sample of each run's steps is
 solved again by cvxpy + Clarabel (``workbench.crosscheck``; the largest deviation is in the
 "Run" table, and one above ``crosscheck.TOLERANCE`` fails the run). The re-linearised
-prediction rows need cvxpy (their model changes each step); they run in a pool of
-``WORKERS`` processes, beside the rest. Certificates come from the on-disk cache
+prediction rows need cvxpy (their model changes each step); they and the cross-check run in a
+pool of ``WORKERS`` processes beside the rest (``WORKBENCH_REPRODUCE_WORKERS=0``: in turn). Certificates come from the on-disk cache
 (``workbench.certificates.cache``) when it holds them.
 """
 
@@ -60,6 +60,14 @@ def _relinearization_rows(scenario: Scenario, variant: tuple) -> pd.DataFrame:
     from .cases import relinearization_table
 
     return relinearization_table(scenario, variants=(variant,))
+
+
+def _relinearization_variants() -> tuple:
+    """``cases.RELINEARIZATION_VARIANTS`` with the fixed-model row on the fast path."""
+    from .cases import RELINEARIZATION_VARIANTS
+
+    return tuple((label, kw if kw.get("relinearize_every") else {**kw, "solver": SOLVER})
+                 for label, kw in RELINEARIZATION_VARIANTS)
 
 
 def _on_fast_path(options):
@@ -175,13 +183,19 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
         tables["Table I: disturbance bounds and RPI extents"] = t1(scenario)
 
     workers = int(os.environ.get("WORKBENCH_REPRODUCE_WORKERS", WORKERS))
-    pool = _pool(workers) if ablate else None
-    relin_futures = []
-    if pool is not None:  # independent of everything else: start first, collect at the end
-        from .cases import RELINEARIZATION_VARIANTS
+    if workers > 0:  # import before the pool forks, so that its workers inherit the modules
+        import importlib
 
+        for mod in ("cvxpy", f"{__package__}.cases", f"{__package__}.crosscheck", f"{__package__}.fastmpc"):
+            try:
+                importlib.import_module(mod)
+            except ImportError:
+                pass
+    pool = _pool(workers)
+    relin_futures = []
+    if pool is not None and ablate:  # independent of everything else: start first, collect last
         relin_futures = [pool.submit(_relinearization_rows, scenario, v)
-                         for v in RELINEARIZATION_VARIANTS]
+                         for v in _relinearization_variants()]
 
     part("diagnostics", diagnostics)
     part("certificates", table1)
@@ -227,7 +241,7 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
             if relin_futures:
                 df = pd.concat([f.result() for f in relin_futures], ignore_index=True)
             else:
-                df = relinearization_table(scenario)
+                df = relinearization_table(scenario, variants=_relinearization_variants())
             tables["Fixed vs re-linearised prediction (Tube-MPC, random delay)"] = df
     crosscheck_result: dict = {}
     from .crosscheck import crosscheck
@@ -265,8 +279,9 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
         {"item": "tube set", "value": tube_line},
         {"item": "figures", "value": ", ".join(p.name for p in written) or "none"},
         {"item": "out_dir", "value": str(out_dir)},
-        {"item": "closed loops", "value": f"solver {SOLVER!r} where supported (fixed-model rigid "
-                                          "QP); cvxpy + Clarabel for the re-linearised rows"},
+        {"item": "closed loops", "value": f"solver {SOLVER!r} wherever it applies (fixed-model "
+                                          "rigid QP, the fixed-model re-linearisation row "
+                                          "included); cvxpy + Clarabel for the re-linearised rows"},
         {"item": "fast path vs cvxpy", "value": _crosscheck_line(crosscheck_result)},
         {"item": "elapsed (s)", "value": f"{elapsed:.1f}"},
         {"item": "failed parts", "value": ", ".join(failures) or "none"},
