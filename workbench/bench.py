@@ -913,7 +913,7 @@ def targets(df: pd.DataFrame) -> pd.DataFrame:
         ref = get("solve", case, "cvxpy+CLARABEL", "median_ms")
         add(f"speed-up vs cvxpy+Clarabel [{case}]", ref / fast_med if ref and fast_med else None,
             20.0, "x", better="higher")
-        generic = df[(df.section == "solve") & (df.case == case) & df.path.str.endswith("-direct")]
+        generic = df[(df.section == "solve") & (df.case == case) & df.path.astype(str).str.endswith("-direct")]
         if "median_ms" in generic and generic.median_ms.notna().any():
             best = generic.loc[generic.median_ms.idxmin()]
             ratio = float(best.median_ms) / fast_med if fast_med else None
