@@ -13,10 +13,17 @@ wrapper included). Sections:
 * ``certificates`` — each certificate of ``workbench.certificates`` (when present).
 * ``loop`` — the full closed loop (``workbench.simulate.simulate``) and its parts: plant step,
   controller, the rest (delay channel, logging, metrics); the vectorised plant step per run.
-* ``montecarlo`` — closed-loop runs per second with 1 and 2 worker processes.
+* ``montecarlo`` — closed-loop runs per second: 1 worker, 1000 runs on 2 local workers end to
+  end (``--quick``: fewer, projected), a Dask LocalCluster (10,000 runs with ``--full``).
+* ``reproduce`` — ``python -m workbench reproduce`` in a fresh process, empty then warm
+  certificate cache, and the bare import time.
+* ``hooks`` — optional modules of other branches (``HOOKS``, ``HOOK_STUDIES``), or why not.
+* ``tests`` — the two test tiers (``--full`` only).
 
-Results: ``<out>/bench.csv`` and ``<out>/bench.md`` (with the targets of issue 6, met or missed
-by how much); ``--format json`` prints the rows on standard output.
+Results: ``<out>/bench.csv`` (rewritten after every section) and ``<out>/bench.md`` with the
+targets of issues 6 and 15, met or missed by how much and why; ``--format json`` prints the
+rows on standard output. ``<out>`` defaults to ``results/bench``; the committed
+``benchmarks/results`` is written only with ``update_committed`` (``--update-committed``).
 """
 
 from __future__ import annotations
