@@ -45,6 +45,8 @@ import pandas as pd
 from .qp_types import MPCProblemData
 
 AGREE_TOL = 1e-5
+#: The fast path as an online controller: DAQP set up at construction, not in a timed step.
+FAST_ONLINE = {"prepare_fallback": True}
 HORIZONS = (15, 30, 45, 90, 180)
 #: Tight Clarabel tolerances for the agreement reference: at the defaults (gap 1e-8) the first
 #: input is off by up to ~1e-2 relative when bounds are active (a flat objective direction).
@@ -485,7 +487,7 @@ def replay(seq: QPSequence, make: Callable[[MPCProblemData], Any], U_ref: np.nda
 
 def _path_factories(include_scs: bool) -> list[tuple[str, Callable]]:
     fac: list[tuple[str, Callable]] = [
-        ("fast", lambda d: WorkbenchPath(d, "fast")),
+        ("fast", lambda d: WorkbenchPath(d, "fast", FAST_ONLINE)),
         ("cvxpy+CLARABEL", lambda d: WorkbenchPath(d, "CLARABEL")),
         ("cvxpy+OSQP", lambda d: WorkbenchPath(d, "OSQP")),
     ]

@@ -41,6 +41,10 @@ SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {
     "OSQP": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 200000, "polishing": True,
              "warm_start": False},
     "SCS": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 200000, "warm_start": False},
+    # FastMPC keywords. The DAQP fallback is set up when a step first needs it (in a closed
+    # loop most runs never do: ~25 ms of a 140 ms run saved); ``workbench bench`` times the
+    # online solve with {"prepare_fallback": True}, i.e. no set-up inside any timed step.
+    "fast": {"prepare_fallback": False},
 }
 #: Bound / dynamics violation (relative to 1 + |bound|) above which an "optimal" answer is rejected.
 VERIFY_TOL: dict[str, float] = {"CLARABEL": 1e-6, "OSQP": 1e-4, "SCS": 1e-4}
@@ -134,7 +138,7 @@ class NominalMPC:
             except ImportError as exc:
                 raise ValueError("NominalMPC: solver='fast' needs workbench.fastmpc.FastMPC, "
                                  "which is not available in this checkout; use 'CLARABEL'") from exc
-            self._fast = FastMPC(data)
+            self._fast = FastMPC(data, **self.solver_options)
             return
         self._build(data, terminal_set, parametric_model, initial_set)
 
