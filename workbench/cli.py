@@ -138,7 +138,8 @@ def cmd_study(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     import inspect
 
-    from .bench import run_benchmarks
+    from .bench import resolve_out, run_benchmarks
+    from .outputs import check_out_dir
     from .scenario import Scenario
 
     scenario = _scenario(args)  # parsed and validated like every other command
@@ -149,8 +150,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
         changed = sorted(k for k, v in scenario.to_dict().items() if v != Scenario().to_dict()[k])
         raise ValueError(f"--scenario/--set: the benchmarks measure the default scenario only; "
                          f"{changed} would be ignored (remove them)")
-    return int(run_benchmarks(quick=args.quick, out_dir=_out(args), fmt=args.format,
-                              **kwargs) or 0)
+    out = check_out_dir(resolve_out(args.out, args.update_committed))
+    return int(run_benchmarks(quick=args.quick, out_dir=out, fmt=args.format, full=args.full,
+                              update_committed=args.update_committed, **kwargs) or 0)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -201,8 +203,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("bench", help="benchmarks: solve times, scaling, certificates, throughput")
     _add_common(p)
-    p.add_argument("--quick", action="store_true")
-    p.add_argument("--out", type=Path, default=Path("benchmarks/results"))
+    p.add_argument("--quick", action="store_true", help="a short version of every section")
+    p.add_argument("--full", action="store_true",
+                   help="also the opt-in long cases (10,000-run Dask Monte Carlo, test-suite timings)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output directory (default results/bench; never the committed benchmarks/results)")
+    p.add_argument("--update-committed", action="store_true",
+                   help="write benchmarks/results (the committed tables) on purpose")
     p.set_defaults(func=cmd_bench)
     return parser
 

@@ -14,11 +14,21 @@ the code, the scenario and the library versions, so a rerun leaves the files byt
 What changes from run to run goes to two files that are *not* committed (``VOLATILE``, listed in
 .gitignore): ``timings.csv`` (solve times, elapsed time per part) and ``provenance.json`` (git
 commit, whether the tree was dirty, date, elapsed time).
+
+How the cases run: every closed loop that the fast path supports (``SimOptions(solver='fast')``,
+``workbench.fastmpc``: the fixed-model rigid QP) uses it, and a sample of each run's steps is
+solved again by cvxpy + Clarabel (``workbench.crosscheck``; the largest deviation is in the
+"Run" table, and one above ``crosscheck.TOLERANCE`` fails the run). The re-linearised
+prediction rows need cvxpy (their model changes each step); they and the cross-check run in a
+pool of ``WORKERS`` processes beside the rest (``WORKBENCH_REPRODUCE_WORKERS=0``: in turn). Certificates come from the on-disk cache
+(``workbench.certificates.cache``) when it holds them.
 """
 
 from __future__ import annotations
 
 import json
+import multiprocessing
+import os
 import sys
 import time
 import traceback
@@ -30,6 +40,45 @@ import pandas as pd
 from .report import render
 from .scenario import Scenario
 from .tube_policy import TUBE_POLICY, choose_tube
+#: Closed loops on the fast path (each cross-checked against cvxpy on CROSSCHECK_STEPS steps).
+SOLVER = "fast"
+CROSSCHECK_STEPS = 4
+#: Worker processes for the parts that can run beside the main sequence (0: none).
+WORKERS = 2
+
+
+def _pool(workers: int):
+    """A process pool (fork: the workers inherit the imported modules), or None."""
+    if workers <= 0:
+        return None
+    from concurrent.futures import ProcessPoolExecutor
+
+    try:
+        ctx = multiprocessing.get_context("fork")
+    except ValueError:  # no fork on this platform
+        ctx = None
+    return ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+
+
+def _relinearization_rows(scenario: Scenario, variant: tuple) -> pd.DataFrame:
+    from .cases import relinearization_table
+
+    return relinearization_table(scenario, variants=(variant,))
+
+
+def _relinearization_variants() -> tuple:
+    """``cases.RELINEARIZATION_VARIANTS`` with the fixed-model row on the fast path."""
+    from .cases import RELINEARIZATION_VARIANTS
+
+    return tuple((label, kw if kw.get("relinearize_every") else {**kw, "solver": SOLVER})
+                 for label, kw in RELINEARIZATION_VARIANTS)
+
+
+def _on_fast_path(options):
+    """The options with the fast solver wherever it supports them (fixed model, rigid tube)."""
+    if options.relinearize_every or options.tube_variant != "rigid" or options.terminal_set:
+        return options
+    return options.replace(solver=SOLVER)
 
 
 def _unavailable(what: str, exc: BaseException) -> pd.DataFrame:
@@ -149,7 +198,8 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
     part_times: dict[str, float] = {}
     t_start = time.perf_counter()
     names = ["diagnostics", "certificates", "tube certificate", "benchmark cases",
-             *(["ablation", "re-linearisation"] if ablate else []), "figures", "artifacts"]
+             *(["ablation", "re-linearisation"] if ablate else []), "figures", "fast path vs cvxpy",
+             "artifacts"]
     bar = tqdm(total=len(names), desc="reproduce", file=sys.stderr, disable=not progress,
                bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}] {postfix}")
 
@@ -182,6 +232,21 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
 
         tables["Table I: disturbance bounds and RPI extents"] = t1(scenario)
 
+    workers = int(os.environ.get("WORKBENCH_REPRODUCE_WORKERS", WORKERS))
+    if workers > 0:  # import before the pool forks, so that its workers inherit the modules
+        import importlib
+
+        for mod in ("cvxpy", f"{__package__}.cases", f"{__package__}.crosscheck", f"{__package__}.fastmpc"):
+            try:
+                importlib.import_module(mod)
+            except ImportError:
+                pass
+    pool = _pool(workers)
+    relin_futures = []
+    if pool is not None and ablate:  # independent of everything else: start first, collect last
+        relin_futures = [pool.submit(_relinearization_rows, scenario, v)
+                         for v in _relinearization_variants()]
+
     part("diagnostics", diagnostics)
     part("certificates", table1)
     chosen, E, candidates = part("tube certificate", lambda: select_tube_certificate(scenario)) \
@@ -193,10 +258,13 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
                         table3, text_claims)
     from .simulate import SimOptions
 
+    from dataclasses import replace as _replace
+
     tube_opts = SimOptions(controller="tube", **(chosen or {}))
-    cases = paper_cases(scenario, tube_opts)
+    cases = tuple(_replace(c, options=_on_fast_path(c.options)) for c in paper_cases(scenario, tube_opts))
     results = part("benchmark cases", lambda: run_cases(scenario, cases))
     timings = pd.DataFrame()
+    checked: list = list(results.values()) if results else []
     if results:
         failed = {k: r.metrics["failed_solves"] for k, r in results.items() if r.metrics["failed_solves"]}
         if failed:  # those steps ran the fallback law: uncertified, and the run is not a reproduction
@@ -216,13 +284,34 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
                 solver = "fast"
             except ImportError:
                 solver = None
+            runs: dict = {}
             tables["Ablation: what makes Tube-MPC differ from nominal MPC (same delays)"] = \
-                ablation(scenario, solver=solver, certified=chosen)
+                ablation(scenario, solver=solver, certified=chosen, runs_out=runs)
+            checked.extend(runs.values())
 
         part("ablation", _ablation)
-        part("re-linearisation", lambda: tables.__setitem__(
-            "Fixed vs re-linearised prediction (Tube-MPC, random delay)",
-            relinearization_table(scenario)))
+
+        def _relinearization():
+            if relin_futures:
+                df = pd.concat([f.result() for f in relin_futures], ignore_index=True)
+            else:
+                df = relinearization_table(scenario, variants=_relinearization_variants())
+            tables["Fixed vs re-linearised prediction (Tube-MPC, random delay)"] = df
+    crosscheck_result: dict = {}
+    from .crosscheck import crosscheck
+
+    check_future = pool.submit(crosscheck, scenario, checked, CROSSCHECK_STEPS) if pool else None
+
+    def _crosscheck():
+        from .crosscheck import TOLERANCE
+
+        crosscheck_result.update(check_future.result() if check_future else
+                                 crosscheck(scenario, checked, CROSSCHECK_STEPS))
+        if crosscheck_result["max_rel_dev"] > TOLERANCE or crosscheck_result["failed_reference"]:
+            raise RuntimeError("the fast path disagrees with cvxpy + Clarabel: "
+                               f"max relative deviation {crosscheck_result['max_rel_dev']:.2e} "
+                               f"> {TOLERANCE:g} ({crosscheck_result['worst']})")
+
     written: list[Path] = []
     if results:
         def _figures():
@@ -233,6 +322,11 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
         written = part("figures", _figures) or []
     else:
         part("figures", lambda: (_ for _ in ()).throw(RuntimeError("no case results")))
+    part("fast path vs cvxpy", _crosscheck)
+    if ablate:
+        part("re-linearisation", _relinearization)
+    if pool is not None:
+        pool.shutdown(wait=True, cancel_futures=True)
     tube_line = (f"Tube-MPC tightened by {chosen['certificate']!r} for W = "
                  f"{chosen['certificate_disturbance']!r} (proved RPI)" if chosen else
                  "Tube-MPC untightened: no proved certificate with a non-empty tightening")
@@ -241,6 +335,10 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
         {"item": "figures", "value": ", ".join(p.name for p in written) or "none"},
         {"item": "artifacts", "value": ", ".join(ARTIFACTS)},
         {"item": "out_dir", "value": str(out_dir)},
+        {"item": "closed loops", "value": f"solver {SOLVER!r} wherever it applies (fixed-model "
+                                          "rigid QP, the fixed-model re-linearisation row "
+                                          "included); cvxpy + Clarabel for the re-linearised rows"},
+        {"item": "fast path vs cvxpy", "value": _crosscheck_line(crosscheck_result)},
         {"item": "failed parts", "value": ", ".join(failures) or "none"},
     ]
     if scenario.allow_outside_state_box:
@@ -321,6 +419,12 @@ def _figure_certificates(scenario: Scenario, chosen: dict[str, Any] | None) -> l
         except (ValueError, RuntimeError):
             continue
     return out
+
+
+def _crosscheck_line(result: dict) -> str:
+    from .crosscheck import summary
+
+    return summary(result) if result else "not run"
 
 
 def _print(tables: dict[str, pd.DataFrame], fmt: str, stream, out_dir: Path | None = None) -> None:
