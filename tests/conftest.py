@@ -25,7 +25,7 @@ SLOW: dict[str, tuple[str, ...]] = {
     "test_diagnostics.py": ("test_bad_scenario_file_gives_one_line_error_naming_the_field",),
     "test_exact_certificates.py": ("test_every_proved_certificate_passes_an_independent_exact_check", "test_failed_solves_are_uncertified_never_contained", "test_reproduce_exits_non_zero_and_says_why_when_solves_fail"),
     "test_fastmpc.py": ("test_benchmark_direct_solver_paths_solve_the_identical_qp", "test_paper_qp_agrees_with_cvxpy_clarabel_along_the_lqr_run", "test_random_bounded_qps_agree_with_cvxpy_clarabel", "test_riccati_map_equals_condensed_normal_equations"),
-    "test_figures.py": ("test_paper_figures_are_written", "test_reproduce_writes_figures_and_machine_readable_tables"),
+    "test_figures.py": ("test_paper_figures_are_written", "test_reproduce_writes_figures_and_machine_readable_tables", "test_figures_are_byte_identical_when_redrawn", "test_figures_are_paper_sized_with_legible_fonts_and_no_titles"),
     "test_mpc.py": ("test_msr_tube_with_a_sets_ellipsoid_in_closed_loop", "test_parameter_updates_never_recompile", "test_relinearised_model_is_a_parameter_update", "test_solvers_agree_on_a_constrained_instance", "test_terminal_set_constraint_binds_when_it_must", "test_tube_equals_nominal_without_active_constraints_and_lqr_gain"),
     "test_notebooks.py": ("test_notebook_executes",),
     "test_sets_zonotope_membership.py": ("test_bounds_bracket_the_gauge_and_contains_agrees_with_the_lp",),
@@ -34,6 +34,13 @@ SLOW: dict[str, tuple[str, ...]] = {
     "test_sweep.py": ("test_dask_local_cluster_gives_the_same_table_as_the_local_executor", "test_killed_sweep_restarts_and_completes_with_one_row_per_configuration"),
     "test_synthesis.py": ("test_design_cache_ignores_fields_that_cannot_change_it",),
     "test_tightening.py": ("test_paper_box_lmi_tube_does_not_fit_the_actuators",),
+    "test_docs.py": ("test_api_reference_builds",),
+    "test_readme.py": ("test_readme_quick_start_is_short_scenario_free_and_runs",),
+    "test_guarantee.py": ("test_fixed_point_converges_on_the_reduced_scenario", "test_non_converged_point_is_never_certified", "test_monte_carlo_of_a_certified_set"),
+    "test_bad_inputs.py": ("test_disk_full_in_reproduce_prints_everything_and_keeps_what_was_written", "test_ctrl_c_is_one_line_exit_130_and_rerun_resumes", "test_reproduce_records_the_state_box_override", "test_two_runs_writing_the_same_out_at_once_both_succeed", "test_workers_exit_when_the_parent_is_killed"),
+    "test_switched_certificates.py": ("test_zero_exits_under_adversarial_delays_with_violations_counted",),
+    "test_residual.py": ("test_planar_rigid_body_bound_against_sampling_and_the_hand_bound", "test_enclosure_contains_the_float_map_and_a_non_isotropic_plant", "test_spacecraft_bound_is_sound_and_reports_its_looseness"),
+    "test_rate_limit.py": ("test_rate_limit_holds_on_every_nominal_increment_cvxpy_and_fast_agrees", "test_closed_loop_monitors_every_premise_of_the_switched_certificate"),
 }
 
 

@@ -354,7 +354,11 @@ def _light_reproduce(monkeypatch) -> pd.DataFrame:
     monkeypatch.setattr(report, "table1", lambda s: df)
     monkeypatch.setattr(reproduce, "select_tube_certificate", lambda s: (None, None, df))
     monkeypatch.setattr(cases, "paper_cases", lambda s, t: [])
-    fake_run = types.SimpleNamespace(metrics={"failed_solves": 0})  # stands in for a SimResult
+    from workbench.simulate import SimOptions
+
+    # stands in for a SimResult (a cvxpy run: the fast-path cross-check skips it)
+    fake_run = types.SimpleNamespace(metrics={"failed_solves": 0}, options=SimOptions())
+    monkeypatch.setenv("WORKBENCH_REPRODUCE_WORKERS", "0")  # no process pool for the fakes
     monkeypatch.setattr(cases, "run_cases", lambda s, c: {"case": fake_run})
     for fn in ("table3", "text_claims", "ablation", "relinearization_table"):
         monkeypatch.setattr(cases, fn, lambda *a, **k: df)

@@ -87,7 +87,7 @@ class BenchConfig:
 
     @property
     def mc_runs_2(self) -> int:
-        """Runs with 2 local workers: the issue's 1000, measured, except with ``quick``."""
+        """Runs with 2 local workers: the 1000 asked for, measured, except with ``quick``."""
         return 24 if self.quick else 1000
 
     @property
@@ -940,7 +940,7 @@ def targets(df: pd.DataFrame) -> pd.DataFrame:
                 add(f"same, on the steps with an active bound only [{case}]", ratio, 3.0, "x",
                     better="higher", detail=("met" if ratio >= 3 else f"missed by {3 / ratio:.2f}x")
                     + f": fast {fast_act:.3f} ms vs best direct {best_act:.3f} ms (a stricter "
-                      "reading than the issue's run medians)")
+                      "reading than run medians)")
     sc = df[(df.section == "scaling") & (df.path == "fast")]
     add("growth exponent of fast solve in N", float(sc.exponent.iloc[0])
         if "exponent" in sc and sc.exponent.notna().any() else None, 1.0, "-")
