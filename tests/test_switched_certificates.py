@@ -140,3 +140,22 @@ def test_certified_delay_study_is_registered_with_at_least_1000_runs_per_setting
                 key = (c.options["schedule"], c.options["increments"])
                 runs[key] = runs.get(key, 0) + c.options["runs"]
         assert len(runs) == 4 and min(runs.values()) >= 1000
+
+
+def test_switched_box_bound_is_rpi_for_every_mode_or_says_why_not():
+    """Box iteration under arbitrary switching: |A_σ| s* + w̄ ≤ s* for every mode, checked here."""
+    from workbench.certificates.switched import switched_box_bound
+    from workbench.sets import Zonotope
+
+    rng = np.random.default_rng(3)
+    modes = [0.3 * rng.standard_normal((3, 3)) for _ in range(3)]
+    W = Zonotope(G=0.1 * rng.standard_normal((3, 2)))
+    b = switched_box_bound(modes, W)
+    assert b.proved and b.rho_abs < 1
+    s = b.set.radius
+    wbar = np.abs(W.G).sum(axis=1)
+    for A in modes:
+        assert np.all(np.abs(A) @ s + wbar <= s * (1 + 1e-12))
+    big = [np.array([[0.0, 1.1], [0.0, 0.0]]), np.array([[0.0, 0.0], [1.1, 0.0]])]  # each nilpotent
+    b2 = switched_box_bound(big, Zonotope(G=np.eye(2)))
+    assert not b2.proved and b2.set is None and "does not converge" in b2.reason

@@ -465,6 +465,41 @@ def constant_delay_spectral(scenario, d: int, K: np.ndarray | None = None) -> fl
 PAPER_CLAIM = "d_k in [0, 3] (Ts = 2 s)"
 
 
+@dataclass(frozen=True)
+class SwitchedBox:
+    """A box RPI set under arbitrary switching, or why the box iteration cannot give one."""
+
+    set: Any
+    rho_abs: float
+    proved: bool
+    reason: str
+
+
+def switched_box_bound(modes: Sequence[np.ndarray], W) -> SwitchedBox:
+    """Polytopic outer bound under arbitrary switching: the box iteration s ← M s + w̄.
+
+    With M = max_σ |A_σ| (entrywise) and w̄ the half-widths of W's interval hull (W centred at
+    0), a box {|η| ≤ s} with M s + w̄ ≤ s is RPI for every mode (|A_σ| s ≤ M s), and the smallest
+    one is s* = (I − M)⁻¹ w̄, which exists iff ρ(M) < 1 (Perron–Frobenius). ρ(M) ≥ max_σ ρ(|A_σ|),
+    so it fails whenever a single mode's box iteration does. Each mode is then proved with the
+    exact facet test (``exact.check_rpi``).
+    """
+    from ..sets import Box
+
+    M = np.max(np.stack([np.abs(np.asarray(A, float)) for A in modes]), axis=0)
+    rho = spectral_radius(M)
+    if not rho < 1.0:
+        return SwitchedBox(None, rho, False, f"rho(max_sigma |A_sigma|) = {rho:.5f} >= 1: the box "
+                                             "iteration under switching does not converge")
+    lo, hi = W.interval_hull()
+    s_star = np.linalg.solve(np.eye(M.shape[0]) - M, 0.5 * (hi - lo))
+    E = Box.symmetric(s_star)
+    proofs = [check_rpi(E, np.asarray(A, float), W) for A in modes]
+    ok = all(p.proved for p in proofs)
+    return SwitchedBox(E, rho, ok, "proved for every mode (facet test)" if ok else
+                       "; ".join(p.reason for p in proofs if not p.proved))
+
+
 def delay_margin_table(scenario, d_range: Sequence[int] = tuple(range(0, 7))) -> list[dict[str, Any]]:
     """Largest d̄ with a proved certificate, per approach, for the design's gain (rows of dicts)."""
     rows = []
@@ -494,11 +529,26 @@ def delay_margin_table(scenario, d_range: Sequence[int] = tuple(range(0, 7))) ->
             continue
         di_note = f"d̄ = {d}: {c.status}"
         break
+    box_ok, box_note = -1, ""
+    for d in d_range:
+        if d == 0:
+            box_ok = 0
+            continue
+        modes, W = lifted_problem(scenario, d)
+        b = switched_box_bound(modes, W)
+        if b.proved:
+            box_ok = d
+            continue
+        box_note = f"d̄ = {d}: {b.reason}"
+        break
     top = d_range[-1]
     fmt = lambda v: (f">= {v} (every d̄ tested)" if v == top else str(v))
     rows.append({"approach": "lifted switched model (CQLF, every delay sequence)", "certified_delay_margin": lifted_ok,
                  "shown": fmt(lifted_ok), "guarantee": "yes, for |Δv| <= Δv_max, d_k <= d̄, no saturation",
                  "paper_claim": PAPER_CLAIM, "note": lifted_note})
+    rows.append({"approach": "polytopic box bound under switching", "certified_delay_margin": box_ok,
+                 "shown": fmt(box_ok), "guarantee": "yes where it exists (same premises as the CQLF)",
+                 "paper_claim": PAPER_CLAIM, "note": box_note})
     rows.append({"approach": "constant-delay spectral test", "certified_delay_margin": spec_ok, "shown": fmt(spec_ok),
                  "guarantee": "stability for constant delays only (no time-varying delay, no set)",
                  "paper_claim": PAPER_CLAIM, "note": spec_note})

@@ -214,6 +214,7 @@ def summarise(table: pd.DataFrame) -> pd.DataFrame:
         return pd.DataFrame()
     r = t.iloc[0]
     names = {"lifted_switched_model": "lifted switched model (CQLF, every delay sequence)",
+             "polytopic_box_bound_under_switching": "polytopic box bound under switching",
              "constant_delay_spectral_test": "constant-delay spectral test",
              "delay_induced": "delay-induced W = B·box(d̄·du_max)"}
     top = max(int(c.split("=")[1].rstrip("]")) for c in t.columns if c.startswith("status[d="))
@@ -227,6 +228,8 @@ def summarise(table: pd.DataFrame) -> pd.DataFrame:
                      "guarantee_for_running_loop": {"lifted_switched_model":
                                                     "linear plant: yes (assumptions monitored); nonlinear "
                                                     "plant: no (the linearisation residual is not in W)",
+                                                    "polytopic_box_bound_under_switching":
+                                                    "only where it exists (same premises as the CQLF)",
                                                     "constant_delay_spectral_test": "constant delays only",
                                                     "delay_induced": "no (premise broken, see Monte Carlo)"}[key],
                      "note": r[f"note[{key}]"]})
