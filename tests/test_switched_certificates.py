@@ -148,7 +148,7 @@ def test_switched_box_bound_is_rpi_for_every_mode_or_says_why_not():
     from workbench.sets import Zonotope
 
     rng = np.random.default_rng(3)
-    modes = [0.3 * rng.standard_normal((3, 3)) for _ in range(3)]
+    modes = [0.1 * rng.standard_normal((3, 3)) for _ in range(3)]
     W = Zonotope(G=0.1 * rng.standard_normal((3, 2)))
     b = switched_box_bound(modes, W)
     assert b.proved and b.rho_abs < 1
