@@ -504,43 +504,40 @@ def delay_margin_table(scenario, d_range: Sequence[int] = tuple(range(0, 7))) ->
     """Largest d̄ with a proved certificate, per approach, for the design's gain (rows of dicts)."""
     rows = []
     d_range = sorted(int(d) for d in d_range)
-    # lifted switched model: stops at the first d̄ without a proof (a margin is a prefix)
-    lifted_ok, lifted_note = -1, ""
-    for d in d_range:
+
+    def margin(test) -> tuple[int, str]:
+        """The largest d̄ of the prefix of d_range that ``test(d) -> (ok, why_not)`` passes
+        (a margin is a prefix: it stops at the first failure), and that failure's note."""
+        ok = -1
+        for d in d_range:
+            passed, why = test(d)
+            if not passed:
+                return ok, why
+            ok = d
+        return ok, ""
+
+    def lifted(d):
         c = switched_certificate(scenario, d) if d > 0 else None
-        if d == 0 or c.proved:
-            lifted_ok = d
-            continue
-        lifted_note = f"d̄ = {d}: {c.status} ({c.reason})"
-        break
-    spec_ok, spec_note = -1, ""
-    for d in d_range:
+        return d == 0 or c.proved, "" if d == 0 else f"d̄ = {d}: {c.status} ({c.reason})"
+
+    def spectral(d):
         rho = constant_delay_spectral(scenario, d)
-        if rho < 1.0:
-            spec_ok = d
-            continue
-        spec_note = f"d = {d}: ρ = {rho:.5f} >= 1"
-        break
-    di_ok, di_note = -1, ""
-    for d in d_range:
+        return rho < 1.0, f"d = {d}: ρ = {rho:.5f} >= 1"
+
+    def delay_induced(d):
         c = delay_induced_certificate(scenario, d) if d > 0 else None
-        if d == 0 or c.proved:
-            di_ok = d
-            continue
-        di_note = f"d̄ = {d}: {c.status}"
-        break
-    box_ok, box_note = -1, ""
-    for d in d_range:
+        return d == 0 or c.proved, "" if d == 0 else f"d̄ = {d}: {c.status}"
+
+    def box(d):
         if d == 0:
-            box_ok = 0
-            continue
-        modes, W = lifted_problem(scenario, d)
-        b = switched_box_bound(modes, W)
-        if b.proved:
-            box_ok = d
-            continue
-        box_note = f"d̄ = {d}: {b.reason}"
-        break
+            return True, ""
+        b = switched_box_bound(*lifted_problem(scenario, d))
+        return b.proved, f"d̄ = {d}: {b.reason}"
+
+    lifted_ok, lifted_note = margin(lifted)
+    spec_ok, spec_note = margin(spectral)
+    di_ok, di_note = margin(delay_induced)
+    box_ok, box_note = margin(box)
     top = d_range[-1]
     fmt = lambda v: (f">= {v} (every d̄ tested)" if v == top else str(v))
     rows.append({"approach": "lifted switched model (CQLF, every delay sequence)", "certified_delay_margin": lifted_ok,
