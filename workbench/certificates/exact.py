@@ -205,7 +205,6 @@ def ellipsoid_growth(E: Ellipsoid, A_cl: np.ndarray, W: ConvexSet, *, margin: fl
         return _ellipsoid_growth_bound(E, L, M, A, W, margin, condL)
     d0 = A @ c - c
     B = scipy.linalg.solve_triangular(L, (V + d0).T, lower=True)  # (n, k) columns b_w
-    # symmetric W about a centre mapped to itself: b and −b give the same maximum
     value, lam, Z = trust_region_max(H, M.T @ B, (B**2).sum(axis=0))
     # round-off: eigen-decomposition and triangular solves, amplified by cond(L)
     size = float(np.max(value)) if value.size else 0.0
