@@ -386,15 +386,16 @@ def test_bad_solve_input_and_options_raise_value_error():
 
 
 # ------------------------------------------------------------------ the benchmark's direct paths
-@pytest.mark.parametrize("cls_name", ["DirectOSQP", "DirectClarabel", "DirectDAQP"])
+@pytest.mark.parametrize("cls_name", ["DirectOSQP", "DirectClarabel", "DirectDAQP", "cvxpy+CLARABEL"])
 def test_benchmark_direct_solver_paths_solve_the_identical_qp(cls_name):
-    """The direct solver calls of ``workbench bench`` encode the same QP: same first input."""
-    from workbench import bench
+    """Every ``workbench.solvers.QPSolver`` encodes the same QP: the same first input as the fast path."""
+    from workbench import solvers
 
     d = paper_data(N=10)
     bounds = {"x_min": d.x_min, "x_max": d.x_max, "u_min": 0.05 * d.u_min, "u_max": 0.05 * d.u_max}
     fast = FastMPC(MPCProblemData(**{**d.__dict__, **bounds}))
-    path = getattr(bench, cls_name)(d)
+    path = (solvers.WorkbenchPath(d, "CLARABEL") if cls_name.startswith("cvxpy")
+            else getattr(solvers, cls_name)(d))
     path.set_bounds(**bounds)
     for x in (np.array(Scenario().x0), 0.3 * np.array(Scenario().x0)):
         ref = fast.solve(x)
