@@ -546,7 +546,6 @@ def bench_montecarlo(scenario, cfg: BenchConfig) -> pd.DataFrame:
 # ---------------------------------------------------------------------- reproduce, hooks, tests
 def _timed_subprocess(cmd: list[str], env: dict[str, str], timeout: float) -> tuple[float, int, str]:
     import subprocess
-    import sys
 
     t = time.perf_counter()
     try:
@@ -868,8 +867,6 @@ def run_benchmarks(quick: bool, out_dir: Path | str | None, fmt: str, *, full: b
     what was measured; ``bench.md`` and the targets follow at the end). Progress on stderr.
     ``sections`` restricts the run (names of SECTION_TITLES, for partial reruns).
     """
-    import sys
-
     from tqdm import tqdm
 
     from .report import FORMATS, render
