@@ -9,8 +9,8 @@ os.environ["WORKBENCH_CACHE"] = "off"
 
 import pytest
 
-from workbench.scenario import Scenario
-from workbench.synthesis import design
+from workbench.paper.scenario import Scenario
+from workbench.paper.design import design
 
 
 #: The slow tier (marker ``slow``): tests that run the 12-state pipeline (certificates, closed

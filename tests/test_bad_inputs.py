@@ -81,8 +81,6 @@ CLI_CASES = [
      2, ["foo"], 1.0, True),
     ("bench-bad-number", lambda t: ["bench", "--quick", "--set", "N=abc", "--out", str(t / "b")],
      2, ["Scenario.N", "abc"], 1.0, True),
-    ("bench-ignored-override", lambda t: ["bench", "--quick", "--set", "N=30", "--out",
-                                          str(t / "b")], 2, ["'N'", "default scenario"], 1.0, True),
     ("N-bool", lambda t: ["diagnose", "--set", "N=true"], 2, ["Scenario.N", "boolean"], 1.0, True),
     ("mass-bool", lambda t: ["diagnose", "--set", "mass=true"], 2, ["Scenario.mass", "boolean"],
      1.0, True),
@@ -216,7 +214,7 @@ def test_the_table_covers_at_least_forty_cases():
 
 def _lib_cases():
     from workbench.outputs import check_out_dir
-    from workbench.scenario import Scenario
+    from workbench.paper.scenario import Scenario
     from workbench.sets import Box
     from workbench.sweep import SweepSpec, run_sweep
 
@@ -265,7 +263,7 @@ def test_x0_outside_the_box_with_the_override_is_accepted_and_recorded(capsys):
     assert main(["scenario", "--set", X0_OUT, "--set", "allow_outside_state_box=true"]) == 0
     out, err = capsys.readouterr()
     assert "allow_outside_state_box = true" in out and "allow_outside_state_box" in err
-    from workbench.scenario import Scenario
+    from workbench.paper.scenario import Scenario
     from workbench.sweep import Config
 
     # the override field does not change the key of existing (default) configurations
@@ -275,7 +273,7 @@ def test_x0_outside_the_box_with_the_override_is_accepted_and_recorded(capsys):
 
 
 def test_size_limits_can_be_lifted_explicitly(monkeypatch):
-    from workbench.scenario import Scenario
+    from workbench.paper.scenario import Scenario
 
     monkeypatch.setenv("WORKBENCH_NO_SIZE_LIMITS", "1")
     assert Scenario(substeps=20_000).substeps == 20_000
@@ -344,25 +342,22 @@ def test_disk_full_in_a_sweep_keeps_the_finished_rows_and_resume_completes(tmp_p
 
 def _light_reproduce(monkeypatch) -> pd.DataFrame:
     """Replace the heavy parts of ``reproduce`` by a small table (the output logic stays)."""
-    import workbench.cases as cases
-    import workbench.certificates.report as report
-    import workbench.diagnostics as diagnostics
-    import workbench.reproduce as reproduce
+    import workbench.paper.reproduce as reproduce
 
     df = pd.DataFrame({"metric": ["m"], "value": [1.0]})
-    monkeypatch.setattr(diagnostics, "diagnostics_table", lambda s: df)
-    monkeypatch.setattr(report, "table1", lambda s: df)
+    monkeypatch.setattr(reproduce, "diagnostics_table", lambda s: df)
+    monkeypatch.setattr(reproduce, "t1", lambda s: df)
     monkeypatch.setattr(reproduce, "select_tube_certificate", lambda s: (None, None, df))
-    monkeypatch.setattr(cases, "paper_cases", lambda s, t: [])
-    from workbench.simulate import SimOptions
+    monkeypatch.setattr(reproduce, "paper_cases", lambda s, t: [])
+    from workbench.paper.simulate import SimOptions
 
     # stands in for a SimResult (a cvxpy run: the fast-path cross-check skips it)
     fake_run = types.SimpleNamespace(metrics={"failed_solves": 0}, options=SimOptions())
     monkeypatch.setenv("WORKBENCH_REPRODUCE_WORKERS", "0")  # no process pool for the fakes
-    monkeypatch.setattr(cases, "run_cases", lambda s, c: {"case": fake_run})
+    monkeypatch.setattr(reproduce, "run_cases", lambda s, c: {"case": fake_run})
     for fn in ("table3", "text_claims", "ablation", "relinearization_table"):
-        monkeypatch.setattr(cases, fn, lambda *a, **k: df)
-    monkeypatch.setattr(cases, "summary_table", lambda *a, **k: pd.DataFrame({"case": ["case"], "value": [1.0]}))
+        monkeypatch.setattr(reproduce, fn, lambda *a, **k: df)
+    monkeypatch.setattr(reproduce, "summary_table", lambda *a, **k: pd.DataFrame({"case": ["case"], "value": [1.0]}))
     monkeypatch.setattr(reproduce, "write_artifacts", lambda *a, **k: [])  # needs real runs
     return df
 
@@ -370,24 +365,22 @@ def _light_reproduce(monkeypatch) -> pd.DataFrame:
 def test_disk_full_in_reproduce_prints_everything_and_keeps_what_was_written(tmp_path, monkeypatch,
                                                                              capsys):
     """The write function fails for two tables and for the figures (disk full)."""
-    import workbench.figures as figures
-    import workbench.outputs as outputs
-    import workbench.reproduce as reproduce
+    import workbench.paper.reproduce as reproduce
 
     _light_reproduce(monkeypatch)
 
     def no_space(*a, **k):
         raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "fig1a.png"))
 
-    monkeypatch.setattr(figures, "write_paper_figures", no_space)
-    real = outputs.atomic_write
+    monkeypatch.setattr(reproduce, "write_paper_figures", no_space)
+    real = reproduce.atomic_write
 
     def full_for_metrics(path, writer):
         if "metrics" in Path(path).name or "claims" in Path(path).name:
             raise OSError(errno.ENOSPC, "No space left on device")
         return real(path, writer)
 
-    monkeypatch.setattr(outputs, "atomic_write", full_for_metrics)
+    monkeypatch.setattr(reproduce, "atomic_write", full_for_metrics)
     code = reproduce.reproduce(reproduce.Scenario(), tmp_path, ablate=False, progress=False)
     out, err = capsys.readouterr()
     assert code == 1
@@ -401,10 +394,10 @@ def test_disk_full_in_reproduce_prints_everything_and_keeps_what_was_written(tmp
 
 
 def test_reproduce_records_the_state_box_override(tmp_path, monkeypatch, capsys):
-    import workbench.figures as figures
+    import workbench.paper.reproduce as reproduce
 
     _light_reproduce(monkeypatch)
-    monkeypatch.setattr(figures, "write_paper_figures", lambda *a, **k: [])
+    monkeypatch.setattr(reproduce, "write_paper_figures", lambda *a, **k: [])
     assert main(["reproduce", "--set", X0_OUT, "--set", "allow_outside_state_box=true",
                  "--out", str(tmp_path)]) == 0
     run = pd.read_csv(tmp_path / "run.csv")

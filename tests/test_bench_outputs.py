@@ -15,15 +15,17 @@ def test_default_output_is_not_the_committed_directory():
         bench.resolve_out("elsewhere", True)
 
 
-def test_absent_optional_modules_are_reported_not_measured(monkeypatch):
-    monkeypatch.setattr(bench, "HOOKS", (("workbench.no_such_module", "bench_x", "x", 1.0, "s"),))
-    monkeypatch.setattr(bench, "HOOK_STUDIES", (("no-such-study", 60.0),))
+def test_a_failing_hook_is_a_row_and_its_target_is_missed(monkeypatch):
+    def broken(scenario):
+        raise RuntimeError("no such solver")
+
+    monkeypatch.setattr(bench, "HOOKS", ((broken, "x", 1.0, "s"),))
+    monkeypatch.setattr(bench, "HOOK_STUDIES", ())
     df = bench.bench_hooks(None, bench.BenchConfig(quick=True))
-    assert list(df.note) == ["not measured: module not present", "not measured: study not present"]
+    assert list(df.note) == ["error: RuntimeError: no such solver"]
     t = bench.targets(df)
-    rows = t[t.case.isin(["x", "no-such-study study --quick"])]
-    assert len(rows) == 2 and not rows.met.any()
-    assert rows.note.str.startswith("not measured").all()
+    rows = t[t.case == "x"]
+    assert len(rows) == 1 and not rows.met.any()
 
 
 def test_every_issue_15_target_is_a_row_even_when_nothing_was_measured():

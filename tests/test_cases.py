@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from workbench.cases import (PAPER_TABLE3, ablation, input_gap, paper_cases, run_cases,
-                             summary_table, table3)
-from workbench.metrics import improvement
-from workbench.scenario import Scenario
-from workbench.simulate import SimOptions
+from workbench.paper.cases import (PAPER_TABLE3, ablation, input_gap, paper_cases, run_cases,
+    summary_table, table3)
+from workbench.paper.metrics import improvement
+from workbench.paper.scenario import Scenario
+from workbench.paper.simulate import SimOptions
 
 SHORT = Scenario(sim_steps=30)
 
@@ -66,7 +66,7 @@ def test_ablation_names_what_makes_them_differ():
 
 
 def test_text_claims_are_computed_from_the_runs(results):
-    from workbench.cases import text_claims
+    from workbench.paper.cases import text_claims
 
     t = text_claims(results).set_index("claim (paper)")
     fig3 = t.loc[f"Fig. 3: roll and pitch peaks under a {SHORT.delay_constant}-step delay"]
@@ -77,7 +77,7 @@ def test_text_claims_are_computed_from_the_runs(results):
 
 
 def test_relinearisation_about_zero_input_stays_close_to_the_fixed_model():
-    from workbench.cases import relinearization_table
+    from workbench.paper.cases import relinearization_table
 
     variants = (("fixed", {}), ("every 2, u=0", {"relinearize_every": 2}),
                 ("every step, u=u_prev", {"relinearize_every": 1, "relinearize_input": "last"}))

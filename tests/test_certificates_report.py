@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from workbench.certificates.report import PAPER_SBAR, certificates_table, lyapunov_readings, table1
-from workbench.disturbances import paper_wbar
+from workbench.paper.certificates import PAPER_SBAR, certificates_table, lyapunov_readings, table1
+from workbench.paper.disturbances import paper_wbar
 from workbench.report import render
 
 

@@ -12,8 +12,9 @@ Findings stated as tests (paper box W, upper ends of the printed ranges, angles 
 import numpy as np
 import pytest
 
-from workbench.certificates import CERTIFICATE_NAMES, compute_certificate
-from workbench.disturbances import disturbance_set
+from workbench.certificates import CERTIFICATE_NAMES
+from workbench.paper.certificates import compute_certificate
+from workbench.paper.disturbances import disturbance_set
 
 
 @pytest.fixture(scope="module")

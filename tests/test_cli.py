@@ -5,7 +5,7 @@ import tomllib
 import pytest
 
 from workbench.cli import _parse_set, main
-from workbench.scenario import Scenario
+from workbench.paper.scenario import Scenario
 
 
 def test_scenario_command_prints_a_template_that_round_trips(tmp_path, capsys):
@@ -16,7 +16,7 @@ def test_scenario_command_prints_a_template_that_round_trips(tmp_path, capsys):
     s = Scenario.from_toml(path)
     assert s == Scenario(N=30, r_off=(0.0, 0.0, 0.02))
     assert "unstated in the paper" in text  # undocumented paper parameters are flagged
-    assert tomllib.loads(text)["N"] == 30
+    assert tomllib.loads(text)["mpc"]["N"] == 30  # written in the nested layout
 
 
 def test_set_values_are_toml_literals():
@@ -91,3 +91,14 @@ def test_study_json_is_one_document_and_csv_one_table(tmp_path, capsys):
     cap = capsys.readouterr()
     assert pd.read_csv(__import__("io").StringIO(cap.out)).columns.tolist() == ["a", "b"]
     assert (tmp_path / "exits_per_set.csv").is_file() and "exits_per_set.csv" in cap.err
+
+
+def test_bench_measures_the_scenario_of_set(monkeypatch, tmp_path):
+    """``workbench bench`` honours --set like every other command: the scenario reaches the runner."""
+    import workbench.cli as cli
+
+    seen = {}
+    monkeypatch.setattr(cli, "run_benchmarks", lambda **kw: seen.update(kw) or 0)
+    assert cli.main(["bench", "--quick", "--set", "N=30", "--set", "delay.max=2",
+                     "--out", str(tmp_path / "b")]) == 0
+    assert seen["scenario"].N == 30 and seen["scenario"].delay_max == 2

@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from workbench.delay import (ActuatorChannel, MeasurementChannel, applied_indices,
-                             delay_schedule)
+from workbench.delay.channel import (ActuatorChannel, MeasurementChannel, applied_indices,
+    delay_schedule)
 
 
 def _run_actuator(delays):

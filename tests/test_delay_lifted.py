@@ -5,10 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from workbench.delay import ActuatorChannel, applied_indices, delay_schedule
-from workbench.delay_lifted import (admissible, admissible_successors, applied_ages, error_state,
-                                    lifted_error_modes, lifted_open_loop, simulate_lifted,
-                                    tube_run_through_channel)
+from workbench.delay.channel import ActuatorChannel, applied_indices, delay_schedule
+from workbench.delay.lifted import (admissible, admissible_successors, applied_ages, error_state,
+    lifted_error_modes, lifted_open_loop, simulate_lifted, tube_run_through_channel)
 
 
 def _system(rng, n=4, m=2):

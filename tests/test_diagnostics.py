@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from workbench.cli import main
-from workbench.diagnostics import diagnostics_table
+from workbench.paper.diagnostics import diagnostics_table
 
 REQUIRED = [
     "||A_pp||", "||A_pv||", "||A_ThTh||", "||A_Thw||", "max|A_pTh|", "max|A_vw|", "||B_v||",
@@ -54,8 +54,8 @@ def test_bad_scenario_file_gives_one_line_error_naming_the_field(tmp_path):
 
 def test_notes_are_computed_from_the_data_not_typed():
     """'reproduces' follows the numbers: doubling the mass halves ‖B_v‖ and the note says so."""
-    from workbench.diagnostics import diagnostics_table
-    from workbench.scenario import Scenario
+    from workbench.paper.diagnostics import diagnostics_table
+    from workbench.paper.scenario import Scenario
 
     base = diagnostics_table(Scenario()).set_index("quantity")
     heavy = diagnostics_table(Scenario(mass=1000.0)).set_index("quantity")

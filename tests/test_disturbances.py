@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from workbench.disturbances import DISTURBANCE_MODELS, disturbance_set, paper_wbar
-from workbench.plant import Plant
+from workbench.paper.disturbances import DISTURBANCE_MODELS, disturbance_set, paper_wbar
+from workbench.paper.plant import Plant
 from workbench.sets import Box, Ellipsoid, Zonotope
 
 

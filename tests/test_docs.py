@@ -66,14 +66,14 @@ def test_api_reference_builds(tmp_path):
     spec.loader.exec_module(mod)
     index = mod.build(tmp_path)
     assert index.is_file()
-    page = (tmp_path / "workbench" / "figures.html").read_text(encoding="utf-8")
+    page = (tmp_path / "workbench" / "paper" / "figures.html").read_text(encoding="utf-8")
     assert "write_paper_figures" in page
 
 
 def test_every_metric_has_a_documented_unit():
-    from workbench.metrics import METRIC_UNITS
-    from workbench.scenario import Scenario
-    from workbench.simulate import SimOptions, simulate
+    from workbench.paper.metrics import METRIC_UNITS
+    from workbench.paper.scenario import Scenario
+    from workbench.paper.simulate import SimOptions, simulate
 
     r = simulate(Scenario(sim_steps=3), SimOptions())
     assert set(r.metrics) == set(METRIC_UNITS)

@@ -13,11 +13,12 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from workbench.certificates import (CERTIFICATE_NAMES, certify, check_rpi, compute_certificate, mrpi_outer,
-                                    mrpi_proof, smallest_inflation)
+from workbench.certificates import (CERTIFICATE_NAMES, certify, check_rpi, mrpi_outer, mrpi_proof,
+    smallest_inflation)
+from workbench.paper.certificates import compute_certificate
 from workbench.certificates.exact import polytope_vertices, trust_region_max
 from workbench.certificates.export import export_certificate, load_certificate
-from workbench.disturbances import DISTURBANCE_MODELS, disturbance_set
+from workbench.paper.disturbances import DISTURBANCE_MODELS, disturbance_set
 from workbench.sets import Box, Ellipsoid, Zonotope
 
 RAKOVIC_A = np.array([[1.0, 1.0], [0.0, 1.0]]) + np.array([[1.0], [1.0]]) @ (-np.array([[1.17, 1.03]]))
@@ -277,7 +278,7 @@ def _fail_every_seventh_solve(monkeypatch):
     """Make the tube's QP report a failure on steps k ≡ 3 (mod 7): the fallback law runs there."""
     import dataclasses
 
-    from workbench import mpc
+    from workbench.control import mpc
 
     orig = mpc._PlanFollower._solve
 
@@ -293,7 +294,7 @@ def _fail_every_seventh_solve(monkeypatch):
 
 
 def test_failed_solves_are_uncertified_never_contained(monkeypatch, scenario):
-    from workbench.simulate import simulate
+    from workbench.paper.simulate import simulate
 
     _fail_every_seventh_solve(monkeypatch)
     sc = scenario.replace(sim_steps=40)
@@ -311,7 +312,7 @@ def test_failed_solves_are_uncertified_never_contained(monkeypatch, scenario):
 def test_reproduce_exits_non_zero_and_says_why_when_solves_fail(monkeypatch, tmp_path, scenario):
     import io
 
-    from workbench.reproduce import reproduce
+    from workbench.paper.reproduce import reproduce
 
     _fail_every_seventh_solve(monkeypatch)
     out = io.StringIO()

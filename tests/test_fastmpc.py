@@ -1,7 +1,7 @@
 """The fast online MPC path against independent solutions of the same QP.
 
 References: a cvxpy + Clarabel build of the QP at tight tolerances (written here, independent
-of ``workbench.fastmpc``), the sparse KKT system of the equality-constrained problem solved by
+of ``workbench.control.fastmpc``), the sparse KKT system of the equality-constrained problem solved by
 scipy, closed forms on a scalar system, and the DARE (with P = P_∞ the Riccati gains are
 constant and equal to the LQR K).
 """
@@ -16,10 +16,11 @@ import pytest
 import scipy.linalg
 from hypothesis import given, settings, strategies as st
 
-from workbench.fastmpc import FastMPC, condensed_matrices, riccati_policy
-from workbench.qp_types import MPCProblemData
-from workbench.scenario import Scenario
-from workbench.synthesis import design, dlqr
+from workbench.control.fastmpc import FastMPC, condensed_matrices, riccati_policy
+from workbench.control.qp import MPCProblemData
+from workbench.paper.scenario import Scenario
+from workbench.paper.design import design
+from workbench.synthesis.lqr import dlqr
 
 #: Clarabel's default gap tolerance (1e-8) leaves first-input errors up to ~1e-2 relative when
 #: bounds are active (the objective is flat to 1e-8 in weakly constrained directions).
@@ -388,8 +389,8 @@ def test_bad_solve_input_and_options_raise_value_error():
 # ------------------------------------------------------------------ the benchmark's direct paths
 @pytest.mark.parametrize("cls_name", ["DirectOSQP", "DirectClarabel", "DirectDAQP", "cvxpy+CLARABEL"])
 def test_benchmark_direct_solver_paths_solve_the_identical_qp(cls_name):
-    """Every ``workbench.solvers.QPSolver`` encodes the same QP: the same first input as the fast path."""
-    from workbench import solvers
+    """Every ``workbench.control.solvers.QPSolver`` encodes the same QP: the same first input as the fast path."""
+    from workbench.control import solvers
 
     d = paper_data(N=10)
     bounds = {"x_min": d.x_min, "x_max": d.x_max, "u_min": 0.05 * d.u_min, "u_max": 0.05 * d.u_max}

@@ -7,9 +7,9 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from workbench.cases import run_cases  # noqa: E402
-from workbench.figures import fig1b, position_bound, write_paper_figures  # noqa: E402
-from workbench.scenario import Scenario  # noqa: E402
+from workbench.paper.cases import run_cases  # noqa: E402
+from workbench.paper.figures import fig1b, position_bound, write_paper_figures  # noqa: E402
+from workbench.paper.scenario import Scenario  # noqa: E402
 from workbench.sets import Box  # noqa: E402
 
 
@@ -41,7 +41,8 @@ def test_paper_figures_are_written(tmp_path):
 def test_figures_are_paper_sized_with_legible_fonts_and_no_titles(tmp_path):
     from PIL import Image
 
-    from workbench.figures import DOUBLE, DPI, MIN_FONT_PT, SINGLE, fig1a, fig2, fig3, fig_inputs
+    from workbench.paper.figures import (DOUBLE, DPI, MIN_FONT_PT, SINGLE, fig1a, fig2, fig3,
+        fig_inputs)
 
     results = run_cases(Scenario(sim_steps=8))
     figs = [fig1a(results["tube_random"]), fig1b(results["tube_random"]), fig2(results["baseline"]),
@@ -54,7 +55,7 @@ def test_figures_are_paper_sized_with_legible_fonts_and_no_titles(tmp_path):
         for ax in fig.axes:  # every axis names its unit
             assert "(" in ax.get_ylabel() and ")" in ax.get_ylabel()
             assert "rad" not in ax.get_ylabel()
-    from workbench.figures import save
+    from workbench.paper.figures import save
 
     paths = save(figs[1], tmp_path, "f")
     with Image.open(paths[0]) as im:
@@ -64,7 +65,7 @@ def test_figures_are_paper_sized_with_legible_fonts_and_no_titles(tmp_path):
 
 
 def test_figures_are_byte_identical_when_redrawn(tmp_path):
-    from workbench.figures import save
+    from workbench.paper.figures import save
 
     results = run_cases(Scenario(sim_steps=8))
     a = save(fig1b(results["tube_random"]), tmp_path / "a", "f")
@@ -75,7 +76,7 @@ def test_figures_are_byte_identical_when_redrawn(tmp_path):
 def test_certificate_projection_figure_draws_every_set():
     from types import SimpleNamespace
 
-    from workbench.figures import fig_certificates
+    from workbench.paper.figures import fig_certificates
     from workbench.sets import Ellipsoid
 
     sets = [SimpleNamespace(name="a", set=Box.symmetric(np.full(12, 0.5)), verified=True),
@@ -91,7 +92,7 @@ def test_certificate_projection_figure_draws_every_set():
 def test_reproduce_writes_figures_and_machine_readable_tables(tmp_path, capsys):
     import json
 
-    from workbench.reproduce import reproduce
+    from workbench.paper.reproduce import reproduce
 
     code = reproduce(Scenario(sim_steps=6), out_dir=tmp_path, fmt="json", progress=False)
     doc = json.loads(capsys.readouterr().out)
@@ -112,7 +113,7 @@ def test_reproduce_reruns_are_byte_identical_and_timings_stay_out(tmp_path, caps
 
     import pandas as pd
 
-    from workbench.reproduce import ARTIFACTS, TIMING_COLUMNS, VOLATILE, reproduce
+    from workbench.paper.reproduce import ARTIFACTS, TIMING_COLUMNS, VOLATILE, reproduce
 
     def run():
         reproduce(Scenario(sim_steps=6), out_dir=tmp_path, fmt="csv", ablate=False, progress=False)

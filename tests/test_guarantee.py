@@ -19,11 +19,11 @@ import numpy as np
 import pytest
 
 from workbench.certificates.codesign import block_disturbance, codesign_product, exact_check_product
-from workbench.disturbances import disturbance_set
-from workbench.guarantee import NominalRegion, export, fixed_point, monte_carlo
-from workbench.scenario import Scenario
+from workbench.paper.disturbances import disturbance_set
+from workbench.paper.guarantee import NominalRegion, export, fixed_point, monte_carlo
+from workbench.paper.scenario import Scenario
 from workbench.sets import Ellipsoid
-from workbench.synthesis import design
+from workbench.paper.design import design
 
 from test_codesign import independent_growth
 

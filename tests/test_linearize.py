@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from workbench.linearize import controllability_rank, linearize, nominal_model
-from workbench.plant import Plant
+from workbench.synthesis.model import controllability_rank
+from workbench.paper.linearize import linearize, nominal_model
+from workbench.paper.plant import Plant
 
 
 def skew(w):

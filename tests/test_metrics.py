@@ -4,9 +4,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from workbench.metrics import compute_metrics, entry_time, improvement
-from workbench.scenario import Scenario
-from workbench.state import INPUT_NAMES, STATE_NAMES
+from workbench.paper.metrics import compute_metrics, entry_time, improvement
+from workbench.paper.scenario import Scenario
+from workbench.paper.state import INPUT_NAMES, STATE_NAMES
 
 
 def _frame(X, U, contained=None, status="optimal"):

@@ -4,10 +4,10 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from workbench.mpc import (NominalMPC, TubeController, ancillary_gain, build_controller,
-                           lqr_terminal_set, problem_data, relinearizer)
-from workbench.scenario import Scenario
-from workbench.synthesis import design
+from workbench.control.mpc import NominalMPC, TubeController, ancillary_gain, lqr_terminal_set
+from workbench.paper.controllers import build_controller, problem_data, relinearizer
+from workbench.paper.scenario import Scenario
+from workbench.paper.design import design
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +68,7 @@ def test_solvers_agree_on_a_constrained_instance(paper):
 
 
 def test_fast_path_matches_reference(paper):
-    pytest.importorskip("workbench.fastmpc")
+    pytest.importorskip("workbench.control.fastmpc")
     s, _, data = paper
     x = np.array(s.x0)
     fast, ref = NominalMPC(data, solver="fast").solve(x), NominalMPC(data).solve(x)

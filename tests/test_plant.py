@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from workbench.plant import Plant, euler_rate_matrix, rotation_matrix
+from workbench.paper.plant import Plant, euler_rate_matrix, rotation_matrix
 
 angles = st.tuples(st.floats(-3.1, 3.1), st.floats(-1.4, 1.4), st.floats(-3.1, 3.1))
 J_ASYM = np.array([[120.0, 3.0, -2.0], [3.0, 90.0, 1.5], [-2.0, 1.5, 70.0]])

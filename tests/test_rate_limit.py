@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from workbench.fastmpc import FastMPC
-from workbench.mpc import build_controller, problem_data
-from workbench.simulate import simulate
-from workbench.synthesis import design
+from workbench.control.fastmpc import FastMPC
+from workbench.paper.controllers import build_controller, problem_data
+from workbench.paper.simulate import simulate
+from workbench.paper.design import design
 
 
 def _linear_tube_loop(scenario, solver: str, steps: int = 30):

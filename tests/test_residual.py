@@ -17,9 +17,10 @@ import math
 import numpy as np
 import pytest
 
-from workbench.linearize import linearize
-from workbench.plant import Plant
-from workbench.residual import I, proved_residual_bound, rk4_enclosure, residual, sampled_residual
+from workbench.paper.linearize import linearize
+from workbench.paper.plant import Plant
+from workbench.paper.residual import (I, proved_residual_bound, rk4_enclosure, residual,
+    sampled_residual)
 
 
 def _planar():
@@ -72,8 +73,8 @@ def test_enclosure_contains_the_float_map_and_a_non_isotropic_plant():
 
 
 def test_spacecraft_bound_is_sound_and_reports_its_looseness():
-    from workbench.linearize import nominal_model
-    from workbench.scenario import Scenario
+    from workbench.paper.linearize import nominal_model
+    from workbench.paper.scenario import Scenario
 
     s = Scenario()
     plant, model = Plant.from_scenario(s), nominal_model(s)

@@ -1,11 +1,12 @@
 """Scenario: paper defaults, validation messages that name the field, TOML round trip."""
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
-from workbench.scenario import PAPER_X0, Scenario
+from workbench.paper.scenario import PAPER_X0, Scenario
 
 
 def test_defaults_are_the_papers_stated_values(scenario):
@@ -68,3 +69,54 @@ def test_scenario_is_hashable_and_immutable(scenario):
     assert hash(scenario) == hash(Scenario())
     with pytest.raises(AttributeError):
         scenario.N = 3  # type: ignore[misc]
+
+
+def test_the_six_parts_are_frozen_typed_and_carry_every_field():
+    from workbench.paper.scenario import FLAT, PARTS
+
+    s = Scenario()
+    assert [f.name for f in dataclasses.fields(s)] == list(PARTS)
+    for flat, (part, field) in FLAT.items():
+        assert isinstance(getattr(s, part), PARTS[part])
+        assert getattr(s, flat) == getattr(getattr(s, part), field)
+    assert sum(len(dataclasses.fields(cls)) for cls in PARTS.values()) == len(FLAT)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.plant.mass = 1.0
+
+
+def test_a_scenario_file_of_the_flat_layout_still_loads(tmp_path):
+    """Files written before the nested layout: one ``key = value`` per flat name (``FLAT``)."""
+    old = tmp_path / "old.toml"
+    old.write_text("mass = 600.0\nN = 30\ndelay_max = 4\ndelay_schedule = \"constant\"\n"
+                   "disturbance_model = \"delay-induced\"\nseed = 3\n")
+    s = Scenario.from_toml(old)
+    assert (s.plant.mass, s.mpc.N, s.delay.max, s.delay.schedule, s.disturbance.model, s.simulation.seed) == \
+        (600.0, 30, 4, "constant", "delay-induced", 3)
+    new = tmp_path / "new.toml"
+    s.to_toml(new)
+    assert "[plant]" in new.read_text() and Scenario.from_toml(new) == s
+    with pytest.raises(ValueError, match=r"plant.no_such"):
+        Scenario.from_dict({"plant": {"no_such": 1}})
+
+
+def test_part_names_flat_names_and_whole_parts_are_one_replace():
+    from workbench.paper.scenario import DelayConfig
+
+    s = Scenario()
+    a = s.replace(delay_max=4)
+    assert a == s.replace(**{"delay.max": 4}) == s.replace(delay=DelayConfig(max=4))
+    assert a.delay == DelayConfig(max=4) and a.plant is s.plant  # untouched parts are shared
+    with pytest.raises(ValueError, match="delay_constant"):
+        DelayConfig(max=1, constant=2)
+
+
+def test_caches_key_on_the_part_that_determines_them():
+    from workbench.paper.design import design, design_key
+    from workbench.paper.linearize import model_key, nominal_model
+
+    s = Scenario()
+    other = s.replace(seed=7, delay_max=4, x_max=tuple(2 * v for v in s.x_max), sim_steps=3)
+    assert model_key(other) == model_key(s) and design_key(other) == design_key(s)
+    assert nominal_model(other) is nominal_model(s) and design(other) is design(s)
+    assert model_key(s.replace(mass=600.0)) != model_key(s)
+    assert design_key(s.replace(alpha_Q=2.0)) != design_key(s) and model_key(s.replace(alpha_Q=2.0)) == model_key(s)

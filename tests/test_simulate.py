@@ -4,10 +4,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from workbench.scenario import Scenario
+from workbench.paper.scenario import Scenario
 from workbench.sets import Box, Ellipsoid, Zonotope
-from workbench.simulate import SimOptions, sample_set, simulate
-from workbench.state import INPUT_NAMES, STATE_NAMES
+from workbench.paper.simulate import SimOptions, sample_set, simulate
+from workbench.paper.state import INPUT_NAMES, STATE_NAMES
 
 SHORT = 25  # steps: enough for the transient, keeps each run well under a second
 
@@ -90,7 +90,7 @@ def test_forced_infeasibility_is_survived_recorded_and_reported():
 
 def test_shifted_plan_fallback_after_a_later_failure():
     # a position box that the plan leaves only later: first solves succeed, then tighten to fail
-    from workbench.mpc import build_controller
+    from workbench.paper.controllers import build_controller
 
     s = Scenario()
     ctrl = build_controller(s, kind="nominal")
@@ -128,7 +128,7 @@ def test_bad_options_are_clear_errors():
 
 def test_lockstep_runs_equal_single_runs():
     """simulate_many batches only the plant step; every run equals its own simulate()."""
-    from workbench.simulate import simulate_many
+    from workbench.paper.simulate import simulate_many
 
     s = Scenario()
     opts = [SimOptions(delay_schedule="random", steps=12),
@@ -142,7 +142,7 @@ def test_lockstep_runs_equal_single_runs():
 
 
 def test_tightened_bounds_closed_form_for_a_box():
-    from workbench.simulate import tightened_bounds
+    from workbench.paper.simulate import tightened_bounds
 
     s = Scenario()
     r = np.linspace(0.01, 0.12, 12)

@@ -87,9 +87,9 @@ def test_unknown_study_names_the_choices():
 # ----------------------------------------------------------------- tightening and sizes
 
 def test_support_function_tightening_matches_the_ellipsoid_closed_form():
-    from workbench.scenario import Scenario
+    from workbench.paper.scenario import Scenario
     from workbench.studies.certs import position_radius, tightening
-    from workbench.synthesis import design
+    from workbench.paper.design import design
 
     s = Scenario()
     K = np.asarray(design(s).K)
@@ -151,7 +151,7 @@ def test_untightened_tube_equals_nominal_mpc_and_zero_delay_schedules_agree(tmp_
 
 
 def test_the_tube_is_tightened_by_the_verified_certificate_leaving_most_input_authority():
-    from workbench.scenario import Scenario
+    from workbench.paper.scenario import Scenario
     from workbench.studies import delay_bound
     from workbench.studies.certs import TUBE_CANDIDATES, certificate, tightening, tube_tightening
 
@@ -221,7 +221,7 @@ def test_a_sweep_toml_runs_through_run_study(tmp_path, capsys):
 
 
 def test_a_base_scenario_applies_to_a_study_except_what_the_study_sets(capsys):
-    from workbench.scenario import Scenario
+    from workbench.paper.scenario import Scenario
     from workbench.studies import delay_bound
     from workbench.studies.base import scenario_overrides, study_spec
 

@@ -15,7 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import workbench
-from workbench.scenario import Scenario
+from workbench.paper.scenario import Scenario
 from workbench.sweep import (
     Config, SweepSpec, finished_keys, load_table, metric_columns, run_config, run_sweep,
 )

@@ -9,7 +9,7 @@ import scipy.optimize
 
 from workbench.certificates.switched import (jsr_lower_bound, switched_rpi_ellipsoid,
                                              zonotope_vertices)
-from workbench.delay_lifted import lifted_error_modes
+from workbench.delay.lifted import lifted_error_modes
 from workbench.sets import Zonotope
 
 
@@ -98,8 +98,8 @@ def test_jsr_lower_bound_is_exact_on_commuting_modes_and_blocks_the_sdp():
 
 
 def test_spacecraft_d1_certificate_export_record():
-    from workbench.certificates.switched import switched_certificates_json
-    from workbench.scenario import Scenario
+    from workbench.paper.delay_certificates import switched_certificates_json
+    from workbench.paper.scenario import Scenario
 
     (rec,) = switched_certificates_json(Scenario(), d_values=(1,))
     assert rec["status"] == "proved" and rec["lifted_dimension"] == 18
@@ -114,7 +114,7 @@ def test_spacecraft_d1_certificate_export_record():
 
 
 def test_zero_exits_under_adversarial_delays_with_violations_counted():
-    from workbench.scenario import Scenario
+    from workbench.paper.scenario import Scenario
     from workbench.studies.certified_delay import lifted_monte_carlo
 
     s = Scenario()

@@ -4,10 +4,9 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from workbench.synthesis import (
-    controllability_gramian, design, dlqr, gramian_scaling, is_schur, is_stabilizable,
-    spectral_radius, state_weight,
-)
+from workbench.synthesis.lqr import (controllability_gramian, dlqr, gramian_scaling, is_schur,
+    is_stabilizable, spectral_radius, state_weight)
+from workbench.paper.design import design
 
 
 def test_finite_gramian_closed_form_scalar():

@@ -5,9 +5,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from workbench.certificates import compute_certificate
+from workbench.paper.certificates import compute_certificate
 from workbench.sets import Box, Ellipsoid, Zonotope
-from workbench.tightening import TighteningError, tighten
+from workbench.control.tightening import TighteningError
+from workbench.paper.design import tighten
 
 
 def test_box_error_set_tightens_by_its_radius_and_by_abs_K(scenario, paper_design):

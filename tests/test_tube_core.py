@@ -4,8 +4,10 @@ import numpy as np
 import pytest
 
 from workbench.sets import Box
-from workbench.tightening import tighten, tighten_boxes
-from workbench.tube import LinearPlant, closed_loop, design_tube, tube_mpc
+from workbench.paper.design import tighten
+from workbench.control.tightening import tighten_boxes
+from workbench.simulation.closed_loop import LinearPlant, closed_loop
+from workbench.control.tube import design_tube, tube_mpc
 
 A = np.array([[1.0, 1.0], [0.0, 1.0]])
 B = np.array([[0.5], [1.0]])
@@ -64,9 +66,9 @@ def test_scenario_tightening_is_the_array_tightening(scenario, paper_design):
 
 def test_reproduce_studies_and_bench_share_one_tube_design(scenario):
     """The main job, the studies and the benchmark obtain the same TubeDesign for the same policy."""
-    from workbench.reproduce import select_tube_certificate
+    from workbench.paper.reproduce import select_tube_certificate
     from workbench.studies.certs import tube_tightening
-    from workbench.tube_policy import TUBE_POLICY, choose_tube
+    from workbench.paper.tube_policy import TUBE_POLICY, choose_tube
 
     choice = choose_tube(scenario, TUBE_POLICY)
     assert choice.design is not None and choice.design.verdict == "proved"

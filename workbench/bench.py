@@ -11,13 +11,13 @@ wrapper included). Sections:
 * ``scaling`` — the same replay for N ∈ {15, 30, 45, 90, 180} with the N = 45 weights; the
   exponent p of median ∝ N^p is a least-squares fit in log–log.
 * ``certificates`` — each certificate of ``workbench.certificates`` (when present).
-* ``loop`` — the full closed loop (``workbench.simulate.simulate``) and its parts: plant step,
+* ``loop`` — the full closed loop (``workbench.paper.simulate.simulate``) and its parts: plant step,
   controller, the rest (delay channel, logging, metrics); the vectorised plant step per run.
 * ``montecarlo`` — closed-loop runs per second: 1 worker, 1000 runs on 2 local workers end to
   end (``--quick``: fewer, projected), a Dask LocalCluster (10,000 runs with ``--full``).
 * ``reproduce`` — ``python -m workbench reproduce`` in a fresh process, empty then warm
   certificate cache, and the bare import time.
-* ``hooks`` — optional modules of other branches (``HOOKS``, ``HOOK_STUDIES``), or why not.
+* ``hooks`` — the benchmarks kept beside the code they time (``HOOKS``) and timed studies.
 * ``tests`` — the two test tiers (``--full`` only).
 
 Results: ``<out>/bench.csv`` (rewritten after every section) and ``<out>/bench.md`` with the
@@ -29,9 +29,12 @@ rows on standard output. ``<out>`` defaults to ``results/bench``; the committed
 from __future__ import annotations
 
 import gc
+import importlib.util
 import math
 import os
+import subprocess
 import sys
+import tempfile
 import time
 import warnings
 from concurrent.futures import ProcessPoolExecutor
@@ -42,10 +45,34 @@ from typing import Any, Callable, Iterator
 
 import numpy as np
 import pandas as pd
+from tqdm import tqdm
 
-from .qp_types import MPCProblemData
-from .solvers import (DIRECT_PATHS, DirectClarabel, DirectDAQP, DirectOSQP, DirectPIQP,  # noqa: F401
-                      DirectProxQP, WorkbenchPath)
+from .certificates import CERTIFICATE_NAMES, certify
+from .control import mpc
+from .control.qp import MPCProblemData
+from .control.solvers import (
+    DIRECT_PATHS,
+    DirectClarabel,
+    DirectDAQP,
+    DirectOSQP,
+    DirectPIQP,
+    DirectProxQP,
+    WorkbenchPath,
+)
+from .paper import plant
+from .paper.controllers import problem_data
+from .paper.delay_certificates import bench_switched_lmi
+from .paper.design import design
+from .paper.disturbances import disturbance_set
+from .paper.guarantee import bench_pareto_point
+from .paper.plant import Plant
+from .paper.scenario import Scenario
+from .paper.simulate import SimOptions, simulate, simulate_many, tube_setup
+from .paper.state import STATE_NAMES
+from .paper.tube_policy import TUBE_POLICY, choose_tube
+from .report import FORMATS, render
+from .sets import base as sets_base
+from .sets.zonotope import Zonotope
 
 AGREE_TOL = 1e-5
 #: The fast path as an online controller: DAQP set up at construction, not in a timed step.
@@ -117,7 +144,7 @@ def _quiet() -> Iterator[None]:
         yield
 
 
-# ---------------------------------------------------------------------- solver paths: workbench.solvers
+# ---------------------------------------------------------------------- solver paths: workbench.control.solvers
 
 
 # ---------------------------------------------------------------------- QP sequences
@@ -134,19 +161,17 @@ class QPSequence:
     """Steps whose QP had an active bound (from the fast path's status in the recording run)."""
 
 
-#: The ablation's active input box of ``workbench.cases`` (QP box |F| ≤ 5 N, |τ| ≤ 0.12 N·m).
+#: The ablation's active input box of ``workbench.paper.cases`` (QP box |F| ≤ 5 N, |τ| ≤ 0.12 N·m).
 ACTIVE_BOX_MARGINS = (15.0, 15.0, 15.0, 4.88, 4.88, 4.88)
 def tube_choice(scenario):
     """The tube of the certified Tube-MPC case: the one reproduce and the studies use
-    (``workbench.tube_policy.choose_tube`` with the shared policy)."""
-    from .tube_policy import TUBE_POLICY, choose_tube
+    (``workbench.paper.tube_policy.choose_tube`` with the shared policy)."""
 
     return choose_tube(scenario, TUBE_POLICY)
 
 
 def _tube_options(scenario) -> tuple[Any, str]:
     """SimOptions of the certified Tube-MPC run, and where its tightening came from."""
-    from .simulate import SimOptions, tube_setup
 
     choice = tube_choice(scenario)
     if choice.design is not None:
@@ -160,20 +185,16 @@ def _tube_options(scenario) -> tuple[Any, str]:
 
 def _tube_cases(scenario) -> list[tuple[str, Any, str]]:
     """(case, options, note): the certified tube, and the tube on the active input box."""
-    from .simulate import SimOptions
 
     opts, note = _tube_options(scenario)
     box = SimOptions(controller="tube", solver="fast", u_tighten=ACTIVE_BOX_MARGINS)
     return [("tube", opts, f"rigid tube; {note}"),
             ("tube-active-box", box, "rigid tube; QP input box |F| <= 5 N, |tau| <= 0.12 N m "
-                                     "(workbench.cases ablation)")]
+                                     "(workbench.paper.cases ablation)")]
 
 
 def closed_loop_sequences(scenario, steps: int | None) -> list[QPSequence]:
     """Run nominal and Tube-MPC closed loops (fast path) and record the QPs they solved."""
-    from .mpc import problem_data
-    from .simulate import SimOptions, simulate, tube_setup
-    from .state import STATE_NAMES
 
     out = []
     data = problem_data(scenario)
@@ -316,13 +337,6 @@ def bench_certificates(scenario, cfg: BenchConfig | None = None) -> pd.DataFrame
     certificate's own ``compute_time``, e.g. the LMI SDPs with their multiplier search) and
     ``verify_ms`` the independent verification that follows.
     """
-    try:
-        from .certificates import CERTIFICATE_NAMES, certify
-        from .disturbances import disturbance_set
-        from .synthesis import design
-    except ImportError as exc:
-        return pd.DataFrame([{"section": "certificates", "path": "-",
-                              "note": f"skipped: certificates package not available ({exc})"}])
     A_cl = np.array(design(scenario).A_cl)
     models = [scenario.disturbance_model]
     if not (cfg and cfg.quick):
@@ -362,9 +376,6 @@ def bench_certificates(scenario, cfg: BenchConfig | None = None) -> pd.DataFrame
 def _instrumented() -> Iterator[dict[str, float]]:
     """Accumulate wall-clock time of Plant.step, the controllers' command() and the per-step
     tube-containment check (``ConvexSet.contains``, logged by the simulator)."""
-    from . import mpc, plant
-    from .sets import base as sets_base
-    from .sets.zonotope import Zonotope
 
     acc = {"plant": 0.0, "controller": 0.0, "containment": 0.0}
     originals = [(plant.Plant, "step"), (mpc.NominalController, "command"),
@@ -394,9 +405,6 @@ def _instrumented() -> Iterator[dict[str, float]]:
 
 
 def bench_loop(scenario, cfg: BenchConfig) -> pd.DataFrame:
-    from .plant import Plant
-    from .simulate import SimOptions, simulate
-
     cases = [("nominal", SimOptions(controller="nominal"), "nominal MPC")] + _tube_cases(scenario)
     tube_opts = cases[1][1]
     rows = []
@@ -421,20 +429,15 @@ def bench_loop(scenario, cfg: BenchConfig) -> pd.DataFrame:
                          "controller_ms": p["controller"] * 1e3,
                          "containment_ms": p["containment"] * 1e3, "rest_ms": rest * 1e3,
                          "note": f"full {scenario.sim_steps}-step simulate(); {note}"})
-    try:
-        from .simulate import simulate_many
-    except ImportError:
-        simulate_many = None
-    if simulate_many is not None:
-        runs = 4 if cfg.quick else 8
-        with _quiet():
-            t = time.perf_counter()
-            simulate_many(scenario, [tube_opts.replace(solver="fast")] * runs)
-            wall = time.perf_counter() - t
-        rows.append({"section": "loop", "case": f"tube, {runs} runs in lockstep", "path": "simulate_many",
-                     "n": runs, "median_ms": wall / runs * 1e3,
-                     "note": "time per run; one batched plant step per sample for all runs "
-                             "(one scenario, so one seed)"})
+    runs = 4 if cfg.quick else 8
+    with _quiet():
+        t = time.perf_counter()
+        simulate_many(scenario, [tube_opts.replace(solver="fast")] * runs)
+        wall = time.perf_counter() - t
+    rows.append({"section": "loop", "case": f"tube, {runs} runs in lockstep", "path": "simulate_many",
+                 "n": runs, "median_ms": wall / runs * 1e3,
+                 "note": "time per run; one batched plant step per sample for all runs "
+                         "(one scenario, so one seed)"})
     plant = Plant.from_scenario(scenario)
     x0, u = np.array(scenario.x0), np.ones(6)
     for M in (1, 100, 1000):
@@ -453,7 +456,6 @@ def bench_loop(scenario, cfg: BenchConfig) -> pd.DataFrame:
 
 def _one_run(args: tuple) -> float:
     scenario, opts, seed = args
-    from .simulate import simulate
 
     with _quiet():
         t = time.perf_counter()
@@ -482,7 +484,7 @@ def _mc_pool(scenario, opts, runs: int, workers: int) -> tuple[float, float]:
 
 def _mc_dask(scenario, opts, runs: int, workers: int) -> tuple[float, float]:
     """The same on a Dask ``LocalCluster`` (processes, one thread each); raises ImportError."""
-    from dask.distributed import Client, LocalCluster
+    from dask.distributed import Client, LocalCluster  # optional dependency (extra 'distributed')
 
     t0 = time.perf_counter()
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
@@ -545,8 +547,6 @@ def bench_montecarlo(scenario, cfg: BenchConfig) -> pd.DataFrame:
 
 # ---------------------------------------------------------------------- reproduce, hooks, tests
 def _timed_subprocess(cmd: list[str], env: dict[str, str], timeout: float) -> tuple[float, int, str]:
-    import subprocess
-
     t = time.perf_counter()
     try:
         p = subprocess.run([sys.executable, *cmd], env=env, capture_output=True, text=True,
@@ -564,7 +564,6 @@ def bench_reproduce(scenario, cfg: BenchConfig) -> pd.DataFrame:
     every certificate and the second finds them on disk; both are new interpreters (imports
     included). Also the bare import time of the heavy dependencies, as a floor.
     """
-    import tempfile
 
     rows = []
     env = {**os.environ, "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS", "1"),
@@ -572,70 +571,63 @@ def bench_reproduce(scenario, cfg: BenchConfig) -> pd.DataFrame:
     with tempfile.TemporaryDirectory(prefix="workbench-bench-") as tmp:
         env["WORKBENCH_CACHE"] = str(Path(tmp) / "cache")
         wall, rc, _ = _timed_subprocess(["-c", "import cvxpy, scipy.optimize, pandas, matplotlib.pyplot, "
-                                               "clarabel, daqp, workbench.simulate"], env, 300)
+                                               "clarabel, daqp, workbench.paper.simulate"], env, 300)
         rows.append({"section": "reproduce", "case": "imports (fresh process)", "path": "python -c import",
                      "n": 1, "median_ms": wall * 1e3,
-                     "note": "cvxpy, scipy.optimize, pandas, matplotlib.pyplot, clarabel, daqp, workbench.simulate"})
+                     "note": "cvxpy, scipy.optimize, pandas, matplotlib.pyplot, clarabel, daqp, workbench.paper.simulate"})
         for label in ("empty certificate cache", "warm certificate cache"):
             wall, rc, tail = _timed_subprocess(["-m", "workbench", "reproduce", "--out", str(Path(tmp) / "out"),
-                                                "--format", "csv"], env, 1800)
+                                                "--format", "csv", *_scenario_args(scenario, tmp)], env, 1800)
             rows.append({"section": "reproduce", "case": f"workbench reproduce, fresh process, {label}",
                          "path": "python -m workbench reproduce", "n": 1, "median_ms": wall * 1e3,
                          "exit_code": rc, "note": "" if rc == 0 else f"exit {rc}: {tail}"})
     return pd.DataFrame(rows)
 
 
-#: Optional benchmarks other modules provide: (module, function, case, target, unit). Each
-#: function returns a row {case, value, target, unit, met}; absent modules are reported.
+#: Benchmarks that live beside the code they time: (function, case, target, unit). Each takes the
+#: scenario and returns a row {case, value, target, unit, met}.
 HOOKS = (
-    ("workbench.certificates.switched", "bench_switched_lmi", "switched-delay LMI, dbar = 3", 5.0, "s"),
-    ("workbench.guarantee", "bench_pareto_point", "one Pareto point of the tube co-design", 2.0, "s"),
+    (bench_switched_lmi, "switched-delay LMI, dbar = 3", 5.0, "s"),
+    (bench_pareto_point, "one Pareto point of the tube co-design", 2.0, "s"),
 )
-#: A study timed end to end in a fresh process (``workbench study NAME --quick``) if registered.
+#: Studies timed end to end in a fresh process (``workbench study NAME --quick``).
 HOOK_STUDIES = (("certified-delay", 60.0),)
 
 
 def bench_hooks(scenario, cfg: BenchConfig) -> pd.DataFrame:
-    """Rows from the optional modules' own bench functions (``HOOKS``), or why there are none."""
-    import importlib
-
+    """Rows from the bench functions kept beside their code (``HOOKS``) and the timed studies."""
     rows = []
-    for module, fn, case, target, unit in HOOKS:
-        row = {"section": "hooks", "case": case, "path": f"{module}.{fn}", "target": target, "unit": unit}
-        try:
-            mod = importlib.import_module(module)
-        except ImportError:
-            rows.append({**row, "note": "not measured: module not present"})
-            continue
-        f = getattr(mod, fn, None)
-        if f is None:
-            rows.append({**row, "note": f"not measured: {module} has no {fn}()"})
-            continue
+    for fn, case, target, unit in HOOKS:
+        row = {"section": "hooks", "case": case, "path": f"{fn.__module__}.{fn.__name__}",
+               "target": target, "unit": unit}
         try:
             with _quiet():
-                got = dict(f())
+                got = dict(fn(scenario))
             rows.append({**row, **{k: got[k] for k in ("case", "value", "target", "unit", "met") if k in got},
                          "note": str(got.get("note", ""))})
         except Exception as exc:  # noqa: BLE001 - a failing hook is a row
             rows.append({**row, "note": f"error: {type(exc).__name__}: {exc}"[:160]})
-    from .studies import MODULES
 
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS", "1"),
+           "MPLBACKEND": "Agg"}
     for name, target in HOOK_STUDIES:
         row = {"section": "hooks", "case": f"{name} study --quick", "path": f"workbench study {name} --quick",
                "target": target, "unit": "s"}
-        if name not in MODULES:
-            rows.append({**row, "note": "not measured: study not present"})
-            continue
-        import tempfile
-
-        env = {**os.environ, "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS", "1"),
-               "MPLBACKEND": "Agg"}
         with tempfile.TemporaryDirectory(prefix="workbench-bench-") as tmp:
             wall, rc, tail = _timed_subprocess(["-m", "workbench", "study", name, "--quick", "--out", tmp,
-                                                "--format", "csv"], env, 1800)
+                                                "--format", "csv", *_scenario_args(scenario, tmp)], env, 1800)
         rows.append({**row, "value": wall, "met": rc == 0 and wall <= target,
                      "note": "fresh process, end to end" + ("" if rc == 0 else f"; exit {rc}: {tail}")})
     return pd.DataFrame(rows)
+
+
+def _scenario_args(scenario, tmp: str) -> list[str]:
+    """``--scenario FILE`` for a subprocess when the bench runs a scenario other than the default."""
+    if scenario == Scenario():
+        return []
+    path = Path(tmp) / "bench-scenario.toml"
+    scenario.to_toml(path)
+    return ["--scenario", str(path)]
 
 
 def bench_tests(scenario, cfg: BenchConfig) -> pd.DataFrame:
@@ -656,11 +648,8 @@ def bench_tests(scenario, cfg: BenchConfig) -> pd.DataFrame:
 
 
 def _xdist_args() -> list[str]:
-    try:
-        import xdist  # noqa: F401
-    except ImportError:
-        return []
-    return ["-n", "2"]
+    """``-n 2`` when pytest-xdist (an optional test dependency) is installed."""
+    return ["-n", "2"] if importlib.util.find_spec("xdist") is not None else []
 
 
 # ---------------------------------------------------------------------- targets and output
@@ -816,7 +805,7 @@ SECTION_TITLES = {"targets": "Performance targets", "solve": "Per-step solve tim
                   "scaling": "Horizon scaling", "certificates": "Certificates",
                   "loop": "Closed loop and its parts", "montecarlo": "Monte Carlo throughput",
                   "reproduce": "workbench reproduce in a fresh process",
-                  "hooks": "Optional modules (other branches)", "tests": "Test suite"}
+                  "hooks": "Benchmarks kept beside their code", "tests": "Test suite"}
 
 #: The committed results (``benchmarks/results``): written only with ``update_committed``.
 COMMITTED = Path(__file__).resolve().parents[1] / "benchmarks" / "results"
@@ -859,24 +848,20 @@ def _header(quick: bool, full: bool, scenario, elapsed: float) -> list[str]:
 
 def run_benchmarks(quick: bool, out_dir: Path | str | None, fmt: str, *, full: bool = False,
                    update_committed: bool = False, progress: bool = True,
-                   sections: tuple[str, ...] | None = None) -> int:
+                   sections: tuple[str, ...] | None = None, scenario: Scenario | None = None) -> int:
     """Run every section, write ``bench.csv`` and ``bench.md`` to the output directory, print ``fmt``.
 
     ``out_dir`` None means ``results/bench``; the committed ``benchmarks/results`` only with
     ``update_committed``. ``bench.csv`` is rewritten after every section (a failure later keeps
     what was measured; ``bench.md`` and the targets follow at the end). Progress on stderr.
-    ``sections`` restricts the run (names of SECTION_TITLES, for partial reruns).
+    ``sections`` restricts the run (names of SECTION_TITLES, for partial reruns); ``scenario``
+    (default: the paper's) is the one every section measures, as ``--scenario``/``--set`` give it.
     """
-    from tqdm import tqdm
-
-    from .report import FORMATS, render
-    from .scenario import Scenario
-
     if fmt not in FORMATS:
         raise ValueError(f"run_benchmarks: fmt must be one of {list(FORMATS)}, got {fmt!r}")
     out_dir = resolve_out(out_dir, update_committed)
     cfg = BenchConfig(quick=bool(quick), full=bool(full))
-    scenario = Scenario()
+    scenario = Scenario() if scenario is None else scenario
     t_start = time.perf_counter()
     out_dir.mkdir(parents=True, exist_ok=True)
     seqs: list[QPSequence] = []

@@ -1,6 +1,6 @@
 """Command-line interface: ``workbench <command> [--format table|csv|json] [--wide]``.
 
-Commands import their module lazily so that ``workbench diagnose`` stays fast. ``table`` output
+``table`` output
 fits 100 columns (long notes as numbered footnotes below the table; ``--wide`` for one unwrapped
 line per row); ``json`` is exactly one JSON document; ``csv`` exactly one CSV table.
 """
@@ -9,14 +9,29 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tomllib
 from pathlib import Path
 
+import pandas as pd
+from tqdm import tqdm
+
+from . import __version__, report
+from .bench import resolve_out, run_benchmarks
+from .certificates import CERTIFICATE_NAMES
+from .outputs import Interrupted, OutputError, RunStopped, check_out_dir
+from .paper.certificates import certificates_table, table1
+from .paper.delay_certificates import export_switched
+from .paper.design import design
+from .paper.diagnostics import diagnostics_table
+from .paper.disturbances import DISTURBANCE_MODELS
+from .paper.reproduce import reproduce
+from .paper.scenario import Scenario
 from .report import FORMATS, render
+from .studies import get_study, run_study
 
 
 def _parse_set(items: list[str] | None) -> dict:
     """``KEY=VALUE`` pairs, VALUE read as a TOML literal (``N=30``, ``r_off=[0, 0, 0.02]``)."""
-    import tomllib
 
     out = {}
     for item in items or []:
@@ -32,7 +47,6 @@ def _parse_set(items: list[str] | None) -> dict:
 
 def _scenario(args: argparse.Namespace):
     """The scenario: defaults, then the ``--scenario`` TOML file, then ``--set`` overrides."""
-    from .scenario import Scenario
 
     path = getattr(args, "scenario", None)
     if path is not None and not Path(path).is_file():
@@ -48,7 +62,6 @@ def _scenario(args: argparse.Namespace):
 
 def _out(args: argparse.Namespace) -> Path:
     """``--out``, checked writable before any computing (a one-line error otherwise)."""
-    from .outputs import check_out_dir
 
     return check_out_dir(args.out)
 
@@ -70,21 +83,15 @@ def cmd_scenario(args: argparse.Namespace) -> int:
 
 
 def cmd_diagnose(args: argparse.Namespace) -> int:
-    from .diagnostics import diagnostics_table
-
     print(render(diagnostics_table(_scenario(args)), args.format))
     return 0
 
 
 def cmd_certificates(args: argparse.Namespace) -> int:
-    from .certificates.report import table1
-
     scenario = _scenario(args)
     df = table1(scenario) if args.table1 else _certificates_with_progress(scenario, export_dir=args.export)
     print(render(df, args.format))
     if args.export is not None and not args.table1:  # and the switched-delay certificates
-        from .certificates.switched import export_switched
-
         for path in export_switched(scenario, args.export):
             print(f"# exported {path}", file=sys.stderr)
     return 0
@@ -93,13 +100,7 @@ def cmd_certificates(args: argparse.Namespace) -> int:
 def _certificates_with_progress(scenario, progress: bool = True, export_dir=None):
     """``certificates_table`` one (disturbance model, certificate) pair at a time, with a bar;
     ``export_dir``: also write each certificate as JSON there."""
-    import pandas as pd
-    from tqdm import tqdm
 
-    from .certificates import CERTIFICATE_NAMES
-    from .certificates.report import certificates_table
-    from .disturbances import DISTURBANCE_MODELS
-    from .synthesis import design
 
     d = design(scenario)
     pairs = [(m, c) for m in DISTURBANCE_MODELS for c in CERTIFICATE_NAMES]
@@ -116,15 +117,11 @@ def _certificates_with_progress(scenario, progress: bool = True, export_dir=None
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from .reproduce import reproduce
-
     scenario = _scenario(args)
     return int(reproduce(scenario, out_dir=_out(args), fmt=args.format) or 0)
 
 
 def cmd_study(args: argparse.Namespace) -> int:
-    from .studies import get_study, run_study
-
     base = _scenario(args) if (args.scenario or args.set) else None
     if not args.name.endswith(".toml"):
         get_study(args.name)  # an unknown name fails before anything is written
@@ -136,23 +133,10 @@ def cmd_study(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    import inspect
-
-    from .bench import resolve_out, run_benchmarks
-    from .outputs import check_out_dir
-    from .scenario import Scenario
-
     scenario = _scenario(args)  # parsed and validated like every other command
-    kwargs = {}
-    if "scenario" in inspect.signature(run_benchmarks).parameters:
-        kwargs["scenario"] = scenario
-    elif scenario != Scenario():
-        changed = sorted(k for k, v in scenario.to_dict().items() if v != Scenario().to_dict()[k])
-        raise ValueError(f"--scenario/--set: the benchmarks measure the default scenario only; "
-                         f"{changed} would be ignored (remove them)")
     out = check_out_dir(resolve_out(args.out, args.update_committed))
     return int(run_benchmarks(quick=args.quick, out_dir=out, fmt=args.format, full=args.full,
-                              update_committed=args.update_committed, **kwargs) or 0)
+                              update_committed=args.update_committed, scenario=scenario) or 0)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -163,8 +147,6 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import __version__
-
     parser = _Parser(prog="workbench", description=__doc__,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
@@ -217,8 +199,6 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    from . import report
-    from .outputs import Interrupted, OutputError, RunStopped
 
     report.TABLE_WIDTH = None if getattr(args, "wide", False) else 100
     try:

@@ -24,6 +24,7 @@ a row, so two runs with the same seeds give identical rows.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import ctypes
 import hashlib
 import importlib
 import json
@@ -42,10 +43,18 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
+from tqdm.auto import tqdm
 
 from . import __version__
-from .outputs import Interrupted, OutputError, RunStopped, atomic_write, atomic_write_text
-from .scenario import KEY_STABLE_DEFAULTS, Scenario, read_toml
+from .outputs import (
+    Interrupted,
+    OutputError,
+    RunStopped,
+    atomic_write,
+    atomic_write_text,
+)
+from .paper.scenario import FLAT as SCENARIO_FLAT
+from .paper.scenario import KEY_STABLE_DEFAULTS, Scenario, read_toml
 
 Job = Callable[[Scenario, Mapping[str, Any]], Mapping[str, Any]]
 
@@ -53,21 +62,19 @@ Job = Callable[[Scenario, Mapping[str, Any]], Mapping[str, Any]]
 RESERVED = ("key", "sweep", "label", "job", "seed", "status", "error", "code_version", "git_commit")
 SCENARIO_PREFIX = "scenario."
 OPTION_PREFIX = "option."
-_SCENARIO_FIELDS = frozenset(f.name for f in fields(Scenario))
+_SCENARIO_FIELDS = frozenset(SCENARIO_FLAT)
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 _JOB_RE = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
 
-#: Jobs a sweep may name without ``allow_import`` besides the registered studies' own jobs
-#: (``registered_jobs``; ``register_job`` adds one). Anything else is an arbitrary import,
-#: refused unless asked for explicitly.
+#: Jobs a sweep may name without ``allow_import``: every study of ``workbench.studies`` registers
+#: its job on import (``register_job``), so the runner never imports the studies above it.
+#: Anything else is an arbitrary import, refused unless asked for explicitly.
 REGISTERED_JOBS: set[str] = set()
 
 
 def registered_jobs() -> set[str]:
-    """``workbench.studies.<module>:job`` for every study of the registry, plus ``REGISTERED_JOBS``."""
-    from .studies import MODULES  # local: the studies package imports this module
-
-    return REGISTERED_JOBS | {f"workbench.studies.{m}:job" for m in MODULES.values()}
+    """The jobs ``register_job`` accepted (the studies' own, once ``workbench.studies`` is imported)."""
+    return set(REGISTERED_JOBS)
 
 
 def register_job(job: str | Callable) -> str:
@@ -491,8 +498,6 @@ def _worker_init(parent_pid: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if sys.platform.startswith("linux") and os.getppid() == parent_pid:
         try:
-            import ctypes
-
             ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG = 1
         except (OSError, AttributeError):  # pragma: no cover
             pass
@@ -520,7 +525,7 @@ def _kill_pool(ex: cf.ProcessPoolExecutor) -> None:
 def _make_executor(workers: int, scheduler: Any) -> tuple[cf.Executor | None, Callable[[], None]]:
     if scheduler is not None:
         try:
-            from distributed import Client
+            from distributed import Client  # optional dependency (extra 'distributed')
         except ImportError:  # pragma: no cover
             raise ValueError("scheduler: the Dask 'distributed' package is not installed "
                              "(pip install 'dask[distributed]')") from None
@@ -588,7 +593,6 @@ def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out_dir: str | P
     todo = [c for c, k in zip(configs, keys) if k not in done]
     version = code_version()
 
-    from tqdm.auto import tqdm
 
     def kept() -> str:
         n = len(set(keys) & set(_valid_parts(parts)))

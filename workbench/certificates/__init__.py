@@ -1,7 +1,7 @@
 """RPI certificates for the error dynamics e⁺ = A_cl e + w, w ∈ W, each with an exact verdict.
 
 ``compute_certificate(name, scenario, disturbance=None, design=None)`` builds one of
-CERTIFICATE_NAMES for a named disturbance model (``workbench.disturbances``) or a given set;
+CERTIFICATE_NAMES for a named disturbance model (``workbench.paper.disturbances``) or a given set;
 ``certify(name, A_cl, W)`` does the same for plain arrays. Every set is then proved, refuted or
 left undecided by an exact check (``exact``; the mRPI theorem for ``mrpi-eps``), an LMI
 ellipsoid that falls short by round-off is repaired by the smallest inflation that passes, and a
@@ -16,13 +16,11 @@ from typing import Any
 
 import numpy as np
 
-from ..disturbances import DisturbanceModel, disturbance_set
-from ..scenario import Scenario
 from ..sets import ConvexSet, Ellipsoid, Zonotope
-from ..synthesis import spectral_radius
+from ..synthesis.lqr import spectral_radius
 from .base import Certificate, Verification
-from .exact import PROOF_MARGIN, Proof, check_rpi, smallest_inflation
 from .box_iteration import box_iteration
+from .exact import PROOF_MARGIN, Proof, check_rpi, smallest_inflation
 from .lmi import lmi_certificate, rpi_ellipsoid_lmi
 from .lyapunov import lyapunov_ellipsoid, lyapunov_matrix
 from .mrpi import mrpi_certificate, mrpi_outer, mrpi_proof, truncated_sum
@@ -115,25 +113,7 @@ def certify(name: str, A_cl, W: ConvexSet, *, disturbance: str = "", verify: boo
     return cert
 
 
-def compute_certificate(name: str, scenario: Scenario, disturbance: str | DisturbanceModel | ConvexSet | None = None,
-                        design=None, *, verify: bool = True, verify_options: dict | None = None,
-                        **options: Any) -> Certificate:
-    """Certificate ``name`` for the scenario's A_cl and a disturbance model (name, model or set)."""
-    if name not in CERTIFICATE_NAMES:
-        raise ValueError(f"certificate {name!r} is not one of {list(CERTIFICATE_NAMES)}")
-    if design is None:
-        from ..synthesis import design as _design
-
-        design = _design(scenario)
-    if isinstance(disturbance, ConvexSet):
-        W, label = disturbance, "custom"
-    else:
-        model = disturbance if isinstance(disturbance, DisturbanceModel) else disturbance_set(disturbance, scenario, design)
-        W, label = model.set, model.name
-    return certify(name, design.A_cl, W, disturbance=label, verify=verify, verify_options=verify_options, **options)
-
-
-__all__ = ["CERTIFICATE_NAMES", "Certificate", "PROOF_MARGIN", "Proof", "Verification", "box_iteration",
-           "build", "certify", "check_rpi", "compute_certificate", "lmi_certificate", "lyapunov_ellipsoid",
-           "lyapunov_matrix", "mrpi_certificate", "mrpi_outer", "mrpi_proof", "prove", "rpi_ellipsoid_lmi",
-           "smallest_inflation", "truncated_sum", "tube_radius", "verify_rpi"]
+__all__ = ["box_iteration", "build", "Certificate", "CERTIFICATE_NAMES", "certify", "check_rpi",
+           "lmi_certificate", "lyapunov_ellipsoid", "lyapunov_matrix", "mrpi_certificate",
+           "mrpi_outer", "mrpi_proof", "Proof", "PROOF_MARGIN", "prove", "rpi_ellipsoid_lmi",
+           "smallest_inflation", "truncated_sum", "tube_radius", "Verification", "verify_rpi"]

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 
 from ..sets import Box, ConvexSet, Ellipsoid, Zonotope
 from .exact import Proof
@@ -124,7 +125,6 @@ def error_scale(A_cl: np.ndarray, wbar: np.ndarray) -> np.ndarray:
     Used only to scale programs and to size stated lifts; never as a bound. Zero entries (a
     coordinate no disturbance reaches) are replaced by the smallest positive one.
     """
-    import scipy.linalg
 
     S = scipy.linalg.solve_discrete_lyapunov(A_cl, np.diag(np.asarray(wbar, float) ** 2))
     sig = np.sqrt(np.clip(np.diag(S), 0.0, None))

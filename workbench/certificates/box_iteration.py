@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from ..sets import Box, ConvexSet
-from ..synthesis import spectral_radius
+from ..synthesis.lqr import spectral_radius
 from .base import Certificate, fixed_point_shift
 
 

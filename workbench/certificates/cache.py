@@ -27,6 +27,9 @@ from typing import Any
 
 import numpy as np
 
+from . import certify
+from .base import Certificate
+
 ENV = "WORKBENCH_CACHE"
 _OFF = {"off", "0", "none", "false", "no", ""}
 #: Bumped when the entry format changes.
@@ -104,7 +107,6 @@ def cached_certify(name: str, A_cl: Any, W: Any, *, disturbance: str = "", **opt
 
     ``params['cache']`` of the result says 'hit' or 'miss' (or 'off').
     """
-    from . import certify
 
     where = cache_dir()
     if where is None:
@@ -113,7 +115,6 @@ def cached_certify(name: str, A_cl: Any, W: Any, *, disturbance: str = "", **opt
         return cert
     path = where / f"{name}-{cache_key(name, A_cl, W, disturbance, options)}.pkl"
     cert = load(path)
-    from .base import Certificate
 
     if isinstance(cert, Certificate):
         cert.params["cache"] = "hit"

@@ -38,9 +38,10 @@ import cvxpy as cp
 import numpy as np
 
 from ..sets import Box, ConvexSet, Ellipsoid, Zonotope
-from ..synthesis import spectral_radius
+from ..synthesis.lqr import is_stabilizable, spectral_radius
 from .base import centred_generators, error_scale
 from .exact import check_rpi
+from .lmi import _golden
 
 #: Largest number of generators for which the exact check enumerates the 2^m vertices of W.
 MAX_EXACT_GENERATORS = 16
@@ -175,7 +176,6 @@ def codesign(A: np.ndarray, B: np.ndarray, W: ConvexSet, f: float | None, u_max:
     ``K_fixed``: keep K (Y = K X; the LQR marker), then λ ∈ (ρ(A − BK)², 1). ``K_ref`` (default
     ``K_fixed``, else LQR-free scaling by the open-loop size) sets the coordinate scaling only.
     """
-    from ..synthesis import is_stabilizable
 
     t0 = time.perf_counter()
     A, B = np.asarray(A, float), np.asarray(B, float)
@@ -219,7 +219,6 @@ def codesign(A: np.ndarray, B: np.ndarray, W: ConvexSet, f: float | None, u_max:
                            f"(f = {f}, lambda grid {np.round(lams, 4).tolist()})")
     a = lams[k - 1] if k > 0 else 0.5 * lams[0]
     b = lams[k + 1] if k < len(lams) - 1 else 0.5 * (1 + lams[-1])
-    from .lmi import _golden
 
     _golden(fval, a, b, refine)
     Xs = 0.5 * (best["X"] + best["X"].T)

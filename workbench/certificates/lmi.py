@@ -21,14 +21,13 @@ import math
 import time
 import warnings
 from dataclasses import dataclass
-
-import cvxpy as cp
 from typing import Any
 
+import cvxpy as cp
 import numpy as np
 
 from ..sets import ConvexSet, Ellipsoid, Zonotope
-from ..synthesis import spectral_radius
+from ..synthesis.lqr import spectral_radius
 from .base import Certificate, centred_generators, error_scale, fixed_point_shift
 
 OBJECTIVES = ("trace", "logdet")

@@ -14,7 +14,7 @@ import numpy as np
 import scipy.linalg
 
 from ..sets import ConvexSet, Ellipsoid
-from ..synthesis import spectral_radius
+from ..synthesis.lqr import spectral_radius
 from .base import Certificate, fixed_point_shift
 
 FORMS = ("paper", "covariance")

@@ -22,7 +22,7 @@ import mpmath
 import numpy as np
 
 from ..sets import Box, ConvexSet, Ellipsoid, MinkowskiSum, Zonotope
-from ..synthesis import spectral_radius
+from ..synthesis.lqr import spectral_radius
 from .base import Certificate, centred_generators, error_scale, fixed_point_shift
 from .exact import Proof
 

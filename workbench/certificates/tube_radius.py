@@ -12,13 +12,10 @@ import time
 
 import numpy as np
 
-from .. import paper_values
 from ..sets import Box, ConvexSet
-from ..synthesis import spectral_radius
+from ..synthesis.lqr import spectral_radius
 from .base import Certificate
 from .mrpi import mrpi_outer, truncated_sum
-
-PAPER_TUBE_RADIUS = paper_values.TUBE_RADIUS
 
 
 def power_norm_sums(A_cl: np.ndarray, tol: float = 1e-12, k_max: int = 100000) -> tuple[float, float]:
@@ -50,7 +47,6 @@ def tube_radius(A_cl: np.ndarray, W: ConvexSet, *, eps: float = 1e-3, disturbanc
     upper = float(np.max(F.support(np.vstack([I, -I]))))
     lower = float(np.max(Fs.support(np.vstack([I, -I]))))
     params = {"rho": rho, "w_inf": w_inf, "heuristic_radius": heuristic,
-              "paper_radius": PAPER_TUBE_RADIUS, "implied_w_inf": PAPER_TUBE_RADIUS * (1.0 - rho),
               "transient_factor": peak, "sum_norm_bound": total * w_inf,
               "mrpi_lower": lower, "mrpi_upper": upper, "mrpi_eps": eps, "mrpi_s": rep["s"]}
     E = Box.symmetric(np.full(A.shape[0], heuristic))

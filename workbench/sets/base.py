@@ -105,6 +105,10 @@ class ConvexSet(ABC):
         """log of the n-dimensional volume; −inf for a set without interior, nan if not available."""
         return math.nan
 
+    def as_zonotope(self) -> "ConvexSet | None":
+        """The same set as a ``Zonotope`` where that form is exact (boxes, zonotopes), else None."""
+        return None
+
     def linear_map(self, M: np.ndarray) -> "ConvexSet":
         """{M x : x ∈ S}, kept implicit unless a subclass has a closed form."""
         return LinearImage(self, M)

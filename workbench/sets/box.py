@@ -10,6 +10,7 @@ import math
 import numpy as np
 
 from .base import ConvexSet
+from .zonotope import Zonotope
 
 
 class Box(ConvexSet):
@@ -100,17 +101,16 @@ class Box(ConvexSet):
         signs = np.array(np.meshgrid(*[[-1.0, 1.0]] * self.dim, indexing="ij")).reshape(self.dim, -1).T
         return self.center + signs * self.radius
 
-    def linear_map(self, M):
-        from .zonotope import Zonotope
+    def as_zonotope(self) -> Zonotope:
+        return Zonotope.from_box(self)
 
+    def linear_map(self, M):
         return Zonotope.from_box(self).linear_map(M)
 
     def minkowski_sum(self, other):
         self._check_dim(other)
         if isinstance(other, Box):
             return Box(lo=self.lo + other.lo, hi=self.hi + other.hi)
-        from .zonotope import Zonotope
-
         if isinstance(other, Zonotope):
             return Zonotope.from_box(self).minkowski_sum(other)
         return super().minkowski_sum(other)

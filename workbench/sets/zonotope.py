@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from itertools import combinations
+from typing import TYPE_CHECKING
 
 import cvxpy as cp
 import numpy as np
@@ -15,7 +16,9 @@ import scipy.linalg
 import scipy.optimize
 
 from .base import ConvexSet
-from .box import Box
+
+if TYPE_CHECKING:  # for the annotation only: box.py imports this module
+    from .box import Box
 
 
 class Zonotope(ConvexSet):
@@ -37,6 +40,9 @@ class Zonotope(ConvexSet):
     @classmethod
     def from_box(cls, box: Box) -> "Zonotope":
         return cls(c=box.center, G=np.diag(box.radius))
+
+    def as_zonotope(self) -> "Zonotope":
+        return self
 
     def __repr__(self) -> str:
         return f"Zonotope(dim={self.dim}, generators={self.n_generators})"
@@ -164,10 +170,9 @@ class Zonotope(ConvexSet):
 
     def minkowski_sum(self, other):
         self._check_dim(other)
-        if isinstance(other, Box):
-            other = Zonotope.from_box(other)
-        if isinstance(other, Zonotope):
-            return Zonotope(c=self.center + other.center, G=np.hstack([self.G, other.G]))
+        z = other.as_zonotope()
+        if z is not None:
+            return Zonotope(c=self.center + z.center, G=np.hstack([self.G, z.G]))
         return super().minkowski_sum(other)
 
     def scaled(self, factor):

@@ -14,10 +14,22 @@ name runs that sweep and prints its table.
 from __future__ import annotations
 
 import importlib
+import json
 import sys
 from pathlib import Path
-from .base import (Study, StudyResult, execute, load_or_run, scenario_overrides, stored,
-                   study_spec, sweep_name)
+
+from ..report import render
+from ..sweep import register_job, run_sweep
+from .base import (
+    Study,
+    StudyResult,
+    execute,
+    load_or_run,
+    scenario_overrides,
+    stored,
+    study_spec,
+    sweep_name,
+)
 
 #: Study name → module (imported lazily: each pulls in the parts of the workbench it needs).
 MODULES = {
@@ -28,6 +40,8 @@ MODULES = {
     "certified-delay": "certified_delay",
     "tube-codesign": "tube_codesign",
 }
+for _module in MODULES.values():  # the runner accepts the studies' jobs without allow_import
+    register_job(f"{__name__}.{_module}:job")
 
 
 def get_study(name: str) -> Study:
@@ -48,11 +62,8 @@ def run_study(name: str, quick: bool = False, workers: int = 1, scheduler: str |
     ``scenario``: a base ``Scenario`` (``--scenario`` / ``--set``); its non-default fields apply
     to every run except those the study sets itself, which are named on stderr.
     """
-    from ..report import render
 
     if name.endswith(".toml"):
-        from ..sweep import run_sweep
-
         if not Path(name).is_file():
             raise ValueError(f"sweep file {name!r} does not exist")
         if scenario_overrides(scenario):
@@ -99,9 +110,7 @@ def _print_result(res: StudyResult, fmt: str) -> None:
     each other table written beside the results as ``<slug>.csv`` (named on stderr); table: all
     of them, each under its name.
     """
-    import json
 
-    from ..report import render
 
     if fmt == "json":
         doc = {"summary": json.loads(render(res.summary, "json"))}

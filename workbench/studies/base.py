@@ -17,7 +17,7 @@ from typing import Any, Callable
 import pandas as pd
 
 from ..outputs import OutputError, atomic_write
-from ..scenario import Scenario
+from ..paper.scenario import Scenario
 from ..sweep import SweepResult, SweepSpec, run_sweep
 
 Summary = Callable[[pd.DataFrame], pd.DataFrame]

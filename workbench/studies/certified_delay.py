@@ -31,7 +31,15 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
-from ..scenario import Scenario
+from ..delay.lifted import lifted_error_modes
+from ..paper.delay_certificates import (
+    constant_delay_spectral,
+    delay_induced_certificate,
+    delay_margin_table,
+    switched_certificate,
+)
+from ..paper.design import design
+from ..paper.scenario import Scenario
 from ..sweep import SweepSpec
 from .base import Study
 from .common import new_figure, ok_rows, save
@@ -50,9 +58,6 @@ def _vertices(m: int) -> np.ndarray:
 def lifted_monte_carlo(scenario: Scenario, d_max: int, *, runs: int, steps: int, schedule: str,
                        increments: str, seed: int) -> dict[str, Any]:
     """Runs of the linear plant through the delay channel under the tube law (module docstring)."""
-    from ..certificates.switched import delay_induced_certificate, switched_certificate
-    from ..delay_lifted import lifted_error_modes
-    from ..synthesis import design
 
     cert = switched_certificate(scenario, d_max)
     di = delay_induced_certificate(scenario, d_max)
@@ -163,9 +168,6 @@ def _eta(e: np.ndarray, issued: np.ndarray, k: int, v: np.ndarray, d_max: int) -
 def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
     kind = options.get("kind")
     if kind == "margin":
-        from ..certificates.switched import (constant_delay_spectral, delay_margin_table,
-                                             switched_certificate)
-
         rows = delay_margin_table(scenario, tuple(options.get("d_range", D_RANGE)))
         row: dict[str, Any] = {}
         for r in rows:

@@ -1,10 +1,10 @@
 """Certificates as the studies use them: computed once per worker process and scenario.
 
-A certificate (``workbench.certificates.compute_certificate``, verified) depends on the
+A certificate (``workbench.paper.certificates.compute_certificate``, verified) depends on the
 scenario's design and disturbance model, not on a run's seed, so it is computed for
 ``scenario.replace(seed=0)`` and cached: 500 Monte Carlo runs of one scenario share one LMI
 solve per worker. Its effect on the QP is the support-function tightening of the box constraints
-(``workbench.tightening``; exact for boxes):
+(``workbench.control.tightening``; exact for boxes):
 
     X ⊖ E:   x_max,i − h_E(e_i),   x_min,i + h_E(−e_i)
     U ⊖ KE:  u_max,j − h_E(Kᵀe_j), u_min,j + h_E(−Kᵀe_j)
@@ -21,8 +21,14 @@ from typing import Any
 
 import numpy as np
 
-from ..scenario import Scenario
-from ..state import GROUP_DISPLAY_SCALE, GROUPS, NX
+from ..certificates import CERTIFICATE_NAMES
+from ..certificates.cache import cached_certify
+from ..control.tightening import TighteningError
+from ..paper.design import design, input_consumption, tighten
+from ..paper.disturbances import disturbance_set
+from ..paper.scenario import Scenario
+from ..paper.state import GROUP_DISPLAY_SCALE, GROUPS, NX
+from ..paper.tube_policy import TUBE_POLICY, TubePolicy, choose_tube
 
 #: Certificate names the studies compare, heuristic ones included (``CERTIFICATE_NAMES``).
 CERTIFICATES = ("box-iteration", "lyapunov-paper", "lyapunov-covariance", "lmi-trace", "lmi-logdet",
@@ -40,9 +46,6 @@ def _seedless(scenario: Scenario) -> Scenario:
 
 @lru_cache(maxsize=32)
 def _disturbance(scenario: Scenario):
-    from ..disturbances import disturbance_set
-    from ..synthesis import design
-
     return disturbance_set(None, scenario, design(scenario))
 
 
@@ -53,10 +56,6 @@ def disturbance(scenario: Scenario):
 
 @lru_cache(maxsize=128)
 def _certificate(scenario: Scenario, name: str):
-    from ..certificates import CERTIFICATE_NAMES
-    from ..certificates.cache import cached_certify
-    from ..synthesis import design
-
     if name not in CERTIFICATE_NAMES:
         raise ValueError(f"certificate {name!r} is not one of {list(CERTIFICATE_NAMES)}")
     model = _disturbance(scenario)  # compute_certificate(name, scenario, model), cached on disk
@@ -88,10 +87,8 @@ class Tightening:
 
 
 def tightening(scenario: Scenario, E) -> Tightening:
-    """``workbench.tightening.tighten`` as symmetric margins; an empty tightened set is reported
+    """``workbench.paper.design.tighten`` as symmetric margins; an empty tightened set is reported
     (``feasible=False`` with the constraint named), not raised."""
-    from ..synthesis import design
-    from ..tightening import TighteningError, input_consumption, tighten
 
     d = design(scenario)  # cached on the fields that determine it (the seed is not one)
     u_half = 0.5 * (np.array(scenario.u_max) - np.array(scenario.u_min))
@@ -108,10 +105,9 @@ def tightening(scenario: Scenario, E) -> Tightening:
 
 def tube_tightening(scenario: Scenario, candidates: tuple[str, ...] | None = None
                     ) -> tuple[str, "Tightening | str"]:
-    """(name, Tightening) of the tube ``workbench.tube_policy.choose_tube`` picks (the policy of
+    """(name, Tightening) of the tube ``workbench.paper.tube_policy.choose_tube`` picks (the policy of
     reproduce and bench); ``candidates`` restricts it to those certificates for the scenario's own
     disturbance model. ('none', reasons) when none qualifies: the caller runs untightened."""
-    from ..tube_policy import TUBE_POLICY, TubePolicy, choose_tube
 
     policy = TUBE_POLICY if candidates is None else TubePolicy(
         candidates=tuple((name, None) for name in candidates))

@@ -1,6 +1,6 @@
 """What the study jobs share: one closed loop → a row of deterministic metrics, and plotting.
 
-``closed_loop(scenario, options)`` runs ``workbench.simulate.simulate`` with the job options
+``closed_loop(scenario, options)`` runs ``workbench.paper.simulate.simulate`` with the job options
 that are ``SimOptions`` fields and returns its metrics without the wall-clock ones (so two
 runs with the same seeds give identical rows), plus derived columns:
 
@@ -19,7 +19,8 @@ import numpy as np
 import pandas as pd
 
 from ..outputs import atomic_write
-from ..scenario import Scenario
+from ..paper.scenario import Scenario
+from ..paper.simulate import SimOptions, simulate
 
 #: Metrics that are wall-clock measurements: kept out of sweep rows (rows must be reproducible).
 TIMING_METRICS = ("mean_solve_time", "max_solve_time")
@@ -33,7 +34,6 @@ STUDY_SOLVER = "fast"
 
 def sim_options(options: Mapping[str, Any]):
     """The ``SimOptions`` part of a job's options (other keys belong to the study)."""
-    from ..simulate import SimOptions
 
     names = {f.name for f in fields(SimOptions)}
     kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in options.items() if k in names}
@@ -42,8 +42,7 @@ def sim_options(options: Mapping[str, Any]):
 
 
 def closed_loop(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
-    """Metrics of one closed loop (``workbench.metrics``) plus ``rms_attitude``/``max_attitude``."""
-    from ..simulate import simulate
+    """Metrics of one closed loop (``workbench.paper.metrics``) plus ``rms_attitude``/``max_attitude``."""
 
     res = simulate(scenario, sim_options(options))
     out = {k: v for k, v in res.metrics.items() if k not in TIMING_METRICS}
@@ -69,7 +68,7 @@ def save(fig, where: Path, stem: str) -> list[Path]:
 
 def new_figure(ncols: int = 1, nrows: int = 1, size: tuple[float, float] = (5.0, 3.6)):
     """A pyplot-free figure (works on any backend, headless included)."""
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure  # local: only plotting pays matplotlib's import time
 
     fig = Figure(figsize=(size[0] * ncols, size[1] * nrows), layout="constrained")
     axes = fig.subplots(nrows, ncols, squeeze=False)

@@ -21,12 +21,20 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
-from ..metrics import PAPER_TUBE_RADIUS
-from ..scenario import Scenario
-from ..state import STATE_NAMES
+from ..paper.design import design
+from ..paper.metrics import PAPER_TUBE_RADIUS
+from ..paper.scenario import Scenario
+from ..paper.simulate import simulate
+from ..paper.state import STATE_NAMES
 from ..sweep import SweepSpec
 from .base import Study
-from .certs import CERTIFICATES, certificate, certificate_columns, tightening
+from .certs import (
+    CERTIFICATES,
+    certificate,
+    certificate_columns,
+    disturbance,
+    tightening,
+)
 from .common import new_figure, ok_rows, save, sim_options
 from .containment import deviation_exits
 
@@ -37,15 +45,12 @@ LOOP_METRICS = ("rms_attitude", "max_attitude", "rms_roll", "rms_effort", "peak_
 
 def heuristic_radius(scenario: Scenario) -> float:
     """The paper's tube radius ‖w̄‖_∞ / (1 − ρ(A_cl)) for the scenario's disturbance model."""
-    from ..synthesis import design
-    from .certs import disturbance
 
     return float(np.max(disturbance(scenario).set.extents()) / (1.0 - design(scenario).rho))
 
 
 def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
     """One certificate (or baseline): size, validity, tightening and closed loop; see module doc."""
-    from ..simulate import simulate
 
     name = options["certificate"]
     row: dict[str, Any] = {"heuristic_radius": heuristic_radius(scenario)}

@@ -4,7 +4,7 @@ Grid: d̄ × schedule {constant d = d̄, random d_k ~ U{0…d̄}} × controller 
 predictor {none, linear} × seeds, on the actuator channel of the nonlinear plant, with the
 'delay-induced' disturbance model W = B·{|Δ| ≤ min(d̄ Δu_max, u_max − u_min)}, so the certified
 tube grows with d̄. The Tube-MPC is tightened by the tube the shared policy picks for that d̄
-(``certs.tube_tightening`` → ``workbench.tube_policy.choose_tube``: the first proved certificate
+(``certs.tube_tightening`` → ``workbench.paper.tube_policy.choose_tube``: the first proved certificate
 that fits), or runs untightened when none fits (d̄ = 0 gives W = {0}); column
 ``tube_certificate`` says which. Summary per cell: mean and
 worst of the Table III attitude errors, effort, constraint violations, failed solves.
@@ -18,7 +18,7 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
-from ..scenario import Scenario
+from ..paper.scenario import Scenario
 from ..sweep import SweepSpec
 from .base import Study
 from .certs import tube_tightening

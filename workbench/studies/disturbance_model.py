@@ -1,7 +1,7 @@
 """Study 'disturbance-model': each named disturbance model W, its certificates and their effect.
 
 Grid: disturbance_model ∈ {paper-box, delay-induced, linearization-residual, ellipsoidal}
-(``workbench.disturbances``) × certificate (the conservatism study's list, plus the untightened
+(``workbench.paper.disturbances``) × certificate (the conservatism study's list, plus the untightened
 tube baseline) × seeds, under the scenario's random delay. The job is the conservatism study's
 (``conservatism.job``): certificate sizes and verification, support-function tightening and
 whether it leaves anything of the actuator box, and the closed loop when it does.
@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..paper_values import TUBE_RADIUS
-from ..disturbances import DISTURBANCE_MODELS
+from ..paper.disturbances import DISTURBANCE_MODELS
+from ..paper.paper_values import TUBE_RADIUS
 from ..sweep import SweepSpec
 from .base import Study
 from .certs import CERTIFICATES

@@ -8,7 +8,7 @@ Each run (one seed) draws, from its own seeded streams:
     the model, since W is that box (Table I w̄ as printed).
 Settings (points): 'paper-box' with additive disturbances, and 'delay-induced' (the delay itself
 is the modelled disturbance, w = B(u_{k−d} − u_k)); the Tube-MPC is tightened by the
-proved certificate the shared tube policy picks (``certs.tube_tightening``, ``workbench.tube_policy``),
+proved certificate the shared tube policy picks (``certs.tube_tightening``, ``workbench.paper.tube_policy``),
 otherwise run untightened; the row says which.
 
 Containment, per certificate E (columns ``<what>[<certificate>]``):
@@ -32,13 +32,28 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
-from ..scenario import Scenario
-from ..state import INPUT_NAMES, STATE_NAMES
+from ..paper.design import design
+from ..paper.scenario import Scenario
+from ..paper.simulate import simulate
+from ..paper.state import INPUT_NAMES, STATE_NAMES
 from ..sweep import SweepSpec
-from ..synthesis import design
 from .base import Study
-from .certs import CERTIFICATES, EXPENSIVE_MEMBERSHIP, certificate, disturbance, tube_tightening
-from .common import TABLE3, TIMING_METRICS, new_figure, ok_rows, quantiles, save, sim_options
+from .certs import (
+    CERTIFICATES,
+    EXPENSIVE_MEMBERSHIP,
+    certificate,
+    disturbance,
+    tube_tightening,
+)
+from .common import (
+    TABLE3,
+    TIMING_METRICS,
+    new_figure,
+    ok_rows,
+    quantiles,
+    save,
+    sim_options,
+)
 from .containment import MODES, deviation_exits, exit_statistics
 
 X0_SPREAD = (5.0,) * 3 + (0.01,) * 3 + (0.02,) * 3 + (0.002,) * 3
@@ -59,8 +74,6 @@ DISTRIBUTION_METRICS = TABLE3 + ("rms_attitude", "max_attitude", "peak_force", "
 
 
 def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
-    from ..simulate import simulate
-
     rng = np.random.default_rng([scenario.seed, 20])
     x0 = np.array(scenario.x0) + rng.uniform(-1.0, 1.0, len(X0_SPREAD)) * np.array(X0_SPREAD)
     W = disturbance(scenario).set

@@ -1,7 +1,7 @@
 """Study 'tube-codesign': a tube certified for the nonlinear plant, and its price.
 
 One row per (disturbance model, input fraction f) plus the LQR marker per model: the
-residual–tube fixed point of ``workbench.guarantee`` (co-designed K and E, proved residual bound,
+residual–tube fixed point of ``workbench.paper.guarantee`` (co-designed K and E, proved residual bound,
 exact check of every iterate), its tube size (max_i extent_i / x_max,i), the input authority it
 consumes, whether it fits the scenario's bounds, and — for a certified point — a batched nonlinear
 Monte Carlo of the tube policy (random and adversarial delays/disturbances inside the model):
@@ -11,6 +11,7 @@ show 0 exits, or the study names the assumption that failed and on how many step
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 from typing import Any, Mapping
@@ -18,8 +19,18 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
-from ..scenario import Scenario
-from ..state import GROUPS
+from ..paper.guarantee import (
+    F_GRID,
+    F_GRID_QUICK,
+    MODELS,
+    REGION_GRID,
+    NominalRegion,
+    fixed_point,
+    monte_carlo,
+    nominal_policy,
+)
+from ..paper.scenario import Scenario
+from ..paper.state import GROUPS
 from ..sweep import SweepSpec
 from .base import Study
 from .common import new_figure, ok_rows, save
@@ -36,9 +47,7 @@ def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
     the fixed point converged as well. The Monte Carlo runs for a certified point, or for a point
     with ``mc`` set (the best linear-model-proved tube), labelled by ``mc_status``.
     """
-    import json
 
-    from ..guarantee import NominalRegion, fixed_point, monte_carlo, nominal_policy
 
     region = NominalRegion(**{**REGION, **dict(options.get("region", {}))})
     lqr = bool(options.get("lqr", False))
@@ -88,8 +97,6 @@ def _region_options(r) -> dict:
 
 
 def spec(quick: bool) -> SweepSpec:
-    from ..guarantee import F_GRID, F_GRID_QUICK, MODELS, REGION_GRID
-
     models = ("delay-induced",) if quick else MODELS
     fs = F_GRID_QUICK if quick else F_GRID
     points = [{"label": f"{m} f={f:g}", "options": {"model": m, "f": f, "mc": (m == "delay-induced" and f == 0.3)}}

@@ -9,7 +9,7 @@ One step k (k = 0 … T−1, T = ``scenario.sim_steps``, t_k = k·Ts):
     x_k+1 = Φ(x_k, u_k) + w_k                                  (RK4 on eqs. (1)–(4))
 
 w_k is an optional additive disturbance, i.i.d. points of a set W (an explicit box, or a named
-disturbance model of ``workbench.disturbances``), from its own seeded stream. Delays act only here;
+disturbance model of ``workbench.paper.disturbances``), from its own seeded stream. Delays act only here;
 the prediction model is never edited. Every random draw comes from ``scenario.seed``, so a run
 is bit-for-bit repeatable (except the wall-clock ``solve_time`` column).
 
@@ -49,16 +49,26 @@ for every delay sequence under them). Columns, for k < T:
 from __future__ import annotations
 
 import math
-from functools import lru_cache
 from dataclasses import asdict, dataclass, field
+from functools import lru_cache
 from typing import Any, Sequence
 
 import numpy as np
 import pandas as pd
 
-from .delay import ActuatorChannel, MeasurementChannel, delay_schedule
+from ..certificates import CERTIFICATE_NAMES
+from ..certificates.cache import cached_certify
+from ..control.mpc import ancillary_gain
+from ..control.qp import OK_STATUSES
+from ..control.tightening import tighten_boxes
+from ..delay.channel import ActuatorChannel, MeasurementChannel, delay_schedule
+from ..sets import Box, Ellipsoid, LinearImage, MinkowskiSum, Zonotope
+from .controllers import build_controller
+from .design import design
+from .disturbances import disturbance_set
+from .linearize import nominal_model
+from .metrics import compute_metrics
 from .plant import Plant
-from .qp_types import OK_STATUSES
 from .scenario import Scenario
 from .state import INPUT_NAMES, NU, NX, STATE_NAMES
 
@@ -97,7 +107,7 @@ class SimOptions:
     """Operating input of the re-linearisation: 'zero' (ū = 0) or 'last' (ū = u_{k−1})."""
     terminal_set: bool = False
     disturbance: str | None = None
-    """Named disturbance model (``workbench.disturbances``) whose set W is sampled, or None."""
+    """Named disturbance model (``workbench.paper.disturbances``) whose set W is sampled, or None."""
     disturbance_box: tuple[float, ...] | None = None
     """Explicit half-widths (12) of a uniform additive disturbance on x_{k+1}."""
     disturbance_scale: float = 1.0
@@ -181,33 +191,23 @@ def tube_certificate(scenario: Scenario, name: str, disturbance: str | None = No
     """
     if scenario.seed != 0:
         return tube_certificate(scenario.replace(seed=0), name, disturbance, q_scale, r_scale)
-    try:
-        from .certificates import CERTIFICATE_NAMES
-        from .disturbances import disturbance_set
-    except ImportError as exc:
-        raise ValueError("SimOptions.certificate needs the certificates package, which is not "
-                         "available in this checkout; pass x_tighten/u_tighten instead") from exc
-    from .mpc import ancillary_gain
-    from .synthesis import design
 
     if name not in CERTIFICATE_NAMES:
         raise ValueError(f"SimOptions.certificate: {name!r} is not one of {list(CERTIFICATE_NAMES)}")
     d = design(scenario)
     A_cl = np.asarray(d.A) - np.asarray(d.B) @ ancillary_gain(d, q_scale, r_scale)
     model = disturbance_set(disturbance or scenario.disturbance_model, scenario, d)
-    from .certificates.cache import cached_certify  # on disk by content ($WORKBENCH_CACHE)
 
     return cached_certify(name, A_cl, model.set, disturbance=model.name)
 
 
 def tightened_bounds(scenario: Scenario, E: Any, K: np.ndarray) -> dict[str, np.ndarray]:
-    """X ⊖ E and U ⊖ (−K)E for the scenario's boxes (``workbench.tightening.tighten``, support
+    """X ⊖ E and U ⊖ (−K)E for the scenario's boxes (``workbench.paper.design.tighten``, support
     functions: x_max,i − h_E(e_i), x_min,i + h_E(−e_i), u_max,j − h_E(−Kᵀe_j), u_min,j + h_E(Kᵀe_j)).
 
     ``K`` is the ancillary gain actually applied. Raises a ``ValueError`` (``TighteningError``)
     naming the first constraint the tube empties.
     """
-    from .tightening import tighten_boxes
 
     t = tighten_boxes(scenario.x_min, scenario.x_max, scenario.u_min, scenario.u_max, K, E,
                       state_names=STATE_NAMES, input_names=INPUT_NAMES)
@@ -223,9 +223,6 @@ def tube_setup(scenario: Scenario, options: SimOptions) -> TubeSetup | None:
               "u_min": np.array(scenario.u_min), "u_max": np.array(scenario.u_max)}
     E, source, verdict = None, "none (untightened)", "none"
     if options.certificate is not None:
-        from .mpc import ancillary_gain
-        from .synthesis import design
-
         cert = tube_certificate(scenario, options.certificate, options.certificate_disturbance,
                                 options.ancillary_q_scale, options.ancillary_r_scale)
         if cert.set is None:
@@ -255,7 +252,6 @@ def sample_set(W: Any, rng: np.random.Generator, mode: str = "uniform") -> np.nd
     Ellipsoid c + Lz: z uniform in the unit ball / on the unit sphere. Linear images and
     Minkowski sums sample their parts. Every draw lies in W.
     """
-    from .sets import Box, Ellipsoid, LinearImage, MinkowskiSum, Zonotope
 
     if isinstance(W, Box):
         xi = rng.choice([-1.0, 1.0], W.dim) if mode == "extreme" else rng.uniform(-1.0, 1.0, W.dim)
@@ -282,12 +278,8 @@ def _disturbance_sampler(scenario: Scenario, options: SimOptions):
     """rng ↦ w_k for the run's additive disturbance, or None for none."""
     s = options.disturbance_scale
     if options.disturbance_box is not None:
-        from .sets import Box
-
         W = Box.symmetric(np.array(options.disturbance_box))
     elif options.disturbance is not None:
-        from .disturbances import disturbance_set
-
         W = disturbance_set(options.disturbance, scenario).set
     else:
         return None
@@ -306,10 +298,6 @@ class _ClosedLoop:
     """One run's state between plant steps, so that many runs can share one batched plant call."""
 
     def __init__(self, scenario: Scenario, options: SimOptions, plant: Plant) -> None:
-        from .linearize import nominal_model
-        from .mpc import ancillary_gain, build_controller
-        from .synthesis import design
-
         self.scenario, self.options, self.plant = scenario, options, plant
         self.T = T = int(options.steps or scenario.sim_steps)
         schedule = options.delay_schedule or scenario.delay_schedule
@@ -415,8 +403,6 @@ class _ClosedLoop:
             self.done = True
 
     def result(self) -> SimResult:
-        from .metrics import compute_metrics
-
         T = self.T
         last = next((k for k in range(T) if self.status[k] == ""), T)  # steps actually run
         self.X[last] = self.x

@@ -3,7 +3,7 @@
 Runs, in order: the Sec. III-B/VII diagnostics (Table II), the certificates (Table I), the three
 benchmark cases of Sec. VIII-C (Table III and the effort table), the tube-vs-nominal ablation
 (docs/paper_reading.md, item 6), fixed vs re-linearised prediction, and writes the figures
-(``workbench.figures.FIGURES``) as PNG and PDF into ``out_dir`` together with every table as CSV.
+(``workbench.paper.figures.FIGURES``) as PNG and PDF into ``out_dir`` together with every table as CSV.
 A part whose module is missing, or which fails, prints a clear row saying so; the others still
 run, and the exit code is then 1.
 
@@ -16,8 +16,8 @@ What changes from run to run goes to two files that are *not* committed (``VOLAT
 commit, whether the tree was dirty, date, elapsed time).
 
 How the cases run: every closed loop that the fast path supports (``SimOptions(solver='fast')``,
-``workbench.fastmpc``: the fixed-model rigid QP) uses it, and a sample of each run's steps is
-solved again by cvxpy + Clarabel (``workbench.crosscheck``; the largest deviation is in the
+``workbench.control.fastmpc``: the fixed-model rigid QP) uses it, and a sample of each run's steps is
+solved again by cvxpy + Clarabel (``workbench.paper.crosscheck``; the largest deviation is in the
 "Run" table, and one above ``crosscheck.TOLERANCE`` fails the run). The re-linearised
 prediction rows need cvxpy (their model changes each step); they and the cross-check run in a
 pool of ``WORKERS`` processes beside the rest (``WORKBENCH_REPRODUCE_WORKERS=0``: in turn). Certificates come from the on-disk cache
@@ -26,20 +26,47 @@ pool of ``WORKERS`` processes beside the rest (``WORKBENCH_REPRODUCE_WORKERS=0``
 
 from __future__ import annotations
 
+import datetime
+import hashlib
 import json
 import multiprocessing
 import os
+import platform
+import subprocess
 import sys
 import time
 import traceback
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace as _replace
+from importlib import metadata
 from pathlib import Path
 from typing import Any, Callable
 
 import pandas as pd
+from tqdm import tqdm
 
-from .report import render
+from .. import __version__
+from ..certificates import CERTIFICATE_NAMES
+from ..outputs import atomic_write, write_failure
+from ..report import render
+from .cases import (
+    RELINEARIZATION_VARIANTS,
+    ablation,
+    paper_cases,
+    relinearization_table,
+    run_cases,
+    summary_table,
+    table3,
+    text_claims,
+)
+from .certificates import table1 as t1
+from .crosscheck import TOLERANCE, crosscheck, summary
+from .diagnostics import diagnostics_table
+from .figures import write_paper_figures
 from .scenario import Scenario
+from .simulate import SimOptions, tube_certificate
 from .tube_policy import TUBE_POLICY, choose_tube
+
 #: Closed loops on the fast path (each cross-checked against cvxpy on CROSSCHECK_STEPS steps).
 SOLVER = "fast"
 CROSSCHECK_STEPS = 4
@@ -51,7 +78,6 @@ def _pool(workers: int):
     """A process pool (fork: the workers inherit the imported modules), or None."""
     if workers <= 0:
         return None
-    from concurrent.futures import ProcessPoolExecutor
 
     try:
         ctx = multiprocessing.get_context("fork")
@@ -61,14 +87,11 @@ def _pool(workers: int):
 
 
 def _relinearization_rows(scenario: Scenario, variant: tuple) -> pd.DataFrame:
-    from .cases import relinearization_table
-
     return relinearization_table(scenario, variants=(variant,))
 
 
 def _relinearization_variants() -> tuple:
     """``cases.RELINEARIZATION_VARIANTS`` with the fixed-model row on the fast path."""
-    from .cases import RELINEARIZATION_VARIANTS
 
     return tuple((label, kw if kw.get("relinearize_every") else {**kw, "solver": SOLVER})
                  for label, kw in RELINEARIZATION_VARIANTS)
@@ -88,7 +111,7 @@ def _unavailable(what: str, exc: BaseException) -> pd.DataFrame:
 
 
 def select_tube_certificate(scenario: Scenario) -> tuple[dict[str, Any] | None, Any, pd.DataFrame]:
-    """The Tube-MPC case's tube: ``workbench.tube_policy.choose_tube`` with the shared policy.
+    """The Tube-MPC case's tube: ``workbench.paper.tube_policy.choose_tube`` with the shared policy.
 
     Returns (SimOptions fields for it or None, its set E or None, a table of every candidate
     with the reason it was taken or rejected).
@@ -117,8 +140,6 @@ def _slug(title: str) -> str:
 
 
 def _package_versions() -> dict[str, str]:
-    from importlib import metadata
-
     out = {}
     for name in MANIFEST_PACKAGES:
         try:
@@ -130,7 +151,6 @@ def _package_versions() -> dict[str, str]:
 
 def _git_state() -> dict[str, Any]:
     """The checkout's commit and whether the work tree differs from it (None outside git)."""
-    import subprocess
 
     root = Path(__file__).resolve().parent.parent
     try:
@@ -156,10 +176,7 @@ def trajectories_frame(results: dict[str, Any]) -> pd.DataFrame:
 def write_artifacts(scenario: Scenario, results: dict[str, Any] | None, out_dir: Path,
                     files: list[Path]) -> list[Path]:
     """trajectories.parquet, scenario.toml and manifest.json (with the SHA-256 of ``files``)."""
-    import hashlib
-    import platform
 
-    from . import __version__
 
     written = []
     if results:
@@ -188,7 +205,6 @@ def write_artifacts(scenario: Scenario, results: dict[str, Any] | None, out_dir:
 def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), fmt: str = "table",
               *, ablate: bool = True, stream=None, progress: bool = True) -> int:
     """Run everything (module docstring); print tables in ``fmt``; return the exit code."""
-    from tqdm import tqdm
 
     stream = stream or sys.stdout
     out_dir = Path(out_dir)
@@ -223,24 +239,12 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
             bar.update(1)
 
     def diagnostics():
-        from .diagnostics import diagnostics_table
-
         tables["Table II and Sec. III-B/VII diagnostics"] = diagnostics_table(scenario)
 
     def table1():
-        from .certificates.report import table1 as t1
-
         tables["Table I: disturbance bounds and RPI extents"] = t1(scenario)
 
     workers = int(os.environ.get("WORKBENCH_REPRODUCE_WORKERS", WORKERS))
-    if workers > 0:  # import before the pool forks, so that its workers inherit the modules
-        import importlib
-
-        for mod in ("cvxpy", f"{__package__}.cases", f"{__package__}.crosscheck", f"{__package__}.fastmpc"):
-            try:
-                importlib.import_module(mod)
-            except ImportError:
-                pass
     pool = _pool(workers)
     relin_futures = []
     if pool is not None and ablate:  # independent of everything else: start first, collect last
@@ -254,11 +258,7 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
     if len(candidates):
         tables["Tube-MPC certificate: candidates"] = candidates
 
-    from .cases import (ablation, paper_cases, relinearization_table, run_cases, summary_table,
-                        table3, text_claims)
-    from .simulate import SimOptions
 
-    from dataclasses import replace as _replace
 
     tube_opts = SimOptions(controller="tube", **(chosen or {}))
     cases = tuple(_replace(c, options=_on_fast_path(c.options)) for c in paper_cases(scenario, tube_opts))
@@ -279,11 +279,7 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
         tables["All metrics per case"] = summary.drop(columns=timed)
     if ablate:
         def _ablation():
-            try:
-                import workbench.fastmpc  # noqa: F401  (exact pre-factored path, tested vs Clarabel)
-                solver = "fast"
-            except ImportError:
-                solver = None
+            solver = "fast"  # the exact pre-factored path, checked against cvxpy below
             runs: dict = {}
             tables["Ablation: what makes Tube-MPC differ from nominal MPC (same delays)"] = \
                 ablation(scenario, solver=solver, certified=chosen, runs_out=runs)
@@ -298,13 +294,10 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
                 df = relinearization_table(scenario, variants=_relinearization_variants())
             tables["Fixed vs re-linearised prediction (Tube-MPC, random delay)"] = df
     crosscheck_result: dict = {}
-    from .crosscheck import crosscheck
 
     check_future = pool.submit(crosscheck, scenario, checked, CROSSCHECK_STEPS) if pool else None
 
     def _crosscheck():
-        from .crosscheck import TOLERANCE
-
         crosscheck_result.update(check_future.result() if check_future else
                                  crosscheck(scenario, checked, CROSSCHECK_STEPS))
         if crosscheck_result["max_rel_dev"] > TOLERANCE or crosscheck_result["failed_reference"]:
@@ -315,8 +308,6 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
     written: list[Path] = []
     if results:
         def _figures():
-            from .figures import write_paper_figures
-
             return write_paper_figures(results, out_dir, E, _figure_certificates(scenario, chosen))
 
         written = part("figures", _figures) or []
@@ -357,7 +348,6 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
     try:
         _write_volatile(out_dir, timings, part_times, elapsed)
     except OSError as exc:
-        from .outputs import write_failure
 
         unwritten.append(write_failure(out_dir / "timings.csv", exc))
     tables["Timings (not committed: timings.csv)"] = _timings_table(timings, part_times, elapsed)
@@ -371,7 +361,6 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
 def _write_tables(tables: dict[str, pd.DataFrame], out_dir: Path) -> list[str]:
     """Each table as ``<slug>.csv``, atomically (never an empty or torn file); the failures,
     one line each (path: reason)."""
-    from .outputs import atomic_write, write_failure
 
     failed = []
     for title, df in tables.items():
@@ -398,7 +387,6 @@ def _timings_table(per_case: pd.DataFrame, part_times: dict[str, float], elapsed
 def _write_volatile(out_dir: Path, per_case: pd.DataFrame, part_times: dict[str, float],
                     elapsed: float) -> None:
     """timings.csv and provenance.json: what changes between runs (not committed)."""
-    import datetime
 
     _timings_table(per_case, part_times, elapsed).to_csv(out_dir / "timings.csv", index=False)
     prov = {**_git_state(), "elapsed_s": round(elapsed, 3),
@@ -408,8 +396,6 @@ def _write_volatile(out_dir: Path, per_case: pd.DataFrame, part_times: dict[str,
 
 def _figure_certificates(scenario: Scenario, chosen: dict[str, Any] | None) -> list[Any]:
     """Every certificate for the disturbance model of the Tube-MPC case (for the 2-D figure)."""
-    from .certificates import CERTIFICATE_NAMES
-    from .simulate import tube_certificate
 
     model = (chosen or {}).get("certificate_disturbance") or scenario.disturbance_model
     out = []
@@ -422,8 +408,6 @@ def _figure_certificates(scenario: Scenario, chosen: dict[str, Any] | None) -> l
 
 
 def _crosscheck_line(result: dict) -> str:
-    from .crosscheck import summary
-
     return summary(result) if result else "not run"
 
 

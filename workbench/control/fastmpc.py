@@ -48,10 +48,11 @@ import time
 from collections import OrderedDict
 from dataclasses import dataclass
 
+import daqp
 import numpy as np
 from scipy.linalg.lapack import dposv
 
-from .qp_types import MPCProblemData, MPCResult
+from .qp import MPCProblemData, MPCResult
 
 #: DAQP treats magnitudes at or above this as infinite.
 _DAQP_INF = 1e30
@@ -359,11 +360,6 @@ class FastMPC:
 
         Each workspace keeps its active set between calls: the warm start.
         """
-        try:
-            import daqp
-        except ImportError as exc:
-            raise ImportError("FastMPC: the bounded-QP fallback needs the 'daqp' package "
-                              "(pip install daqp), or pass fallback='none'") from exc
 
         hi, lo = np.minimum(hi, _DAQP_INF), np.maximum(lo, -_DAQP_INF)
         f = np.array(f)  # writable: the cached linear terms are read-only

@@ -14,9 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .scenario import Scenario
-from .sets import ConvexSet
-from .state import INPUT_NAMES, STATE_NAMES
+from ..sets import ConvexSet
 
 
 class TighteningError(ValueError):
@@ -41,9 +39,14 @@ class TightenedConstraints:
     u_consumed_hi: np.ndarray
     x_margin: np.ndarray
     u_margin: np.ndarray
+    state_names: tuple[str, ...] = ()
+    """Constraint names for tables and errors (x0, x1, … unless given)."""
+    input_names: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         for name in self.__dataclass_fields__:
+            if name.endswith("_names"):
+                continue
             arr = np.array(getattr(self, name), dtype=float)
             arr.flags.writeable = False
             object.__setattr__(self, name, arr)
@@ -52,8 +55,8 @@ class TightenedConstraints:
         """One record per constraint (for tables)."""
         rows = []
         for names, kind, lo, hi, clo, chi, m in (
-                (STATE_NAMES, "state", self.x_min, self.x_max, self.x_consumed_lo, self.x_consumed_hi, self.x_margin),
-                (INPUT_NAMES, "input", self.u_min, self.u_max, self.u_consumed_lo, self.u_consumed_hi, self.u_margin)):
+                (self.state_names, "state", self.x_min, self.x_max, self.x_consumed_lo, self.x_consumed_hi, self.x_margin),
+                (self.input_names, "input", self.u_min, self.u_max, self.u_consumed_lo, self.u_consumed_hi, self.u_margin)):
             for i, nm in enumerate(names):
                 rows.append({"constraint": nm, "kind": kind, "tightened_min": lo[i], "tightened_max": hi[i],
                              "consumed_lo": clo[i], "consumed_hi": chi[i], "margin_fraction": m[i]})
@@ -86,8 +89,8 @@ def tighten_boxes(x_min, x_max, u_min, u_max, K: np.ndarray, E: ConvexSet, *,
     K = np.atleast_2d(np.asarray(K, float))
     if E.dim != K.shape[1]:
         raise ValueError(f"tighten: E has dimension {E.dim}, expected {K.shape[1]}")
-    sn = state_names or [f"x{i}" for i in range(K.shape[1])]
-    un = input_names or [f"u{j}" for j in range(K.shape[0])]
+    sn = tuple(state_names or (f"x{i}" for i in range(K.shape[1])))
+    un = tuple(input_names or (f"u{j}" for j in range(K.shape[0])))
     fix = "use a smaller disturbance model or certificate, or wider bounds"
     xlo, xhi, xcl, xch, xm = _tighten_box(np.asarray(x_min, float), np.asarray(x_max, float), E,
                                           np.eye(E.dim), sn, "state", fix)
@@ -96,20 +99,7 @@ def tighten_boxes(x_min, x_max, u_min, u_max, K: np.ndarray, E: ConvexSet, *,
                                           -K, un, "input", fix + " (larger u_max)")
     return TightenedConstraints(x_min=xlo, x_max=xhi, u_min=ulo, u_max=uhi, x_consumed_lo=xcl,
                                 x_consumed_hi=xch, u_consumed_lo=ucl, u_consumed_hi=uch, x_margin=xm,
-                                u_margin=um)
+                                u_margin=um, state_names=sn, input_names=un)
 
 
-def tighten(scenario: Scenario, design, E: ConvexSet) -> TightenedConstraints:
-    """X ⊖ E and U ⊖ (−K)E for the scenario's boxes, with E the error set (e = x − x_nom)."""
-    return tighten_boxes(scenario.x_min, scenario.x_max, scenario.u_min, scenario.u_max, design.K, E,
-                         state_names=STATE_NAMES, input_names=INPUT_NAMES)
-
-
-def input_consumption(design, E: ConvexSet, scenario: Scenario) -> np.ndarray:
-    """Fraction of each input's half-range consumed by −KE, max(h(−K_j), h(K_j)) / ((u_max − u_min)/2)."""
-    K = np.asarray(design.K, float)
-    half = 0.5 * (np.asarray(scenario.u_max) - np.asarray(scenario.u_min))
-    return np.maximum(E.support(-K), E.support(K)) / half
-
-
-__all__ = ["TightenedConstraints", "TighteningError", "input_consumption", "tighten", "tighten_boxes"]
+__all__ = ["tighten_boxes", "TightenedConstraints", "TighteningError"]

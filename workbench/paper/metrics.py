@@ -36,8 +36,8 @@ import math
 import numpy as np
 import pandas as pd
 
+from ..control.qp import OK_STATUSES
 from . import paper_values
-from .qp_types import OK_STATUSES
 from .scenario import Scenario
 from .state import ATT, INPUT_NAMES, POS, STATE_NAMES
 

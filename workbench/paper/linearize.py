@@ -9,37 +9,14 @@ with central differences of step h_i = δ·max(1, |z_i|) (truncation error O(h²
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
+from ..synthesis.model import LinearModel
 from .plant import Plant
 from .scenario import Scenario
 from .state import ATT, NU, NX, POS, RATE, VEL
-
-
-@dataclass(frozen=True)
-class LinearModel:
-    """Discrete affine model x⁺ = A(x − x_op) + B(u − u_op) + x_next_op at sample time Ts (s)."""
-
-    A: np.ndarray
-    B: np.ndarray
-    x_op: np.ndarray
-    u_op: np.ndarray
-    x_next_op: np.ndarray
-    Ts: float
-
-    def __post_init__(self) -> None:
-        for name in ("A", "B", "x_op", "u_op", "x_next_op"):
-            arr = np.array(getattr(self, name), dtype=float)
-            arr.flags.writeable = False  # shared through the cache: keep it immutable
-            object.__setattr__(self, name, arr)
-
-    @property
-    def drift(self) -> np.ndarray:
-        """Affine residual c = Φ(x̄, ū) − x̄; zero at an equilibrium."""
-        return self.x_next_op - self.x_op
 
 
 def linearize(plant: Plant, x_op: np.ndarray, u_op: np.ndarray, Ts: float,
@@ -64,26 +41,17 @@ def operating_point(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     return x_op, np.zeros(NU)
 
 
-#: Scenario fields that determine the nominal model (x0 too when linearising there).
-MODEL_FIELDS = ("mass", "inertia", "r_off", "euler", "Ts", "substeps", "fd_step", "linearization")
-
-
-def restrict(scenario: Scenario, names: tuple[str, ...]) -> Scenario:
-    """The default scenario with only ``names`` taken from ``scenario``: a cache key that
-    ignores fields which cannot change the result (seed, delays, bounds, ...)."""
-    keep = {n: getattr(scenario, n) for n in names}
-    if "linearization" in keep and scenario.linearization == "x0":
-        keep["x0"] = scenario.x0
-        keep["allow_outside_state_box"] = True  # the default box is not the scenario's
-    return _DEFAULT.replace(**keep)
-
-
-_DEFAULT = Scenario()
+def model_key(scenario: Scenario) -> Scenario:
+    """The part of the scenario that determines the nominal model, as a scenario: its ``plant``
+    (and x0 when linearising there) on defaults, so seeds, delays and bounds share one cache entry."""
+    if scenario.linearization == "x0":  # the default state box need not hold the scenario's x0
+        return Scenario(plant=scenario.plant, x0=scenario.x0, allow_outside_state_box=True)
+    return Scenario(plant=scenario.plant)
 
 
 def nominal_model(scenario: Scenario) -> LinearModel:
-    """The fixed nominal pair (A_nom, B_nom) of the scenario (cached on ``MODEL_FIELDS``)."""
-    return _nominal_model(restrict(scenario, MODEL_FIELDS))
+    """The fixed nominal pair (A_nom, B_nom) of the scenario (cached on its ``plant`` part)."""
+    return _nominal_model(model_key(scenario))
 
 
 @lru_cache(maxsize=64)
@@ -98,22 +66,6 @@ BLOCKS = {"p": POS, "v": VEL, "Θ": ATT, "ω": RATE}
 def block(M: np.ndarray, row: str, col: str | None = None) -> np.ndarray:
     """Sub-block of A (row and col groups among p, v, Θ, ω) or of B (col None)."""
     return M[BLOCKS[row], BLOCKS[col]] if col is not None else M[BLOCKS[row], :]
-
-
-def controllability_matrix(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """C = [B, AB, …, A^{n−1}B]."""
-    blocks, M = [], B
-    for _ in range(A.shape[0]):
-        blocks.append(M)
-        M = A @ M
-    return np.hstack(blocks)
-
-
-def controllability_rank(A: np.ndarray, B: np.ndarray) -> int:
-    """Rank of C, computed on the column-normalised matrix so that scales do not hide modes."""
-    C = controllability_matrix(A, B)
-    C = C / np.maximum(np.linalg.norm(C, axis=0), np.finfo(float).tiny)
-    return int(np.linalg.matrix_rank(C, tol=1e-9 * np.sqrt(C.shape[1])))
 
 
 def largest_coupling(M: np.ndarray, row: str, col: str) -> float:

@@ -1,6 +1,6 @@
 """Cross-check of fast-path closed loops against cvxpy + Clarabel on a sample of their steps.
 
-A run with ``SimOptions(solver='fast')`` solves its QPs with ``workbench.fastmpc``. For a few of
+A run with ``SimOptions(solver='fast')`` solves its QPs with ``workbench.control.fastmpc``. For a few of
 its steps (those with an active bound first, then evenly spread; only steps whose QP was solved,
 ``fallback == 'none'``) the QP is rebuilt from the logged data and solved again by cvxpy +
 Clarabel at tight tolerances, and the first input the loop actually used is compared with it:
@@ -18,10 +18,15 @@ The deviation is ‖u − u_ref‖∞ / max(‖u_ref‖∞, 1e-6·‖u_max‖∞
 from __future__ import annotations
 
 import warnings
+from dataclasses import replace
 from typing import Any, Iterable
 
 import numpy as np
 
+from ..control.fastmpc import FastMPC
+from ..control.mpc import NominalMPC
+from .controllers import problem_data
+from .design import design
 from .state import INPUT_NAMES, STATE_NAMES
 
 #: Clarabel at tight tolerances: at its defaults the first input of a QP with an active bound
@@ -53,11 +58,7 @@ def crosscheck(scenario, results: Iterable[Any], per_run: int = 4) -> dict[str, 
     or the MSR tube are skipped (they are solved by cvxpy already). Returns {'max_rel_dev',
     'steps', 'runs', 'failed_reference', 'worst'} (worst: a description of the worst step).
     """
-    from dataclasses import replace
 
-    from .fastmpc import FastMPC
-    from .mpc import NominalMPC, problem_data
-    from .synthesis import design
 
     d = design(scenario)
     base = problem_data(scenario, d)

@@ -14,14 +14,10 @@ so that the LQR poles match the paper's two clusters (Sec. VII). It is selected 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 import scipy.linalg
 import scipy.optimize
-
-from .linearize import MODEL_FIELDS, LinearModel, nominal_model, restrict
-from .scenario import Scenario
 
 
 def spectral_radius(A: np.ndarray) -> float:
@@ -109,12 +105,6 @@ def dlqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tuple[np
     return K, P
 
 
-def _target_poles(scenario: Scenario) -> np.ndarray:
-    """The paper's 12 closed-loop poles, translational cluster first (3 pairs each)."""
-    (at, bt), (ar, br) = scenario.pole_translation, scenario.pole_rotation
-    return np.array([complex(at, bt), complex(at, -bt)] * 3 + [complex(ar, br), complex(ar, -br)] * 3)
-
-
 def _split_clusters(A_cl: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Closed-loop poles split into translational and rotational modes by eigenvector participation.
 
@@ -190,96 +180,5 @@ def calibrate_q_bias(A: np.ndarray, B: np.ndarray, S: np.ndarray, R: np.ndarray,
     )
 
 
-@dataclass(frozen=True)
-class Design:
-    """Everything synthesis produces for one scenario (arrays are read-only)."""
-
-    model: LinearModel
-    Wc: np.ndarray
-    S: np.ndarray
-    Q: np.ndarray
-    R: np.ndarray
-    P: np.ndarray
-    K: np.ndarray
-    A_cl: np.ndarray
-    q_bias: tuple[float, float, float, float]
-    calibration: Calibration | None
-
-    def __post_init__(self) -> None:
-        for name in ("Wc", "S", "Q", "R", "P", "K", "A_cl"):
-            arr = np.array(getattr(self, name), dtype=float)
-            arr.flags.writeable = False
-            object.__setattr__(self, name, arr)
-
-    @property
-    def A(self) -> np.ndarray:
-        return self.model.A
-
-    @property
-    def B(self) -> np.ndarray:
-        return self.model.B
-
-    @property
-    def rho(self) -> float:
-        """ρ(A_cl)."""
-        return spectral_radius(self.A_cl)
-
-    @property
-    def closed_loop_poles(self) -> np.ndarray:
-        lam = np.linalg.eigvals(self.A_cl)
-        return lam[np.lexsort((lam.imag, -np.abs(lam)))]
-
-
-def design_from(model: LinearModel, scenario: Scenario, q_bias: np.ndarray | None = None) -> Design:
-    """Synthesis for an explicit model (e.g. a re-linearisation) with the scenario's weights.
-
-    ``q_bias`` (four group weights) overrides the scenario's choice, skipping calibration.
-    """
-    if q_bias is not None:
-        q_bias = np.asarray(q_bias, dtype=float).reshape(-1)
-        if q_bias.size != 4 or np.any(q_bias <= 0):
-            raise ValueError("design_from: q_bias must be four positive group weights (p, v, Θ, ω)")
-    A, B = np.asarray(model.A), np.asarray(model.B)
-    Wc = controllability_gramian(A, B, scenario.gramian_steps)
-    S = gramian_scaling(Wc, scenario.gramian_eps)
-    R = scenario.R_weight
-    calibration = None
-    if q_bias is None:
-        if scenario.q_bias_mode == "calibrate-poles":
-            calibration = calibrate_q_bias(A, B, S, R, scenario.alpha_Q, _target_poles(scenario),
-                                           np.array(scenario.q_bias))
-            q_bias = np.array(calibration.q_bias)
-        else:
-            q_bias = np.array(scenario.q_bias)
-    Q = state_weight(S, q_bias, scenario.alpha_Q)
-    K, P = dlqr(A, B, Q, R)
-    return Design(model=model, Wc=Wc, S=S, Q=Q, R=R, P=P, K=K, A_cl=A - B @ K,
-                  q_bias=tuple(float(q) for q in q_bias), calibration=calibration)
-
-
-#: Scenario fields that determine the design (besides the model's).
-DESIGN_FIELDS = MODEL_FIELDS + (
-    "N", "alpha_Q", "alpha_R", "r_weights", "q_bias_mode", "q_bias", "pole_translation",
-    "pole_rotation", "gramian_horizon", "gramian_eps",
-)
-
-
-def design(scenario: Scenario) -> Design:
-    """Nominal model, weights (calibrated if the scenario says so), DARE P, LQR K, A_cl.
-
-    Cached on ``DESIGN_FIELDS`` only, so Monte Carlo runs that differ in seed, x0, delay or
-    bounds share one calibration.
-    """
-    return _design(restrict(scenario, DESIGN_FIELDS))
-
-
-@lru_cache(maxsize=64)
-def _design(scenario: Scenario) -> Design:
-    return design_from(nominal_model(scenario), scenario)
-
-
-__all__ = [
-    "Calibration", "Design", "calibrate_q_bias", "controllability_gramian", "design",
-    "design_from", "dlqr", "gramian_scaling", "is_schur", "is_stabilizable", "spectral_radius",
-    "state_weight",
-]
+__all__ = ["calibrate_q_bias", "Calibration", "controllability_gramian", "dlqr", "gramian_scaling",
+           "is_schur", "is_stabilizable", "spectral_radius", "state_weight"]

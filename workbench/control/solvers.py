@@ -5,7 +5,7 @@ Every solver here takes an ``MPCProblemData`` at construction, accepts new bound
 ``solve(x_init)``: the first input of the same QP (eqs. (5)–(7)), so they can be compared step by
 step and timed against each other (``workbench bench``). The sparse form keeps the states as
 variables (OSQP, Clarabel, PIQP); the condensed form eliminates them (DAQP, ProxQP);
-``WorkbenchPath`` wraps ``workbench.mpc.NominalMPC`` (cvxpy + a named solver, or the fast path).
+``WorkbenchPath`` wraps ``workbench.control.mpc.NominalMPC`` (cvxpy + a named solver, or the fast path).
 Optional solvers (proxsuite, piqp) raise ImportError at construction when absent.
 """
 
@@ -15,9 +15,15 @@ import warnings
 from contextlib import contextmanager
 from typing import Iterator, Protocol
 
+import clarabel
+import daqp
 import numpy as np
+import osqp
+import scipy.sparse as sp
 
-from .qp_types import MPCProblemData
+from .fastmpc import condensed_matrices
+from .mpc import NominalMPC
+from .qp import MPCProblemData
 
 
 class QPSolver(Protocol):
@@ -45,8 +51,6 @@ class _SparseQP:
     """
 
     def __init__(self, d: MPCProblemData) -> None:
-        import scipy.sparse as sp
-
         N, nx, nu = d.N, d.nx, d.nu
         self.N, self.nx, self.nu = N, nx, nu
         self.nX = (N + 1) * nx
@@ -80,9 +84,6 @@ class DirectOSQP:
     name = "osqp-direct"
 
     def __init__(self, d: MPCProblemData) -> None:
-        import osqp
-        import scipy.sparse as sp
-
         self.qp = _SparseQP(d)
         self.A = sp.vstack([self.qp.Aeq, self.qp.Aineq]).tocsc()
         self.m = osqp.OSQP()
@@ -110,9 +111,6 @@ class DirectClarabel:
     name = "clarabel-direct"
 
     def __init__(self, d: MPCProblemData) -> None:
-        import clarabel
-        import scipy.sparse as sp
-
         self.clarabel = clarabel
         self.qp = _SparseQP(d)
         I = self.qp.Aineq
@@ -139,8 +137,6 @@ class _Condensed:
     """The condensed QP of ``fastmpc`` (H, f(x), Γ, bounds) shared by the dense solvers."""
 
     def __init__(self, d: MPCProblemData) -> None:
-        from .fastmpc import condensed_matrices
-
         self.d = d
         c = d.A @ d.x_ref - d.x_ref
         self.Phi, self.G, self.C = condensed_matrices(d.A, d.B, d.N, c)
@@ -168,8 +164,6 @@ class DirectDAQP:
     name = "daqp-direct"
 
     def __init__(self, d: MPCProblemData) -> None:
-        import daqp
-
         self.c = _Condensed(d)
         self.m = daqp.Model()
         f, lo, hi = self.c.at(np.zeros(d.nx))
@@ -196,7 +190,7 @@ class DirectProxQP:
     name = "proxsuite-direct"
 
     def __init__(self, d: MPCProblemData) -> None:
-        import proxsuite
+        import proxsuite  # optional dependency (extra 'bench')
 
         self.px = proxsuite
         self.c = _Condensed(d)
@@ -227,7 +221,7 @@ class DirectPIQP:
     name = "piqp-direct"
 
     def __init__(self, d: MPCProblemData) -> None:
-        import piqp
+        import piqp  # optional dependency (extra 'bench')
 
         self.piqp = piqp
         self.c = _Condensed(d)
@@ -250,11 +244,10 @@ class DirectPIQP:
 
 
 class WorkbenchPath:
-    """A solver path of ``workbench.mpc.NominalMPC`` ('CLARABEL', 'OSQP', 'SCS', 'fast')."""
+    """A solver path of ``workbench.control.mpc.NominalMPC`` ('CLARABEL', 'OSQP', 'SCS', 'fast')."""
 
     def __init__(self, d: MPCProblemData, solver: str, options: dict | None = None,
                  name: str | None = None) -> None:
-        from .mpc import NominalMPC
 
         self.name = name or ("fast" if solver == "fast" else f"cvxpy+{solver}")
         self.qp = NominalMPC(d, solver=solver, solver_options=options)
@@ -269,7 +262,6 @@ class WorkbenchPath:
             with _quiet():
                 r = self.qp.solve(x_init)
         return np.asarray(r.u), r.ok
-
 
 
 DIRECT_PATHS: tuple[type, ...] = (DirectOSQP, DirectClarabel, DirectDAQP, DirectProxQP, DirectPIQP)

@@ -1,6 +1,6 @@
 """The actuator-delay channel written exactly as a switched linear system on a lifted state.
 
-Channel (``workbench.delay``): command c_k is issued at step k; the plant applies c_{a_k} with
+Channel (``workbench.delay.channel``): command c_k is issued at step k; the plant applies c_{a_k} with
 a_k = max(a_{k−1}, k − d_k), a_{−1} = −1, and c_j = 0 for j < 0 (the zero input in force
 before the first arrival). Let d̄ ≥ d_k be the delay bound and
 
@@ -24,7 +24,7 @@ linear plant x⁺ = Ax + Bu: ``lifted_open_loop`` and ``simulate_lifted`` reprod
 simulation to rounding (``tests/test_delay_lifted.py``, out-of-order arrivals included).
 
 **Error lift under the tube law.** Rigid Tube-MPC issues c_k = v_k − K(x_k − z_k) with the
-nominal state z_{k+1} = A z_k + B v_k propagated without delay (``workbench.mpc.TubeController``).
+nominal state z_{k+1} = A z_k + B v_k propagated without delay (``workbench.control.mpc.TubeController``).
 With e_k = x_k − z_k and the buffer deviations b_{k,j} = c_{k−j} − v_k (j = 1…d̄, command units
 N and N·m; v_j = 0 for j < 0, matching c_j = 0):
 
@@ -49,7 +49,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .delay import applied_indices
+from .channel import ActuatorChannel, applied_indices
 
 
 def applied_ages(delays: np.ndarray) -> np.ndarray:
@@ -167,7 +167,6 @@ def tube_run_through_channel(A, B, K, v: np.ndarray, delays: np.ndarray, d_max: 
                              x0=None, w: np.ndarray | None = None) -> LiftedTubeRun:
     """Linear plant x⁺ = Ax + Bu + w under c_k = v_k − K(x_k − z_k), z⁺ = Az + Bv, through
     ``delay.ActuatorChannel``; η_k read off the channel's own buffer (``error_state``)."""
-    from .delay import ActuatorChannel
 
     A, B, K = np.asarray(A, float), np.asarray(B, float), np.asarray(K, float)
     n, m = B.shape

@@ -23,9 +23,14 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ..certificates import truncated_sum
+from ..control.tightening import TighteningError
+from ..control.tube import TubeDesign, design_tube
+from ..sets import Box
+from .design import design, tighten
+from .disturbances import disturbance_set
 from .scenario import Scenario
-from .sets import Box
-from .tube import TubeDesign, design_tube
+from .simulate import tube_certificate
 
 #: (certificate, disturbance model) in order; None is the scenario's own model. The mRPI outer
 #: approximation first (the least conservative proved set, so the least tightening), then the LMI
@@ -65,7 +70,7 @@ class TubeChoice:
     candidates: pd.DataFrame
 
     def sim_options(self) -> dict[str, Any]:
-        """SimOptions fields that make ``workbench.simulate`` use this tube (empty: untightened)."""
+        """SimOptions fields that make ``workbench.paper.simulate`` use this tube (empty: untightened)."""
         if self.design is None:
             return {}
         return {"certificate": self.certificate, "certificate_disturbance": self.disturbance}
@@ -79,8 +84,6 @@ class TubeChoice:
 
 
 def _spacecraft_design(scenario: Scenario, cert: Any) -> TubeDesign:
-    from .synthesis import design
-
     d = design(scenario)
     X = Box(lo=np.array(scenario.x_min), hi=np.array(scenario.x_max))
     U = Box(lo=np.array(scenario.u_min), hi=np.array(scenario.u_max))
@@ -90,10 +93,6 @@ def _spacecraft_design(scenario: Scenario, cert: Any) -> TubeDesign:
 
 def _minimal_rpi_does_not_fit(scenario: Scenario, model: str, terms: int) -> str:
     """Reason why *no* RPI set for W fits the boxes (its inner truncation F_s does not), or ''."""
-    from .certificates import truncated_sum
-    from .disturbances import disturbance_set
-    from .synthesis import design
-    from .tightening import tighten
 
     d = design(scenario)
     F = truncated_sum(d.A_cl, disturbance_set(model, scenario, d).set, terms)
@@ -106,9 +105,6 @@ def _minimal_rpi_does_not_fit(scenario: Scenario, model: str, terms: int) -> str
 
 @lru_cache(maxsize=64)
 def _choose(scenario: Scenario, policy: TubePolicy) -> TubeChoice:
-    from .simulate import tube_certificate
-    from .tightening import TighteningError
-
     rows: list[dict[str, Any]] = []
     models = list(dict.fromkeys(m or scenario.disturbance_model for _, m in policy.candidates))
     chosen: tuple[float, str, str, TubeDesign] | None = None

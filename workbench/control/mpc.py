@@ -28,20 +28,21 @@ QP solves. The applied input u_k = v_k − K(x_k − z_k) changes by Δv_k − K
 tube's share −KΔe is not limited by these rows but is accounted for by the certificate itself
 (the buffered commands c_{k−j} − v_k are the lifted state, bounded by its set E). On a fallback
 step (shifted plan or clipped ancillary law) the increment is not enforced; the closed loop
-(``workbench.simulate``) monitors it on every step.
+(``workbench.paper.simulate``) monitors it on every step.
 """
 
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import cvxpy as cp
 import numpy as np
 
-from .qp_types import MPCProblemData, MPCResult
-from .scenario import Scenario
+from ..synthesis.lqr import dlqr
+from .fastmpc import FastMPC
+from .qp import MPCProblemData, MPCResult
 
 #: Default tolerances per solver; OSQP and SCS are first-order, so they are set tight enough
 #: for the agreement tests and the post-solve verification below.
@@ -67,19 +68,6 @@ def _sqrt_psd(M: np.ndarray) -> np.ndarray:
     """L with LᵀL = M for symmetric PSD M (eigen-factor; tolerates singular Q)."""
     w, V = np.linalg.eigh(0.5 * (M + M.T))
     return np.diag(np.sqrt(np.clip(w, 0.0, None))) @ V.T
-
-
-def problem_data(scenario: Scenario, design: Any = None) -> MPCProblemData:
-    """The paper's QP for a scenario: nominal (A, B), calibrated Q, R, DARE P, scenario bounds."""
-    if design is None:
-        from .synthesis import design as _design
-
-        design = _design(scenario)
-    return MPCProblemData(A=np.array(design.A), B=np.array(design.B), Q=np.array(design.Q),
-                          R=np.array(design.R), P=np.array(design.P), N=scenario.N,
-                          x_min=np.array(scenario.x_min), x_max=np.array(scenario.x_max),
-                          u_min=np.array(scenario.u_min), u_max=np.array(scenario.u_max),
-                          x_ref=np.array(scenario.x_ref))
 
 
 @dataclass(frozen=True)
@@ -130,7 +118,7 @@ def _rate_vector(rate_limit: Any, nu: int) -> np.ndarray:
 class NominalMPC:
     """The QP (5)–(7) compiled once around Parameters; ``solve(x_init)`` returns ``MPCResult``.
 
-    ``solver``: 'CLARABEL' (reference), 'OSQP', 'SCS', or 'fast' (``workbench.fastmpc.FastMPC``,
+    ``solver``: 'CLARABEL' (reference), 'OSQP', 'SCS', or 'fast' (``workbench.control.fastmpc.FastMPC``,
     a pre-factored exact path). ``terminal_set``: X_f in deviation coordinates x_N − x_ref (any
     set with ``constraints(expr)``, e.g. ``lqr_terminal_set``). ``parametric_model=True`` makes A, B, c Parameters (for
     re-linearised prediction). ``initial_set=E`` frees x_0 with x_init − x_0 ∈ E (the MSR
@@ -152,11 +140,6 @@ class NominalMPC:
             if parametric_model or initial_set is not None or terminal_set is not None:
                 raise ValueError("NominalMPC: solver='fast' supports the fixed-model rigid QP "
                                  "only (no re-linearisation, MSR initial set or terminal set)")
-            try:
-                from .fastmpc import FastMPC
-            except ImportError as exc:
-                raise ValueError("NominalMPC: solver='fast' needs workbench.fastmpc.FastMPC, "
-                                 "which is not available in this checkout; use 'CLARABEL'") from exc
             self._fast = FastMPC(data, **self.solver_options)
             return
         self._build(data, terminal_set, parametric_model, initial_set)
@@ -332,7 +315,6 @@ class ControlStep:
 
 def ancillary_gain(design: Any, q_scale: float = 1.0, r_scale: float = 1.0) -> np.ndarray:
     """LQR gain of (A_nom, B_nom, q_scale·Q, r_scale·R); (1, 1) is the design's own K."""
-    from .synthesis import dlqr
 
     if not (q_scale > 0 and r_scale > 0):
         raise ValueError("ancillary_gain: q_scale and r_scale must be > 0")
@@ -459,85 +441,5 @@ class TubeController(_PlanFollower):
                            fallback=fb, info=res.info)
 
 
-def relinearizer(scenario: Scenario) -> Callable[[np.ndarray, np.ndarray], tuple]:
-    """(x̄, ū) ↦ (A, B, c): the sampled plant linearised at (x̄, ū) as x⁺ ≈ A x + B u + c.
-
-    c = Φ(x̄, ū) − A x̄ − B ū makes the affine model exact at the linearisation point.
-    """
-    from .linearize import linearize
-    from .plant import Plant
-
-    plant = Plant.from_scenario(scenario)
-
-    def relin(x_bar: np.ndarray, u_bar: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        m = linearize(plant, x_bar, u_bar, scenario.Ts, scenario.fd_step)
-        return (np.array(m.A), np.array(m.B),
-                np.array(m.x_next_op - m.A @ m.x_op - m.B @ m.u_op))
-
-    return relin
-
-
-def build_controller(scenario: Scenario, *, kind: str = "nominal", variant: str = "rigid",
-                     solver: str = "CLARABEL", solver_options: dict | None = None,
-                     K: np.ndarray | None = None, bounds: dict[str, np.ndarray] | None = None,
-                     tube_set: Any = None, relinearize_every: int = 0,
-                     relinearize_input: str = "zero", terminal_set: bool = False,
-                     rate_limit: np.ndarray | None = None) -> NominalController | TubeController:
-    """A nominal or Tube-MPC controller for the scenario's nominal design.
-
-    ``bounds``: tightened x_min/x_max/u_min/u_max for the QP (Tube-MPC); the fallback law is
-    always clipped to the scenario's true input bounds. ``K``: ancillary gain (default LQR K).
-    ``tube_set``: E for the MSR variant. ``terminal_set``: add the LQR level set of P.
-    ``relinearize_every``/``relinearize_input``: re-linearise the prediction model about
-    (x_k, 0) or (x_k, u_{k−1}) every k steps; K, P and the tightening stay on (A_nom, B_nom).
-    ``rate_limit``: per-channel r, |v_0 − v_{k−1}| ≤ r and |v_{i+1} − v_i| ≤ r on the nominal
-    inputs (module docstring; e.g. ``scenario.du_max``); None (default) adds no rate rows.
-    """
-    from .synthesis import design as _design
-
-    if kind not in ("nominal", "tube"):
-        raise ValueError(f"build_controller: kind {kind!r} is not 'nominal' or 'tube'")
-    d = _design(scenario)
-    data = problem_data(scenario, d)
-    if bounds:
-        unknown = set(bounds) - {"x_min", "x_max", "u_min", "u_max"}
-        if unknown:
-            raise ValueError(f"build_controller: unknown bound names {sorted(unknown)}")
-        data = replace(data, **{k: np.asarray(v, float) for k, v in bounds.items()})
-        for lo, hi in (("x_min", "x_max"), ("u_min", "u_max")):
-            bad = np.asarray(getattr(data, lo)) > np.asarray(getattr(data, hi))
-            if np.any(bad):
-                i = int(np.argmax(bad))
-                raise ValueError(f"build_controller: tightened {lo}[{i}] exceeds {hi}[{i}]; the "
-                                 "tube is larger than the constraint set (choose a smaller "
-                                 "certificate or disturbance model)")
-    if rate_limit is not None:
-        data = replace(data, rate_limit=_rate_vector(rate_limit, data.nu))
-    K = np.array(d.K) if K is None else np.asarray(K, float)
-    if K.shape != np.shape(d.K):
-        raise ValueError(f"build_controller: K must have shape {np.shape(d.K)}, got {K.shape}")
-    from .synthesis import spectral_radius
-
-    rho = spectral_radius(np.asarray(d.A) - np.asarray(d.B) @ K)
-    if kind == "tube" and not rho < 1.0:  # the error dynamics e⁺ = (A − BK)e + w would diverge
-        raise ValueError(f"build_controller: the ancillary gain does not stabilise the nominal "
-                         f"model (rho(A - BK) = {rho:.4f} >= 1); use an LQR gain (ancillary_gain)")
-    if kind == "tube" and variant == "msr" and tube_set is None:
-        raise ValueError("build_controller: the 'msr' tube needs tube_set (the RPI set E)")
-    Xf = lqr_terminal_set(data, np.array(d.K)) if terminal_set else None
-    qp = NominalMPC(data, solver=solver, solver_options=solver_options, terminal_set=Xf,
-                    parametric_model=relinearize_every > 0,
-                    initial_set=tube_set if (kind == "tube" and variant == "msr") else None)
-    relin = relinearizer(scenario) if relinearize_every > 0 else None
-    args = (qp, K, np.array(scenario.u_min), np.array(scenario.u_max), np.array(scenario.x_ref),
-            relin, relinearize_every, relinearize_input)
-    if kind == "nominal":
-        return NominalController(*args)
-    return TubeController(*args, variant=variant)
-
-
-__all__ = [
-    "ControlStep", "EllipsoidalTerminalSet", "NominalController", "NominalMPC", "SOLVERS",
-    "TubeController", "ancillary_gain", "build_controller", "lqr_terminal_set", "problem_data",
-    "relinearizer",
-]
+__all__ = ["ancillary_gain", "ControlStep", "EllipsoidalTerminalSet", "lqr_terminal_set",
+           "NominalController", "NominalMPC", "SOLVERS", "TubeController"]

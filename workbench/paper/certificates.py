@@ -11,23 +11,35 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from .. import paper_values
-from ..disturbances import DISTURBANCE_MODELS, PAPER_WBAR_RANGES, disturbance_set, paper_wbar
-from ..scenario import Scenario
-from ..state import GROUP_DISPLAY_SCALE, GROUP_UNITS, GROUPS, INPUT_NAMES
-from ..tightening import input_consumption
-from . import CERTIFICATE_NAMES, certify
-from .export import export_certificate
-from .lyapunov import lyapunov_matrix
+from ..certificates import CERTIFICATE_NAMES, Certificate, certify
+from ..certificates import certify as _certify
+from ..certificates.export import export_certificate
+from ..certificates.lyapunov import lyapunov_matrix
+from ..certificates.tube_radius import tube_radius
+from ..sets import ConvexSet
+from . import paper_values
+from .design import design as _design
+from .design import input_consumption
+from .disturbances import (
+    DISTURBANCE_MODELS,
+    PAPER_WBAR_RANGES,
+    DisturbanceModel,
+    disturbance_set,
+    paper_wbar,
+)
+from .scenario import Scenario
+from .state import GROUP_DISPLAY_SCALE, GROUP_UNITS, GROUPS, INPUT_NAMES
 
 GROUP_COLUMNS = {"position": "position_m", "velocity": "velocity_m_s", "attitude": "attitude_deg",
                  "rate": "rate_deg_s"}
 #: Table I s̄ as printed (display units).
 PAPER_SBAR = paper_values.SBAR
+PAPER_TUBE_RADIUS = paper_values.TUBE_RADIUS
 
 
 def group_extents(extents: np.ndarray) -> dict[str, float]:
@@ -52,7 +64,6 @@ def certificates_table(scenario: Scenario, certificates=CERTIFICATE_NAMES, distu
 
     ``export_dir``: also write each certificate as JSON there (``export.export_certificate``).
     """
-    from ..synthesis import design as _design
 
     design = design or _design(scenario)
     rows = []
@@ -129,7 +140,6 @@ def _fmt_range(a: float, b: float) -> str:
 
 def table1(scenario: Scenario, design=None) -> pd.DataFrame:
     """Table I: w̄ and s̄ by subsystem, paper | workbench | note, for every reading."""
-    from ..synthesis import design as _design
 
     design = design or _design(scenario)
     A = np.asarray(design.A_cl)
@@ -181,7 +191,6 @@ def table1(scenario: Scenario, design=None) -> pd.DataFrame:
             note += "; remaining gaps are plausibly the unstated Q (A_cl is calibrated to the poles only)"
         df.loc[df["_key"] == key, "note"] = note
     # the rigorous extent for the same (upper, deg) box, beside the printed numbers
-    from . import certify as _certify
 
     W = disturbance_set("paper-box", scenario, design).set
     for cname in ("mrpi-eps", "lmi-logdet"):
@@ -212,11 +221,9 @@ def _typed_paper(df: pd.DataFrame) -> pd.DataFrame:
 def _tube_radius_rows(A: np.ndarray, W) -> pd.DataFrame:
     """Sec. VII tube radius ‖w‖∞/(1 − ρ) ≈ 3.0668: the heuristic under both w̄ readings, the ‖w‖∞
     it implies, and the rigorous sup ‖e‖∞ for the paper box."""
-    from .tube_radius import PAPER_TUBE_RADIUS, tube_radius
-
-    cert = tube_radius(A, W)
-    p = cert.params
+    p = tube_radius(A, W).params
     rho = p["rho"]
+    implied_w_inf = PAPER_TUBE_RADIUS * (1.0 - rho)
     raw = max(hi for _, hi in PAPER_WBAR_RANGES.values())  # 0.083 if the printed numbers are used as-is
     return pd.DataFrame([
         {"quantity": "tube radius ||w||inf/(1-rho)", "subsystem": "all", "units": "mixed",
@@ -226,8 +233,8 @@ def _tube_radius_rows(A: np.ndarray, W) -> pd.DataFrame:
                  f"{raw:g} (printed numbers taken as-is); no reading of Table I gives 3.0668"},
         {"quantity": "||w||inf implied by the tube radius", "subsystem": "all", "units": "mixed",
          "paper": f"{min(lo for lo, _ in PAPER_WBAR_RANGES.values()):g}–{raw:g} (Table I)",
-         "workbench": f"{p['implied_w_inf']:.4g}", "workbench_lower": p["implied_w_inf"],
-         "workbench_upper": p["implied_w_inf"],
+         "workbench": f"{implied_w_inf:.4g}", "workbench_lower": implied_w_inf,
+         "workbench_upper": implied_w_inf,
          "note": "3.0668·(1 − rho): larger than every printed wbar, so the radius and Table I disagree"},
         {"quantity": "rigorous sup ||e||inf (minimal RPI set)", "subsystem": "all", "units": "mixed",
          "paper": PAPER_TUBE_RADIUS, "workbench": f"{p['mrpi_lower']:.4g}–{p['mrpi_upper']:.4g}",
@@ -238,3 +245,19 @@ def _tube_radius_rows(A: np.ndarray, W) -> pd.DataFrame:
 
 
 __all__ = ["PAPER_SBAR", "certificates_table", "group_extents", "lyapunov_readings", "table1"]
+
+
+def compute_certificate(name: str, scenario: Scenario, disturbance: str | DisturbanceModel | ConvexSet | None = None,
+                        design=None, *, verify: bool = True, verify_options: dict | None = None,
+                        **options: Any) -> Certificate:
+    """Certificate ``name`` for the scenario's A_cl and a disturbance model (name, model or set)."""
+    if name not in CERTIFICATE_NAMES:
+        raise ValueError(f"certificate {name!r} is not one of {list(CERTIFICATE_NAMES)}")
+    if design is None:
+        design = _design(scenario)
+    if isinstance(disturbance, ConvexSet):
+        W, label = disturbance, "custom"
+    else:
+        model = disturbance if isinstance(disturbance, DisturbanceModel) else disturbance_set(disturbance, scenario, design)
+        W, label = model.set, model.name
+    return certify(name, design.A_cl, W, disturbance=label, verify=verify, verify_options=verify_options, **options)

@@ -6,7 +6,7 @@ x⁺ = Φ(x, u_applied) + w,
 
     e⁺ = (A − BK) e + [B(u_applied − u) + w] + r(x, u_applied),
 
-r the linearisation residual (``workbench.residual``). So E is certified for the nonlinear plant
+r the linearisation residual (``workbench.paper.residual``). So E is certified for the nonlinear plant
 when it is RPI for W = W_model ⊕ Box(r̄) with r̄ a *proved* bound of r over the region the
 closed loop can occupy:
 
@@ -48,16 +48,27 @@ from typing import Any
 
 import numpy as np
 
-from .certificates.codesign import (AXIS_BLOCKS, JOINT_BLOCKS, ProductTube, add_box, codesign_product,
-                                   exact_check_product, reduce_generators, repair_product)
+from ..certificates.codesign import (
+    AXIS_BLOCKS,
+    JOINT_BLOCKS,
+    ProductTube,
+    add_box,
+    codesign_product,
+    exact_check_product,
+    reduce_generators,
+    repair_product,
+)
+from ..sets import Box, Zonotope
+from .controllers import build_controller
+from .design import design
+from .disturbances import disturbance_set
 from .linearize import nominal_model
 from .plant import Plant
 from .residual import proved_residual_bound, sampled_residual
 from .scenario import Scenario
-from .sets import Box, Zonotope
 from .state import ATT, GROUPS, NU, NX, RATE
 
-#: Disturbance models the co-design is run for (``workbench.disturbances`` names).
+#: Disturbance models the co-design is run for (``workbench.paper.disturbances`` names).
 MODELS = ("paper-box", "delay-induced")
 F_GRID = (0.2, 0.25, 0.3, 0.4, 0.5, 0.7)
 F_GRID_QUICK = (0.2, 0.3)
@@ -182,8 +193,6 @@ def fixed_point(scenario: Scenario, model: str, f: float | None, region: Nominal
     then not imposed). Each iterate is proved by the exact check (repaired by the smallest
     inflation, else rejected).
     """
-    from .disturbances import disturbance_set
-    from .synthesis import design
 
     if structure not in ("axis", "joint"):
         raise ValueError(f"fixed_point: structure must be 'axis' or 'joint', got {structure!r}")
@@ -254,7 +263,6 @@ def fixed_point(scenario: Scenario, model: str, f: float | None, region: Nominal
 
 def export(fp: FixedPoint, scenario: Scenario) -> dict[str, Any]:
     """One JSON document for a certificate (the shared export format)."""
-    from .synthesis import design
 
     d = design(scenario)
     A_cl = np.asarray(d.A) - np.asarray(d.B) @ fp.K if fp.K is not None else None
@@ -329,7 +337,6 @@ def nominal_policy(scenario: Scenario, fp: FixedPoint, region: NominalRegion):
     When the paper's x0 lies outside the nominal region, its attitude and rate are scaled into it
     (the scale is returned and reported: the certificate then covers a smaller manoeuvre).
     """
-    from .mpc import build_controller
 
     ext = fp.tube.extents()
     x_hi = np.array(scenario.x_max, float) - ext
@@ -356,7 +363,7 @@ def monte_carlo(scenario: Scenario, fp: FixedPoint, region: NominalRegion, *, ru
     """``runs`` nonlinear closed loops of the tube policy u = u_nom − K e in one batch.
 
     Plant: ``Plant.step`` (RK4) on all runs at once; e₀ = 0. Delays (actuator, newest-arrived
-    rule of ``workbench.delay``): 'none', 'random' d_k ~ U{0…d̄}, or 'adversarial' (per run and
+    rule of ``workbench.delay.channel``): 'none', 'random' d_k ~ U{0…d̄}, or 'adversarial' (per run and
     step, the admissible applied command — any of the last d̄ + 1 not older than the one in
     force — that maximises the next gauge). Additive w (paper-box model only): 'random' uniform
     in W_model, or 'adversarial' (the vertex along the outward normal of the block of E with the
@@ -365,8 +372,6 @@ def monte_carlo(scenario: Scenario, fp: FixedPoint, region: NominalRegion, *, ru
     nominal: x_nom in X_nom and u_nom in σ·U, input: |u_applied| ≤ u_max, region: (x, u_applied)
     inside the box R(E) the residual was proved on.
     """
-    from .disturbances import disturbance_set
-    from .synthesis import design
 
     d = design(scenario)
     plant = Plant.from_scenario(scenario)
@@ -455,14 +460,12 @@ def monte_carlo(scenario: Scenario, fp: FixedPoint, region: NominalRegion, *, ru
 
 # ------------------------------------------------------------------------------ benchmark
 
-def bench_pareto_point() -> dict[str, Any]:
+def bench_pareto_point(scenario: Scenario | None = None) -> dict[str, Any]:
     """One Pareto point: the per-axis co-design (``codesign_product``: six 2-D LMI line searches,
     identical axes solved once) and its exact per-block check, for the delay-induced model plus a
     residual box of the size the fixed point reaches, f = 0.3; target ≤ 2 s (a benchmark row)."""
-    from .disturbances import disturbance_set
-    from .synthesis import design
 
-    s = Scenario()
+    s = scenario or Scenario()
     d = design(s)
     W = add_box(disturbance_set("delay-induced", s, d).set,
                 np.r_[[2.5e-3] * 3, [3e-3] * 3, [4.5e-3] * 3, [1e-9] * 3])

@@ -15,10 +15,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ..synthesis.lqr import controllability_gramian, spectral_radius
+from ..synthesis.model import controllability_rank
 from . import paper_values as PV
-from .linearize import block, controllability_rank, largest_coupling, nominal_model
+from .design import Design, design
+from .linearize import block, largest_coupling, nominal_model
 from .scenario import Scenario
-from .synthesis import Design, controllability_gramian, design, spectral_radius
 
 
 @dataclass(frozen=True)

@@ -20,11 +20,11 @@ from typing import Any
 
 import numpy as np
 
+from ..sets import Box, ConvexSet, Ellipsoid, Zonotope
 from . import paper_values
 from .linearize import nominal_model
 from .plant import Plant
 from .scenario import Scenario
-from .sets import Box, ConvexSet, Ellipsoid, Zonotope
 from .state import ATT, NU, NX, POS, RATE, VEL
 
 DISTURBANCE_MODELS: tuple[str, ...] = ("paper-box", "delay-induced", "linearization-residual",

@@ -1,0 +1,179 @@
+"""The package layout is the pipeline: each layer imports only from the layers below it.
+
+core (arrays only)   synthesis, sets → delay → certificates → control → simulation
+paper layer          paper (the spacecraft scenario, plant, tables, figures, reproduce)
+tools                sweep → studies → bench → cli
+leaf utilities       report, outputs (import nothing from the workbench; usable by any layer)
+
+Checked on the source (ast), so an import hidden in a function counts too, and every import in
+a function body must say why it is local (a comment on its line: an optional dependency, or
+matplotlib kept out of the import of a core module).
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "workbench"
+
+#: Rank of each top-level part of the package; an import must not go to a higher rank.
+RANK = {
+    "report": 0, "outputs": 0,
+    "synthesis": 1, "sets": 1,
+    "delay": 2,
+    "certificates": 3,
+    "control": 4,
+    "simulation": 5,
+    "paper": 6,
+    "sweep": 7,
+    "studies": 8,
+    "bench": 9,
+    "cli": 10, "__main__": 10,
+}
+CORE = ("synthesis", "sets", "delay", "certificates", "control", "simulation")
+
+
+def _modules() -> list[tuple[str, Path]]:
+    out = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        out.append((name, path))
+    return out
+
+
+def _imports(name: str, path: Path) -> list[tuple[int, str, bool]]:
+    """(line, absolute workbench module, inside a function) for every workbench import."""
+    is_pkg = path.name == "__init__.py"
+    here = name.split(".") if is_pkg else name.split(".")[:-1]
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    local = {id(n) for f in ast.walk(tree) if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))
+             for n in ast.walk(f) if isinstance(n, (ast.Import, ast.ImportFrom))}
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = here[: len(here) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            targets = [target + "." + a.name if target == "workbench" else target for a in node.names]
+        elif isinstance(node, ast.Import):
+            targets = [a.name for a in node.names]
+        else:
+            continue
+        out += [(node.lineno, t, id(node) in local) for t in targets if t.split(".")[0] == "workbench"]
+    return out
+
+
+def _part(module: str) -> str | None:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else None  # None: the root package (the version only)
+
+
+def test_every_part_of_the_package_has_a_rank():
+    parts = {_part(name) for name, _ in _modules()} - {None}
+    assert parts == set(RANK), f"unranked parts: {sorted(parts - set(RANK))}; stale: {sorted(set(RANK) - parts)}"
+
+
+@pytest.mark.parametrize("name,path", _modules(), ids=[n for n, _ in _modules()])
+def test_imports_point_down_the_pipeline(name, path):
+    mine = _part(name)
+    for line, target, _ in _imports(name, path):
+        theirs = _part(target)
+        if mine is None and target != "workbench.__version__":
+            pytest.fail(f"workbench/__init__.py imports {target}: the root package holds the version only")
+        if theirs is None or target == "workbench.__version__":
+            continue  # `from workbench import __version__`
+        assert RANK[theirs] <= RANK[mine], (
+            f"{path.relative_to(PACKAGE.parent)}:{line} imports {target}: {mine} (rank {RANK[mine]}) "
+            f"must not depend on {theirs} (rank {RANK[theirs]})")
+
+
+def test_the_core_never_imports_the_paper_layer():
+    for name, path in _modules():
+        if _part(name) in CORE:
+            bad = [(line, t) for line, t, _ in _imports(name, path) if _part(t) not in CORE + ("report", "outputs")]
+            assert not bad, f"{name} imports {bad}"
+
+
+def test_imports_inside_functions_say_why():
+    for name, path in _modules():
+        lines = path.read_text(encoding="utf-8").splitlines()
+        tree = ast.parse("\n".join(lines))
+        for f in ast.walk(tree):
+            if not isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            for node in ast.walk(f):
+                if isinstance(node, (ast.Import, ast.ImportFrom)):
+                    text = lines[node.lineno - 1]
+                    assert "#" in text, (f"{path.relative_to(PACKAGE.parent)}:{node.lineno}: `{text.strip()}` "
+                                         f"is imported inside {f.name}() without a comment saying why; "
+                                         f"import it at module level")
+
+
+def _module_level_graph() -> dict[str, set[str]]:
+    """Module → the workbench modules it imports when it is executed (not in functions, not under
+    ``if TYPE_CHECKING``), each resolved to a module of the package."""
+    names = {n for n, _ in _modules()}
+    graph = {}
+    for name, path in _modules():
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        skip = {id(n) for f in ast.walk(tree)
+                if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))
+                or (isinstance(f, ast.If) and "TYPE_CHECKING" in ast.unparse(f.test))
+                for n in ast.walk(f)}
+        edges = set()
+        for node in ast.walk(tree):
+            if id(node) in skip or not isinstance(node, (ast.Import, ast.ImportFrom)):
+                continue
+            for _, target, _ in _imports_of(name, path, node):
+                while target not in names and "." in target:
+                    target = target.rsplit(".", 1)[0]  # a name inside a module
+                if target != name:
+                    edges.add(target)
+        graph[name] = edges
+    return graph
+
+
+def _imports_of(name, path, node):
+    is_pkg = path.name == "__init__.py"
+    here = name.split(".") if is_pkg else name.split(".")[:-1]
+    if isinstance(node, ast.ImportFrom):
+        if node.level:
+            base = here[: len(here) - node.level + 1]
+            target = ".".join(base + ([node.module] if node.module else []))
+        else:
+            target = node.module or ""
+        targets = [target + "." + a.name for a in node.names]
+    else:
+        targets = [a.name for a in node.names]
+    return [(node.lineno, t, False) for t in targets if t.split(".")[0] == "workbench"]
+
+
+def test_no_import_cycle():
+    """With every import at module level, a cycle would fail depending on which module is imported
+    first; a package's ``__init__`` importing its own submodules is not a cycle."""
+    graph = _module_level_graph()
+    for name in graph:  # a submodule importing its package's __init__ is importing its siblings
+        graph[name] = {t for t in graph[name] if not name.startswith(t + ".")}
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(n: str) -> None:
+        state[n] = 1
+        stack.append(n)
+        for m in sorted(graph.get(n, ())):
+            if state.get(m) == 1:
+                pytest.fail("import cycle: " + " -> ".join(stack[stack.index(m):] + [m]))
+            if m not in state:
+                visit(m)
+        stack.pop()
+        state[n] = 2
+
+    for n in sorted(graph):
+        if n not in state:
+            visit(n)

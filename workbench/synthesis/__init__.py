@@ -1,0 +1,9 @@
+"""Synthesis on arrays: the affine model, controllability, finite Gramian, weights, DARE/LQR."""
+
+from .lqr import (Calibration, calibrate_q_bias, controllability_gramian, dlqr, gramian_scaling,
+                  is_schur, is_stabilizable, spectral_radius, state_weight)
+from .model import LinearModel, controllability_matrix, controllability_rank
+
+__all__ = ["Calibration", "LinearModel", "calibrate_q_bias", "controllability_gramian",
+           "controllability_matrix", "controllability_rank", "dlqr", "gramian_scaling", "is_schur",
+           "is_stabilizable", "spectral_radius", "state_weight"]
