@@ -13,6 +13,32 @@ ellipsoid exists (λX ⪰ AXAᵀ fails), so that is checked before any solve. λ
 Parameter: the problem is compiled once and re-solved along a line search. Coordinates are
 scaled by the covariance-form error size before solving (the min-trace objective is the trace
 in those scaled coordinates); the result is mapped back and verified independently.
+
+Closed form of the multiplier programs (``method='lyapunov'``). By the Schur complement the
+X-form LMI with a fixed (λ, μ), μ > 0, reads X ⪰ λ⁻¹AXAᵀ + Q_μ with Q_μ = G D_μ⁻¹ Gᵀ (resp.
+Q_μ = GGᵀ/μ for the 2-norm). The map L(X) = λ⁻¹AXAᵀ is positive with spectral radius ρ²/λ < 1,
+so X − X* ⪰ L(X − X*) ⪰ … ⪰ Lᵏ(X − X*) → 0 for X* = Σₖ Lᵏ(Q_μ), the solution of the Stein
+equation X* − λ⁻¹AX*Aᵀ = Q_μ: every feasible X satisfies X ⪰ X*, and X* is feasible. X* is the
+Loewner-least feasible shape, hence the exact minimiser of both trace X and log det X (and the
+P-form's max log det P is attained at P = X*⁻¹). With Σμ = 1 − λ binding (a larger μ only
+shrinks Q_μ) and μ = (1 − λ)s, s in the unit simplex, X* = (1 − λ)⁻¹ Σᵢ Xᵢ/sᵢ with Xᵢ the
+Stein solutions for the single generators gᵢgᵢᵀ:
+
+* min trace: tr X* = (1 − λ)⁻¹ Σᵢ cᵢ/sᵢ, cᵢ = tr Xᵢ, minimised by sᵢ ∝ √cᵢ, value
+  (Σᵢ √cᵢ)²/(1 − λ);
+* min log det: φ(s) = log det Σᵢ Xᵢ/sᵢ is convex in s (it is the partial minimum over P of the
+  jointly convex −log det P on the LMI's set), smooth, and is minimised by an equality-
+  constrained Newton method with backtracking (gradient −aᵢ/sᵢ², aᵢ = tr(S⁻¹Xᵢ); Hessian
+  2δᵢⱼaᵢ/sᵢ³ − tr(S⁻¹XᵢS⁻¹Xⱼ)/(sᵢ²sⱼ²)).
+
+The multiplier λ is searched in one dimension on (ρ², 1) with the derivative from the envelope
+theorem, f'(λ) = ∂/∂λ of the objective at the optimal s (S' − λ⁻¹AS'Aᵀ = −λ⁻²ASAᵀ). It is the
+same program as the SDP (no relaxation, no change of objective), solved to round-off instead of
+an interior-point tolerance. The exact optimum lies on the LMI's boundary, where the
+S-procedure bound on the one-step growth γ is 1; the returned shape is X*·(1 + δ) with the
+smallest δ for which that bound, γ² ≤ λ + (1 − λ)/(1 + δ), is at most (1 − INFLATION_MARGIN)²
+(see ``_inflation``), so the exact check can prove it with its positive margin. The vertex
+formulation has no Loewner-least solution (an intersection of LMIs): it stays an SDP.
 """
 
 from __future__ import annotations
@@ -22,14 +48,17 @@ import time
 import warnings
 from dataclasses import dataclass
 
-import cvxpy as cp
 from typing import Any
 
+import cvxpy as cp
 import numpy as np
+import scipy.linalg
+import scipy.optimize
 
 from ..sets import ConvexSet, Ellipsoid, Zonotope
 from ..synthesis import spectral_radius
 from .base import Certificate, centred_generators, error_scale, fixed_point_shift
+from .exact import PROOF_MARGIN
 
 OBJECTIVES = ("trace", "logdet")
 SOLVERS = ("CLARABEL", "SCS")
@@ -39,6 +68,16 @@ MAX_VERTEX_LMIS = 8
 #: Relative accuracy of the multiplier search on the objective (first-order bound, see
 #: ``_secant_search``); the former 10-solve grid + golden search landed within ~5e-6.
 SEARCH_RTOL = 1e-6
+#: ``method``: 'lyapunov' (closed form, multiplier formulation only), 'sdp' (cvxpy), or 'auto'.
+METHODS = ("auto", "lyapunov", "sdp")
+#: Target bound on the one-step growth of the closed-form shape, γ ≤ 1 − INFLATION_MARGIN (from
+#: the S-procedure): ten times the exact check's margin, which its round-off allowance (10 × its
+#: estimate) reaches on the 12-state models at 1.0–6.2e-9 (measured). Where it would not suffice
+#: (a worse-conditioned E), ``certificates.prove`` repairs by the smallest proved inflation. Each
+#: 1e-8 costs n·2e-8/(1 − λ) ≈ 6e-6 in log det X on the paper's scenario.
+INFLATION_MARGIN = 10 * PROOF_MARGIN
+#: Relative tolerance on λ of the closed form's 1-D search (evaluations cost ~1 ms, not a solve).
+LYAPUNOV_XTOL = 1e-10
 
 
 @dataclass(frozen=True)
@@ -50,6 +89,12 @@ class LMIResult:
     solves: int
     lmi_min_eigenvalue: float
     formulation: str
+    method: str = "sdp"  # 'sdp' (cvxpy) or 'lyapunov' (closed form)
+    inflation: float = 1.0  # the closed form's 1 + δ (``_inflation``); 1 for the SDP
+    evaluations: int = 0  # closed form: multipliers λ evaluated (each one LU, no solve)
+    search: str = ""  # how λ was chosen
+    solver_time: float = 0.0  # SDP: the solver's own time (s), summed over solves
+    solver_iterations: int = 0  # SDP: interior-point iterations, summed over solves
 
 
 class _Program:
@@ -112,6 +157,9 @@ class _Program:
         cons.append(V >> 1e-9 * np.eye(n))
         self.objective = objective
         self.problem = cp.Problem(obj, cons)
+        #: the SDP solver's own time (s) and iterations, summed over solves (cvxpy's compile and
+        #: unpacking are the rest of the wall-clock time)
+        self.solver_time, self.iterations = 0.0, 0
 
     def solve(self, lam: float, solver: str) -> tuple[str, float]:
         self.lam.value = lam
@@ -122,6 +170,10 @@ class _Program:
                 self.problem.solve(solver=solver, **opts)
         except cp.SolverError as exc:
             return f"solver_error: {exc}", math.inf
+        stats = self.problem.solver_stats
+        if stats is not None:
+            self.solver_time += float(stats.solve_time or 0.0)
+            self.iterations += int(stats.num_iters or 0)
         st = self.problem.status
         if st not in ("optimal", "optimal_inaccurate"):
             return st, math.inf
@@ -217,22 +269,214 @@ def _golden(f, a: float, b: float, iters: int) -> tuple[float, float]:
     return (c, fc) if fc <= fd else (d, fd)
 
 
+@dataclass(frozen=True)
+class _StationaryPoint:
+    """The closed form at one multiplier λ (scaled coordinates): the optimal shares s (μ = (1 − λ)s),
+    X* = (1 − λ)⁻¹ Σᵢ Xᵢ/sᵢ, the objective f(λ) (tr X* or log det X*) and f'(λ) (envelope theorem)."""
+
+    lam: float
+    value: float
+    slope: float
+    shares: np.ndarray
+    X: np.ndarray
+    converged: bool
+
+
+class _SteinProgram:
+    """The multiplier program for a fixed (A, {Rᵢ}, objective), solved in closed form per λ.
+
+    Rᵢ are the disturbance blocks: gᵢgᵢᵀ per generator for ‖ξ‖∞ ≤ 1, the single GGᵀ for ‖ξ‖₂ ≤ 1.
+    The Stein equations X − λ⁻¹AXAᵀ = R share the matrix I − λ⁻¹A⊗A of vec X: one LU per λ
+    (n² = 144 unknowns for the 12-state model) serves every block and the derivative.
+    """
+
+    def __init__(self, A: np.ndarray, blocks: np.ndarray, objective: str):
+        self.A, self.objective = A, objective
+        self.n = A.shape[0]
+        self.blocks = blocks  # (k, n, n)
+        self.kron = np.kron(A, A)  # row-major vec: vec(AXAᵀ) = (A ⊗ A) vec X
+        self.evaluations = 0
+
+    @classmethod
+    def of(cls, A: np.ndarray, G: np.ndarray, norm: str, objective: str) -> _SteinProgram:
+        """The blocks gᵢgᵢᵀ (‖ξ‖∞; a zero generator takes no multiplier) or GGᵀ (‖ξ‖₂)."""
+        G = G[:, np.linalg.norm(G, axis=0) > 0]
+        blocks = np.einsum("ai,bi->iab", G, G) if norm == "inf" else (G @ G.T)[None]
+        return cls(A, blocks, objective)
+
+    def _stein(self, lu, R: np.ndarray) -> np.ndarray:
+        """Solutions of X − λ⁻¹AXAᵀ = Rⱼ for a stack R (k, n, n), symmetrised."""
+        n = self.n
+        X = scipy.linalg.lu_solve(lu, R.reshape(len(R), n * n).T).T.reshape(len(R), n, n)
+        return 0.5 * (X + X.transpose(0, 2, 1))
+
+    def at(self, lam: float, shares: np.ndarray | None = None) -> _StationaryPoint:
+        """The optimum over the multipliers at this λ (``shares`` warm-starts the log-det Newton)."""
+        self.evaluations += 1
+        n = self.n
+        lu = scipy.linalg.lu_factor(np.eye(n * n) - self.kron / lam)
+        Xi = self._stein(lu, self.blocks)
+        converged = True
+        if len(Xi) == 1:
+            s = np.ones(1)
+        elif self.objective == "trace":
+            r = np.sqrt(np.maximum(np.einsum("iaa->i", Xi), 0.0))
+            s = r / r.sum()
+        else:
+            s, converged = _logdet_shares(Xi, shares)
+        S = np.einsum("i,iab->ab", 1.0 / s, Xi)
+        X = S / (1.0 - lam)
+        # S' − λ⁻¹AS'Aᵀ = −λ⁻²ASAᵀ (differentiating the Stein equation of S at fixed s)
+        dS = self._stein(lu, (-(self.A @ S @ self.A.T) / lam**2)[None])[0]
+        if self.objective == "trace":
+            value = float(np.trace(X))
+            slope = float(np.trace(S) / (1.0 - lam) ** 2 + np.trace(dS) / (1.0 - lam))
+        else:
+            C = np.linalg.cholesky(S)
+            value = float(2.0 * np.log(np.diag(C)).sum() - n * math.log(1.0 - lam))
+            slope = float(n / (1.0 - lam) + np.trace(scipy.linalg.cho_solve((C, True), dS)))
+        return _StationaryPoint(lam, value, slope, s, 0.5 * (X + X.T), converged)
+
+
+def _logdet_shares(Xi: np.ndarray, s0: np.ndarray | None, *, tol: float = 1e-14,
+                   max_steps: int = 60) -> tuple[np.ndarray, bool]:
+    """argmin of φ(s) = log det Σᵢ Xᵢ/sᵢ over the unit simplex (convex, see the module docstring).
+
+    Newton's method with the equality constraint Σ dᵢ = 0, in relative steps uᵢ = dᵢ/sᵢ (the
+    Hessian scaled by diag(s) on both sides, which keeps small shares well conditioned), and
+    Armijo backtracking inside s > 0. Stops when half the squared Newton decrement, the
+    predicted decrease of φ, is below ``tol``. Starts from sᵢ ∝ √(tr Xᵢ) unless given ``s0``.
+    """
+    m, n = Xi.shape[0], Xi.shape[1]
+    if s0 is None:
+        r = np.sqrt(np.maximum(np.einsum("iaa->i", Xi), 1e-300))
+        s = r / r.sum()
+    else:
+        s = np.asarray(s0, float) / np.sum(s0)
+    flat = Xi.transpose(1, 0, 2).reshape(n, m * n)  # [X₁ … X_m] side by side
+
+    def phi(s: np.ndarray) -> float:
+        sign, val = np.linalg.slogdet(np.einsum("i,iab->ab", 1.0 / s, Xi))
+        return val if sign > 0 else math.inf
+
+    val = phi(s)
+    for _ in range(max_steps):
+        S = np.einsum("i,iab->ab", 1.0 / s, Xi)
+        B = np.linalg.solve(S, flat).reshape(n, m, n).transpose(1, 0, 2)  # S⁻¹Xᵢ
+        a = np.einsum("iaa->i", B)
+        Tm = np.einsum("iab,jba->ij", B, B)
+        g = -a / s  # gradient in the relative step u (= s ∘ ∂φ/∂s)
+        H = 2.0 * np.diag(a / s) - Tm / np.outer(s, s)
+        K = np.zeros((m + 1, m + 1))
+        K[:m, :m], K[:m, m], K[m, :m] = H, s, s
+        try:
+            u = np.linalg.solve(K, np.concatenate([-g, [0.0]]))[:m]
+        except np.linalg.LinAlgError:
+            return s, False
+        dec = float(-g @ u)  # squared Newton decrement
+        if not dec > 2.0 * tol:
+            return s, bool(dec <= 2.0 * tol)
+        t = 1.0 if u.min() > -0.99 else 0.99 / -u.min()  # s ∘ (1 + t u) > 0
+        while True:
+            sn = s * (1.0 + t * u)
+            vn = phi(sn)
+            if vn <= val - 0.25 * t * dec or t < 1e-12:
+                break
+            t *= 0.5
+        if not vn < val:
+            return s, dec <= 1e-10  # no decrease left: at the round-off floor of φ
+        s, val = sn / sn.sum(), vn
+    return s, False
+
+
+def _lyapunov_search(prog: _SteinProgram, lo: float, hi: float, lam: float | None, *,
+                     grid: int = 8, xtol: float = LYAPUNOV_XTOL) -> _StationaryPoint:
+    """The best λ of the closed form: a ``grid`` of points on (lo, hi), then the root of f' next
+    to the best one (Brent, on the exact derivative) to ``xtol``·(hi − lo); the best point seen."""
+    if lam is not None:
+        return prog.at(lam)
+    pts: list[_StationaryPoint] = []
+    shares = None
+    for t in np.linspace(0.0, 1.0, grid + 2)[1:-1]:
+        p = prog.at(lo + (hi - lo) * t, shares)
+        shares = p.shares
+        pts.append(p)
+    k = min(range(grid), key=lambda i: pts[i].value)
+    best = pts[k]
+    ends = [pts[k - 1] if k > 0 else None, best, pts[k + 1] if k < grid - 1 else None]
+    a = ends[0] if best.slope > 0 else best
+    b = best if best.slope > 0 else ends[2]
+    cache: dict[float, _StationaryPoint] = {}
+
+    def slope(x: float) -> float:
+        if x not in cache:
+            cache[x] = prog.at(x, best.shares)
+        return cache[x].slope
+
+    a_x = a.lam if a is not None else lo
+    b_x = b.lam if b is not None else hi
+    sa = a.slope if a is not None else slope(a_x)
+    sb = b.slope if b is not None else slope(b_x)
+    if sa < 0 < sb:
+        scipy.optimize.brentq(slope, a_x, b_x, xtol=xtol * (hi - lo), rtol=4 * np.finfo(float).eps,
+                              full_output=True, disp=False)
+    else:  # no sign change next to the best grid point: a bounded search on the values
+        scipy.optimize.minimize_scalar(lambda x: (slope(x), cache[x].value)[1], bounds=(a_x, b_x),
+                                       method="bounded", options={"xatol": xtol * (hi - lo)})
+    return min([best, *cache.values()], key=lambda p: p.value)
+
+
+def _inflation(lam: float, margin: float | None = None) -> float:
+    """1 + δ with γ² ≤ λ + (1 − λ)/(1 + δ) = (1 − κ)², κ = min(margin, (1 − λ)/4).
+
+    For X = (1 + δ)X* and e ∈ E, ξ in the unit ball, the S-procedure certificate of X* gives
+    ‖Ae + Gξ‖²_{X⁻¹} = ‖Ae′ + Gξ/√(1 + δ)‖²_{X*⁻¹} ≤ λ‖e′‖² + (1 − λ)/(1 + δ) with e′ = e/√(1 + δ)
+    in E* (the disturbance enters with its square): γ ≤ 1 − κ.
+    """
+    kappa = min(INFLATION_MARGIN if margin is None else margin, 0.25 * (1.0 - lam))
+    return (1.0 - lam) / ((1.0 - kappa) ** 2 - lam)
+
+
+def _block_min_eig(A: np.ndarray, G: np.ndarray, norm: str, objective: str, lam: float,
+                   mu: np.ndarray, X: np.ndarray) -> float:
+    """min λ(LMI)/max|LMI| of the SDP's block (X-form for trace, P-form for log det) at (λ, μ, X)."""
+    n, m = G.shape
+    D = np.diag(mu) if norm == "inf" else mu[0] * np.eye(m)
+    if objective == "trace":
+        M = np.block([[lam * X, np.zeros((n, m)), X @ A.T], [np.zeros((m, n)), D, G.T], [A @ X, G, X]])
+    else:
+        P = np.linalg.inv(X)
+        P = 0.5 * (P + P.T)
+        M = np.block([[lam * P - A.T @ P @ A, -A.T @ P @ G], [-(G.T @ P @ A), D - G.T @ P @ G]])
+    M = 0.5 * (M + M.T)
+    return float(np.linalg.eigvalsh(M).min() / max(np.abs(M).max(), 1e-300))
+
+
 def rpi_ellipsoid_lmi(A_cl: np.ndarray, W: ConvexSet, objective: str = "logdet", *,
-                      lam: float | None = None, solver: str = "CLARABEL", grid: int | None = None,
-                      refine: int | None = None, formulation: str = "auto") -> LMIResult:
+                      lam: float | None = None, solver: str | None = None, grid: int | None = None,
+                      refine: int | None = None, formulation: str = "auto", method: str = "sdp") -> LMIResult:
     """Minimum-trace or minimum-volume RPI ellipsoid for a centred box/zonotope/ellipsoid W.
 
-    ``lam`` fixes the multiplier (must exceed ρ(A_cl)²). Otherwise λ is searched on (ρ², 1),
-    the program compiled once (λ a DPP Parameter): by default a safeguarded secant search on
-    f'(λ), which every solve gives from its duals (``_Program.derivative``), to the relative
-    accuracy SEARCH_RTOL (4–6 solves on the paper's scenario, where the former 10-solve grid
-    search agreed to ~5e-6); with ``grid`` and/or ``refine`` the former search, a grid of
-    ``grid`` values followed by ``refine`` golden-section steps. ``formulation``: 'vertices',
+    ``method``: 'sdp' (the default) poses the program in cvxpy with ``solver`` (default
+    CLARABEL), compiled once (λ a DPP Parameter); 'lyapunov' solves the multiplier formulation
+    in closed form (module docstring: the Stein solution is the Loewner-least feasible shape;
+    a 1-D search on λ with the exact f'(λ); no SDP); 'auto' takes 'lyapunov' for the multiplier
+    formulation unless ``solver``, ``grid`` or ``refine`` asks for the SDP, and 'sdp' otherwise.
+
+    ``lam`` fixes the multiplier (must exceed ρ(A_cl)²). Otherwise λ is searched on (ρ², 1).
+    SDP, multiplier formulation: the closed form's optimal λ* (the same program's exact
+    optimal multiplier), then one SDP solve there; should that solve fail, the search below.
+    SDP, vertex formulation (or no λ* solve): a safeguarded secant search on f'(λ), which every
+    solve gives from its duals (``_Program.derivative``), to the relative accuracy SEARCH_RTOL
+    (3–6 solves). With ``grid`` and/or ``refine``: the former search, a grid of ``grid``
+    values followed by ``refine`` golden-section steps. ``formulation``: 'vertices',
     'multipliers' or 'auto' (vertices when W has at most 2·MAX_VERTEX_LMIS vertices).
     """
     if objective not in OBJECTIVES:
         raise ValueError(f"lmi objective must be one of {list(OBJECTIVES)}, got {objective!r}")
-    if solver not in SOLVERS:
+    if method not in METHODS:
+        raise ValueError(f"lmi method must be one of {list(METHODS)}, got {method!r}")
+    if solver is not None and solver not in SOLVERS:
         raise ValueError(f"lmi solver must be one of {list(SOLVERS)}, got {solver!r}")
     if formulation not in ("auto", "vertices", "multipliers"):
         raise ValueError(f"lmi formulation must be 'auto', 'vertices' or 'multipliers', got {formulation!r}")
@@ -257,8 +501,22 @@ def rpi_ellipsoid_lmi(A_cl: np.ndarray, W: ConvexSet, objective: str = "logdet",
             raise ValueError("lmi: the vertex formulation needs a box or zonotope W")
         V = Zonotope(G=Gs).vertices_of_generators(max_vertices=4 * MAX_VERTEX_LMIS)
         vertices = V[: len(V) // 2]  # W symmetric and E centred: w and −w give the same LMI
+    if method == "auto":
+        sdp_asked = solver is not None or grid is not None or refine is not None
+        method = "sdp" if vertices is not None or sdp_asked else "lyapunov"
+    lo, hi = rho2 + 1e-6 * (1 - rho2), 1.0 - 1e-6 * (1 - rho2)
+    if method == "lyapunov":
+        if vertices is not None:
+            raise ValueError("lmi: the closed form ('lyapunov') needs the multiplier formulation")
+        if grid is not None or refine is not None or solver is not None:
+            raise ValueError("lmi: grid, refine and solver belong to the SDP search (method='sdp')")
+        return _closed_form(_SteinProgram.of(As, Gs, norm, objective), As, Gs, Ti, norm, objective, lam, lo, hi)
+    solver = solver or "CLARABEL"
     prog = _Program(As, Gs, norm, objective, vertices)
     solves = 0
+    search = "fixed" if lam is not None else (
+        f"grid {grid or 4} on (rho^2, 1) + {refine or 4} golden-section steps"
+        if grid is not None or refine is not None else "")
     statuses: dict[float, str] = {}
     best: dict[str, Any] = {"val": math.inf}  # keep the best solution: no re-solve at the end
 
@@ -272,7 +530,6 @@ def rpi_ellipsoid_lmi(A_cl: np.ndarray, W: ConvexSet, objective: str = "logdet",
                         min_eig=prog.min_eigenvalue())
         return val
 
-    lo, hi = rho2 + 1e-6 * (1 - rho2), 1.0 - 1e-6 * (1 - rho2)
     if lam is not None:
         if not math.isfinite(f(lam)):
             raise RuntimeError(f"lmi: infeasible at lam = {lam:g} (status {statuses[lam]})")
@@ -288,11 +545,18 @@ def rpi_ellipsoid_lmi(A_cl: np.ndarray, W: ConvexSet, objective: str = "logdet",
         b = lams[k + 1] if k < len(lams) - 1 else hi
         _golden(f, a, b, refine)  # f records the best of every evaluation, grid included
     else:
+        search = f"secant on f'(lambda) from the duals, rtol {SEARCH_RTOL:g}"
+        if vertices is None:  # λ* of the closed form is this program's optimal multiplier
+            lam_star = _lyapunov_search(_SteinProgram.of(As, Gs, norm, objective), lo, hi, None).lam
+            if math.isfinite(f(lam_star)):
+                search = f"closed-form optimal lambda (Stein equation, xtol {LYAPUNOV_XTOL:g}), one SDP solve"
+
         def fg(l: float) -> tuple[float, float]:
             val = f(l)
             return val, (prog.derivative() if math.isfinite(val) else math.nan)
 
-        _secant_search(fg, lo, hi)
+        if not math.isfinite(best["val"]):
+            _secant_search(fg, lo, hi)
         if not math.isfinite(best["val"]):
             raise RuntimeError(f"lmi: infeasible at every multiplier tried; statuses {set(statuses.values())}")
     Vs = best["var"]
@@ -300,7 +564,32 @@ def rpi_ellipsoid_lmi(A_cl: np.ndarray, W: ConvexSet, objective: str = "logdet",
     X = Ti @ Vs @ Ti if objective == "trace" else np.linalg.inv(T @ Vs @ T)
     return LMIResult(shape=0.5 * (X + X.T), lam=float(best["lam"]), objective=float(best["val"]),
                      status=best["status"], solves=solves, lmi_min_eigenvalue=best["min_eig"],
-                     formulation="multipliers" if vertices is None else f"vertices ({len(vertices)} LMIs)")
+                     formulation="multipliers" if vertices is None else f"vertices ({len(vertices)} LMIs)",
+                     search=search, solver_time=prog.solver_time, solver_iterations=prog.iterations)
+
+
+def _closed_form(prog: _SteinProgram, As: np.ndarray, Gs: np.ndarray, Ti: np.ndarray, norm: str,
+                 objective: str, lam: float | None, lo: float, hi: float) -> LMIResult:
+    """``rpi_ellipsoid_lmi`` by the closed form, in the scaled coordinates (As, Gs), mapped back by Ti."""
+    p = _lyapunov_search(prog, lo, hi, lam)
+    if not (math.isfinite(p.value) and np.all(np.isfinite(p.X))):
+        raise RuntimeError(f"lmi: the closed form failed at lam = {p.lam:g} (value {p.value})")
+    grow = _inflation(p.lam)
+    mu = (1.0 - p.lam) * p.shares
+    if norm == "inf" and len(mu) < Gs.shape[1]:  # the zero generators' multipliers are 0
+        full = np.zeros(Gs.shape[1])
+        full[np.linalg.norm(Gs, axis=0) > 0] = mu
+        mu = full
+    Xs = grow * p.X
+    X = Ti @ Xs @ Ti
+    objective_value = p.value * grow if objective == "trace" else p.value + As.shape[0] * math.log(grow)
+    return LMIResult(shape=0.5 * (X + X.T), lam=float(p.lam), objective=float(objective_value),
+                     status="optimal" if p.converged else "optimal_inaccurate", solves=0,
+                     lmi_min_eigenvalue=_block_min_eig(As, Gs, norm, objective, p.lam, mu, Xs),
+                     formulation="multipliers", method="lyapunov", inflation=float(grow),
+                     evaluations=prog.evaluations,
+                     search="fixed" if lam is not None else
+                     f"grid of 8 on (rho^2, 1), then Brent on the exact f'(lambda), xtol {LYAPUNOV_XTOL:g}")
 
 
 def lmi_certificate(A_cl: np.ndarray, W: ConvexSet, objective: str = "logdet", *,
@@ -309,14 +598,21 @@ def lmi_certificate(A_cl: np.ndarray, W: ConvexSet, objective: str = "logdet", *
     t0 = time.perf_counter()
     res = rpi_ellipsoid_lmi(A_cl, W, objective, **kw)
     E = Ellipsoid(c=fixed_point_shift(np.asarray(A_cl, float), W.center), Q=res.shape)
+    closed = res.method == "lyapunov"
     params = {"objective": objective, "lambda": res.lam, "rho2": spectral_radius(np.asarray(A_cl)) ** 2,
-              "solver": kw.get("solver", "CLARABEL"), "formulation": res.formulation, "solves": res.solves,
+              "method": res.method,
+              "solver": "closed form (Stein equation)" if closed else kw.get("solver") or "CLARABEL",
+              "formulation": res.formulation, "solves": res.solves,
               "objective_value": res.objective, "lmi_min_eigenvalue": res.lmi_min_eigenvalue,
               "scaling": "covariance-form error size"}
-    params["solver_options"] = dict(SCS_OPTIONS) if kw.get("solver") == "SCS" else "Clarabel defaults"
-    params["line_search"] = "fixed" if kw.get("lam") is not None else (
-        f"grid {kw.get('grid') or 4} on (rho^2, 1) + {kw.get('refine') or 4} golden-section steps"
-        if kw.get("grid") is not None or kw.get("refine") is not None else
-        f"secant on f'(lambda) from the duals, rtol {SEARCH_RTOL:g}")
+    params["line_search"] = res.search
+    if closed:
+        params["solver_options"] = "none (no SDP)"
+        params["lambda_evaluations"] = res.evaluations
+        params["inflation"] = res.inflation
+    else:
+        params["solver_options"] = dict(SCS_OPTIONS) if kw.get("solver") == "SCS" else "Clarabel defaults"
+        params["sdp_solver_s"] = res.solver_time
+        params["sdp_iterations"] = res.solver_iterations
     return Certificate(f"lmi-{objective}", E, heuristic=False, params=params, status=res.status,
                        compute_time=time.perf_counter() - t0, disturbance=disturbance)
