@@ -314,7 +314,9 @@ def bench_certificates(scenario, cfg: BenchConfig | None = None) -> pd.DataFrame
 
     ``certify`` builds the set and verifies it independently; ``median_ms`` is the build (the
     certificate's own ``compute_time``, e.g. the LMI SDPs with their multiplier search) and
-    ``verify_ms`` the independent verification that follows.
+    ``verify_ms`` the independent verification that follows. ``lmi-logdet`` is measured twice:
+    as certified by default (the SDP) and by its closed form (``method='lyapunov'``, the same
+    program solved without an SDP; path "W = <model>, closed form").
     """
     try:
         from .certificates import CERTIFICATE_NAMES, certify
@@ -328,32 +330,39 @@ def bench_certificates(scenario, cfg: BenchConfig | None = None) -> pd.DataFrame
     if not (cfg and cfg.quick):
         models.append("delay-induced")
     rows = []
+    runs = [(name, {}) for name in CERTIFICATE_NAMES] + [("lmi-logdet", {"method": "lyapunov"})]
     for model in models:
         W = disturbance_set(model, scenario).set
-        for name in CERTIFICATE_NAMES:
+        for name, options in runs:
             params: dict = {}
             build = float("nan")
             t = time.perf_counter()
             try:
                 with _quiet():
-                    cert = certify(name, A_cl, W, disturbance=model)
+                    cert = certify(name, A_cl, W, disturbance=model, **options)
                 total = time.perf_counter() - t
                 build = float(cert.compute_time) or total
                 params = dict(cert.params or {})
                 note = f"status {cert.status}"
                 note += f"; verdict: {cert.verdict}"
-                if "solves" in params:
-                    note += (f"; {params['solves']} SDP solves (multiplier search), "
+                if params.get("method") == "lyapunov":
+                    note += (f"; closed form, no SDP: {params.get('lambda_evaluations')} multipliers "
+                             f"evaluated, λ = {params.get('lambda', float('nan')):.4f}")
+                elif "solves" in params:
+                    note += (f"; {params['solves']} SDP solves ({params.get('line_search', '')}), "
                              f"λ = {params.get('lambda', float('nan')):.4f}")
             except Exception as exc:  # noqa: BLE001 - a failing certificate is a row
                 total = time.perf_counter() - t
                 note = f"error: {type(exc).__name__}: {exc}"[:160]
-            rows.append({"section": "certificates", "case": name, "path": f"W = {model}", "n": 1,
+            path = f"W = {model}" + (", closed form" if options else "")
+            rows.append({"section": "certificates", "case": name, "path": path, "n": 1,
                          "median_ms": (build if math.isfinite(build) else total) * 1e3,
                          "verify_ms": (total - build) * 1e3 if math.isfinite(build) else float("nan"),
                          "exact_ms": float(params.get("exact_check_s", float("nan"))) * 1e3,
                          "repair_ms": float(params.get("repair_s", float("nan"))) * 1e3,
-                         "note": note, "solves": float(params.get("solves", float("nan")))})
+                         "note": note, "solves": float(params.get("solves", float("nan"))),
+                         "sdp_solver_ms": float(params.get("sdp_solver_s", float("nan"))) * 1e3,
+                         "sdp_iterations": float(params.get("sdp_iterations", float("nan")))})
     return pd.DataFrame(rows)
 
 
@@ -720,19 +729,30 @@ def targets(df: pd.DataFrame) -> pd.DataFrame:
                       f"takes {cont / 1e3:.2f} s of it")
         add(f"full closed loop, nonlinear plant (fast) [{case}]",
             None if loop is None else loop / 1e3, 0.3, "s", detail=detail)
-    cert = df[(df.section == "certificates") & (df.case == "lmi-logdet")
-              & (df.path == "W = paper-box")]
-    lmi_t, detail = None, ""
-    if "median_ms" in cert and cert.median_ms.notna().any():
+    def lmi_row(path: str):
+        cert = df[(df.section == "certificates") & (df.case == "lmi-logdet") & (df.path == path)]
+        if "median_ms" not in cert or not cert.median_ms.notna().any():
+            return None, None, 0.0
         c = cert.iloc[0]
         extra = sum(float(c[k]) for k in ("exact_ms", "repair_ms") if k in c and pd.notna(c[k]))
-        lmi_t = (float(c.median_ms) + extra) / 1e3
+        return c, (float(c.median_ms) + extra) / 1e3, extra
+
+    c, lmi_t, extra = lmi_row("W = paper-box")
+    _, closed_t, _ = lmi_row("W = paper-box, closed form")
+    detail = ""
+    if c is not None and lmi_t > 0.25:
         n_sdp = int(c.solves) if "solves" in c and pd.notna(c.solves) else 0
-        if lmi_t > 0.25 and n_sdp:
-            detail = (f"missed by {lmi_t / 0.25:.2f}x: {n_sdp} SDP solves (cvxpy + Clarabel, one "
-                      f"compiled DPP program), {float(c.median_ms) / n_sdp:.0f} ms each with the "
-                      f"compilation, + {extra:.0f} ms exact check and repair; Clarabel's interior "
-                      "point per 24 x 24 LMI solve is the floor")
+        clar = float(c.sdp_solver_ms) if "sdp_solver_ms" in c and pd.notna(c.sdp_solver_ms) else math.nan
+        its = int(c.sdp_iterations) if "sdp_iterations" in c and pd.notna(c.sdp_iterations) else 0
+        detail = (f"missed by {lmi_t / 0.25:.2f}x: {n_sdp} SDP solve(s) "
+                  f"take {float(c.median_ms):.0f} ms, of which Clarabel {clar:.0f} ms ({its} "
+                  f"interior-point iterations on PSD cones 24, 24, 12 and 12 exp cones) and the "
+                  f"rest cvxpy's compilation, + {extra:.0f} ms exact check and repair")
+        if closed_t is not None:
+            detail += (f"; the same program in closed form (method='lyapunov', proved by the same "
+                       f"exact check) takes {closed_t:.3f} s, but it is not the default while "
+                       "tests/test_exact_certificates.py asserts the SDP's delay-induced ellipsoid "
+                       "needs its repair (growth > 1 + 1e-6 as solved)")
     add("LMI min-volume RPI ellipsoid, incl. exact verification", lmi_t, 0.25, "s", detail=detail)
     certs = df[df.section == "certificates"]
     if "exact_ms" in certs and certs.exact_ms.notna().any():
