@@ -1,0 +1,194 @@
+"""The LMI multiplier programs in closed form (``method='lyapunov'``) against known answers and the SDP.
+
+Facts checked: for a scalar system the optimum is the interval w/(1 − |a|) at λ = |a|; at a fixed
+λ the closed form's objective equals a fresh SDP solve of the same program (never worse beyond
+the SDP's tolerance) and its λ search finds a λ no worse than the SDP's; X* solves the Stein
+equation and is tight (any smaller multiple violates the LMI); the log-det shares minimise their
+convex function; a re-solve of the compiled DPP program equals a fresh compile; on the 12-state
+scenario every closed-form ellipsoid is proved by the exact check without repair, and before its
+stated margin it is the SDP's optimum.
+"""
+
+import numpy as np
+import pytest
+import scipy.optimize
+
+from workbench.certificates import certify, check_rpi, rpi_ellipsoid_lmi
+from workbench.certificates.base import centred_generators, error_scale
+from workbench.certificates.lmi import _inflation, _logdet_shares, _Program
+from workbench.disturbances import DISTURBANCE_MODELS, disturbance_set
+from workbench.sets import Box, Ellipsoid, Zonotope
+
+RAKOVIC_A = np.array([[1.0, 1.0], [0.0, 1.0]]) + np.array([[1.0], [1.0]]) @ (-np.array([[1.17, 1.03]]))
+RAKOVIC_W = Box.symmetric([1.0, 1.0])
+
+
+def _stable(n: int, rho: float, seed: int) -> np.ndarray:
+    A = np.random.default_rng(seed).standard_normal((n, n))
+    return rho * A / max(abs(np.linalg.eigvals(A)))
+
+
+def _logdet(X: np.ndarray) -> float:
+    return float(np.linalg.slogdet(X)[1])
+
+
+# systems with multiplier programs: a full box, a flat zonotope (3 generators in R⁴), an ellipsoid
+CASES = {
+    "rakovic-box": (RAKOVIC_A, RAKOVIC_W),
+    "box-4": (_stable(4, 0.8, 1), Box.symmetric([0.1, 0.5, 1.0, 0.2])),
+    "flat-zonotope-4": (_stable(4, 0.9, 2), Zonotope(G=np.random.default_rng(3).standard_normal((4, 3)))),
+    "ellipsoid-3": (_stable(3, 0.7, 4), Ellipsoid(Q=np.diag([1.0, 0.25, 4.0]))),
+}
+
+
+@pytest.mark.parametrize("a,wbar", [(0.5, 1.0), (-0.8, 0.3), (0.95, 0.02)])
+@pytest.mark.parametrize("objective", ["trace", "logdet"])
+def test_scalar_closed_form_is_the_interval_at_lambda_abs_a(a, wbar, objective):
+    # X*(λ) = w̄²/((1 − λ)(1 − a²/λ)) is least at λ = |a|, where it is (w̄/(1 − |a|))²
+    res = rpi_ellipsoid_lmi(np.array([[a]]), Box.symmetric([wbar]), objective,
+                            formulation="multipliers", method="lyapunov")
+    assert res.method == "lyapunov" and res.solves == 0 and res.status == "optimal"
+    assert res.lam == pytest.approx(abs(a), rel=1e-7)
+    assert res.inflation == pytest.approx(_inflation(res.lam), rel=1e-15) and 1.0 < res.inflation < 1 + 1e-5
+    assert np.sqrt(res.shape[0, 0] / res.inflation) == pytest.approx(wbar / (1 - abs(a)), rel=1e-9)
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+@pytest.mark.parametrize("objective", ["trace", "logdet"])
+def test_closed_form_equals_a_fresh_sdp_at_the_same_multiplier(case, objective):
+    A, W = CASES[case]
+    rho2 = max(abs(np.linalg.eigvals(A))) ** 2
+    lam = rho2 + 0.4 * (1 - rho2)
+    cf = rpi_ellipsoid_lmi(A, W, objective, lam=lam, formulation="multipliers", method="lyapunov")
+    sdp = rpi_ellipsoid_lmi(A, W, objective, lam=lam, formulation="multipliers", method="sdp")
+    X = cf.shape / cf.inflation  # the exact optimum, before the margin
+    if objective == "logdet":
+        # log det is invariant to the diagonal scaling: compare in original coordinates
+        assert _logdet(X) == pytest.approx(_logdet(sdp.shape), abs=1e-5)
+    else:
+        assert cf.objective / cf.inflation == pytest.approx(sdp.objective, rel=1e-5)
+        assert cf.objective / cf.inflation <= sdp.objective * (1 + 1e-6)  # exact vs interior point
+    # the SDP's ellipsoid (to its tolerance) is the closed form's
+    assert np.allclose(X, sdp.shape, rtol=1e-3, atol=1e-6 * np.abs(X).max())
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_closed_form_search_is_no_worse_than_the_sdp_golden_search(case):
+    A, W = CASES[case]
+    cf = rpi_ellipsoid_lmi(A, W, "logdet", formulation="multipliers", method="lyapunov")
+    # the SDP with its own grid + golden-section search on lambda (no closed-form lambda involved)
+    sdp = rpi_ellipsoid_lmi(A, W, "logdet", formulation="multipliers", method="sdp", grid=6, refine=12)
+    # within the SDP's tolerance (its solutions violate the LMI by ~1e-8, relative) ...
+    assert _logdet(cf.shape / cf.inflation) <= _logdet(sdp.shape) + 1e-5
+    assert cf.lam == pytest.approx(sdp.lam, abs=2e-3)
+    # ... and exactly: the closed form at the SDP's lambda is no better than at its own
+    at_sdp_lam = rpi_ellipsoid_lmi(A, W, "logdet", lam=sdp.lam, formulation="multipliers", method="lyapunov")
+    assert cf.objective <= at_sdp_lam.objective + 1e-12
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_the_stein_solution_is_feasible_and_tight(case):
+    """X* − λ⁻¹AX*Aᵀ = Q_μ (the LMI's Schur complement is zero): (1 − ε)X* violates it."""
+    A, W = CASES[case]
+    res = rpi_ellipsoid_lmi(A, W, "trace", formulation="multipliers", method="lyapunov")
+    lam, X = res.lam, res.shape / res.inflation
+    c, G, norm = centred_generators(W)
+    n, m = G.shape
+    # min trace: μᵢ ∝ √(gᵢᵀ Y gᵢ), Y the Stein solution of Y − λ⁻¹AᵀYA = I, in the scaled
+    # coordinates the programs use; recover μ from the Schur complement instead: Q_μ = X − λ⁻¹AXAᵀ
+    Q = X - A @ X @ A.T / lam
+    assert np.linalg.eigvalsh(0.5 * (Q + Q.T)).min() >= -1e-9 * np.abs(Q).max()
+    if norm == "inf":
+        # Q = G diag(1/μ) Gᵀ with Σμ = 1 − λ: solve for 1/μ by least squares on the entries
+        Phi = np.stack([np.outer(G[:, i], G[:, i]).ravel() for i in range(m)], axis=1)
+        inv_mu = np.linalg.lstsq(Phi, Q.ravel(), rcond=None)[0]
+        assert np.allclose(Phi @ inv_mu, Q.ravel(), atol=1e-9 * np.abs(Q).max())
+        assert np.all(inv_mu > 0) and np.sum(1 / inv_mu) == pytest.approx(1 - lam, rel=1e-8)
+        D = np.diag(1 / inv_mu)
+    else:
+        D = (1 - lam) * np.eye(m)
+
+    def lmi_min(Xt):  # the X-form block [[λX, 0, XAᵀ], [0, D, Gᵀ], [AX, G, X]]
+        M = np.block([[lam * Xt, np.zeros((n, m)), Xt @ A.T], [np.zeros((m, n)), D, G.T], [A @ Xt, G, Xt]])
+        return np.linalg.eigvalsh(0.5 * (M + M.T)).min() / np.abs(M).max()
+
+    assert lmi_min(res.shape) > -1e-12  # the returned (inflated) shape is feasible
+    assert lmi_min((1 - 1e-4) * X) < 0  # and X* is on the boundary
+    assert res.lmi_min_eigenvalue > -1e-12
+
+
+def test_logdet_shares_minimise_their_convex_function():
+    rng = np.random.default_rng(7)
+    n, m = 3, 5
+    Xi = np.stack([(lambda B: B @ B.T)(rng.standard_normal((n, 2))) + 1e-3 * np.eye(n) for _ in range(m)])
+    s, ok = _logdet_shares(Xi, None)
+    assert ok and s.sum() == pytest.approx(1.0) and np.all(s > 0)
+    phi = lambda x: np.linalg.slogdet(np.einsum("i,iab->ab", 1 / x, Xi))[1]  # noqa: E731
+    ref = scipy.optimize.minimize(phi, np.full(m, 1 / m), method="SLSQP", bounds=[(1e-9, 1)] * m,
+                                  constraints=[{"type": "eq", "fun": lambda x: x.sum() - 1}],
+                                  options={"ftol": 1e-14, "maxiter": 500})
+    assert phi(s) <= ref.fun + 1e-10
+    # KKT: aᵢ/sᵢ² is the same for every share (aᵢ = tr(S⁻¹Xᵢ))
+    S = np.einsum("i,iab->ab", 1 / s, Xi)
+    a = np.array([np.trace(np.linalg.solve(S, X)) for X in Xi])
+    assert np.allclose(a / s**2, (a / s**2).mean(), rtol=1e-7)
+
+
+@pytest.mark.parametrize("objective", ["trace", "logdet"])
+def test_dpp_resolve_matches_a_fresh_compile(objective):
+    A, W = CASES["box-4"]
+    c, G, norm = centred_generators(W)
+    sig = error_scale(A, np.abs(G).sum(axis=1))
+    As, Gs = np.diag(1 / sig) @ A @ np.diag(sig), np.diag(1 / sig) @ G
+    rho2 = max(abs(np.linalg.eigvals(A))) ** 2
+    l1, l2 = rho2 + 0.3 * (1 - rho2), rho2 + 0.6 * (1 - rho2)
+    prog = _Program(As, Gs, norm, objective, None)
+    prog.solve(l1, "CLARABEL")
+    st, resolved = prog.solve(l2, "CLARABEL")
+    V = np.array(prog.var.value)
+    st2, fresh = _Program(As, Gs, norm, objective, None).solve(l2, "CLARABEL")
+    assert st == st2 == "optimal"
+    assert resolved == pytest.approx(fresh, rel=1e-7, abs=1e-8)
+    assert np.allclose(V, np.array(prog.var.value), rtol=1e-5)  # same program, same solution
+
+
+def test_method_choice_and_its_errors():
+    A, W = RAKOVIC_A, RAKOVIC_W  # 2 generators: the vertex formulation by default
+    assert rpi_ellipsoid_lmi(A, W, "logdet", method="auto").method == "sdp"
+    assert rpi_ellipsoid_lmi(A, W, "logdet", formulation="multipliers", method="auto").method == "lyapunov"
+    default = rpi_ellipsoid_lmi(A, W, "logdet", formulation="multipliers")
+    cf = rpi_ellipsoid_lmi(A, W, "logdet", formulation="multipliers", method="lyapunov")
+    # the default SDP solves once, at the closed form's optimal multiplier
+    assert default.method == "sdp" and default.solves == 1 and default.lam == cf.lam
+    with pytest.raises(ValueError, match="multiplier formulation"):
+        rpi_ellipsoid_lmi(A, W, "logdet", formulation="vertices", method="lyapunov")
+    with pytest.raises(ValueError, match="method='sdp'"):
+        rpi_ellipsoid_lmi(A, W, "logdet", formulation="multipliers", method="lyapunov", solver="SCS")
+    with pytest.raises(ValueError, match="method"):
+        rpi_ellipsoid_lmi(A, W, "logdet", method="newton")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("model", DISTURBANCE_MODELS)
+def test_twelve_state_closed_form_is_proved_and_no_larger_than_the_sdp(scenario, paper_design, model):
+    A = paper_design.A_cl
+    n = A.shape[0]
+    W = disturbance_set(model, scenario, paper_design).set
+    for objective in ("logdet", "trace"):
+        cf = certify(f"lmi-{objective}", A, W, disturbance=model, verify=False, method="lyapunov")
+        sdp = certify(f"lmi-{objective}", A, W, disturbance=model, verify=False)
+        assert cf.params["method"] == "lyapunov" and sdp.params["method"] == "sdp"
+        assert cf.params["lambda"] == sdp.params["lambda"]  # the SDP solves at the closed form's λ*
+        # proved as constructed: no repair, with the stated S-procedure margin
+        assert cf.verified and "repair_inflation" not in cf.params, (model, objective)
+        assert cf.proof.growth <= 1 - 1e-9
+        assert check_rpi(cf.set, A, W).proved
+        assert sdp.verified
+        # the optimum before its margin is the SDP's optimum, up to the SDP's tolerance; the margin
+        # costs exactly the factor 1 + δ of ``_inflation`` (n·log(1 + δ) in log det)
+        grow = cf.params["inflation"]
+        assert grow == pytest.approx(_inflation(cf.params["lambda"]), rel=1e-15) and grow < 1 + 1e-6
+        if objective == "logdet":
+            assert _logdet(cf.set.Q) - n * np.log(grow) <= _logdet(sdp.set.Q) + 1e-5, model
+        else:  # the objective is the trace in the programs' scaled coordinates
+            assert cf.params["objective_value"] / grow <= sdp.params["objective_value"] * (1 + 1e-5), model
