@@ -166,6 +166,10 @@ def test_method_choice_and_its_errors():
         rpi_ellipsoid_lmi(A, W, "logdet", formulation="multipliers", method="lyapunov", solver="SCS")
     with pytest.raises(ValueError, match="method"):
         rpi_ellipsoid_lmi(A, W, "logdet", method="newton")
+    # an uncontrollable (A, W): the least shape is singular, no finite log det to minimise
+    flat = Zonotope(G=np.array([[1.0], [0.0]]))
+    with pytest.raises(RuntimeError, match="controllable"):
+        rpi_ellipsoid_lmi(np.diag([0.5, 0.6]), flat, "logdet", formulation="multipliers", method="lyapunov")
 
 
 @pytest.mark.slow

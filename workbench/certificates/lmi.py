@@ -47,7 +47,6 @@ import math
 import time
 import warnings
 from dataclasses import dataclass
-
 from typing import Any
 
 import cvxpy as cp
@@ -323,7 +322,10 @@ class _SteinProgram:
             r = np.sqrt(np.maximum(np.einsum("iaa->i", Xi), 0.0))
             s = r / r.sum()
         else:
-            s, converged = _logdet_shares(Xi, shares)
+            try:
+                s, converged = _logdet_shares(Xi, shares)
+            except np.linalg.LinAlgError:  # Σ Xᵢ singular: (A, G) not controllable
+                s, converged = np.full(len(Xi), 1.0 / len(Xi)), False
         S = np.einsum("i,iab->ab", 1.0 / s, Xi)
         X = S / (1.0 - lam)
         # S' − λ⁻¹AS'Aᵀ = −λ⁻²ASAᵀ (differentiating the Stein equation of S at fixed s)
@@ -332,7 +334,10 @@ class _SteinProgram:
             value = float(np.trace(X))
             slope = float(np.trace(S) / (1.0 - lam) ** 2 + np.trace(dS) / (1.0 - lam))
         else:
-            C = np.linalg.cholesky(S)
+            try:
+                C = np.linalg.cholesky(S)
+            except np.linalg.LinAlgError:  # X* singular: no bounded-volume optimum here
+                return _StationaryPoint(lam, math.inf, math.nan, s, 0.5 * (X + X.T), False)
             value = float(2.0 * np.log(np.diag(C)).sum() - n * math.log(1.0 - lam))
             slope = float(n / (1.0 - lam) + np.trace(scipy.linalg.cho_solve((C, True), dS)))
         return _StationaryPoint(lam, value, slope, s, 0.5 * (X + X.T), converged)
@@ -384,7 +389,7 @@ def _logdet_shares(Xi: np.ndarray, s0: np.ndarray | None, *, tol: float = 1e-14,
                 break
             t *= 0.5
         if not vn < val:
-            return s, dec <= 1e-10  # no decrease left: at the round-off floor of φ
+            return s, bool(dec <= 1e-10)  # no decrease left: at the round-off floor of φ
         s, val = sn / sn.sum(), vn
     return s, False
 
@@ -408,10 +413,13 @@ def _lyapunov_search(prog: _SteinProgram, lo: float, hi: float, lam: float | Non
     b = best if best.slope > 0 else ends[2]
     cache: dict[float, _StationaryPoint] = {}
 
-    def slope(x: float) -> float:
+    def point(x: float) -> _StationaryPoint:
         if x not in cache:
             cache[x] = prog.at(x, best.shares)
-        return cache[x].slope
+        return cache[x]
+
+    def slope(x: float) -> float:
+        return point(x).slope
 
     a_x = a.lam if a is not None else lo
     b_x = b.lam if b is not None else hi
@@ -421,7 +429,7 @@ def _lyapunov_search(prog: _SteinProgram, lo: float, hi: float, lam: float | Non
         scipy.optimize.brentq(slope, a_x, b_x, xtol=xtol * (hi - lo), rtol=4 * np.finfo(float).eps,
                               full_output=True, disp=False)
     else:  # no sign change next to the best grid point: a bounded search on the values
-        scipy.optimize.minimize_scalar(lambda x: (slope(x), cache[x].value)[1], bounds=(a_x, b_x),
+        scipy.optimize.minimize_scalar(lambda x: min(point(x).value, 1e300), bounds=(a_x, b_x),
                                        method="bounded", options={"xatol": xtol * (hi - lo)})
     return min([best, *cache.values()], key=lambda p: p.value)
 
@@ -547,8 +555,8 @@ def rpi_ellipsoid_lmi(A_cl: np.ndarray, W: ConvexSet, objective: str = "logdet",
     else:
         search = f"secant on f'(lambda) from the duals, rtol {SEARCH_RTOL:g}"
         if vertices is None:  # λ* of the closed form is this program's optimal multiplier
-            lam_star = _lyapunov_search(_SteinProgram.of(As, Gs, norm, objective), lo, hi, None).lam
-            if math.isfinite(f(lam_star)):
+            star = _lyapunov_search(_SteinProgram.of(As, Gs, norm, objective), lo, hi, None)
+            if math.isfinite(star.value) and math.isfinite(f(star.lam)):
                 search = f"closed-form optimal lambda (Stein equation, xtol {LYAPUNOV_XTOL:g}), one SDP solve"
 
         def fg(l: float) -> tuple[float, float]:
@@ -573,7 +581,8 @@ def _closed_form(prog: _SteinProgram, As: np.ndarray, Gs: np.ndarray, Ti: np.nda
     """``rpi_ellipsoid_lmi`` by the closed form, in the scaled coordinates (As, Gs), mapped back by Ti."""
     p = _lyapunov_search(prog, lo, hi, lam)
     if not (math.isfinite(p.value) and np.all(np.isfinite(p.X))):
-        raise RuntimeError(f"lmi: the closed form failed at lam = {p.lam:g} (value {p.value})")
+        raise RuntimeError(f"lmi: the closed form has no finite optimum (at lam = {p.lam:g}: value {p.value}); "
+                           "the least RPI shape is singular when (A_cl, W) is not controllable")
     grow = _inflation(p.lam)
     mu = (1.0 - p.lam) * p.shares
     if norm == "inf" and len(mu) < Gs.shape[1]:  # the zero generators' multipliers are 0
