@@ -156,10 +156,10 @@ def test_method_choice_and_its_errors():
     A, W = RAKOVIC_A, RAKOVIC_W  # 2 generators: the vertex formulation by default
     assert rpi_ellipsoid_lmi(A, W, "logdet", method="auto").method == "sdp"
     assert rpi_ellipsoid_lmi(A, W, "logdet", formulation="multipliers", method="auto").method == "lyapunov"
-    default = rpi_ellipsoid_lmi(A, W, "logdet", formulation="multipliers")
+    sdp = rpi_ellipsoid_lmi(A, W, "logdet", formulation="multipliers", method="sdp")
     cf = rpi_ellipsoid_lmi(A, W, "logdet", formulation="multipliers", method="lyapunov")
-    # the default SDP solves once, at the closed form's optimal multiplier
-    assert default.method == "sdp" and default.solves == 1 and default.lam == cf.lam
+    # the SDP solves once, at the closed form's optimal multiplier
+    assert sdp.method == "sdp" and sdp.solves == 1 and sdp.lam == cf.lam
     with pytest.raises(ValueError, match="multiplier formulation"):
         rpi_ellipsoid_lmi(A, W, "logdet", formulation="vertices", method="lyapunov")
     with pytest.raises(ValueError, match="method='sdp'"):
@@ -180,7 +180,7 @@ def test_twelve_state_closed_form_is_proved_and_no_larger_than_the_sdp(scenario,
     W = disturbance_set(model, scenario, paper_design).set
     for objective in ("logdet", "trace"):
         cf = certify(f"lmi-{objective}", A, W, disturbance=model, verify=False, method="lyapunov")
-        sdp = certify(f"lmi-{objective}", A, W, disturbance=model, verify=False)
+        sdp = certify(f"lmi-{objective}", A, W, disturbance=model, verify=False, method="sdp")
         assert cf.params["method"] == "lyapunov" and sdp.params["method"] == "sdp"
         assert cf.params["lambda"] == sdp.params["lambda"]  # the SDP solves at the closed form's λ*
         # proved as constructed: no repair, with the stated S-procedure margin
