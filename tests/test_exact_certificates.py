@@ -184,10 +184,15 @@ def test_each_lmi_certificate_is_proved_with_margin_or_not_verified(all_certs):
             assert cert.verdict in ("proved", "undecided"), (dm, name)
             if cert.verified:
                 assert cert.proof.growth <= 1 - 1e-9
-    # the delay-induced log-det ellipsoid is NOT RPI as solved (growth 1 + 3.9e-6): repaired
+    # the delay-induced log-det ellipsoid is proved as constructed: the closed form's exact optimum
+    # with its S-procedure margin needs no repair (the SDP's, growth 1 + 3.9e-6 as solved, did)
     W, cert = all_certs["delay-induced", "lmi-logdet"]
-    assert cert.verified and cert.params["repair_growth_before"] > 1.0 + 1e-6
-    assert 1.0 < cert.params["repair_inflation"] < 1.001
+    assert cert.verified and cert.params["method"] == "lyapunov" and "repair_inflation" not in cert.params
+    assert cert.proof.growth <= 1 - 1e-9
+    # the SDP's repair path still works: its ellipsoid is repaired by a small inflation
+    sdp = certify("lmi-logdet", cert.A_cl, W, verify=False, method="sdp")
+    assert sdp.verified and sdp.params["repair_growth_before"] > 1.0 + 1e-6
+    assert 1.0 < sdp.params["repair_inflation"] < 1.001
 
 
 def test_the_paper_heuristics_are_refuted_with_their_one_step_growth(all_certs):

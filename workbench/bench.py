@@ -738,10 +738,7 @@ def targets(df: pd.DataFrame) -> pd.DataFrame:
                   f"interior-point iterations on PSD cones 24, 24, 12 and 12 exp cones) and the "
                   f"rest cvxpy's compilation, + {extra:.0f} ms exact check and repair")
         if closed_t is not None:
-            detail += (f"; the same program in closed form (method='lyapunov', proved by the same "
-                       f"exact check) takes {closed_t:.3f} s, but it is not the default while "
-                       "tests/test_exact_certificates.py asserts the SDP's delay-induced ellipsoid "
-                       "needs its repair (growth > 1 + 1e-6 as solved)")
+            detail += f"; the same program in closed form (method='lyapunov') takes {closed_t:.3f} s"
     add("LMI min-volume RPI ellipsoid, incl. exact verification", lmi_t, 0.25, "s", detail=detail)
     certs = df[df.section == "certificates"]
     if "exact_ms" in certs and certs.exact_ms.notna().any():

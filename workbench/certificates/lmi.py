@@ -462,13 +462,13 @@ def _block_min_eig(A: np.ndarray, G: np.ndarray, norm: str, objective: str, lam:
 
 def rpi_ellipsoid_lmi(A_cl: np.ndarray, W: ConvexSet, objective: str = "logdet", *,
                       lam: float | None = None, solver: str | None = None, grid: int | None = None,
-                      refine: int | None = None, formulation: str = "auto", method: str = "sdp") -> LMIResult:
+                      refine: int | None = None, formulation: str = "auto", method: str = "auto") -> LMIResult:
     """Minimum-trace or minimum-volume RPI ellipsoid for a centred box/zonotope/ellipsoid W.
 
-    ``method``: 'sdp' (the default) poses the program in cvxpy with ``solver`` (default
-    CLARABEL), compiled once (λ a DPP Parameter); 'lyapunov' solves the multiplier formulation
-    in closed form (module docstring: the Stein solution is the Loewner-least feasible shape;
-    a 1-D search on λ with the exact f'(λ); no SDP); 'auto' takes 'lyapunov' for the multiplier
+    ``method``: 'sdp' poses the program in cvxpy with ``solver`` (default CLARABEL), compiled
+    once (λ a DPP Parameter); 'lyapunov' solves the multiplier formulation in closed form
+    (module docstring: the Stein solution is the Loewner-least feasible shape; a 1-D search on λ
+    with the exact f'(λ); no SDP); 'auto' (the default) takes 'lyapunov' for the multiplier
     formulation unless ``solver``, ``grid`` or ``refine`` asks for the SDP, and 'sdp' otherwise.
 
     ``lam`` fixes the multiplier (must exceed ρ(A_cl)²). Otherwise λ is searched on (ρ², 1).
