@@ -16,7 +16,7 @@ import scipy.optimize
 from workbench.certificates import certify, check_rpi, rpi_ellipsoid_lmi
 from workbench.certificates.base import centred_generators, error_scale
 from workbench.certificates.lmi import _inflation, _logdet_shares, _Program
-from workbench.disturbances import DISTURBANCE_MODELS, disturbance_set
+from workbench.paper.disturbances import DISTURBANCE_MODELS, disturbance_set
 from workbench.sets import Box, Ellipsoid, Zonotope
 
 RAKOVIC_A = np.array([[1.0, 1.0], [0.0, 1.0]]) + np.array([[1.0], [1.0]]) @ (-np.array([[1.17, 1.03]]))

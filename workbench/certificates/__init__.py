@@ -103,7 +103,8 @@ def certify(name: str, A_cl, W: ConvexSet, *, disturbance: str = "", verify: boo
             verify_options: dict | None = None, **options: Any) -> Certificate:
     """Build the named certificate, prove (or refute) it exactly, then run the sampled falsification."""
     cert = build(name, A_cl, W, disturbance=disturbance, **options)
-    cert.params.setdefault("rho", spectral_radius(np.asarray(A_cl, float)))
+    if "rho" not in cert.params:
+        cert = replace(cert, params={**cert.params, "rho": spectral_radius(np.asarray(A_cl, float))})
     cert = prove(cert, A_cl, W)
     if verify and cert.set is not None:
         opts = dict(EXPENSIVE_VERIFY) if _expensive(cert.set) else {}

@@ -56,9 +56,26 @@ class Verification:
         return self.support_ok and self.simulation_ok
 
 
+class ReadOnlyParams(dict):
+    """A certificate's parameters: a dict that refuses changes, since caches share certificates
+    between callers (derive a new one with ``dataclasses.replace(cert, params={...})``)."""
+
+    def _refuse(self, *args, **kwargs):
+        raise TypeError("Certificate.params is read-only (certificates are shared through caches); "
+                        "use dataclasses.replace(cert, params={**cert.params, ...})")
+
+    __setitem__ = __delitem__ = setdefault = update = pop = popitem = clear = __ior__ = _refuse
+
+    def __reduce__(self):
+        return (ReadOnlyParams, (dict(self),))
+
+
 @dataclass(frozen=True)
 class Certificate:
-    """An RPI claim for e⁺ = A_cl e + w, w ∈ W (``set`` is None when the method has no set)."""
+    """An RPI claim for e⁺ = A_cl e + w, w ∈ W (``set`` is None when the method has no set).
+
+    Immutable: ``params`` is read-only and ``A_cl`` a read-only array (caches share certificates).
+    """
 
     name: str
     set: ConvexSet | None
@@ -71,6 +88,13 @@ class Certificate:
     proof: Proof | None = None
     A_cl: np.ndarray | None = field(default=None, repr=False)
     W: ConvexSet | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "params", ReadOnlyParams(self.params))
+        if self.A_cl is not None:
+            A = np.array(self.A_cl, dtype=float)
+            A.flags.writeable = False
+            object.__setattr__(self, "A_cl", A)
 
     @property
     def verdict(self) -> str:

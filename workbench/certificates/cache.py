@@ -21,6 +21,7 @@ import hashlib
 import os
 import pickle
 import tempfile
+from dataclasses import replace
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -107,22 +108,20 @@ def cached_certify(name: str, A_cl: Any, W: Any, *, disturbance: str = "", **opt
 
     ``params['cache']`` of the result says 'hit' or 'miss' (or 'off').
     """
-
     where = cache_dir()
     if where is None:
-        cert = certify(name, A_cl, W, disturbance=disturbance, **options)
-        cert.params["cache"] = "off"
-        return cert
+        return _tagged(certify(name, A_cl, W, disturbance=disturbance, **options), "off")
     path = where / f"{name}-{cache_key(name, A_cl, W, disturbance, options)}.pkl"
     cert = load(path)
-
     if isinstance(cert, Certificate):
-        cert.params["cache"] = "hit"
-        return cert
+        return _tagged(cert, "hit")
     cert = certify(name, A_cl, W, disturbance=disturbance, **options)
-    cert.params["cache"] = "miss"
     store(path, cert)
-    return cert
+    return _tagged(cert, "miss")
+
+
+def _tagged(cert: Certificate, how: str) -> Certificate:
+    return replace(cert, params={**cert.params, "cache": how})
 
 
 __all__ = ["ENV", "cache_dir", "cache_key", "cached_certify", "code_hash", "load", "store"]

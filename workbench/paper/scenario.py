@@ -543,8 +543,3 @@ def _plain(value: Any) -> Any:
     if isinstance(value, tuple):
         return [_plain(v) for v in value]
     return value
-
-
-def paper_scenario(**overrides: Any) -> Scenario:
-    """The paper's scenario with optional keyword overrides."""
-    return Scenario(**overrides)

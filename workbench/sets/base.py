@@ -244,6 +244,14 @@ class MinkowskiSum(ConvexSet):
         return MinkowskiSum([s.linear_map(M) for s in self.sets], M @ self.offset)
 
 
+def frozen(a: Any) -> np.ndarray:
+    """A read-only float copy: sets are shared through certificates and caches, so their arrays
+    must not change under another caller."""
+    out = np.array(a, dtype=float)
+    out.flags.writeable = False
+    return out
+
+
 class _ProgramGauge:
     """min t s.t. x ∈ c + t(S − c), built once per set around a Parameter x and re-solved."""
 

@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from .base import ConvexSet
+from .base import ConvexSet, frozen
 from .zonotope import Zonotope
 
 
@@ -28,9 +28,9 @@ class Box(ConvexSet):
         if np.any(hi < lo):
             i = int(np.argmax(hi < lo))
             raise ValueError(f"Box: empty, lo[{i}] = {lo[i]:g} > hi[{i}] = {hi[i]:g}")
-        self.lo, self.hi, self.dim = lo, hi, lo.size
-        self.center = 0.5 * (lo + hi)
-        self.radius = 0.5 * (hi - lo)
+        self.lo, self.hi, self.dim = frozen(lo), frozen(hi), lo.size
+        self.center = frozen(0.5 * (lo + hi))
+        self.radius = frozen(0.5 * (hi - lo))
 
     @classmethod
     def symmetric(cls, radius: np.ndarray, center: np.ndarray | None = None) -> "Box":

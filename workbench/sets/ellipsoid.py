@@ -12,7 +12,7 @@ import cvxpy as cp
 import numpy as np
 import scipy.special
 
-from .base import ConvexSet
+from .base import ConvexSet, frozen
 from .box import Box
 from .trust_region import trust_region_max
 from .zonotope import Zonotope
@@ -41,9 +41,9 @@ class Ellipsoid(ConvexSet):
         if lam.min() < -1e-9 * max(lam.max(), 1e-300):
             raise ValueError(f"Ellipsoid: Q must be positive semidefinite, min eigenvalue {lam.min():.3e}")
         n = Q.shape[0]
-        self.Q, self.dim = Q, n
-        self.center = np.zeros(n) if c is None else np.asarray(c, float).reshape(n)
-        self.L = _factor(Q)
+        self.Q, self.dim = frozen(Q), n
+        self.center = frozen(np.zeros(n) if c is None else np.asarray(c, float).reshape(n))
+        self.L = frozen(_factor(Q))
         self.rank = int(np.sum(lam > rtol * max(lam.max(), 1e-300)))
 
     def __repr__(self) -> str:

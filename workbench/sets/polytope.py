@@ -12,7 +12,7 @@ import numpy as np
 import scipy.optimize
 import scipy.spatial
 
-from .base import ConvexSet
+from .base import ConvexSet, frozen
 
 MAX_VERTEX_DIM = 6
 
@@ -25,8 +25,9 @@ class HPolytope(ConvexSet):
         b = np.asarray(b, dtype=float).reshape(-1)
         if A.shape[0] != b.size:
             raise ValueError(f"HPolytope: A has {A.shape[0]} rows but b has {b.size} entries")
-        self.A, self.b, self.dim = A, b, A.shape[1]
-        self.center, radius = self._chebyshev()
+        self.A, self.b, self.dim = frozen(A), frozen(b), A.shape[1]
+        center, radius = self._chebyshev()
+        self.center = frozen(center)
         if not radius > 0:
             raise ValueError("HPolytope: the set is empty or has no interior (Chebyshev radius <= 0)")
         # boundedness: every coordinate direction must have a finite support

@@ -15,7 +15,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from .base import ConvexSet
+from .base import ConvexSet, frozen
 
 if TYPE_CHECKING:  # for the annotation only: box.py imports this module
     from .box import Box
@@ -34,8 +34,8 @@ class Zonotope(ConvexSet):
             raise ValueError("Zonotope: G must be finite")
         self.dim = G.shape[0]
         keep = np.any(G != 0.0, axis=0)  # zero generators add nothing
-        self.G = G[:, keep] if not np.all(keep) else G
-        self.center = np.zeros(self.dim) if c is None else np.asarray(c, float).reshape(self.dim)
+        self.G = frozen(G[:, keep] if not np.all(keep) else G)
+        self.center = frozen(np.zeros(self.dim) if c is None else np.asarray(c, float).reshape(self.dim))
 
     @classmethod
     def from_box(cls, box: Box) -> "Zonotope":
