@@ -46,27 +46,13 @@ def _modules() -> list[tuple[str, Path]]:
 
 
 def _imports(name: str, path: Path) -> list[tuple[int, str, bool]]:
-    """(line, absolute workbench module, inside a function) for every workbench import."""
-    is_pkg = path.name == "__init__.py"
-    here = name.split(".") if is_pkg else name.split(".")[:-1]
+    """(line, absolute workbench name, inside a function) for every workbench import; the name is
+    the module followed by the imported name (``workbench.paper.scenario.Scenario``)."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
     local = {id(n) for f in ast.walk(tree) if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))
              for n in ast.walk(f) if isinstance(n, (ast.Import, ast.ImportFrom))}
-    out = []
-    for node in ast.walk(tree):
-        if isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = here[: len(here) - node.level + 1]
-                target = ".".join(base + ([node.module] if node.module else []))
-            else:
-                target = node.module or ""
-            targets = [target + "." + a.name if target == "workbench" else target for a in node.names]
-        elif isinstance(node, ast.Import):
-            targets = [a.name for a in node.names]
-        else:
-            continue
-        out += [(node.lineno, t, id(node) in local) for t in targets if t.split(".")[0] == "workbench"]
-    return out
+    return [(line, t, id(node) in local) for node in ast.walk(tree)
+            if isinstance(node, (ast.Import, ast.ImportFrom)) for line, t in _imports_of(name, path, node)]
 
 
 def _part(module: str) -> str | None:
@@ -130,7 +116,7 @@ def _module_level_graph() -> dict[str, set[str]]:
         for node in ast.walk(tree):
             if id(node) in skip or not isinstance(node, (ast.Import, ast.ImportFrom)):
                 continue
-            for _, target, _ in _imports_of(name, path, node):
+            for _, target in _imports_of(name, path, node):
                 while target not in names and "." in target:
                     target = target.rsplit(".", 1)[0]  # a name inside a module
                 if target != name:
@@ -139,7 +125,8 @@ def _module_level_graph() -> dict[str, set[str]]:
     return graph
 
 
-def _imports_of(name, path, node):
+def _imports_of(name: str, path: Path, node: ast.Import | ast.ImportFrom) -> list[tuple[int, str]]:
+    """The workbench names one import statement binds, resolved to absolute names."""
     is_pkg = path.name == "__init__.py"
     here = name.split(".") if is_pkg else name.split(".")[:-1]
     if isinstance(node, ast.ImportFrom):
@@ -151,7 +138,7 @@ def _imports_of(name, path, node):
         targets = [target + "." + a.name for a in node.names]
     else:
         targets = [a.name for a in node.names]
-    return [(node.lineno, t, False) for t in targets if t.split(".")[0] == "workbench"]
+    return [(node.lineno, t) for t in targets if t.split(".")[0] == "workbench"]
 
 
 def test_no_import_cycle():
