@@ -9,6 +9,7 @@ h_{MS}(η) = h_S(Mᵀη) and h_{S⊕T} = h_S + h_T, so no vertex is ever enumera
 from __future__ import annotations
 
 import math
+import weakref
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from typing import Any
@@ -255,7 +256,8 @@ def frozen(a: Any) -> np.ndarray:
 class _ProgramGauge:
     """min t s.t. x ∈ c + t(S − c), built once per set around a Parameter x and re-solved."""
 
-    _cache: "dict[int, tuple[ConvexSet, _ProgramGauge]]" = {}
+    #: One compiled program per live set (weak: it goes with the set, never confused with another).
+    _cache: "weakref.WeakKeyDictionary[ConvexSet, _ProgramGauge]" = weakref.WeakKeyDictionary()
 
     def __init__(self, S: ConvexSet):
         self.x = cp.Parameter(S.dim)
@@ -264,13 +266,10 @@ class _ProgramGauge:
 
     @classmethod
     def of(cls, S: ConvexSet) -> "_ProgramGauge":
-        hit = cls._cache.get(id(S))
-        if hit is None or hit[0] is not S:
-            if len(cls._cache) > 64:
-                cls._cache.clear()
-            hit = (S, cls(S))
-            cls._cache[id(S)] = hit
-        return hit[1]
+        program = cls._cache.get(S)
+        if program is None:
+            program = cls._cache[S] = cls(S)
+        return program
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         out = np.empty(len(X))
