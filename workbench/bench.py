@@ -498,7 +498,7 @@ def _mc_dask(scenario, opts, runs: int, workers: int) -> tuple[float, float]:
     t0 = time.perf_counter()
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster, Client(cluster) as client:
-        client.gather(client.map(_one_run, [(scenario, opts, 0)] * workers, pure=False))
+        client.run(_one_run, (scenario, opts, 0))  # on *every* worker: imports, design, certificate
         t1 = time.perf_counter()
         # batches: one task per run would put ~10k tasks through the scheduler
         jobs = _mc_jobs(scenario, opts, runs, 1000)
