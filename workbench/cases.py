@@ -69,10 +69,19 @@ def run_cases(scenario: Scenario, cases: tuple[BenchmarkCase, ...] | None = None
     return {c.key: results[c.options] for c in cases}
 
 
-def _run_unique(scenario: Scenario, options: list[SimOptions]) -> dict[SimOptions, SimResult]:
-    """Each distinct option set simulated once, all of them sharing the batched plant step."""
+def _run_unique(scenario: Scenario, options: list[SimOptions],
+                known: dict[SimOptions, SimResult] | None = None) -> dict[SimOptions, SimResult]:
+    """Each distinct option set simulated once, all of them sharing the batched plant step.
+
+    ``known``: runs of this scenario already simulated (SimOptions -> SimResult); they are taken
+    as they are (a closed loop is deterministic for its options and seed, and a run's numbers
+    do not depend on which runs share its batched plant step), the others are simulated.
+    """
     unique = list(dict.fromkeys(options))
-    return dict(zip(unique, simulate_many(scenario, unique)))
+    known = {o: r for o, r in (known or {}).items() if r.scenario == scenario}
+    todo = [o for o in unique if o not in known]
+    new = dict(zip(todo, simulate_many(scenario, todo))) if todo else {}
+    return {o: known[o] if o in known else new[o] for o in unique}
 
 
 def _applied(r: SimResult) -> np.ndarray:
@@ -286,18 +295,19 @@ def ablation_variants(scenario: Scenario, certified: dict | None = None
 
 def ablation(scenario: Scenario, variants=None, progress: Progress = None,
              solver: str | None = None, certified: dict | None = None,
-             runs_out: dict | None = None) -> pd.DataFrame:
+             runs_out: dict | None = None, known: dict | None = None) -> pd.DataFrame:
     """For each pair: how much the applied inputs differ and what it does to Table III's metrics.
 
     ``solver`` overrides every variant's solver path (e.g. 'fast', tested against Clarabel).
     ``runs_out``, if given, receives every run (SimOptions -> SimResult), e.g. to cross-check.
+    ``known``: runs already simulated (SimOptions -> SimResult), reused instead of rerun.
     """
     pairs = []
     for label, nom_opts, tube_opts in variants or ablation_variants(scenario, certified):
         if solver is not None:
             nom_opts, tube_opts = nom_opts.replace(solver=solver), tube_opts.replace(solver=solver)
         pairs.append((label, nom_opts, tube_opts))
-    runs = _run_unique(scenario, [o for _, n, t in pairs for o in (n, t)])
+    runs = _run_unique(scenario, [o for _, n, t in pairs for o in (n, t)], known)
     if runs_out is not None:
         runs_out.update(runs)
     rows = []
@@ -329,18 +339,20 @@ RELINEARIZATION_VARIANTS: tuple[tuple[str, dict], ...] = (
 
 
 def relinearization_table(scenario: Scenario, controller: str = "tube",
-                          progress: Progress = None, variants=None) -> pd.DataFrame:
+                          progress: Progress = None, variants=None,
+                          known: dict | None = None) -> pd.DataFrame:
     """Fixed vs re-linearised prediction (Methodology step 4) under the seeded random delay.
 
     ``variants`` default to ``RELINEARIZATION_VARIANTS``; pass e.g. ``(("every 5", {"relinearize_every":
     5}),)`` for other schedules (each re-linearised run costs one batched FD Jacobian per update).
 
     The tube's K, P and tightening stay on (A_nom, B_nom) in every row; only the QP's
-    prediction model changes (A, B, c are Parameters, so nothing is recompiled).
+    prediction model changes (A, B, c are Parameters, so nothing is recompiled). ``known``:
+    runs already simulated (SimOptions -> SimResult), reused instead of rerun.
     """
     variants = variants or RELINEARIZATION_VARIANTS
     opts = [SimOptions(controller=controller, delay_schedule="random", **kw) for _, kw in variants]
-    runs = _run_unique(scenario, opts)
+    runs = _run_unique(scenario, opts, known)
     rows = []
     for (label, _), o in zip(variants, opts):
         m = runs[o].metrics

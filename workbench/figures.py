@@ -293,6 +293,23 @@ FIGURES = ("fig1a_tube_states", "fig1b_deviation_norms", "fig2_baseline", "fig3_
            "fig_inputs_tube", "fig_certificates_2d")
 
 
+def write_figure(name: str, results: dict[str, SimResult], out_dir: Path, E: Any = None,
+                 certificates: Sequence[Any] | None = None) -> list[Path]:
+    """One figure of ``FIGURES`` (by file stem) as PNG and PDF; [] for the certificate figure
+    without certificates. Each figure depends only on its arguments, so the figures can be
+    written in any order or in separate processes with identical bytes."""
+    if name == FIGURES[5]:
+        return save(fig_certificates(certificates), out_dir, name) if certificates else []
+    tube = results.get("tube_random")
+    build = {FIGURES[0]: lambda: fig1a(tube, E), FIGURES[1]: lambda: fig1b(tube, E),
+             FIGURES[2]: lambda: fig2(results["baseline"]),
+             FIGURES[3]: lambda: fig3(results["nominal_delay"], results["baseline"]),
+             FIGURES[4]: lambda: fig_inputs(tube)}
+    if name not in build:
+        raise ValueError(f"write_figure: unknown figure {name!r}; expected one of {FIGURES}")
+    return save(build[name](), out_dir, name)
+
+
 def write_paper_figures(results: dict[str, SimResult], out_dir: Path, E: Any = None,
                         certificates: Sequence[Any] | None = None) -> list[Path]:
     """The figures of ``FIGURES`` from ``cases.run_cases`` results, as PNG and PDF.
@@ -300,18 +317,9 @@ def write_paper_figures(results: dict[str, SimResult], out_dir: Path, E: Any = N
     ``E``: the certified set of the Tube-MPC case (bands of Fig. 1a, bounds of Fig. 1b);
     ``certificates``: the certificates of the 2-D projection figure (skipped when None).
     """
-    tube = results["tube_random"]
-    paths = []
-    paths += save(fig1a(tube, E), out_dir, FIGURES[0])
-    paths += save(fig1b(tube, E), out_dir, FIGURES[1])
-    paths += save(fig2(results["baseline"]), out_dir, FIGURES[2])
-    paths += save(fig3(results["nominal_delay"], results["baseline"]), out_dir, FIGURES[3])
-    paths += save(fig_inputs(tube), out_dir, FIGURES[4])
-    if certificates:
-        paths += save(fig_certificates(certificates), out_dir, FIGURES[5])
-    return paths
+    return [p for name in FIGURES for p in write_figure(name, results, out_dir, E, certificates)]
 
 
 __all__ = ["DOUBLE", "DPI", "FIGURES", "METADATA", "MIN_FONT_PT", "PLANES", "SINGLE", "STYLE",
            "attitude_bound", "fig1a", "fig1b", "fig2", "fig3", "fig_certificates", "fig_inputs",
-           "paper_style", "position_bound", "save", "write_paper_figures"]
+           "paper_style", "position_bound", "save", "write_figure", "write_paper_figures"]

@@ -18,10 +18,15 @@ commit, whether the tree was dirty, date, elapsed time).
 How the cases run: every closed loop that the fast path supports (``SimOptions(solver='fast')``,
 ``workbench.fastmpc``: the fixed-model rigid QP) uses it, and a sample of each run's steps is
 solved again by cvxpy + Clarabel (``workbench.crosscheck``; the largest deviation is in the
-"Run" table, and one above ``crosscheck.TOLERANCE`` fails the run). The re-linearised
-prediction rows need cvxpy (their model changes each step); they and the cross-check run in a
-pool of ``WORKERS`` processes beside the rest (``WORKBENCH_REPRODUCE_WORKERS=0``: in turn). Certificates come from the on-disk cache
-(``workbench.certificates.cache``) when it holds them.
+"Run" table, and one above ``crosscheck.TOLERANCE`` fails the run). A closed loop is run once
+per distinct ``SimOptions`` and reused wherever it recurs (a case in the ablation, the
+fixed-model re-linearisation row). The re-linearised prediction rows need cvxpy (their model
+changes each step); they run in a pool of ``WORKERS`` forked processes from the start, and the
+figures, which depend on the cases only, are queued there once the cases are done; the main
+process meanwhile runs the ablation and the cross-check, then draws every figure no worker has
+started (``WORKBENCH_REPRODUCE_WORKERS=0``: everything in turn, in this process). Each figure
+is a function of its runs alone, so the files are the same bytes either way. Certificates come
+from the on-disk cache (``workbench.certificates.cache``) when it holds them.
 """
 
 from __future__ import annotations
@@ -37,14 +42,18 @@ from typing import Any, Callable
 
 import pandas as pd
 
+from .figures import FIGURES, write_figure
 from .report import render
 from .scenario import Scenario
 from .tube_policy import TUBE_POLICY, choose_tube
+
 #: Closed loops on the fast path (each cross-checked against cvxpy on CROSSCHECK_STEPS steps).
 SOLVER = "fast"
 CROSSCHECK_STEPS = 4
 #: Worker processes for the parts that can run beside the main sequence (0: none).
 WORKERS = 2
+#: The case runs the figures draw.
+FIGURE_RUNS = ("tube_random", "baseline", "nominal_delay")
 
 
 def _pool(workers: int):
@@ -72,6 +81,30 @@ def _relinearization_variants() -> tuple:
 
     return tuple((label, kw if kw.get("relinearize_every") else {**kw, "solver": SOLVER})
                  for label, kw in RELINEARIZATION_VARIANTS)
+
+
+def _figure_inputs(results: dict[str, Any]) -> dict[str, Any]:
+    """The runs the figures draw (what a pool worker is sent for a figure)."""
+    return {k: results[k] for k in FIGURE_RUNS if k in results}
+
+
+def _figure_job(name: str, results: dict[str, Any], out_dir: Path, E: Any, scenario: Scenario,
+                chosen: dict[str, Any] | None) -> list[Path]:
+    """One figure (``figures.write_figure``); the certificate figure gathers its certificates
+    here, so that in a pool worker they are looked up (or computed) beside the main process."""
+    certificates = _figure_certificates(scenario, chosen) if name == FIGURES[-1] else None
+    return write_figure(name, results, out_dir, E, certificates)
+
+
+def _collect_figures(futures: dict[str, Any], results: dict[str, Any], out_dir: Path, E: Any,
+                     scenario: Scenario, chosen: dict[str, Any] | None) -> list[Path]:
+    """The figures' files in ``FIGURES`` order. A figure no worker has started yet is drawn
+    here instead (last first), so that the main process, once free, shares the drawing."""
+    for name in reversed(FIGURES):
+        if futures[name].cancel():
+            futures[name] = _figure_job(name, _figure_inputs(results), out_dir, E, scenario, chosen)
+    return [p for name in FIGURES
+            for p in (futures[name] if isinstance(futures[name], list) else futures[name].result())]
 
 
 def _on_fast_path(options):
@@ -236,16 +269,19 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
     if workers > 0:  # import before the pool forks, so that its workers inherit the modules
         import importlib
 
-        for mod in ("cvxpy", f"{__package__}.cases", f"{__package__}.crosscheck", f"{__package__}.fastmpc"):
+        for mod in ("cvxpy", f"{__package__}.cases", f"{__package__}.crosscheck",
+                    f"{__package__}.fastmpc", f"{__package__}.figures"):
             try:
                 importlib.import_module(mod)
             except ImportError:
                 pass
     pool = _pool(workers)
-    relin_futures = []
+    relin_futures: dict[str, Any] = {}  # label -> future of its one-row table
     if pool is not None and ablate:  # independent of everything else: start first, collect last
-        relin_futures = [pool.submit(_relinearization_rows, scenario, v)
-                         for v in _relinearization_variants()]
+        # only the re-linearised rows (cvxpy, the long ones); the fixed-model row is a run the
+        # ablation makes anyway and is taken from it
+        relin_futures = {v[0]: pool.submit(_relinearization_rows, scenario, v)
+                         for v in _relinearization_variants() if v[1].get("relinearize_every")}
 
     part("diagnostics", diagnostics)
     part("certificates", table1)
@@ -263,9 +299,15 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
     tube_opts = SimOptions(controller="tube", **(chosen or {}))
     cases = tuple(_replace(c, options=_on_fast_path(c.options)) for c in paper_cases(scenario, tube_opts))
     results = part("benchmark cases", lambda: run_cases(scenario, cases))
+    known: dict = {}  # every closed loop run so far (SimOptions -> SimResult), reused, not rerun
+    figure_futures: dict[str, Any] = {}
     timings = pd.DataFrame()
     checked: list = list(results.values()) if results else []
     if results:
+        known.update({c.options: results[c.key] for c in cases})
+        if pool is not None:  # the figures depend on the cases only: drawn by the pool meanwhile
+            figure_futures = {name: pool.submit(_figure_job, name, _figure_inputs(results), out_dir,
+                                                E, scenario, chosen) for name in FIGURES}
         failed = {k: r.metrics["failed_solves"] for k, r in results.items() if r.metrics["failed_solves"]}
         if failed:  # those steps ran the fallback law: uncertified, and the run is not a reproduction
             failures.append("closed loop with failed solves (" +
@@ -286,27 +328,31 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
                 solver = None
             runs: dict = {}
             tables["Ablation: what makes Tube-MPC differ from nominal MPC (same delays)"] = \
-                ablation(scenario, solver=solver, certified=chosen, runs_out=runs)
+                ablation(scenario, solver=solver, certified=chosen, runs_out=runs, known=known)
             checked.extend(runs.values())
+            known.update(runs)
 
         part("ablation", _ablation)
 
         def _relinearization():
-            if relin_futures:
-                df = pd.concat([f.result() for f in relin_futures], ignore_index=True)
+            variants = _relinearization_variants()
+            local = tuple(v for v in variants if v[0] not in relin_futures)
+            mine = relinearization_table(scenario, variants=local, known=known) if local else None
+            if relin_futures:  # one row per variant, in the order of ``variants``
+                rows = iter(range(len(local)))  # mine has local's rows, in order
+                df = pd.concat([relin_futures[label].result() if label in relin_futures
+                                else mine.iloc[[next(rows)]] for label, _ in variants],
+                               ignore_index=True)
             else:
-                df = relinearization_table(scenario, variants=_relinearization_variants())
+                df = mine
             tables["Fixed vs re-linearised prediction (Tube-MPC, random delay)"] = df
     crosscheck_result: dict = {}
     from .crosscheck import crosscheck
 
-    check_future = pool.submit(crosscheck, scenario, checked, CROSSCHECK_STEPS) if pool else None
-
     def _crosscheck():
         from .crosscheck import TOLERANCE
 
-        crosscheck_result.update(check_future.result() if check_future else
-                                 crosscheck(scenario, checked, CROSSCHECK_STEPS))
+        crosscheck_result.update(crosscheck(scenario, checked, CROSSCHECK_STEPS))
         if crosscheck_result["max_rel_dev"] > TOLERANCE or crosscheck_result["failed_reference"]:
             raise RuntimeError("the fast path disagrees with cvxpy + Clarabel: "
                                f"max relative deviation {crosscheck_result['max_rel_dev']:.2e} "
@@ -314,7 +360,11 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
 
     written: list[Path] = []
     if results:
+        part("fast path vs cvxpy", _crosscheck)
+
         def _figures():
+            if figure_futures:
+                return _collect_figures(figure_futures, results, out_dir, E, scenario, chosen)
             from .figures import write_paper_figures
 
             return write_paper_figures(results, out_dir, E, _figure_certificates(scenario, chosen))
@@ -322,7 +372,7 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
         written = part("figures", _figures) or []
     else:
         part("figures", lambda: (_ for _ in ()).throw(RuntimeError("no case results")))
-    part("fast path vs cvxpy", _crosscheck)
+        part("fast path vs cvxpy", _crosscheck)
     if ablate:
         part("re-linearisation", _relinearization)
     if pool is not None:
