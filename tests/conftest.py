@@ -1,11 +1,24 @@
 """Shared fixtures: the paper scenario and its design are computed once per session."""
 
 import os
+import shutil
+import tempfile
+from pathlib import Path
 
 os.environ.setdefault("MPLBACKEND", "Agg")
-# No on-disk certificate cache in tests (each session computes what it checks); the cache's own
-# tests point WORKBENCH_CACHE at a temporary directory.
-os.environ["WORKBENCH_CACHE"] = "off"
+#: One scratch directory per test session, shared by every process of the session: pytest-xdist's
+#: workers and the subprocesses and notebook kernels the tests start inherit it from the first
+#: process (xdist's controller loads this file before it starts the workers). It holds the
+#: on-disk certificate cache (``workbench.certificates.cache``, keyed by content and by the
+#: source of the certificate code): it starts empty, so each session still computes what it
+#: checks, but once, not once per process. Removed when the session that made it ends. The
+#: cache's own tests point WORKBENCH_CACHE at their own temporary directory.
+SESSION_DIR_ENV = "WORKBENCH_TEST_SESSION_DIR"
+_OWN_SESSION_DIR = SESSION_DIR_ENV not in os.environ
+if _OWN_SESSION_DIR:
+    os.environ[SESSION_DIR_ENV] = tempfile.mkdtemp(prefix="workbench-tests-")
+SESSION_DIR = Path(os.environ[SESSION_DIR_ENV])
+os.environ["WORKBENCH_CACHE"] = str(SESSION_DIR / "cache")
 
 import pytest
 
@@ -48,6 +61,17 @@ SLOW: dict[str, tuple[str, ...]] = {
 #: a test that uses one is in the slow tier too.
 SLOW_FIXTURES = {"test_exact_certificates.py": "all_certs", "test_certificates_spacecraft.py": "certs",
                  "test_cases.py": "results", "test_certificates_report.py": "t1"}
+
+
+def pytest_unconfigure(config):
+    if _OWN_SESSION_DIR:
+        shutil.rmtree(SESSION_DIR, ignore_errors=True)
+
+
+@pytest.fixture(scope="session")
+def session_dir() -> Path:
+    """The session's shared scratch directory (see ``SESSION_DIR``)."""
+    return SESSION_DIR
 
 
 def pytest_collection_modifyitems(config, items):

@@ -34,8 +34,13 @@ def _images(nb) -> int:
 
 
 @pytest.fixture(scope="session")
-def results_dir(tmp_path_factory):
-    return tmp_path_factory.mktemp("notebook_results")
+def results_dir(session_dir):
+    """One study-results directory for the whole session, shared by the xdist workers: a quick
+    study one notebook ran is found by the next whichever worker runs it (a study's table is
+    used only once complete, ``workbench.studies.stored``)."""
+    path = session_dir / "notebook_results"
+    path.mkdir(exist_ok=True)
+    return path
 
 
 def test_the_notebooks_exist():
