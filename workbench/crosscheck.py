@@ -63,14 +63,25 @@ def crosscheck(scenario, results: Iterable[Any], per_run: int = 4) -> dict[str, 
     base = problem_data(scenario, d)
     ref: NominalMPC | None = None
     worst, worst_where, steps, runs, failed = 0.0, "", 0, 0, 0
+    # a run listed more than once (the same object, e.g. a case the ablation reuses) is solved
+    # once and counted each time, exactly as if it were checked again
+    done: dict[int, tuple[list[tuple[float, str]], int, int]] = {}
     for r in results:
         o = r.options
         if o.solver != "fast" or o.relinearize_every or o.tube_variant != "rigid":
+            continue
+        if id(r) in done:
+            devs, n, n_failed = done[id(r)]
+            runs, steps, failed = runs + 1, steps + n, failed + n_failed
+            for dev, where in devs:
+                if dev >= worst:
+                    worst, worst_where = dev, where
             continue
         ks = sample_steps(r.frame, per_run)
         if not len(ks):
             continue
         runs += 1
+        devs, n_failed = [], 0
         f = r.frame
         b = r.tube.bounds if r.tube is not None else {
             k: np.asarray(getattr(base, k)) for k in ("x_min", "x_max", "u_min", "u_max")}
@@ -88,12 +99,16 @@ def crosscheck(scenario, results: Iterable[Any], per_run: int = 4) -> dict[str, 
             steps += 1
             if not res.ok:
                 failed += 1
+                n_failed += 1
                 continue
             mine = [fast.solve(Xn[k]).u] + ([C[k]] if o.controller == "nominal" else [])
             dev = max(float(np.abs(u - res.u).max() / max(np.abs(res.u).max(), floor)) for u in mine)
+            where = f"{o.controller} run, step {k} ({f['status'].iloc[k]})"
+            devs.append((dev, where))
             if dev >= worst:
                 worst = dev
-                worst_where = f"{o.controller} run, step {k} ({f['status'].iloc[k]})"
+                worst_where = where
+        done[id(r)] = (devs, len(ks), n_failed)
     return {"max_rel_dev": worst, "steps": steps, "runs": runs, "failed_reference": failed,
             "worst": worst_where}
 

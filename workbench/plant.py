@@ -149,16 +149,31 @@ class Plant:
         h = Ts / n
         s, F, T_in, shape = self._components(x, u)
         f = self._rhs
-        for _ in range(n):
-            k1 = f(s, F, T_in)
-            k2 = f([a + 0.5 * h * b for a, b in zip(s, k1)], F, T_in)
-            k3 = f([a + 0.5 * h * b for a, b in zip(s, k2)], F, T_in)
-            k4 = f([a + h * b for a, b in zip(s, k3)], F, T_in)
-            s = [a + (h / 6.0) * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-                 for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
         if not shape:
+            for _ in range(n):
+                k1 = f(s, F, T_in)
+                k2 = f([a + 0.5 * h * b for a, b in zip(s, k1)], F, T_in)
+                k3 = f([a + 0.5 * h * b for a, b in zip(s, k2)], F, T_in)
+                k4 = f([a + h * b for a, b in zip(s, k3)], F, T_in)
+                s = [a + (h / 6.0) * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+                     for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
             return np.array(s)
-        return np.stack(np.broadcast_arrays(*s), axis=-1)
+        # A batch: the 12 components are the rows of one array, so that each RK4 combination is
+        # one NumPy operation instead of twelve. Element by element it is the arithmetic of the
+        # loop above (0.5 * h * b is (0.5 * h) * b there too), so the result is the same bits.
+        S = np.stack(np.broadcast_arrays(*s))
+        half, sixth = 0.5 * h, h / 6.0
+
+        def g(rows):  # every component has the batch's shape here
+            return np.array(f(rows, F, T_in))
+
+        for _ in range(n):
+            k1 = g(S)
+            k2 = g(S + half * k1)
+            k3 = g(S + half * k2)
+            k4 = g(S + h * k3)
+            S = S + sixth * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        return np.ascontiguousarray(np.moveaxis(S, 0, -1))
 
     def angular_momentum_inertial(self, x: np.ndarray) -> np.ndarray:
         """H = R(Θ) J ω (kg·m²/s), conserved when no torque acts."""
