@@ -1,9 +1,15 @@
 """Shared fixtures: the paper scenario and its design are computed once per session."""
 
 import os
+import pickle
 import shutil
 import tempfile
 from pathlib import Path
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: each process computes its own copy
+    fcntl = None
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 #: One scratch directory per test session, shared by every process of the session: pytest-xdist's
@@ -66,6 +72,35 @@ SLOW_FIXTURES = {"test_exact_certificates.py": "all_certs", "test_certificates_s
 def pytest_unconfigure(config):
     if _OWN_SESSION_DIR:
         shutil.rmtree(SESSION_DIR, ignore_errors=True)
+
+
+def computed_once(name: str, compute):
+    """``compute()``, evaluated once per session however many xdist workers ask for it.
+
+    For the module fixtures that compute the 12-state pipeline: load scheduling splits a module's
+    tests over both workers, and each would compute the fixture. The first process to ask
+    computes it and pickles it into ``SESSION_DIR`` under an exclusive lock; a process that asks
+    meanwhile waits for it (it would have spent as long computing the same value) and then, like
+    any later one, loads the pickle. ``name`` must identify the value within the session.
+    """
+    path = SESSION_DIR / f"{name}.pkl"
+    if fcntl is None:
+        return compute()
+    with open(SESSION_DIR / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if path.exists():
+            return pickle.loads(path.read_bytes())
+        value = compute()
+        tmp = path.with_suffix(".tmp")
+        tmp.write_bytes(pickle.dumps(value))
+        os.replace(tmp, path)
+        return value
+
+
+@pytest.fixture(scope="session")
+def once():
+    """``computed_once`` for module fixtures: ``once(name, compute)``."""
+    return computed_once
 
 
 @pytest.fixture(scope="session")

@@ -13,8 +13,8 @@ SHORT = Scenario(sim_steps=30)
 
 
 @pytest.fixture(scope="module")
-def results():
-    return run_cases(SHORT)
+def results(once):
+    return once("cases_short", lambda: run_cases(SHORT))
 
 
 def test_cases_are_the_papers_three_plus_the_same_realisation(results):

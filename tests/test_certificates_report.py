@@ -9,8 +9,8 @@ from workbench.report import render
 
 
 @pytest.fixture(scope="module")
-def t1(scenario, paper_design):
-    return table1(scenario, paper_design)
+def t1(scenario, paper_design, once):
+    return once("table1", lambda: table1(scenario, paper_design))
 
 
 def test_certificates_table_rows_and_columns(scenario, paper_design):

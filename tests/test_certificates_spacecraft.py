@@ -22,8 +22,9 @@ def W(scenario, paper_design):
 
 
 @pytest.fixture(scope="module")
-def certs(scenario, paper_design, W):
-    return {n: compute_certificate(n, scenario, W, paper_design) for n in CERTIFICATE_NAMES}
+def certs(scenario, paper_design, W, once):
+    return once("spacecraft_certs", lambda: {
+        n: compute_certificate(n, scenario, W, paper_design) for n in CERTIFICATE_NAMES})
 
 
 def _successor_outside(E, A, W):

@@ -147,13 +147,16 @@ def test_refuted_witness_is_a_real_counterexample_on_the_spacecraft(scenario, pa
 
 # --------------------------------------------------------------------------- the scenario, every model
 @pytest.fixture(scope="module")
-def all_certs(scenario, paper_design):
-    out = {}
-    for dm in DISTURBANCE_MODELS:
-        W = disturbance_set(dm, scenario, paper_design).set
-        for name in CERTIFICATE_NAMES:
-            out[dm, name] = (W, compute_certificate(name, scenario, dm, paper_design, verify=False))
-    return out
+def all_certs(scenario, paper_design, once):
+    def compute():
+        out = {}
+        for dm in DISTURBANCE_MODELS:
+            W = disturbance_set(dm, scenario, paper_design).set
+            for name in CERTIFICATE_NAMES:
+                out[dm, name] = (W, compute_certificate(name, scenario, dm, paper_design, verify=False))
+        return out
+
+    return once("all_certs", compute)
 
 
 def test_every_proved_certificate_passes_an_independent_exact_check(all_certs, paper_design):

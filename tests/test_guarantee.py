@@ -69,11 +69,12 @@ def test_non_converged_point_is_never_certified():
 
 
 @pytest.fixture(scope="module")
-def certified():
+def certified(once):
     s0 = Scenario()
     s = dataclasses.replace(s0, du_max=tuple(np.array(s0.du_max) * 0.1), sim_steps=20)
     reg = NominalRegion(0.02, 0.002, 0.05, 0.01)
-    return s, reg, fixed_point(s, "delay-induced", 0.3, reg, max_iter=6)
+    return once("guarantee_certified",
+                lambda: (s, reg, fixed_point(s, "delay-induced", 0.3, reg, max_iter=6)))
 
 
 def test_fixed_point_converges_on_the_reduced_scenario(certified):
