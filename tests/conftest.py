@@ -10,6 +10,10 @@ try:
     import fcntl
 except ImportError:  # not POSIX: each process computes its own copy
     fcntl = None
+try:
+    from xdist.scheduler import WorkStealingScheduling
+except ImportError:  # no pytest-xdist: one process, nothing to schedule
+    WorkStealingScheduling = None
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 #: One scratch directory per test session, shared by every process of the session: pytest-xdist's
@@ -109,6 +113,24 @@ def session_dir() -> Path:
     return SESSION_DIR
 
 
+#: The longest tests of the slow tier (``--durations``, 10-30 s each on 2 cores), in the order
+#: they start: first, so that the many short tests fill in around them on the other worker
+#: (longest-processing-time-first; with a long test last, one worker idles while it runs).
+LONG_FIRST = (
+    "test_figures.py::test_reproduce_reruns_are_byte_identical_and_timings_stay_out",
+    "test_notebooks.py::test_notebook_executes_and_its_stored_numbers_are_current",
+    "test_exact_certificates.py::test_every_proved_certificate_passes_an_independent_exact_check",
+    "test_figures.py::test_reproduce_writes_figures_and_machine_readable_tables",
+    "test_exact_certificates.py::test_reproduce_exits_non_zero_and_says_why_when_solves_fail",
+)
+
+
+def _long_rank(item) -> int:
+    path, _, name = item.nodeid.partition("::")
+    key = f"{path.rsplit('/', 1)[-1]}::{name.split('[')[0]}"
+    return LONG_FIRST.index(key) if key in LONG_FIRST else len(LONG_FIRST)
+
+
 def pytest_collection_modifyitems(config, items):
     for item in items:
         path, _, name = item.nodeid.partition("::")
@@ -116,6 +138,17 @@ def pytest_collection_modifyitems(config, items):
         if (name.split("[")[0] in SLOW.get(module, ())
                 or SLOW_FIXTURES.get(module) in getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.slow)
+    items.sort(key=_long_rank)  # stable: the rest keep their order
+
+
+if WorkStealingScheduling is not None:
+    def pytest_xdist_make_scheduler(config, log):
+        """Work stealing instead of xdist's default load scheduling (``-n 2`` alone): a worker
+        that runs out takes half of the other's queue, so the long tests placed first
+        (``LONG_FIRST``) spread over both workers. An explicit ``--dist`` mode is kept."""
+        if config.getoption("dist") != "load":
+            return None
+        return WorkStealingScheduling(config, log)
 
 
 @pytest.fixture(scope="session")
