@@ -39,7 +39,6 @@ GROUP_COLUMNS = {"position": "position_m", "velocity": "velocity_m_s", "attitude
                  "rate": "rate_deg_s"}
 #: Table I s̄ as printed (display units).
 PAPER_SBAR = paper_values.SBAR
-PAPER_TUBE_RADIUS = paper_values.TUBE_RADIUS
 
 
 def group_extents(extents: np.ndarray) -> dict[str, float]:
@@ -223,11 +222,11 @@ def _tube_radius_rows(A: np.ndarray, W) -> pd.DataFrame:
     it implies, and the rigorous sup ‖e‖∞ for the paper box."""
     p = tube_radius(A, W).params
     rho = p["rho"]
-    implied_w_inf = PAPER_TUBE_RADIUS * (1.0 - rho)
+    implied_w_inf = paper_values.TUBE_RADIUS * (1.0 - rho)
     raw = max(hi for _, hi in PAPER_WBAR_RANGES.values())  # 0.083 if the printed numbers are used as-is
     return pd.DataFrame([
         {"quantity": "tube radius ||w||inf/(1-rho)", "subsystem": "all", "units": "mixed",
-         "paper": PAPER_TUBE_RADIUS, "workbench": f"{p['heuristic_radius']:.4g}–{raw / (1 - rho):.4g}",
+         "paper": paper_values.TUBE_RADIUS, "workbench": f"{p['heuristic_radius']:.4g}–{raw / (1 - rho):.4g}",
          "workbench_lower": p["heuristic_radius"], "workbench_upper": raw / (1 - rho),
          "note": f"rho = {rho:.5f}; lower: ||wbar||inf = {p['w_inf']:g} (angles in deg, converted), upper: "
                  f"{raw:g} (printed numbers taken as-is); no reading of Table I gives 3.0668"},
@@ -237,7 +236,7 @@ def _tube_radius_rows(A: np.ndarray, W) -> pd.DataFrame:
          "workbench_upper": implied_w_inf,
          "note": "3.0668·(1 − rho): larger than every printed wbar, so the radius and Table I disagree"},
         {"quantity": "rigorous sup ||e||inf (minimal RPI set)", "subsystem": "all", "units": "mixed",
-         "paper": PAPER_TUBE_RADIUS, "workbench": f"{p['mrpi_lower']:.4g}–{p['mrpi_upper']:.4g}",
+         "paper": paper_values.TUBE_RADIUS, "workbench": f"{p['mrpi_lower']:.4g}–{p['mrpi_upper']:.4g}",
          "workbench_lower": p["mrpi_lower"], "workbench_upper": p["mrpi_upper"],
          "note": f"F_s ⊆ F_inf ⊆ F(alpha, s) for the paper box; the heuristic omits the transient factor "
                  f"sup_k ||A_cl^k||inf = {p['transient_factor']:.3g} of the non-normal A_cl"},

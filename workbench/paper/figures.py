@@ -32,7 +32,7 @@ matplotlib.use("Agg", force=False)  # headless unless a backend was chosen expli
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .metrics import PAPER_TUBE_RADIUS  # noqa: E402
+from . import paper_values  # noqa: E402
 from .simulate import SimResult  # noqa: E402
 from .state import ATT, INPUT_NAMES, POS, RATE, VEL  # noqa: E402
 
@@ -131,7 +131,7 @@ def attitude_bound(E: Any) -> float:
     return float(np.linalg.norm(np.asarray(E.extents())[ATT]))
 
 
-def fig1b(tube: SimResult, E: Any = None, radius: float = PAPER_TUBE_RADIUS) -> plt.Figure:
+def fig1b(tube: SimResult, E: Any = None, radius: float = paper_values.TUBE_RADIUS) -> plt.Figure:
     """Euclidean deviation norms and their bounds: position (m) on top, attitude (deg) below."""
     t = tube.frame["time"].to_numpy()
     X, Xn = tube.states(), tube.states("nom_")

@@ -41,7 +41,6 @@ from . import paper_values
 from .scenario import Scenario
 from .state import ATT, INPUT_NAMES, POS, STATE_NAMES
 
-PAPER_TUBE_RADIUS = paper_values.TUBE_RADIUS
 ATTITUDE_AXES = ("roll", "pitch", "yaw")
 
 #: Unit of every metric ``compute_metrics`` returns (the columns of ``all_metrics_per_case.csv``
@@ -73,7 +72,7 @@ def entry_time(time: np.ndarray, norm: np.ndarray, bound: float) -> float:
 
 
 def compute_metrics(frame: pd.DataFrame, scenario: Scenario,
-                    bound: float = PAPER_TUBE_RADIUS) -> dict[str, float]:
+                    bound: float = paper_values.TUBE_RADIUS) -> dict[str, float]:
     """All metrics of the module docstring for one run's table (``simulate`` layout)."""
     X = frame[list(STATE_NAMES)].to_numpy()
     U = frame[["u_" + n for n in INPUT_NAMES]].to_numpy()[:-1]
@@ -139,4 +138,4 @@ def improvement(baseline: float, tube: float) -> float:
     return float("nan") if baseline == 0 else 100.0 * (baseline - tube) / baseline
 
 
-__all__ = ["ATTITUDE_AXES", "PAPER_TUBE_RADIUS", "compute_metrics", "entry_time", "improvement"]
+__all__ = ["ATTITUDE_AXES", "compute_metrics", "entry_time", "improvement"]

@@ -21,8 +21,8 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
+from ..paper import paper_values
 from ..paper.design import design
-from ..paper.metrics import PAPER_TUBE_RADIUS
 from ..paper.scenario import Scenario
 from ..paper.simulate import simulate
 from ..paper.state import STATE_NAMES
@@ -129,7 +129,7 @@ def summarise(table: pd.DataFrame, by: tuple[str, ...] = ("option.certificate",)
                 row[c] = col.iloc[0] if num.isna().all() else float(num.mean())
         rows.append(row)
     out = pd.DataFrame(rows)
-    out.insert(len(by) + 1, "paper_radius", PAPER_TUBE_RADIUS)
+    out.insert(len(by) + 1, "paper_radius", paper_values.TUBE_RADIUS)
     return out
 
 
