@@ -33,7 +33,7 @@ def rel_err(u: np.ndarray, u_ref: np.ndarray) -> float:
 
 
 class CvxpyReference:
-    """The QP of ``qp_types`` in cvxpy (stage-wise bounds as Parameters), solved by Clarabel."""
+    """The QP of ``control.qp`` in cvxpy (stage-wise bounds as Parameters), solved by Clarabel."""
 
     def __init__(self, d: MPCProblemData) -> None:
         N, nx, nu = d.N, d.nx, d.nu

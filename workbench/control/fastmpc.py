@@ -1,7 +1,7 @@
 """Fast online solve of the MPC QP: a pre-computed exact solution when no bound is active,
 a verified active-set guess or a warm-started dual active-set QP (DAQP) when one is.
 
-The QP is the one of ``qp_types`` (eqs. (5)–(7)). In deviation coordinates dx = x − x_ref the
+The QP is the one of ``control.qp`` (eqs. (5)–(7)). In deviation coordinates dx = x − x_ref the
 dynamics are affine, dx⁺ = A dx + B u + c with c = (A − I) x_ref, and the equality-constrained
 problem (bounds dropped) is solved by the finite-horizon Riccati recursion from P_N = P:
 

@@ -1,6 +1,6 @@
 """Nominal MPC (eqs. (5)–(7)) and Tube-MPC (Sec. IV) as cvxpy problems compiled once.
 
-Nominal QP, in the notation of ``qp_types``:
+Nominal QP, in the notation of ``control.qp``:
 
     min  Σ_{i<N} ‖x_i − x_ref‖²_Q + ‖u_i‖²_R + ‖x_N − x_ref‖²_P
     s.t. x_0 = x_init,  x_{i+1} = A x_i + B u_i + c,

@@ -2,7 +2,7 @@
 
 One step k (k = 0 … T−1, T = ``scenario.sim_steps``, t_k = k·Ts):
 
-    y_k   = x_k, or x_{m_k} under measurement delay            (``delay`` module)
+    y_k   = x_k, or x_{m_k} under measurement delay            (``workbench.delay.channel``)
     x̂_k   = y_k, or the predictor's propagation of y_k through the known inputs
     c_k   = controller(x̂_k)                                     (nominal or Tube-MPC)
     u_k   = c_k, or the command in force under actuator delay

@@ -1,7 +1,7 @@
 """Study 'monte-carlo' (the paper's future work): ≥ 500 randomised closed loops per setting.
 
 Each run (one seed) draws, from its own seeded streams:
-  * a random actuator-delay schedule d_k ~ U{0 … d̄} (``delay`` module, ``scenario.seed``);
+  * a random actuator-delay schedule d_k ~ U{0 … d̄} (``workbench.delay.channel``, ``scenario.seed``);
   * an initial-state perturbation x₀ + δ, δ ~ U[−s, s] with ``X0_SPREAD`` s (5 m, 0.01 m/s,
     0.02 rad, 0.002 rad/s per axis);
   * for the 'paper-box' setting, additive disturbances w_k ~ U(W) on the plant state — inside
