@@ -1,9 +1,14 @@
-"""The scenario: every parameter of the paper's setup in one frozen, validated object.
+"""The scenario: every parameter of the paper's setup in one frozen, validated object of six parts.
 
+Parts (each a frozen dataclass, validated on construction): ``plant`` (the chaser, RK4 and the
+linearisation), ``synthesis`` (weights, calibration), ``disturbance`` (the model of W), ``delay``
+(the channel), ``mpc`` (horizon, reference, boxes) and ``simulation`` (x0, length, seed).
 Defaults are the paper's values where it states them (Sections III-B, VII) and documented
 choices where it does not (see ``docs/paper_reading.md``); each unstated one says so in
 ``UNSTATED`` so reports can flag it. Construct with keyword overrides, ``Scenario(N=30)``,
-derive with ``scenario.replace(mass=600.0)``, persist with ``to_toml`` / ``from_toml``.
+derive with ``scenario.replace(mass=600.0)``, persist with ``to_toml`` / ``from_toml`` (one TOML
+table per part). ``FLAT`` maps the flat names (files written before the parts, ``--set``, sweep
+keys, ``scenario.mass``) to their part and field.
 """
 
 from __future__ import annotations
