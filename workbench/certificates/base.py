@@ -17,6 +17,7 @@ import numpy as np
 import scipy.linalg
 
 from ..sets import Box, ConvexSet, Ellipsoid, Zonotope
+from ..sets.base import frozen
 from .exact import Proof
 
 
@@ -92,9 +93,7 @@ class Certificate:
     def __post_init__(self) -> None:
         object.__setattr__(self, "params", ReadOnlyParams(self.params))
         if self.A_cl is not None:
-            A = np.array(self.A_cl, dtype=float)
-            A.flags.writeable = False
-            object.__setattr__(self, "A_cl", A)
+            object.__setattr__(self, "A_cl", frozen(self.A_cl))
 
     @property
     def verdict(self) -> str:

@@ -1,4 +1,4 @@
-"""Tube-MPC for any linear system from plain arrays: one ``TubeDesign``, its controller, a closed loop.
+"""Tube-MPC for any linear system from plain arrays: one ``TubeDesign`` and its controller.
 
 For x⁺ = A x + B u + w, w ∈ W, with boxes X and U, the rigid tube of Mayne, Seron & Raković
 (2005) is built in three steps:
@@ -9,9 +9,9 @@ For x⁺ = A x + B u + w, w ∈ W, with boxes X and U, the rigid tube of Mayne, 
 3. the nominal constraints X ⊖ E and U ⊖ (−K)E by support functions.
 
 The online law is u = u_nom − K(x − x_nom) with (x_nom, u_nom) from the nominal QP on the
-tightened sets (``tube_mpc``). ``closed_loop`` runs any plant with a ``step(x, u, Ts)`` method
-and records, per step, whether x − x_nom ∈ E and whether the step is *certified* (a proved E
-and a solved QP). Nothing here knows the spacecraft.
+tightened sets (``tube_mpc``); ``workbench.simulation.closed_loop`` runs it on any plant with a
+``step(x, u, Ts)`` method and records, per step, whether x − x_nom ∈ E and whether the step is
+*certified* (a proved E and a solved QP). Nothing here knows the spacecraft.
 """
 
 from __future__ import annotations
@@ -23,16 +23,11 @@ import numpy as np
 
 from ..certificates import Certificate, certify
 from ..sets import Box, ConvexSet
+from ..sets.base import frozen
 from ..synthesis.lqr import dlqr, spectral_radius
 from .mpc import NominalMPC, TubeController, lqr_terminal_set
 from .qp import MPCProblemData
 from .tightening import TightenedConstraints, tighten_boxes
-
-
-def _readonly(a) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True)
@@ -112,8 +107,8 @@ def design_tube(A, B, W: ConvexSet, X: Box, U: Box, *, Q=None, R=None, K=None,
         raise ValueError(f"design_tube: certificate {certificate!r} is {cert.verdict}, not proved "
                          f"({reason}); pass require_proved=False to use it anyway")
     tight = tighten_boxes(X.lo, X.hi, U.lo, U.hi, K, cert.set)
-    return TubeDesign(A=_readonly(A), B=_readonly(B), K=_readonly(K), Q=_readonly(Q), R=_readonly(R),
-                      P=_readonly(P), W=W, X=X, U=U, certificate=cert, tightened=tight,
+    return TubeDesign(A=frozen(A), B=frozen(B), K=frozen(K), Q=frozen(Q), R=frozen(R),
+                      P=frozen(P), W=W, X=X, U=U, certificate=cert, tightened=tight,
                       policy={"certificate": certificate, "disturbance": disturbance,
                               "gain": "LQR(Q, R)" if K is K_lqr else "given"})
 
