@@ -13,6 +13,7 @@ matplotlib kept out of the import of a core module).
 from __future__ import annotations
 
 import ast
+from functools import lru_cache
 from pathlib import Path
 
 import pytest
@@ -36,6 +37,12 @@ RANK = {
 CORE = ("synthesis", "sets", "delay", "certificates", "control", "simulation")
 
 
+@lru_cache(maxsize=None)
+def _tree(path: Path) -> ast.Module:
+    return ast.parse(path.read_text(encoding="utf-8"))
+
+
+@lru_cache(maxsize=None)
 def _modules() -> list[tuple[str, Path]]:
     out = []
     for path in sorted(PACKAGE.rglob("*.py")):
@@ -48,7 +55,7 @@ def _modules() -> list[tuple[str, Path]]:
 def _imports(name: str, path: Path) -> list[tuple[int, str, bool]]:
     """(line, absolute workbench name, inside a function) for every workbench import; the name is
     the module followed by the imported name (``workbench.paper.scenario.Scenario``)."""
-    tree = ast.parse(path.read_text(encoding="utf-8"))
+    tree = _tree(path)
     local = {id(n) for f in ast.walk(tree) if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))
              for n in ast.walk(f) if isinstance(n, (ast.Import, ast.ImportFrom))}
     return [(line, t, id(node) in local) for node in ast.walk(tree)
@@ -89,8 +96,7 @@ def test_the_core_never_imports_the_paper_layer():
 def test_imports_inside_functions_say_why():
     for name, path in _modules():
         lines = path.read_text(encoding="utf-8").splitlines()
-        tree = ast.parse("\n".join(lines))
-        for f in ast.walk(tree):
+        for f in ast.walk(_tree(path)):
             if not isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef)):
                 continue
             for node in ast.walk(f):
@@ -107,7 +113,7 @@ def _module_level_graph() -> dict[str, set[str]]:
     names = {n for n, _ in _modules()}
     graph = {}
     for name, path in _modules():
-        tree = ast.parse(path.read_text(encoding="utf-8"))
+        tree = _tree(path)
         skip = {id(n) for f in ast.walk(tree)
                 if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))
                 or (isinstance(f, ast.If) and "TYPE_CHECKING" in ast.unparse(f.test))
