@@ -61,7 +61,9 @@ SLOW: dict[str, tuple[str, ...]] = {
     "test_readme.py": ("test_readme_quick_start_is_short_scenario_free_and_runs",),
     "test_guarantee.py": ("test_fixed_point_converges_on_the_reduced_scenario", "test_non_converged_point_is_never_certified", "test_monte_carlo_of_a_certified_set"),
     "test_bad_inputs.py": ("test_disk_full_in_reproduce_prints_everything_and_keeps_what_was_written", "test_ctrl_c_is_one_line_exit_130_and_rerun_resumes", "test_reproduce_records_the_state_box_override", "test_two_runs_writing_the_same_out_at_once_both_succeed", "test_workers_exit_when_the_parent_is_killed"),
-    "test_switched_certificates.py": ("test_zero_exits_under_adversarial_delays_with_violations_counted",),
+    "test_switched_certificates.py": ("test_zero_exits_under_adversarial_delays_with_violations_counted",
+                                      "test_spacecraft_d1_certificate_export_record"),
+    "test_tube_core.py": ("test_reproduce_studies_and_bench_share_one_tube_design",),
     "test_residual.py": ("test_planar_rigid_body_bound_against_sampling_and_the_hand_bound", "test_enclosure_contains_the_float_map_and_a_non_isotropic_plant", "test_spacecraft_bound_is_sound_and_reports_its_looseness"),
     "test_rate_limit.py": ("test_rate_limit_holds_on_every_nominal_increment_cvxpy_and_fast_agrees", "test_closed_loop_monitors_every_premise_of_the_switched_certificate"),
 }
