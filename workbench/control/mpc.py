@@ -108,7 +108,8 @@ def _containment(E: Any, z: cp.Expression) -> list[cp.Constraint]:
     return list(out) if isinstance(out, (list, tuple)) else [out]
 
 
-def _rate_vector(rate_limit: Any, nu: int) -> np.ndarray:
+def rate_vector(rate_limit: Any, nu: int) -> np.ndarray:
+    """The per-input bound r on |u_{i+1} − u_i| as a vector of ``nu`` finite entries ≥ 0."""
     r = np.asarray(rate_limit, float).reshape(-1)
     if r.shape != (nu,) or not np.all(np.isfinite(r)) or np.any(r < 0):
         raise ValueError(f"rate_limit: expected {nu} finite entries >= 0, got {np.shape(rate_limit)}")
@@ -179,7 +180,7 @@ class NominalMPC:
             cons += _containment(terminal_set, self.X[:, N] - self.x_ref)
         self.u_prev = None
         if d.rate_limit is not None:
-            r = _rate_vector(d.rate_limit, nu)
+            r = rate_vector(d.rate_limit, nu)
             self.u_prev = cp.Parameter(nu, name="u_prev", value=np.zeros(nu))
             dU0 = self.U[:, 0] - self.u_prev
             cons += [dU0 <= r, dU0 >= -r]
@@ -287,7 +288,7 @@ class NominalMPC:
         info = {"dynamics_residual": float(dyn), "state_violation": xv / xs,
                 "input_violation": uv / us, "initial_residual": x0v}
         if self.u_prev is not None:
-            r = _rate_vector(self.data.rate_limit, self.data.nu)
+            r = rate_vector(self.data.rate_limit, self.data.nu)
             dU = np.diff(np.column_stack([self.u_prev.value, U]), axis=1)
             info["rate_violation"] = float(max(0.0, np.max(np.abs(dU) - r[:, None]))) / us
         info["max_violation"] = max(info.values())
@@ -442,4 +443,4 @@ class TubeController(_PlanFollower):
 
 
 __all__ = ["ancillary_gain", "ControlStep", "EllipsoidalTerminalSet", "lqr_terminal_set",
-           "NominalController", "NominalMPC", "SOLVERS", "TubeController"]
+           "NominalController", "NominalMPC", "rate_vector", "SOLVERS", "TubeController"]

@@ -16,8 +16,8 @@ from ..control.mpc import (
     NominalController,
     NominalMPC,
     TubeController,
-    _rate_vector,
     lqr_terminal_set,
+    rate_vector,
 )
 from ..control.qp import MPCProblemData
 from ..synthesis.lqr import spectral_radius
@@ -88,7 +88,7 @@ def build_controller(scenario: Scenario, *, kind: str = "nominal", variant: str 
                                  "tube is larger than the constraint set (choose a smaller "
                                  "certificate or disturbance model)")
     if rate_limit is not None:
-        data = replace(data, rate_limit=_rate_vector(rate_limit, data.nu))
+        data = replace(data, rate_limit=rate_vector(rate_limit, data.nu))
     K = np.array(d.K) if K is None else np.asarray(K, float)
     if K.shape != np.shape(d.K):
         raise ValueError(f"build_controller: K must have shape {np.shape(d.K)}, got {K.shape}")
