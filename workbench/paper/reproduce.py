@@ -136,8 +136,7 @@ def _on_fast_path(options):
 
 
 def _unavailable(what: str, exc: BaseException) -> pd.DataFrame:
-    kind = "not available yet" if isinstance(exc, ImportError) else "failed"
-    return pd.DataFrame([{"part": what, "status": kind,
+    return pd.DataFrame([{"part": what, "status": "failed",
                           "detail": f"{type(exc).__name__}: {str(exc).splitlines()[0][:160]}"}])
 
 
@@ -262,7 +261,7 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
             if isinstance(exc, OSError):  # e.g. disk full: one line, not a traceback
                 print(f"# reproduce: {name} failed: {exc.filename or out_dir}: "
                       f"{exc.strerror or exc}", file=sys.stderr)
-            elif not isinstance(exc, ImportError):
+            else:
                 traceback.print_exc(file=sys.stderr)
             return None
         finally:
