@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..sets import ConvexSet
+from ..sets.base import frozen
 
 
 class TighteningError(ValueError):
@@ -47,9 +48,7 @@ class TightenedConstraints:
         for name in self.__dataclass_fields__:
             if name.endswith("_names"):
                 continue
-            arr = np.array(getattr(self, name), dtype=float)
-            arr.flags.writeable = False
-            object.__setattr__(self, name, arr)
+            object.__setattr__(self, name, frozen(getattr(self, name)))
 
     def as_rows(self) -> list[dict]:
         """One record per constraint (for tables)."""

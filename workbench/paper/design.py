@@ -16,6 +16,7 @@ import numpy as np
 
 from ..control.tightening import TightenedConstraints, tighten_boxes
 from ..sets import ConvexSet
+from ..sets.base import frozen
 from ..synthesis.lqr import (
     Calibration,
     calibrate_q_bias,
@@ -54,9 +55,7 @@ class Design:
 
     def __post_init__(self) -> None:
         for name in ("Wc", "S", "Q", "R", "P", "K", "A_cl"):
-            arr = np.array(getattr(self, name), dtype=float)
-            arr.flags.writeable = False
-            object.__setattr__(self, name, arr)
+            object.__setattr__(self, name, frozen(getattr(self, name)))
 
     @property
     def A(self) -> np.ndarray:
