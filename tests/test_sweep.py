@@ -208,3 +208,15 @@ def test_an_unreachable_scheduler_is_a_clear_error(tmp_path):
     pytest.importorskip("distributed")
     with pytest.raises(ValueError, match="cannot connect"):
         run_sweep(SPEC, tmp_path, scheduler="not-an-address://x", progress=False, allow_import=True)
+
+
+def test_dask_cpu_bound_environment_means_the_same_settings():
+    """The ``dask worker`` environment variables set exactly DASK_CPU_BOUND."""
+    pytest.importorskip("distributed")  # registers the distributed.* defaults
+    dask_config = pytest.importorskip("dask.config")
+    from workbench.sweep import DASK_CPU_BOUND, DASK_CPU_BOUND_ENV
+
+    with dask_config.set(dask_config.collect_env(DASK_CPU_BOUND_ENV)):
+        assert {key: dask_config.get(key) for key in DASK_CPU_BOUND} == DASK_CPU_BOUND
+    defaults = {key: dask_config.get(key) for key in DASK_CPU_BOUND}
+    assert defaults != DASK_CPU_BOUND  # the settings change something

@@ -73,6 +73,7 @@ from .paper.tube_policy import TUBE_POLICY, choose_tube
 from .report import FORMATS, render
 from .sets import base as sets_base
 from .sets.zonotope import Zonotope
+from .sweep import DASK_CPU_BOUND
 
 AGREE_TOL = 1e-5
 #: The fast path as an online controller: DAQP set up at construction, not in a timed step.
@@ -492,11 +493,16 @@ def _mc_pool(scenario, opts, runs: int, workers: int) -> tuple[float, float]:
 
 
 def _mc_dask(scenario, opts, runs: int, workers: int) -> tuple[float, float]:
-    """The same on a Dask ``LocalCluster`` (processes, one thread each); raises ImportError."""
+    """The same on a Dask ``LocalCluster`` (processes, one thread each); raises ImportError.
+
+    The workers are configured for CPU-bound tasks (``sweep.DASK_CPU_BOUND``: no profiler,
+    slow ticks): Dask's defaults cost these loops about a third of their speed.
+    """
+    import dask  # optional dependency (extra 'distributed')
     from dask.distributed import Client, LocalCluster  # optional dependency (extra 'distributed')
 
     t0 = time.perf_counter()
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+    with dask.config.set(DASK_CPU_BOUND), LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster, Client(cluster) as client:
         client.run(_one_run, (scenario, opts, 0))  # on *every* worker: imports, design, certificate
         t1 = time.perf_counter()

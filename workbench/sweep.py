@@ -58,6 +58,25 @@ from .paper.scenario import KEY_STABLE_DEFAULTS, Scenario, read_toml
 
 Job = Callable[[Scenario, Mapping[str, Any]], Mapping[str, Any]]
 
+#: Dask settings for workers that run long, CPU-bound tasks (closed loops, LMIs). Dask's defaults
+#: suit short tasks watched on a dashboard: a stack-sampling profiler every 10 ms and an
+#: event-loop tick every 20 ms, each taking the GIL from the task's thread. On a 1-worker
+#: LocalCluster running 100 closed loops per task, the task ran at 5.7 runs/s with the
+#: defaults, 7.4 with the profiler off and 7.3-8.8 with the ticks slowed as well, against
+#: 8.2-9.7 for the same loops on the worker's main thread (``client.run``). Use it as
+#: ``dask.config.set(DASK_CPU_BOUND)`` around ``LocalCluster(...)``, or, for ``dask worker``
+#: processes, as the environment variables in ``DASK_CPU_BOUND_ENV``.
+DASK_CPU_BOUND: dict[str, Any] = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+DASK_CPU_BOUND_ENV: dict[str, str] = {
+    "DASK_" + key.upper().replace(".", "__").replace("-", "_"): str(value)
+    for key, value in DASK_CPU_BOUND.items()
+}
+
 #: Columns the runner owns; a job's metrics must not reuse these names.
 RESERVED = ("key", "sweep", "label", "job", "seed", "status", "error", "code_version", "git_commit")
 SCENARIO_PREFIX = "scenario."
