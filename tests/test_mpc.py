@@ -169,6 +169,34 @@ def test_relinearised_model_is_a_parameter_update(paper):
         NominalMPC(data).set_model(A1, B1, c1)
 
 
+def test_fast_path_on_a_relinearised_model_is_the_cvxpy_optimum(paper):
+    """``set_model`` on the fast path (``FastMPC.with_model``, affine term c included) gives the
+    optimum of the same parametric QP under cvxpy + Clarabel, with and without active bounds,
+    and keeps the tightened bounds it had before the model changed."""
+    from workbench.paper.crosscheck import REFERENCE_OPTIONS
+
+    s, _, data = paper
+    x = np.array(s.x0)
+    A1, B1, c1 = relinearizer(s)(x, np.zeros(6))
+    assert np.abs(c1).max() > 1e-6  # a genuinely affine model
+    for scale in (1.0, 0.02):  # 0.02: the input bounds are active on the first stages
+        bounds = dict(u_min=scale * data.u_min, u_max=scale * data.u_max)
+        ref = NominalMPC(data, solver="CLARABEL", solver_options=REFERENCE_OPTIONS,
+                         parametric_model=True)
+        fast = NominalMPC(data, solver="fast", parametric_model=True)
+        for m in (ref, fast):
+            m.set_bounds(**bounds)
+            m.set_model(A1, B1, c1)
+        r, f = ref.solve(x), fast.solve(x)
+        assert r.ok and f.ok, (r.status, f.status)
+        assert (f.status == "unconstrained-optimal") == (scale == 1.0)
+        np.testing.assert_allclose(f.u_pred, r.u_pred, atol=1e-6 * max(1.0, np.abs(r.u_pred).max()))
+        np.testing.assert_allclose(f.x_pred[1], A1 @ x + B1 @ f.u + c1, atol=1e-9)
+        assert np.all(f.u_pred <= bounds["u_max"] + 1e-12) and np.all(f.u_pred >= bounds["u_min"] - 1e-12)
+    with pytest.raises(ValueError, match="parametric_model"):
+        NominalMPC(data, solver="fast").set_model(A1, B1, c1)
+
+
 def test_bad_input_is_a_clear_error(paper):
     _, _, data = paper
     with pytest.raises(ValueError, match="solver"):

@@ -46,7 +46,7 @@ from __future__ import annotations
 import hashlib
 import time
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import daqp
 import numpy as np
@@ -212,11 +212,16 @@ class FastMPC:
       ``daqp_settings`` — dict passed to DAQP (e.g. ``{'primal_tol': 1e-8}``).
       ``prepare_fallback`` — condense and factorise the QP for DAQP at construction (default
         True), so that the first step with an active bound pays no set-up; False defers it.
+      ``offset`` — the affine term c_m of a prediction model x⁺ = A x + B u + c_m (a model
+        linearised away from an equilibrium); default 0.
+
+    ``with_model(A, B, offset)`` is the same QP on another prediction model (re-linearisation).
     """
 
     def __init__(self, data: MPCProblemData, *, bound_initial_state: bool = False,
                  feas_tol: float = 0.0, fallback: str = "daqp",
-                 daqp_settings: dict | None = None, prepare_fallback: bool = True) -> None:
+                 daqp_settings: dict | None = None, prepare_fallback: bool = True,
+                 offset: np.ndarray | None = None) -> None:
         N = int(data.N)
         if N < 1 or N != data.N:
             raise ValueError(f"FastMPC: the horizon N must be an integer >= 1, got {data.N!r}")
@@ -246,7 +251,13 @@ class FastMPC:
         self.N, self.nx, self.nu = N, nx, nu
         self._A, self._B, self._Q, self._R, self._P = A, B, Q, R, P
         self._x_ref = x_ref
-        self._c = A @ x_ref - x_ref
+        if offset is None:
+            offset = np.zeros(nx)
+        offset = np.asarray(offset, dtype=float).reshape(-1)
+        if offset.shape != (nx,) or not np.all(np.isfinite(offset)):
+            raise ValueError(f"FastMPC: offset must be a finite vector of length {nx}")
+        # dx⁺ = A dx + B u + c in deviation coordinates: c = (A − I) x_ref + c_m
+        self._c = A @ x_ref - x_ref + offset
         self._key = _qp_key(A, B, Q, R, P, np.array([N]), self._c)
         self._bound_x0 = bool(bound_initial_state)
         self._feas_tol = float(feas_tol)
@@ -277,6 +288,21 @@ class FastMPC:
                            u_max=data.u_max)
         if prepare_fallback and fallback == "daqp":
             self._prepare_fallback()
+
+    def with_model(self, A: np.ndarray, B: np.ndarray, offset: np.ndarray | None = None) -> "FastMPC":
+        """This QP (weights, horizon, current bounds, options, u_prev) on the prediction model
+        x⁺ = A x + B u + offset. The Riccati map is rebuilt (cheap); the DAQP set-up waits for
+        the first step that needs it. The last active input set carries over as the first
+        guess: a guess is accepted only if its KKT conditions hold for the new model."""
+        new = FastMPC(replace(self.data, A=np.asarray(A, float), B=np.asarray(B, float)),
+                      bound_initial_state=self._bound_x0, feas_tol=self._feas_tol,
+                      fallback=self._fallback, daqp_settings=self._daqp_settings,
+                      prepare_fallback=False, offset=offset)
+        new.update_bounds(x_min=self._x_lo, x_max=self._x_hi, u_min=self._u_lo, u_max=self._u_hi)
+        new._u_prev = self._u_prev.copy()
+        new._active = self._active
+        new.stats = self.stats  # one count per controller, across models
+        return new
 
     # ------------------------------------------------------------------ bounds
     def update_bounds(self, *, x_min=None, x_max=None, u_min=None, u_max=None) -> None:

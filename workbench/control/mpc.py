@@ -137,10 +137,11 @@ class NominalMPC:
         self.solver = solver
         self.solver_options = {**SOLVER_DEFAULTS.get(solver, {}), **(solver_options or {})}
         self._fast = None
+        self.parametric_model = parametric_model
         if solver == "fast":
-            if parametric_model or initial_set is not None or terminal_set is not None:
-                raise ValueError("NominalMPC: solver='fast' supports the fixed-model rigid QP "
-                                 "only (no re-linearisation, MSR initial set or terminal set)")
+            if initial_set is not None or terminal_set is not None:
+                raise ValueError("NominalMPC: solver='fast' supports the rigid QP only (no "
+                                 "MSR initial set or terminal set)")
             self._fast = FastMPC(data, **self.solver_options)
             return
         self._build(data, terminal_set, parametric_model, initial_set)
@@ -157,7 +158,6 @@ class NominalMPC:
         self.x_hi = cp.Parameter(nx, name="x_max", value=np.asarray(d.x_max, float))
         self.u_lo = cp.Parameter(nu, name="u_min", value=np.asarray(d.u_min, float))
         self.u_hi = cp.Parameter(nu, name="u_max", value=np.asarray(d.u_max, float))
-        self.parametric_model = parametric_model
         if parametric_model:
             self.A = cp.Parameter((nx, nx), name="A", value=np.asarray(d.A, float))
             self.B = cp.Parameter((nx, nu), name="B", value=np.asarray(d.B, float))
@@ -232,10 +232,14 @@ class NominalMPC:
             self.u_prev.value = u_prev
 
     def set_model(self, A: np.ndarray, B: np.ndarray, c: np.ndarray | None = None) -> None:
-        """New prediction model x⁺ = A x + B u + c (needs ``parametric_model=True``)."""
-        if self._fast is not None or not self.parametric_model:
+        """New prediction model x⁺ = A x + B u + c (needs ``parametric_model=True``); on the
+        fast path a new ``FastMPC.with_model``, otherwise new Parameter values (no recompile)."""
+        if not self.parametric_model:
             raise ValueError("NominalMPC.set_model: build with parametric_model=True to "
                              "re-linearise the prediction model")
+        if self._fast is not None:
+            self._fast = self._fast.with_model(A, B, c)
+            return
         self.A.value, self.B.value = np.asarray(A, float), np.asarray(B, float)
         self.c.value = np.zeros(self.data.nx) if c is None else np.asarray(c, float)
 

@@ -87,6 +87,13 @@ def lifted_monte_carlo(scenario: Scenario, d_max: int, *, runs: int, steps: int,
                exits_certified=0, exits_uncertified=0, certified_steps=0, worst_gauge=0.0,
                di_exits_certified=0, di_certified_steps=0, di_worst_gauge=0.0, out_of_order=0)
     delays_random = rng.integers(0, d_max + 1, (T, R))
+    if C is not None:
+        # the adversary's ηᵀPη of A_σ η + F Δv_j as ‖b + f_j‖² = ‖b‖² + 2 b·f_j + ‖f_j‖², with
+        # b = C A_σ η and f_j = C F Δv_j: one (R × 30)(30 × 64) product per mode instead of an
+        # (R × 64 × 30) tensor (the same maximiser; ‖f_j‖² = ‖f_−j‖² stays an exact tie)
+        MC = [modes[s_].T @ C.T for s_ in range(d_max + 1)]
+        FC = Vx @ F.T @ C.T
+        FC2 = np.sum(FC ** 2, axis=1)
     for k in range(T):
         # nominal increment Δv_k = v_k − v_{k−1} (chosen now, before the step's command)
         if schedule == "adversarial" and Pinv is not None and k > 0:
@@ -96,9 +103,8 @@ def lifted_monte_carlo(scenario: Scenario, d_max: int, *, runs: int, steps: int,
             best_s, best_dv = np.zeros(R, int), np.zeros((R, m))
             for s_ in range(d_max + 1):
                 allowed = s_ <= sigma_prev + 1
-                base = eta @ modes[s_].T
-                cand = base[:, None, :] + (Vx @ F.T)[None, :, :]
-                val = np.sum((cand @ C.T) ** 2, axis=2)   # ηᵀPη = ‖Cη‖², CᵀC = P
+                b = eta @ MC[s_]                      # ηᵀPη = ‖Cη‖², CᵀC = P
+                val = np.sum(b ** 2, axis=1)[:, None] + 2.0 * (b @ FC.T) + FC2[None, :]
                 j = val.argmax(axis=1)
                 vmax = val[np.arange(R), j]
                 better = allowed & (vmax > best)
