@@ -43,6 +43,7 @@ its last active set. ``set_previous_input`` moves u_prev.
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import time
 from collections import OrderedDict
@@ -249,35 +250,14 @@ class FastMPC:
 
         self.data = data
         self.N, self.nx, self.nu = N, nx, nu
-        self._A, self._B, self._Q, self._R, self._P = A, B, Q, R, P
+        self._Q, self._R, self._P = Q, R, P
         self._x_ref = x_ref
-        if offset is None:
-            offset = np.zeros(nx)
-        offset = np.asarray(offset, dtype=float).reshape(-1)
-        if offset.shape != (nx,) or not np.all(np.isfinite(offset)):
-            raise ValueError(f"FastMPC: offset must be a finite vector of length {nx}")
-        # dx⁺ = A dx + B u + c in deviation coordinates: c = (A − I) x_ref + c_m
-        self._c = A @ x_ref - x_ref + offset
-        self._key = _qp_key(A, B, Q, R, P, np.array([N]), self._c)
         self._bound_x0 = bool(bound_initial_state)
         self._feas_tol = float(feas_tol)
         self._fallback = fallback
         self._daqp_settings = dict(daqp_settings or {})
-        policy = riccati_policy(A, B, Q, R, P, N, self._c)
-        self.policy = policy
-        # one stacked map for inputs and states: a single matvec per solve
-        self._M = np.vstack([policy.U, policy.X])
-        self._Mx = np.ascontiguousarray(self._M[:, :nx])  # contiguous: the matvec of every solve
-        self._m0 = np.ascontiguousarray(self._M[:, nx])
-        # the objective of the roll-out as a quadratic form in [dx_0; 1] (13 × 13 here)
-        MU = policy.U.reshape(N, nu, nx + 1)
-        MX = policy.X.reshape(N + 1, nx, nx + 1)
-        self._Jz = (np.einsum("iaj,ab,ibk->jk", MU, R, MU)
-                    + np.einsum("iaj,ab,ibk->jk", MX[:N], Q, MX[:N]) + MX[N].T @ P @ MX[N])
         self._nU = N * nu
-        self._daqp: dict = {}
-        self._daqp_buffers: dict = {}
-        self._cond = None
+        self._load_model(A, B, offset)
         self.stats = {"solves": 0, "unconstrained": 0, "guess": 0, "qp": 0, "qp_iterations": 0}
         self._active: tuple[np.ndarray, np.ndarray] | None = None  # last active input bounds
         self._rate = None if data.rate_limit is None else np.asarray(data.rate_limit, float).reshape(-1)
@@ -289,19 +269,45 @@ class FastMPC:
         if prepare_fallback and fallback == "daqp":
             self._prepare_fallback()
 
+    def _load_model(self, A: np.ndarray, B: np.ndarray, offset: np.ndarray | None) -> None:
+        """Everything that depends on the prediction model: the Riccati map, its objective, and
+        (emptied, built on first use) the condensed QP and the DAQP workspaces."""
+        nx, N, R, Q, P = self.nx, self.N, self._R, self._Q, self._P
+        if offset is None:
+            offset = np.zeros(nx)
+        offset = np.asarray(offset, dtype=float).reshape(-1)
+        if offset.shape != (nx,) or not np.all(np.isfinite(offset)):
+            raise ValueError(f"FastMPC: offset must be a finite vector of length {nx}")
+        self._A, self._B = A, B
+        # dx⁺ = A dx + B u + c in deviation coordinates: c = (A − I) x_ref + c_m
+        self._c = A @ self._x_ref - self._x_ref + offset
+        self._key = _qp_key(A, B, Q, R, P, np.array([N]), self._c)
+        policy = riccati_policy(A, B, Q, R, P, N, self._c)
+        self.policy = policy
+        # one stacked map for inputs and states: a single matvec per solve
+        self._M = np.vstack([policy.U, policy.X])
+        self._Mx = np.ascontiguousarray(self._M[:, :nx])  # contiguous: the matvec of every solve
+        self._m0 = np.ascontiguousarray(self._M[:, nx])
+        # the objective of the roll-out as a quadratic form in [dx_0; 1] (13 × 13 here)
+        MU = policy.U.reshape(N, self.nu, nx + 1)
+        MX = policy.X.reshape(N + 1, nx, nx + 1)
+        self._Jz = (np.einsum("iaj,ab,ibk->jk", MU, R, MU)
+                    + np.einsum("iaj,ab,ibk->jk", MX[:N], Q, MX[:N]) + MX[N].T @ P @ MX[N])
+        self._daqp: dict = {}
+        self._daqp_buffers: dict = {}
+        self._cond = None
+
     def with_model(self, A: np.ndarray, B: np.ndarray, offset: np.ndarray | None = None) -> "FastMPC":
         """This QP (weights, horizon, current bounds, options, u_prev) on the prediction model
         x⁺ = A x + B u + offset. The Riccati map is rebuilt (cheap); the DAQP set-up waits for
         the first step that needs it. The last active input set carries over as the first
-        guess: a guess is accepted only if its KKT conditions hold for the new model."""
-        new = FastMPC(replace(self.data, A=np.asarray(A, float), B=np.asarray(B, float)),
-                      bound_initial_state=self._bound_x0, feas_tol=self._feas_tol,
-                      fallback=self._fallback, daqp_settings=self._daqp_settings,
-                      prepare_fallback=False, offset=offset)
-        new.update_bounds(x_min=self._x_lo, x_max=self._x_hi, u_min=self._u_lo, u_max=self._u_hi)
-        new._u_prev = self._u_prev.copy()
-        new._active = self._active
-        new.stats = self.stats  # one count per controller, across models
+        guess: a guess is accepted only if its KKT conditions hold for the new model. The
+        statistics stay one count for the controller, across its models."""
+        A = _check_matrix("A", A, (self.nx, self.nx))
+        B = _check_matrix("B", B, (self.nx, self.nu))
+        new = copy.copy(self)  # weights, bounds, options, u_prev, last active set, stats
+        new.data = replace(self.data, A=A, B=B)
+        new._load_model(A, B, offset)
         return new
 
     # ------------------------------------------------------------------ bounds

@@ -54,8 +54,9 @@ def sample_steps(frame, per_run: int) -> np.ndarray:
 def crosscheck(scenario, results: Iterable[Any], per_run: int = 4) -> dict[str, Any]:
     """Max relative deviation of the fast path from cvxpy + Clarabel over sampled steps.
 
-    ``results`` are ``SimResult`` objects; runs not on the fast path, with a re-linearised model
-    or the MSR tube are skipped (they are solved by cvxpy already). Returns {'max_rel_dev',
+    ``results`` are ``SimResult`` objects; runs not on the fast path (solved by cvxpy already),
+    with the MSR tube (cvxpy only) or with a re-linearised model (the fast path supports it, but
+    the per-step model is not logged to rebuild the QP from) are skipped. Returns {'max_rel_dev',
     'steps', 'runs', 'failed_reference', 'worst'} (worst: a description of the worst step).
     """
 

@@ -20,8 +20,9 @@ How the cases run: every closed loop that the fast path supports (``SimOptions(s
 solved again by cvxpy + Clarabel (``workbench.paper.crosscheck``; the largest deviation is in the
 "Run" table, and one above ``crosscheck.TOLERANCE`` fails the run). A closed loop is run once
 per distinct ``SimOptions`` and reused wherever it recurs (a case in the ablation, the
-fixed-model re-linearisation row). The re-linearised prediction rows need cvxpy (their model
-changes each step); they run in a pool of ``WORKERS`` forked processes from the start, and the
+fixed-model re-linearisation row). The re-linearised prediction rows stay on cvxpy: the fast
+path can re-linearise (``FastMPC.with_model``), but the cross-check could not rebuild their
+per-step QPs from the log, and most of their time is the linearisation itself. They run in a pool of ``WORKERS`` forked processes from the start, and the
 figures, which depend on the cases only, are queued there once the cases are done; the main
 process meanwhile runs the ablation and the cross-check, then draws every figure no worker has
 started (``WORKBENCH_REPRODUCE_WORKERS=0``: everything in turn, in this process). Each figure
@@ -129,7 +130,8 @@ def _collect_figures(futures: dict[str, Any], results: dict[str, Any], out_dir: 
 
 
 def _on_fast_path(options):
-    """The options with the fast solver wherever it supports them (fixed model, rigid tube)."""
+    """The options with the fast solver wherever the cross-check covers it (fixed model, rigid
+    tube, no terminal set)."""
     if options.relinearize_every or options.tube_variant != "rigid" or options.terminal_set:
         return options
     return options.replace(solver=SOLVER)
