@@ -13,8 +13,13 @@ from workbench.paper.scenario import Scenario  # noqa: E402
 from workbench.sets import Box  # noqa: E402
 
 
-def test_paper_figures_are_written(tmp_path):
-    results = run_cases(Scenario(sim_steps=8))
+@pytest.fixture(scope="module")
+def results():
+    """The paper's cases, 8 steps: what every figure here is drawn from."""
+    return run_cases(Scenario(sim_steps=8))
+
+
+def test_paper_figures_are_written(tmp_path, results):
     paths = write_paper_figures(results, tmp_path)
     names = {p.name for p in paths}
     for stem in ("fig1a_tube_states", "fig1b_deviation_norms", "fig2_baseline", "fig3_nominal_delay2",
@@ -23,6 +28,9 @@ def test_paper_figures_are_written(tmp_path):
     for p in paths:
         head = p.read_bytes()[:8]
         assert head.startswith(b"\x89PNG") if p.suffix == ".png" else head.startswith(b"%PDF")
+
+
+def test_fig1b_draws_both_bounds_in_their_units(results):
     # Fig. 1b draws the certified bound from the set's half-widths on p: ‖(3, 4, 0)‖ = 5
     E = Box.symmetric(np.array([3.0, 4.0, 0.0] + [1.0] * 9))
     assert position_bound(E) == 5.0
@@ -38,13 +46,12 @@ def test_paper_figures_are_written(tmp_path):
     assert "(m)" in fig.axes[0].get_ylabel() and "(deg)" in fig.axes[1].get_ylabel()
 
 
-def test_figures_are_paper_sized_with_legible_fonts_and_no_titles(tmp_path):
+def test_figures_are_paper_sized_with_legible_fonts_and_no_titles(tmp_path, results):
     from PIL import Image
 
     from workbench.paper.figures import (DOUBLE, DPI, MIN_FONT_PT, SINGLE, fig1a, fig2, fig3,
         fig_inputs)
 
-    results = run_cases(Scenario(sim_steps=8))
     figs = [fig1a(results["tube_random"]), fig1b(results["tube_random"]), fig2(results["baseline"]),
             fig3(results["nominal_delay"], results["baseline"]), fig_inputs(results["tube_random"])]
     for fig in figs:
@@ -64,10 +71,9 @@ def test_figures_are_paper_sized_with_legible_fonts_and_no_titles(tmp_path):
     assert b"CreationDate" not in pdf and b"ModDate" not in pdf
 
 
-def test_figures_are_byte_identical_when_redrawn(tmp_path):
+def test_figures_are_byte_identical_when_redrawn(tmp_path, results):
     from workbench.paper.figures import save
 
-    results = run_cases(Scenario(sim_steps=8))
     a = save(fig1b(results["tube_random"]), tmp_path / "a", "f")
     b = save(fig1b(results["tube_random"]), tmp_path / "b", "f")
     assert [p.read_bytes() for p in a] == [p.read_bytes() for p in b]
@@ -88,40 +94,63 @@ def test_certificate_projection_figure_draws_every_set():
     assert styles == {"a (verified)": "-", "b (heuristic, not verified)": "--"}
 
 
-@pytest.mark.slow  # computes the real certificates (mRPI, verification): ~13 s on 2 cores
-def test_reproduce_writes_figures_and_machine_readable_tables(tmp_path, capsys):
+def _reproduce_into(out_dir):
+    """One 6-step ``reproduce`` (ablation and re-linearisation included) into ``out_dir``:
+    (exit code, the JSON document it printed)."""
+    import io
     import json
 
     from workbench.paper.reproduce import reproduce
 
-    code = reproduce(Scenario(sim_steps=6), out_dir=tmp_path, fmt="json", progress=False)
-    doc = json.loads(capsys.readouterr().out)
+    out = io.StringIO()
+    code = reproduce(Scenario(sim_steps=6), out_dir=out_dir, fmt="json", stream=out, progress=False)
+    return code, json.loads(out.getvalue())
+
+
+@pytest.fixture(scope="module")
+def reproduced(once, session_dir):
+    """(directory, exit code, JSON document) of one reproduce run, shared by the session."""
+    where = session_dir / "reproduce_6_steps"
+    code, doc = once("reproduce_6_steps", lambda: _reproduce_into(where))
+    return where, code, doc
+
+
+@pytest.mark.slow  # computes the real certificates (mRPI, verification): ~11 s on 2 cores
+def test_reproduce_writes_figures_and_machine_readable_tables(reproduced):
+    where, code, doc = reproduced
     assert any(k.startswith("Table III") for k in doc)
     table3 = next(v for k, v in doc.items() if k.startswith("Table III"))
     assert table3[0]["paper nominal"] == 0.0306
     for stem in ("fig1a_tube_states", "fig1b_deviation_norms", "fig2_baseline", "fig3_nominal_delay2",
                  "fig_inputs_tube", "fig_certificates_2d"):
-        assert (tmp_path / f"{stem}.png").stat().st_size > 0
-        assert (tmp_path / f"{stem}.pdf").stat().st_size > 0
+        assert (where / f"{stem}.png").read_bytes()[:8].startswith(b"\x89PNG")
+        assert (where / f"{stem}.pdf").read_bytes()[:8].startswith(b"%PDF")
     failed = next(r["value"] for r in doc["Run"] if r["item"] == "failed parts")
     assert code == (0 if failed == "none" else 1)
 
 
-@pytest.mark.slow  # two reproduce runs (the certificates are cached in-process after the first)
-def test_reproduce_reruns_are_byte_identical_and_timings_stay_out(tmp_path, capsys):
+@pytest.mark.slow  # a second reproduce run beside the shared one
+def test_reproduce_reruns_are_byte_identical_and_timings_stay_out(reproduced, tmp_path):
     import json
 
     import pandas as pd
 
-    from workbench.paper.reproduce import ARTIFACTS, TIMING_COLUMNS, VOLATILE, reproduce
+    from workbench.paper.reproduce import ARTIFACTS, TIMING_COLUMNS, VOLATILE
 
-    def run():
-        reproduce(Scenario(sim_steps=6), out_dir=tmp_path, fmt="csv", ablate=False, progress=False)
-        capsys.readouterr()
-        return {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.name not in VOLATILE}
+    where, _, _ = reproduced
 
-    first, second = run(), run()
-    assert first == second
+    def files(d):
+        """Every non-volatile file's bytes, with the output directory (the one thing a run in
+        another directory may change: the "out_dir" row of run.csv, hence its manifest hash)
+        replaced by a placeholder."""
+        out = {p.name: p.read_bytes() for p in d.iterdir() if p.name not in VOLATILE}
+        out["run.csv"] = out["run.csv"].replace(str(d).encode(), b"<out>")
+        manifest = json.loads(out.pop("manifest.json"))
+        manifest["files"].pop("run.csv")
+        return out, manifest
+
+    _reproduce_into(tmp_path)  # another process's run in another directory: the same bytes
+    assert files(tmp_path) == files(where)
     for name in ARTIFACTS + VOLATILE:
         assert (tmp_path / name).exists(), name
     metrics = pd.read_csv(tmp_path / "all_metrics_per_case.csv")
