@@ -121,9 +121,10 @@ class NominalMPC:
 
     ``solver``: 'CLARABEL' (reference), 'OSQP', 'SCS', or 'fast' (``workbench.control.fastmpc.FastMPC``,
     a pre-factored exact path). ``terminal_set``: X_f in deviation coordinates x_N − x_ref (any
-    set with ``constraints(expr)``, e.g. ``lqr_terminal_set``). ``parametric_model=True`` makes A, B, c Parameters (for
-    re-linearised prediction). ``initial_set=E`` frees x_0 with x_init − x_0 ∈ E (the MSR
-    tube); then x_0 is also bounded by the (tightened) state box.
+    set with ``constraints(expr)``, e.g. ``lqr_terminal_set``). ``parametric_model=True`` makes
+    A, B, c Parameters for re-linearised prediction (on the fast path ``set_model`` rebuilds the
+    Riccati map instead). ``initial_set=E`` frees x_0 with x_init − x_0 ∈ E (the MSR tube); then
+    x_0 is also bounded by the (tightened) state box.
     """
 
     def __init__(self, data: MPCProblemData, solver: str = "CLARABEL",
