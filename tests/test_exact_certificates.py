@@ -324,7 +324,8 @@ def test_reproduce_exits_non_zero_and_says_why_when_solves_fail(monkeypatch, tmp
 
     _fail_every_seventh_solve(monkeypatch)
     out = io.StringIO()
-    code = reproduce(scenario.replace(sim_steps=30), out_dir=tmp_path, fmt="json", ablate=False,
+    # 8 steps: step 3 of every closed loop fails (k % 7 == 3), the rest are solved
+    code = reproduce(scenario.replace(sim_steps=8), out_dir=tmp_path, fmt="json", ablate=False,
                      stream=out, progress=False)
     text = out.getvalue()  # one JSON document holding every table
     assert code != 0

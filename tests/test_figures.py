@@ -8,7 +8,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from workbench.paper.cases import run_cases  # noqa: E402
-from workbench.paper.figures import fig1b, position_bound, write_paper_figures  # noqa: E402
+from workbench.paper.figures import fig1b, position_bound  # noqa: E402
 from workbench.paper.scenario import Scenario  # noqa: E402
 from workbench.sets import Box  # noqa: E402
 
@@ -19,15 +19,17 @@ def results():
     return run_cases(Scenario(sim_steps=8))
 
 
-def test_paper_figures_are_written(tmp_path, results):
-    paths = write_paper_figures(results, tmp_path)
-    names = {p.name for p in paths}
-    for stem in ("fig1a_tube_states", "fig1b_deviation_norms", "fig2_baseline", "fig3_nominal_delay2",
-                 "fig_inputs_tube"):
-        assert f"{stem}.png" in names and f"{stem}.pdf" in names
-    for p in paths:
-        head = p.read_bytes()[:8]
-        assert head.startswith(b"\x89PNG") if p.suffix == ".png" else head.startswith(b"%PDF")
+def test_paper_figures_are_written(reproduced):
+    """``write_paper_figures`` (the shared run draws its figures in turn, without the pool)
+    writes every figure of ``FIGURES`` as PNG and PDF, and nothing else."""
+    from workbench.paper.figures import FIGURES
+
+    where, _, _ = reproduced
+    written = {p.name for p in where.iterdir() if p.suffix in (".png", ".pdf")}
+    assert written == {f"{stem}.{ext}" for stem in FIGURES for ext in ("png", "pdf")}
+    for name in written:
+        head = (where / name).read_bytes()[:8]
+        assert head.startswith(b"\x89PNG") if name.endswith(".png") else head.startswith(b"%PDF")
 
 
 def test_fig1b_draws_both_bounds_in_their_units(results):
@@ -94,24 +96,37 @@ def test_certificate_projection_figure_draws_every_set():
     assert styles == {"a (verified)": "-", "b (heuristic, not verified)": "--"}
 
 
-def _reproduce_into(out_dir):
+def _reproduce_into(out_dir, workers: int | None = None):
     """One 6-step ``reproduce`` (ablation and re-linearisation included) into ``out_dir``:
-    (exit code, the JSON document it printed)."""
+    (exit code, the JSON document it printed). ``workers``: the size of its process pool
+    (``WORKBENCH_REPRODUCE_WORKERS``; 0 runs every part in turn in this process)."""
     import io
     import json
+    import os
 
     from workbench.paper.reproduce import reproduce
 
-    out = io.StringIO()
-    code = reproduce(Scenario(sim_steps=6), out_dir=out_dir, fmt="json", stream=out, progress=False)
+    saved = os.environ.get("WORKBENCH_REPRODUCE_WORKERS")
+    if workers is not None:
+        os.environ["WORKBENCH_REPRODUCE_WORKERS"] = str(workers)
+    try:
+        out = io.StringIO()
+        code = reproduce(Scenario(sim_steps=6), out_dir=out_dir, fmt="json", stream=out,
+                         progress=False)
+    finally:
+        if saved is None:
+            os.environ.pop("WORKBENCH_REPRODUCE_WORKERS", None)
+        else:
+            os.environ["WORKBENCH_REPRODUCE_WORKERS"] = saved
     return code, json.loads(out.getvalue())
 
 
 @pytest.fixture(scope="module")
 def reproduced(once, session_dir):
-    """(directory, exit code, JSON document) of one reproduce run, shared by the session."""
+    """(directory, exit code, JSON document) of one reproduce run, shared by the session; it
+    runs without a pool, so its figures come from ``write_paper_figures`` in this process."""
     where = session_dir / "reproduce_6_steps"
-    code, doc = once("reproduce_6_steps", lambda: _reproduce_into(where))
+    code, doc = once("reproduce_6_steps", lambda: _reproduce_into(where, workers=0))
     return where, code, doc
 
 
@@ -131,6 +146,8 @@ def test_reproduce_writes_figures_and_machine_readable_tables(reproduced):
 
 @pytest.mark.slow  # a second reproduce run beside the shared one
 def test_reproduce_reruns_are_byte_identical_and_timings_stay_out(reproduced, tmp_path):
+    """A rerun in another process and directory, with the figures drawn by a process pool
+    this time, writes the same bytes as the shared in-turn run."""
     import json
 
     import pandas as pd
@@ -149,7 +166,7 @@ def test_reproduce_reruns_are_byte_identical_and_timings_stay_out(reproduced, tm
         manifest["files"].pop("run.csv")
         return out, manifest
 
-    _reproduce_into(tmp_path)  # another process's run in another directory: the same bytes
+    _reproduce_into(tmp_path, workers=2)
     assert files(tmp_path) == files(where)
     for name in ARTIFACTS + VOLATILE:
         assert (tmp_path / name).exists(), name
