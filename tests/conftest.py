@@ -122,14 +122,23 @@ LONG_FIRST = (
     "test_figures.py::test_reproduce_reruns_are_byte_identical_and_timings_stay_out",
     "test_notebooks.py::test_notebook_executes_and_its_stored_numbers_are_current",
     "test_exact_certificates.py::test_every_proved_certificate_passes_an_independent_exact_check",
-    "test_figures.py::test_reproduce_writes_figures_and_machine_readable_tables",
     "test_exact_certificates.py::test_reproduce_exits_non_zero_and_says_why_when_solves_fail",
+)
+
+
+#: Tests that read a value another (long) test computes first (``computed_once``): they run
+#: last, so that no worker waits on the lock while the other computes it.
+LAST = (
+    "test_figures.py::test_reproduce_writes_figures_and_machine_readable_tables",
+    "test_figures.py::test_paper_figures_are_written",
 )
 
 
 def _long_rank(item) -> int:
     path, _, name = item.nodeid.partition("::")
     key = f"{path.rsplit('/', 1)[-1]}::{name.split('[')[0]}"
+    if key in LAST:
+        return len(LONG_FIRST) + 1
     return LONG_FIRST.index(key) if key in LONG_FIRST else len(LONG_FIRST)
 
 
