@@ -502,8 +502,10 @@ def _mc_dask(scenario, opts, runs: int, workers: int) -> tuple[float, float]:
     from dask.distributed import Client, LocalCluster  # optional dependency (extra 'distributed')
 
     t0 = time.perf_counter()
-    with dask.config.set(DASK_CPU_BOUND), LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster, Client(cluster) as client:
+    with (dask.config.set(DASK_CPU_BOUND),
+          LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                       dashboard_address=None) as cluster,
+          Client(cluster) as client):
         client.run(_one_run, (scenario, opts, 0))  # on *every* worker: imports, design, certificate
         t1 = time.perf_counter()
         # batches: one task per run would put ~10k tasks through the scheduler

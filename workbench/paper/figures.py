@@ -286,7 +286,7 @@ def save(fig: plt.Figure, out_dir: Path, name: str) -> list[Path]:
             paths.append(p)
             # The PNG's save placed every axis (constrained layout); without a layout engine
             # the PDF keeps those positions and skips the extra draw savefig makes to run the
-            # engine again (a third of a PDF's time). Both files then share one layout.
+            # engine again (about a quarter of a PDF's time). Both files then share one layout.
             fig.set_layout_engine("none")
     plt.close(fig)
     return paths
