@@ -130,7 +130,7 @@ def reproduced(once, session_dir):
     return where, code, doc
 
 
-@pytest.mark.slow  # computes the real certificates (mRPI, verification): ~11 s on 2 cores
+@pytest.mark.slow  # the shared run computes the real certificates: ~11 s once per session
 def test_reproduce_writes_figures_and_machine_readable_tables(reproduced):
     where, code, doc = reproduced
     assert any(k.startswith("Table III") for k in doc)
@@ -146,8 +146,8 @@ def test_reproduce_writes_figures_and_machine_readable_tables(reproduced):
 
 @pytest.mark.slow  # a second reproduce run beside the shared one
 def test_reproduce_reruns_are_byte_identical_and_timings_stay_out(reproduced, tmp_path):
-    """A rerun in another process and directory, with the figures drawn by a process pool
-    this time, writes the same bytes as the shared in-turn run."""
+    """A rerun in another directory (and, under xdist, often another process), with the
+    figures drawn by a process pool this time, writes the same bytes as the shared in-turn run."""
     import json
 
     import pandas as pd
