@@ -51,12 +51,19 @@ def sample_steps(frame, per_run: int) -> np.ndarray:
     return np.array(sorted(set(int(k) for k in pick)), int)
 
 
+def covers(options) -> bool:
+    """Whether the cross-check can rebuild a run's QPs from its log: a fixed prediction model
+    (a re-linearised one is not logged), the rigid tube (the MSR QP is cvxpy only) and no
+    terminal set (cvxpy only)."""
+    return not (options.relinearize_every or options.tube_variant != "rigid" or options.terminal_set)
+
+
 def crosscheck(scenario, results: Iterable[Any], per_run: int = 4) -> dict[str, Any]:
     """Max relative deviation of the fast path from cvxpy + Clarabel over sampled steps.
 
-    ``results`` are ``SimResult`` objects; runs not on the fast path (solved by cvxpy already),
-    with the MSR tube (cvxpy only) or with a re-linearised model (the fast path supports it, but
-    the per-step model is not logged to rebuild the QP from) are skipped. Returns {'max_rel_dev',
+    ``results`` are ``SimResult`` objects; runs not on the fast path (solved by cvxpy already)
+    or not ``covers``-ed (a re-linearised model: the fast path supports it, but the per-step
+    model is not logged to rebuild the QP from) are skipped. Returns {'max_rel_dev',
     'steps', 'runs', 'failed_reference', 'worst'} (worst: a description of the worst step).
     """
 
@@ -70,7 +77,7 @@ def crosscheck(scenario, results: Iterable[Any], per_run: int = 4) -> dict[str, 
     done: dict[int, tuple[list[tuple[float, str]], int, int]] = {}
     for r in results:
         o = r.options
-        if o.solver != "fast" or o.relinearize_every or o.tube_variant != "rigid":
+        if o.solver != "fast" or not covers(o):
             continue
         if id(r) in done:
             devs, n, n_failed = done[id(r)]
@@ -127,4 +134,4 @@ def summary(check: dict[str, Any]) -> str:
     return s
 
 
-__all__ = ["REFERENCE_OPTIONS", "TOLERANCE", "crosscheck", "sample_steps", "summary"]
+__all__ = ["REFERENCE_OPTIONS", "TOLERANCE", "covers", "crosscheck", "sample_steps", "summary"]

@@ -15,18 +15,20 @@ What changes from run to run goes to two files that are *not* committed (``VOLAT
 .gitignore): ``timings.csv`` (solve times, elapsed time per part) and ``provenance.json`` (git
 commit, whether the tree was dirty, date, elapsed time).
 
-How the cases run: every closed loop that the fast path supports (``SimOptions(solver='fast')``,
-``workbench.control.fastmpc``: the fixed-model rigid QP) uses it, and a sample of each run's steps is
-solved again by cvxpy + Clarabel (``workbench.paper.crosscheck``; the largest deviation is in the
-"Run" table, and one above ``crosscheck.TOLERANCE`` fails the run). A closed loop is run once
-per distinct ``SimOptions`` and reused wherever it recurs (a case in the ablation, the
-fixed-model re-linearisation row). The re-linearised prediction rows stay on cvxpy: the fast
-path can re-linearise (``FastMPC.with_model``), but the cross-check could not rebuild their
-per-step QPs from the log, and most of their time is the linearisation itself. They run in a pool of ``WORKERS`` forked processes from the start, and the
-figures, which depend on the cases only, are queued there once the cases are done; the main
-process meanwhile runs the ablation and the cross-check, then draws every figure no worker has
-started (``WORKBENCH_REPRODUCE_WORKERS=0``: everything in turn, in this process). Each figure
-is a function of its runs alone, so the files are the same bytes either way. Certificates come
+How the cases run: every closed loop that the cross-check covers (``crosscheck.covers``: a
+fixed model, the rigid tube) runs on the fast path (``SimOptions(solver='fast')``,
+``workbench.control.fastmpc``), and a sample of each run's steps is solved again by cvxpy +
+Clarabel (``workbench.paper.crosscheck``; the largest deviation is in the "Run" table, and one
+above ``crosscheck.TOLERANCE`` fails the run). A closed loop is run once per distinct
+``SimOptions`` and reused wherever it recurs (a case in the ablation, the fixed-model
+re-linearisation row). The re-linearised prediction rows stay on cvxpy: the fast path can
+re-linearise (``FastMPC.with_model``), but the cross-check could not rebuild their per-step
+QPs from the log, and most of their time is the linearisation itself. They run in a pool of
+``WORKERS`` forked processes from the start, and the figures, which depend on the cases only,
+are queued there once the cases are done; the main process meanwhile runs the ablation and
+the cross-check, then draws every figure no worker has started
+(``WORKBENCH_REPRODUCE_WORKERS=0``: everything in turn, in this process). Each figure is a
+function of its runs alone, so the files are the same bytes either way. Certificates come
 from the on-disk cache (``workbench.certificates.cache``) when it holds them.
 """
 
@@ -66,7 +68,7 @@ from .cases import (
     text_claims,
 )
 from .certificates import table1 as t1
-from .crosscheck import TOLERANCE, crosscheck, summary
+from .crosscheck import TOLERANCE, covers, crosscheck, summary
 from .diagnostics import diagnostics_table
 from .figures import FIGURES, write_figure, write_paper_figures
 from .scenario import Scenario
@@ -130,11 +132,8 @@ def _collect_figures(futures: dict[str, Any], results: dict[str, Any], out_dir: 
 
 
 def _on_fast_path(options):
-    """The options with the fast solver wherever the cross-check covers it (fixed model, rigid
-    tube, no terminal set)."""
-    if options.relinearize_every or options.tube_variant != "rigid" or options.terminal_set:
-        return options
-    return options.replace(solver=SOLVER)
+    """The options with the fast solver wherever the cross-check covers the run (``covers``)."""
+    return options.replace(solver=SOLVER) if covers(options) else options
 
 
 def _unavailable(what: str, exc: BaseException) -> pd.DataFrame:
