@@ -48,7 +48,7 @@ SLOW: dict[str, tuple[str, ...]] = {
     "test_diagnostics.py": ("test_bad_scenario_file_gives_one_line_error_naming_the_field",),
     "test_exact_certificates.py": ("test_every_proved_certificate_passes_an_independent_exact_check", "test_failed_solves_are_uncertified_never_contained", "test_reproduce_exits_non_zero_and_says_why_when_solves_fail"),
     "test_fastmpc.py": ("test_benchmark_direct_solver_paths_solve_the_identical_qp", "test_paper_qp_agrees_with_cvxpy_clarabel_along_the_lqr_run", "test_random_bounded_qps_agree_with_cvxpy_clarabel", "test_riccati_map_equals_condensed_normal_equations"),
-    "test_figures.py": ("test_paper_figures_are_written", "test_fig1b_draws_both_bounds_in_their_units", "test_reproduce_writes_figures_and_machine_readable_tables", "test_figures_are_byte_identical_when_redrawn", "test_figures_are_paper_sized_with_legible_fonts_and_no_titles"),
+    "test_figures.py": ("test_paper_figures_are_written", "test_fig1b_draws_both_bounds_in_their_units", "test_pdf_fonts_keep_every_glyph_and_metric_without_layout_tables", "test_reproduce_writes_figures_and_machine_readable_tables", "test_figures_are_byte_identical_when_redrawn", "test_figures_are_paper_sized_with_legible_fonts_and_no_titles"),
     "test_mpc.py": ("test_msr_tube_with_a_sets_ellipsoid_in_closed_loop", "test_parameter_updates_never_recompile", "test_relinearised_model_is_a_parameter_update", "test_solvers_agree_on_a_constrained_instance", "test_terminal_set_constraint_binds_when_it_must", "test_tube_equals_nominal_without_active_constraints_and_lqr_gain"),
     "test_notebooks.py": ("test_notebook_executes",),
     "test_sets_zonotope_membership.py": ("test_bounds_bracket_the_gauge_and_contains_agrees_with_the_lp",),

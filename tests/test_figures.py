@@ -178,3 +178,54 @@ def test_reproduce_reruns_are_byte_identical_and_timings_stay_out(reproduced, tm
     assert "git_commit" not in manifest  # volatile: it lives in provenance.json
     assert "git_commit" in json.loads((tmp_path / "provenance.json").read_text())
     assert "fig1a_tube_states.pdf" in manifest["files"]
+
+
+def _embedded_fonts(pdf: bytes) -> list:
+    """Every TrueType font program (FontFile2 stream) embedded in a matplotlib PDF."""
+    import io
+    import re
+    import zlib
+
+    from fontTools.ttLib import TTFont
+
+    fonts = []
+    for ref in re.findall(rb"/FontFile2 (\d+) 0 R", pdf):
+        obj = pdf.index(b"\n%s 0 obj" % ref)
+        start = pdf.index(b"stream\n", obj) + len(b"stream\n")
+        fonts.append(TTFont(io.BytesIO(zlib.decompressobj().decompress(pdf[start:]))))
+    return fonts
+
+
+def test_pdf_fonts_keep_every_glyph_and_metric_without_layout_tables(tmp_path):
+    """``save`` embeds each font without the tables a PDF cannot use, and with the very glyph
+    outlines, advance widths and character map that matplotlib's own subsetting embeds; the
+    glyphs it leaves out are those only the layout tables reach (e.g. the pieces of a tall
+    parenthesis that the MATH table lists), none a character maps to."""
+    import matplotlib.pyplot as plt
+
+    from workbench.paper.figures import LAYOUT_TABLES, METADATA, paper_style, save
+
+    def figure():
+        fig, ax = plt.subplots(figsize=(3.5, 2.0), layout="constrained")
+        ax.plot([0, 1], [0, 1], label=r"$\omega_x$, $\Theta$")
+        ax.set_xlabel("attitude $\\Theta$ (deg), ‖p − p_ref‖₂")
+        ax.legend()
+        return fig
+
+    lean = _embedded_fonts(save(figure(), tmp_path, "lean")[1].read_bytes())
+    with paper_style():
+        fig = figure()
+        fig.savefig(tmp_path / "full.pdf", metadata=METADATA["pdf"])
+        plt.close(fig)
+    full = _embedded_fonts((tmp_path / "full.pdf").read_bytes())
+    assert len(lean) == len(full) >= 2  # text and math fonts
+    assert any("GPOS" in f for f in full)  # matplotlib's default keeps the layout tables
+    for a, b in zip(lean, full):
+        assert not any(tag in a for tag in LAYOUT_TABLES)
+        assert a.getBestCmap() == b.getBestCmap()
+        assert set(a.getGlyphOrder()) <= set(b.getGlyphOrder())
+        assert not set(b.getGlyphOrder()) - set(a.getGlyphOrder()) & set(b.getBestCmap().values())
+        glyf_a, glyf_b = a["glyf"], b["glyf"]
+        for name in a.getGlyphOrder():
+            assert a["hmtx"][name] == b["hmtx"][name], name
+            assert glyf_a[name].compile(glyf_a) == glyf_b[name].compile(glyf_b), name

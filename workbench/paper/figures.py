@@ -273,13 +273,48 @@ def fig_certificates(certificates: Sequence[Any], disturbance: str = "",
         return fig
 
 
+#: OpenType tables a font embedded in a PDF never uses: the PDF places every glyph itself, so
+#: no viewer shapes text with them (matplotlib shapes with the installed font file, untouched).
+LAYOUT_TABLES = ("GDEF", "GPOS", "GSUB", "kern", "MATH")
+
+
+@contextlib.contextmanager
+def _lean_font_subsets():
+    """While active, a font fontTools loads for subsetting drops ``LAYOUT_TABLES`` unread.
+
+    matplotlib subsets each embedded TrueType font with ``fontTools.subset``, which decompiles
+    and prunes DejaVu Sans's kerning tables (GPOS alone is ~80 ms) for every subset, four per
+    figure here: about 0.1 s a subset, 40 % of a PDF's time, for tables the PDF cannot use. The
+    glyph outlines, metrics, cmap and names are kept, so the PDF shows the same text; only its
+    embedded fonts are smaller. Should matplotlib stop calling ``subset.load_font``, this
+    does nothing and the PDFs are merely slower to write.
+    """
+    from fontTools import subset
+
+    load = subset.load_font
+
+    def load_lean(*args: Any, **kwargs: Any):
+        font = load(*args, **kwargs)
+        for tag in LAYOUT_TABLES:
+            if tag in font:
+                del font[tag]
+        return font
+
+    subset.load_font = load_lean
+    try:
+        yield
+    finally:
+        subset.load_font = load
+
+
 def save(fig: plt.Figure, out_dir: Path, name: str) -> list[Path]:
     """Write ``name``.png (300 dpi) and ``name``.pdf (vector) into out_dir without timestamps or
-    version strings (reruns give identical bytes); closes the figure."""
+    version strings (reruns give identical bytes); closes the figure. The PDF's fonts are
+    embedded without their layout tables (``_lean_font_subsets``)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
-    with paper_style():
+    with paper_style(), _lean_font_subsets():
         for ext in ("png", "pdf"):
             p = out_dir / f"{name}.{ext}"
             fig.savefig(p, dpi=DPI, metadata=METADATA[ext])
@@ -324,6 +359,6 @@ def write_paper_figures(results: dict[str, SimResult], out_dir: Path, E: Any = N
     return [p for name in FIGURES for p in write_figure(name, results, out_dir, E, certificates)]
 
 
-__all__ = ["DOUBLE", "DPI", "FIGURES", "METADATA", "MIN_FONT_PT", "PLANES", "SINGLE", "STYLE",
+__all__ = ["DOUBLE", "DPI", "FIGURES", "LAYOUT_TABLES", "METADATA", "MIN_FONT_PT", "PLANES", "SINGLE", "STYLE",
            "attitude_bound", "fig1a", "fig1b", "fig2", "fig3", "fig_certificates", "fig_inputs",
            "paper_style", "position_bound", "save", "write_figure", "write_paper_figures"]
