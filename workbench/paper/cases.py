@@ -340,7 +340,7 @@ RELINEARIZATION_VARIANTS: tuple[tuple[str, dict], ...] = (
 
 def relinearization_table(scenario: Scenario, controller: str = "tube",
                           progress: Progress = None, variants=None,
-                          known: dict | None = None) -> pd.DataFrame:
+                          known: dict | None = None, runs_out: dict | None = None) -> pd.DataFrame:
     """Fixed vs re-linearised prediction (Methodology step 4) under the seeded random delay.
 
     ``variants`` default to ``RELINEARIZATION_VARIANTS``; pass e.g. ``(("every 5", {"relinearize_every":
@@ -348,11 +348,14 @@ def relinearization_table(scenario: Scenario, controller: str = "tube",
 
     The tube's K, P and tightening stay on (A_nom, B_nom) in every row; only the QP's
     prediction model changes (A, B, c are Parameters, so nothing is recompiled). ``known``:
-    runs already simulated (SimOptions -> SimResult), reused instead of rerun.
+    runs already simulated (SimOptions -> SimResult), reused instead of rerun; ``runs_out``, if
+    given, receives every run (SimOptions -> SimResult), e.g. to cross-check.
     """
     variants = variants or RELINEARIZATION_VARIANTS
     opts = [SimOptions(controller=controller, delay_schedule="random", **kw) for _, kw in variants]
     runs = _run_unique(scenario, opts, known)
+    if runs_out is not None:
+        runs_out.update(runs)
     rows = []
     for (label, _), o in zip(variants, opts):
         m = runs[o].metrics

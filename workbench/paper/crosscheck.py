@@ -3,14 +3,19 @@
 A run with ``SimOptions(solver='fast')`` solves its QPs with ``workbench.control.fastmpc``. For a few of
 its steps (those with an active bound first, then evenly spread; only steps whose QP was solved,
 ``fallback == 'none'``) the QP is rebuilt from the logged data and solved again by cvxpy +
-Clarabel at tight tolerances, and the first input the loop actually used is compared with it:
+Clarabel at tight tolerances, and the first nominal input the loop actually used is compared
+with it:
 
 * x_init of the QP is the logged nominal state ``nom_*`` (nominal MPC: the state it was solved
   from, measured or predicted; rigid Tube-MPC: the nominal state x_nom,k, x_pred[0] of its QP);
 * the bounds are the run's (tightened, for a tube) QP bounds;
+* the prediction model is the fixed (A_nom, B_nom), or, for a re-linearised run, the model
+  rebuilt at the step j ≤ k of its last update: the plant linearised at the state the loop
+  measured there (``measured_index``) and at ū = 0 or the previous command ``cmd_*`` (j − 1);
 * that QP is solved by a fresh fast path (``FastMPC``; it returns the exact optimum whatever
-  its warm start, so it reproduces the loop's solve) and by the reference; for nominal MPC the
-  logged command ``cmd_*``, which is the loop's u_0 itself, is compared as well.
+  its warm start) and by the reference, and both the fresh solve and the loop's logged nominal
+  input ``vnom_*`` (its u_0) are compared with the reference: the logged one checks the loop's
+  own solve, and with it the rebuilt model.
 
 The deviation is ‖u − u_ref‖∞ / max(‖u_ref‖∞, 1e-6·‖u_max‖∞), as in ``workbench bench``.
 """
@@ -25,7 +30,7 @@ import numpy as np
 
 from ..control.fastmpc import FastMPC
 from ..control.mpc import NominalMPC
-from .controllers import problem_data
+from .controllers import problem_data, relinearizer
 from .design import design
 from .state import INPUT_NAMES, STATE_NAMES
 
@@ -52,25 +57,33 @@ def sample_steps(frame, per_run: int) -> np.ndarray:
 
 
 def covers(options) -> bool:
-    """Whether the cross-check can rebuild a run's QPs from its log: a fixed prediction model
-    (a re-linearised one is not logged), the rigid tube (the MSR QP is cvxpy only) and no
-    terminal set (cvxpy only)."""
-    return not (options.relinearize_every or options.tube_variant != "rigid" or options.terminal_set)
+    """Whether the cross-check can rebuild a run's QPs from its log: the rigid tube (the MSR QP
+    is cvxpy only), no terminal set (cvxpy only), no rate limit (u_prev is not rebuilt), and a
+    fixed prediction model or a re-linearised one without a predictor (its linearisation point
+    is then a logged state; a predicted state is not logged)."""
+    return not (options.tube_variant != "rigid" or options.terminal_set or options.rate_limit
+                or (options.relinearize_every and options.predictor != "none"))
+
+
+def _model_at(relin, frame, options, k: int, X: np.ndarray, C: np.ndarray):
+    """(A, B, c) of the prediction model a re-linearised loop solved step k with."""
+    j = k - k % int(options.relinearize_every)  # the step of its last update
+    x_bar = X[int(frame["measured_index"].iloc[j])]
+    u_bar = C[j - 1] if options.relinearize_input == "last" and j > 0 else np.zeros(C.shape[1])
+    return relin(x_bar, u_bar)
 
 
 def crosscheck(scenario, results: Iterable[Any], per_run: int = 4) -> dict[str, Any]:
     """Max relative deviation of the fast path from cvxpy + Clarabel over sampled steps.
 
     ``results`` are ``SimResult`` objects; runs not on the fast path (solved by cvxpy already)
-    or not ``covers``-ed (a re-linearised model: the fast path supports it, but the per-step
-    model is not logged to rebuild the QP from) are skipped. Returns {'max_rel_dev',
-    'steps', 'runs', 'failed_reference', 'worst'} (worst: a description of the worst step).
+    or not ``covers``-ed are skipped. Returns {'max_rel_dev', 'steps', 'runs',
+    'failed_reference', 'worst'} (worst: a description of the worst step).
     """
-
-
     d = design(scenario)
     base = problem_data(scenario, d)
-    ref: NominalMPC | None = None
+    refs: dict[bool, NominalMPC] = {}  # by parametric_model: one compiled reference each
+    relin = None
     worst, worst_where, steps, runs, failed = 0.0, "", 0, 0, 0
     # a run listed more than once (the same object, e.g. a case the ablation reuses) is solved
     # once and counted each time, exactly as if it were checked again
@@ -94,14 +107,27 @@ def crosscheck(scenario, results: Iterable[Any], per_run: int = 4) -> dict[str, 
         f = r.frame
         b = r.tube.bounds if r.tube is not None else {
             k: np.asarray(getattr(base, k)) for k in ("x_min", "x_max", "u_min", "u_max")}
-        if ref is None:
-            ref = NominalMPC(base, solver="CLARABEL", solver_options=REFERENCE_OPTIONS)
+        relinearized = bool(o.relinearize_every)
+        if relinearized not in refs:
+            refs[relinearized] = NominalMPC(base, solver="CLARABEL", parametric_model=relinearized,
+                                            solver_options=REFERENCE_OPTIONS)
+        ref = refs[relinearized]
         ref.set_bounds(**{k: np.asarray(v, float) for k, v in b.items()})
-        fast = FastMPC(replace(base, **{k: np.asarray(v, float) for k, v in b.items()}))
+        fast = FastMPC(replace(base, **{k: np.asarray(v, float) for k, v in b.items()}),
+                       prepare_fallback=not relinearized)  # set up per model when needed
+        fixed = fast
+        if relinearized and relin is None:
+            relin = relinearizer(scenario)
+        X = f[list(STATE_NAMES)].to_numpy()
         Xn = f[["nom_" + n for n in STATE_NAMES]].to_numpy()
         C = f[["cmd_" + n for n in INPUT_NAMES]].to_numpy()
+        V = f[["vnom_" + n for n in INPUT_NAMES]].to_numpy()
         floor = 1e-6 * float(np.abs(np.asarray(b["u_max"])).max())
         for k in ks:
+            if relinearized:
+                A, B, c = _model_at(relin, f, o, int(k), X, C)
+                ref.set_model(A, B, c)
+                fast = fixed.with_model(A, B, c)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 res = ref.solve(Xn[k])
@@ -110,7 +136,7 @@ def crosscheck(scenario, results: Iterable[Any], per_run: int = 4) -> dict[str, 
                 failed += 1
                 n_failed += 1
                 continue
-            mine = [fast.solve(Xn[k]).u] + ([C[k]] if o.controller == "nominal" else [])
+            mine = (fast.solve(Xn[k]).u, V[k])
             dev = max(float(np.abs(u - res.u).max() / max(np.abs(res.u).max(), floor)) for u in mine)
             where = f"{o.controller} run, step {k} ({f['status'].iloc[k]})"
             devs.append((dev, where))
@@ -120,6 +146,22 @@ def crosscheck(scenario, results: Iterable[Any], per_run: int = 4) -> dict[str, 
         done[id(r)] = (devs, len(ks), n_failed)
     return {"max_rel_dev": worst, "steps": steps, "runs": runs, "failed_reference": failed,
             "worst": worst_where}
+
+
+def combine(*checks: dict[str, Any]) -> dict[str, Any]:
+    """One result of several ``crosscheck`` results (e.g. made in separate processes): the
+    largest deviation with its description, the counts summed."""
+    checks = tuple(c for c in checks if c)
+    if not checks:
+        return {}
+    top = max(checks, key=lambda c: c["max_rel_dev"])
+    return {"max_rel_dev": top["max_rel_dev"], "worst": top["worst"],
+            **{k: sum(c[k] for c in checks) for k in ("steps", "runs", "failed_reference")}}
+
+
+def passed(check: dict[str, Any]) -> bool:
+    """No deviation above ``TOLERANCE`` and no step the reference failed to solve."""
+    return not check or (check["max_rel_dev"] <= TOLERANCE and not check["failed_reference"])
 
 
 def summary(check: dict[str, Any]) -> str:
@@ -134,4 +176,5 @@ def summary(check: dict[str, Any]) -> str:
     return s
 
 
-__all__ = ["REFERENCE_OPTIONS", "TOLERANCE", "covers", "crosscheck", "sample_steps", "summary"]
+__all__ = ["REFERENCE_OPTIONS", "TOLERANCE", "combine", "covers", "crosscheck", "passed",
+           "sample_steps", "summary"]

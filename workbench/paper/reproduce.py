@@ -15,21 +15,21 @@ What changes from run to run goes to two files that are *not* committed (``VOLAT
 .gitignore): ``timings.csv`` (solve times, elapsed time per part) and ``provenance.json`` (git
 commit, whether the tree was dirty, date, elapsed time).
 
-How the cases run: every closed loop that the cross-check covers (``crosscheck.covers``: a
-fixed model, the rigid tube) runs on the fast path (``SimOptions(solver='fast')``,
-``workbench.control.fastmpc``), and a sample of each run's steps is solved again by cvxpy +
-Clarabel (``workbench.paper.crosscheck``; the largest deviation is in the "Run" table, and one
-above ``crosscheck.TOLERANCE`` fails the run). A closed loop is run once per distinct
-``SimOptions`` and reused wherever it recurs (a case in the ablation, the fixed-model
-re-linearisation row). The re-linearised prediction rows stay on cvxpy: the fast path can
-re-linearise (``FastMPC.with_model``), but the cross-check could not rebuild their per-step
-QPs from the log, and most of their time is the linearisation itself. They run in a pool of
-``WORKERS`` forked processes from the start, and the figures, which depend on the cases only,
-are queued there once the cases are done; the main process meanwhile runs the ablation and
-the cross-check, then draws every figure no worker has started
-(``WORKBENCH_REPRODUCE_WORKERS=0``: everything in turn, in this process). Each figure is a
-function of its runs alone, so the files are the same bytes either way. Certificates come
-from the on-disk cache (``workbench.certificates.cache``) when it holds them.
+How the cases run: every closed loop that the cross-check covers (``crosscheck.covers``: the
+rigid tube; a fixed model, or one re-linearised about a logged state) runs on the fast path
+(``SimOptions(solver='fast')``, ``workbench.control.fastmpc``), and a sample of each run's
+steps is solved again by cvxpy + Clarabel (``workbench.paper.crosscheck``; the largest
+deviation is in the "Run" table, and one above ``crosscheck.TOLERANCE`` fails the run). A
+closed loop is run once per distinct ``SimOptions`` and reused wherever it recurs (a case in
+the ablation, the fixed-model re-linearisation row). The one exception is the row
+re-linearised about (x_k, u_{k−1}), which stays on cvxpy (``_relinearization_variants`` says
+why). The re-linearised rows run in a pool of ``WORKERS`` forked processes from the start,
+each cross-checked there, and the figures, which depend on the cases only, are queued there
+once the cases are done; the main process meanwhile runs the ablation and the cross-check,
+then draws every figure no worker has started (``WORKBENCH_REPRODUCE_WORKERS=0``: everything
+in turn, in this process). Each figure is a function of its runs alone, so the files are the
+same bytes either way. Certificates come from the on-disk cache
+(``workbench.certificates.cache``) when it holds them.
 """
 
 from __future__ import annotations
@@ -68,7 +68,7 @@ from .cases import (
     text_claims,
 )
 from .certificates import table1 as t1
-from .crosscheck import TOLERANCE, covers, crosscheck, summary
+from .crosscheck import TOLERANCE, combine, covers, crosscheck, passed, summary
 from .diagnostics import diagnostics_table
 from .figures import FIGURES, write_figure, write_paper_figures
 from .scenario import Scenario
@@ -96,14 +96,24 @@ def _pool(workers: int):
     return ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
 
 
-def _relinearization_rows(scenario: Scenario, variant: tuple) -> pd.DataFrame:
-    return relinearization_table(scenario, variants=(variant,))
+def _relinearization_rows(scenario: Scenario, variants: tuple, known: dict | None = None
+                          ) -> tuple[pd.DataFrame, dict]:
+    """The rows of ``variants`` and the cross-check of those of their runs on the fast path."""
+    runs: dict = {}
+    df = relinearization_table(scenario, variants=variants, known=known, runs_out=runs)
+    return df, crosscheck(scenario, list(runs.values()), CROSSCHECK_STEPS)
 
 
 def _relinearization_variants() -> tuple:
-    """``cases.RELINEARIZATION_VARIANTS`` with the fixed-model row on the fast path."""
+    """``cases.RELINEARIZATION_VARIANTS`` on the fast path, except ū = u_{k−1}.
 
-    return tuple((label, kw if kw.get("relinearize_every") else {**kw, "solver": SOLVER})
+    That row's QPs are re-linearised about states with attitude swings of about 1 rad, and on
+    2 of its 150 steps DAQP's set-up fails on the condensed QP (the loop then follows its
+    shifted plan, and its numbers change); it is slower on the fast path too (3.9 s against
+    3.3 s, most QPs having an active bound). It stays on cvxpy + Clarabel.
+    """
+
+    return tuple((label, kw if kw.get("relinearize_input") == "last" else {**kw, "solver": SOLVER})
                  for label, kw in RELINEARIZATION_VARIANTS)
 
 
@@ -281,7 +291,7 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
     if pool is not None and ablate:  # independent of everything else: start first, collect last
         # only the re-linearised rows (cvxpy, the long ones); the fixed-model row is a run the
         # ablation makes anyway and is taken from it
-        relin_futures = {v[0]: pool.submit(_relinearization_rows, scenario, v)
+        relin_futures = {v[0]: pool.submit(_relinearization_rows, scenario, (v,))
                          for v in _relinearization_variants() if v[1].get("relinearize_every")}
 
     part("diagnostics", diagnostics)
@@ -330,23 +340,35 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
         def _relinearization():
             variants = _relinearization_variants()
             local = tuple(v for v in variants if v[0] not in relin_futures)
-            mine = relinearization_table(scenario, variants=local, known=known) if local else None
+            runs: dict = {}
+            mine = (relinearization_table(scenario, variants=local, known=known, runs_out=runs)
+                    if local else None)
+            seen = {id(r) for r in checked}  # e.g. the fixed-model row: a run of the ablation
+            checks = [crosscheck(scenario, [r for r in runs.values() if id(r) not in seen],
+                                 CROSSCHECK_STEPS)]
             if relin_futures:  # one row per variant, in the order of ``variants``
                 rows = iter(range(len(local)))  # mine has local's rows, in order
-                df = pd.concat([relin_futures[label].result() if label in relin_futures
-                                else mine.iloc[[next(rows)]] for label, _ in variants],
-                               ignore_index=True)
+                done = {label: fut.result() for label, fut in relin_futures.items()}
+                df = pd.concat([done[label][0] if label in done else mine.iloc[[next(rows)]]
+                                for label, _ in variants], ignore_index=True)
+                checks += [c for _, c in done.values()]
             else:
                 df = mine
             tables["Fixed vs re-linearised prediction (Tube-MPC, random delay)"] = df
+            crosscheck_result.update(combine(crosscheck_result, *checks))
+            _require_agreement()
     crosscheck_result: dict = {}
+
+    def _require_agreement():
+        if not passed(crosscheck_result):
+            raise RuntimeError("the fast path disagrees with cvxpy + Clarabel: "
+                               f"max relative deviation {crosscheck_result['max_rel_dev']:.2e} "
+                               f"(tolerance {TOLERANCE:g}; {crosscheck_result['worst']}), the "
+                               f"reference failed on {crosscheck_result['failed_reference']} steps")
 
     def _crosscheck():
         crosscheck_result.update(crosscheck(scenario, checked, CROSSCHECK_STEPS))
-        if crosscheck_result["max_rel_dev"] > TOLERANCE or crosscheck_result["failed_reference"]:
-            raise RuntimeError("the fast path disagrees with cvxpy + Clarabel: "
-                               f"max relative deviation {crosscheck_result['max_rel_dev']:.2e} "
-                               f"> {TOLERANCE:g} ({crosscheck_result['worst']})")
+        _require_agreement()
 
     written: list[Path] = []
     if results:
@@ -374,9 +396,10 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
         {"item": "figures", "value": ", ".join(p.name for p in written) or "none"},
         {"item": "artifacts", "value": ", ".join(ARTIFACTS)},
         {"item": "out_dir", "value": str(out_dir)},
-        {"item": "closed loops", "value": f"solver {SOLVER!r} wherever it applies (fixed-model "
-                                          "rigid QP, the fixed-model re-linearisation row "
-                                          "included); cvxpy + Clarabel for the re-linearised rows"},
+        {"item": "closed loops", "value": f"solver {SOLVER!r} wherever the cross-check covers "
+                                          "the run (rigid QP; fixed or re-linearised about "
+                                          "(x_k, 0)); cvxpy + Clarabel for the row re-linearised "
+                                          "about (x_k, u_k-1)"},
         {"item": "fast path vs cvxpy", "value": _crosscheck_line(crosscheck_result)},
         {"item": "failed parts", "value": ", ".join(failures) or "none"},
     ]
