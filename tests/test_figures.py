@@ -174,10 +174,29 @@ def test_reproduce_reruns_are_byte_identical_and_timings_stay_out(reproduced, tm
     assert not set(TIMING_COLUMNS) & set(metrics.columns)
     assert "solve_time" not in pd.read_parquet(tmp_path / "trajectories.parquet").columns
     manifest = json.loads((tmp_path / "manifest.json").read_text())
-    assert {"numpy", "scipy", "cvxpy", "clarabel"} <= set(manifest["packages"])
+    assert {"numpy", "scipy", "cvxpy", "clarabel", "fonttools"} <= set(manifest["packages"])
+    assert manifest["blas_threads"] == 1
     assert "git_commit" not in manifest  # volatile: it lives in provenance.json
     assert "git_commit" in json.loads((tmp_path / "provenance.json").read_text())
     assert "fig1a_tube_states.pdf" in manifest["files"]
+
+
+def test_reproduce_runs_blas_on_one_thread_whatever_the_caller_set(monkeypatch, tmp_path):
+    """The last digits of a threaded BLAS product depend on the split (unpinned, two OpenBLAS
+    threads moved the Tube-MPC run's states by ~1e-14 and a PNG's pixels), so ``reproduce`` pins
+    every BLAS library to ``BLAS_THREADS`` while it runs, and gives the caller's setting back."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    from workbench.paper import reproduce as rp
+
+    seen = []
+    monkeypatch.setattr(rp, "_reproduce", lambda *a, **k: seen.append(
+        [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]) or 0)
+    with threadpool_limits(limits=2, user_api="blas"):
+        outside = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+        assert rp.reproduce(Scenario(), tmp_path, progress=False) == 0
+        assert [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"] == outside
+    assert rp.BLAS_THREADS == 1 and seen == [[1] * len(outside)] and outside
 
 
 def _embedded_fonts(pdf: bytes) -> list:

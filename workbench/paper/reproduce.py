@@ -51,6 +51,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 import pandas as pd
+from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from .. import __version__
@@ -80,6 +81,8 @@ SOLVER = "fast"
 CROSSCHECK_STEPS = 4
 #: Worker processes for the parts that can run beside the main sequence (0: none).
 WORKERS = 2
+#: BLAS threads while ``reproduce`` runs (its bytes must not depend on the machine's threading).
+BLAS_THREADS = 1
 #: The case runs the figures draw.
 FIGURE_RUNS = ("tube_random", "baseline", "nominal_delay")
 
@@ -171,7 +174,8 @@ ARTIFACTS = ("trajectories.parquet", "scenario.toml", "manifest.json")
 #: Files written on every run that differ between runs; not committed (see .gitignore).
 VOLATILE = ("timings.csv", "provenance.json")
 #: Libraries whose versions the manifest records (they decide the numbers and the bytes).
-MANIFEST_PACKAGES = ("numpy", "scipy", "cvxpy", "clarabel", "pandas", "matplotlib", "pyarrow")
+MANIFEST_PACKAGES = ("numpy", "scipy", "cvxpy", "clarabel", "pandas", "matplotlib", "pyarrow",
+                     "fonttools")
 #: Significant digits of floats in the committed CSV tables.
 CSV_FLOAT_FORMAT = "%.12g"
 
@@ -233,6 +237,7 @@ def write_artifacts(scenario: Scenario, results: dict[str, Any] | None, out_dir:
         "python": platform.python_version(),
         "packages": _package_versions(),
         "command": "workbench reproduce",
+        "blas_threads": BLAS_THREADS,
         "note": ("git commit, date and timings are in provenance.json and timings.csv, which "
                  "are not committed: they change on every run"),
         "files": {f.name: hashlib.sha256(f.read_bytes()).hexdigest()
@@ -245,8 +250,20 @@ def write_artifacts(scenario: Scenario, results: dict[str, Any] | None, out_dir:
 
 def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), fmt: str = "table",
               *, ablate: bool = True, stream=None, progress: bool = True) -> int:
-    """Run everything (module docstring); print tables in ``fmt``; return the exit code."""
+    """Run everything (module docstring); print tables in ``fmt``; return the exit code.
 
+    BLAS runs on ``BLAS_THREADS`` thread(s) meanwhile, whatever the environment says: the
+    last digits of a threaded matrix product depend on how it was split, and a rerun must give
+    the same bytes (with OpenBLAS's two threads, the trajectories differed by ~1e-14 and one
+    PNG by its pixels). On two cores the small products here are faster on one thread too.
+    """
+    with threadpool_limits(limits=BLAS_THREADS, user_api="blas"):  # inherited by forked workers
+        return _reproduce(scenario, Path(out_dir), fmt, ablate=ablate, stream=stream,
+                          progress=progress)
+
+
+def _reproduce(scenario: Scenario, out_dir: Path, fmt: str, *, ablate: bool, stream,
+               progress: bool) -> int:
     stream = stream or sys.stdout
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -500,5 +517,5 @@ def _print(tables: dict[str, pd.DataFrame], fmt: str, stream, out_dir: Path | No
         print(render(df, fmt), file=stream)
 
 
-__all__ = ["ARTIFACTS", "MANIFEST_PACKAGES", "TIMING_COLUMNS",
+__all__ = ["ARTIFACTS", "BLAS_THREADS", "MANIFEST_PACKAGES", "TIMING_COLUMNS",
            "VOLATILE", "reproduce", "select_tube_certificate", "trajectories_frame", "write_artifacts"]
