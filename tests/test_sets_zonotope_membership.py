@@ -36,3 +36,22 @@ def test_large_zonotope_decides_small_and_far_points_without_the_lp(monkeypatch)
     monkeypatch.setattr(Zonotope, "_gauge", lambda self, X: called.append(len(X)) or np.ones(len(X)))
     assert Z.contains(near).all() and not Z.contains(far).any()
     assert called == []  # both settled by the bounds alone
+
+
+def test_corrections_settle_points_the_least_norm_bound_leaves_open(monkeypatch):
+    """Points x = Gξ with ‖ξ‖∞ = 0.9 (so γ(x) ≤ 0.9) on a zonotope with three long and many
+    short generators: the least-norm ξ exceeds 1 for most of them, a few corrections find a
+    ξ inside the cube for every one, and no LP is needed; the points 10 % beyond the LP's
+    boundary are never accepted by the corrections (a sufficient test only)."""
+    rng = np.random.default_rng(1)
+    G = np.hstack([3.0 * np.eye(4), 0.1 * rng.normal(size=(4, 40))])
+    Z = Zonotope(G=G)
+    X = (0.9 * rng.choice([-1.0, 1.0], size=(200, G.shape[1]))) @ G.T
+    _, hi = Z.gauge_bounds(X)
+    assert (hi > 1.0).sum() > 100  # the bound alone leaves these open
+    assert np.all(Z._gauge(X) <= 0.9 + 1e-9)
+    outside = X / Z._gauge(X)[:, None] * 1.1  # γ = 1.1 exactly
+    assert not Z._inside_by_correction(outside, 1.0 + 1e-9).any()
+    called = []
+    monkeypatch.setattr(Zonotope, "_gauge", lambda self, X: called.append(len(X)) or np.ones(len(X)))
+    assert Z.contains(X).all() and called == []

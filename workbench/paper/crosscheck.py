@@ -47,7 +47,7 @@ def sample_steps(frame, per_run: int) -> np.ndarray:
     solved = np.flatnonzero((frame["fallback"].to_numpy() == "none")[:-1])
     if len(solved) == 0 or per_run <= 0:
         return np.array([], int)
-    active = [k for k in solved if frame["status"].iloc[k] == "optimal"]
+    active = solved[frame["status"].to_numpy()[solved] == "optimal"].tolist()
     pick = list(np.array(active)[np.linspace(0, len(active) - 1, min(len(active), (per_run + 1) // 2)).astype(int)]) if active else []
     rest = [k for k in solved if k not in pick]
     if rest:
@@ -83,6 +83,7 @@ def crosscheck(scenario, results: Iterable[Any], per_run: int = 4) -> dict[str, 
     d = design(scenario)
     base = problem_data(scenario, d)
     refs: dict[bool, NominalMPC] = {}  # by parametric_model: one compiled reference each
+    solvers: dict[tuple, FastMPC] = {}  # fresh fast paths, one per distinct set of bounds
     relin = None
     worst, worst_where, steps, runs, failed = 0.0, "", 0, 0, 0
     # a run listed more than once (the same object, e.g. a case the ablation reuses) is solved
@@ -112,10 +113,12 @@ def crosscheck(scenario, results: Iterable[Any], per_run: int = 4) -> dict[str, 
             refs[relinearized] = NominalMPC(base, solver="CLARABEL", parametric_model=relinearized,
                                             solver_options=REFERENCE_OPTIONS)
         ref = refs[relinearized]
-        ref.set_bounds(**{k: np.asarray(v, float) for k, v in b.items()})
-        fast = FastMPC(replace(base, **{k: np.asarray(v, float) for k, v in b.items()}),
-                       prepare_fallback=not relinearized)  # set up per model when needed
-        fixed = fast
+        b = {k: np.asarray(v, float) for k, v in b.items()}
+        ref.set_bounds(**b)
+        key = tuple(b[k].tobytes() for k in sorted(b))  # runs share bounds (e.g. every nominal)
+        if key not in solvers:  # DAQP is set up on the first sampled step that needs it
+            solvers[key] = FastMPC(replace(base, **b), prepare_fallback=False)
+        fast = fixed = solvers[key]
         if relinearized and relin is None:
             relin = relinearizer(scenario)
         X = f[list(STATE_NAMES)].to_numpy()
