@@ -31,6 +31,7 @@ import matplotlib
 matplotlib.use("Agg", force=False)  # headless unless a backend was chosen explicitly
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from fontTools import subset  # noqa: E402  (matplotlib's own dependency)
 
 from . import paper_values  # noqa: E402
 from .simulate import SimResult  # noqa: E402
@@ -289,8 +290,6 @@ def _lean_font_subsets():
     embedded fonts are smaller. Should matplotlib stop calling ``subset.load_font``, this
     does nothing and the PDFs are merely slower to write.
     """
-    from fontTools import subset
-
     load = subset.load_font
 
     def load_lean(*args: Any, **kwargs: Any):
