@@ -95,10 +95,11 @@ def test_study_json_is_one_document_and_csv_one_table(tmp_path, capsys):
 
 def test_bench_measures_the_scenario_of_set(monkeypatch, tmp_path):
     """``workbench bench`` honours --set like every other command: the scenario reaches the runner."""
+    import workbench.bench
     import workbench.cli as cli
 
     seen = {}
-    monkeypatch.setattr(cli, "run_benchmarks", lambda **kw: seen.update(kw) or 0)
+    monkeypatch.setattr(workbench.bench, "run_benchmarks", lambda **kw: seen.update(kw) or 0)
     assert cli.main(["bench", "--quick", "--set", "N=30", "--set", "delay.max=2",
                      "--out", str(tmp_path / "b")]) == 0
     assert seen["scenario"].N == 30 and seen["scenario"].delay_max == 2

@@ -3,6 +3,10 @@
 ``table`` output
 fits 100 columns (long notes as numbered footnotes below the table; ``--wide`` for one unwrapped
 line per row); ``json`` is exactly one JSON document; ``csv`` exactly one CSV table.
+
+Each command imports the modules it runs when it runs (``scenario`` and ``--version`` need no
+solver, ``study`` no plotting library), so a command pays only for its own imports: about a
+second less in a fresh process than importing every command's modules up front.
 """
 
 from __future__ import annotations
@@ -12,22 +16,10 @@ import sys
 import tomllib
 from pathlib import Path
 
-import pandas as pd
-from tqdm import tqdm
-
 from . import __version__, report
-from .bench import resolve_out, run_benchmarks
-from .certificates import CERTIFICATE_NAMES
 from .outputs import Interrupted, OutputError, RunStopped, check_out_dir
-from .paper.certificates import certificates_table, table1
-from .paper.delay_certificates import export_switched
-from .paper.design import design
-from .paper.diagnostics import diagnostics_table
-from .paper.disturbances import DISTURBANCE_MODELS
-from .paper.reproduce import reproduce
 from .paper.scenario import Scenario
 from .report import FORMATS, render
-from .studies import get_study, run_study
 
 
 def _parse_set(items: list[str] | None) -> dict:
@@ -83,11 +75,16 @@ def cmd_scenario(args: argparse.Namespace) -> int:
 
 
 def cmd_diagnose(args: argparse.Namespace) -> int:
+    from .paper.diagnostics import diagnostics_table  # per command (module docstring)
+
     print(render(diagnostics_table(_scenario(args)), args.format))
     return 0
 
 
 def cmd_certificates(args: argparse.Namespace) -> int:
+    from .paper.certificates import table1  # per command (module docstring)
+    from .paper.delay_certificates import export_switched  # per command
+
     scenario = _scenario(args)
     df = table1(scenario) if args.table1 else _certificates_with_progress(scenario, export_dir=args.export)
     print(render(df, args.format))
@@ -100,7 +97,13 @@ def cmd_certificates(args: argparse.Namespace) -> int:
 def _certificates_with_progress(scenario, progress: bool = True, export_dir=None):
     """``certificates_table`` one (disturbance model, certificate) pair at a time, with a bar;
     ``export_dir``: also write each certificate as JSON there."""
+    import pandas as pd  # per command (module docstring)
+    from tqdm import tqdm  # per command
 
+    from .certificates import CERTIFICATE_NAMES  # per command
+    from .paper.certificates import certificates_table  # per command
+    from .paper.design import design  # per command
+    from .paper.disturbances import DISTURBANCE_MODELS  # per command
 
     d = design(scenario)
     pairs = [(m, c) for m in DISTURBANCE_MODELS for c in CERTIFICATE_NAMES]
@@ -117,11 +120,15 @@ def _certificates_with_progress(scenario, progress: bool = True, export_dir=None
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
+    from .paper.reproduce import reproduce  # per command (module docstring)
+
     scenario = _scenario(args)
     return int(reproduce(scenario, out_dir=_out(args), fmt=args.format) or 0)
 
 
 def cmd_study(args: argparse.Namespace) -> int:
+    from .studies import get_study, run_study  # per command (module docstring)
+
     base = _scenario(args) if (args.scenario or args.set) else None
     if not args.name.endswith(".toml"):
         get_study(args.name)  # an unknown name fails before anything is written
@@ -133,6 +140,8 @@ def cmd_study(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
+    from .bench import resolve_out, run_benchmarks  # per command (module docstring)
+
     scenario = _scenario(args)  # parsed and validated like every other command
     out = check_out_dir(resolve_out(args.out, args.update_committed))
     return int(run_benchmarks(quick=args.quick, out_dir=out, fmt=args.format, full=args.full,
