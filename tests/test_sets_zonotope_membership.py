@@ -55,3 +55,29 @@ def test_corrections_settle_points_the_least_norm_bound_leaves_open(monkeypatch)
     called = []
     monkeypatch.setattr(Zonotope, "_gauge", lambda self, X: called.append(len(X)) or np.ones(len(X)))
     assert Z.contains(X).all() and called == []
+
+
+def test_warm_started_gauge_lp_equals_a_cold_linprog_solve():
+    """The persistent HiGHS model (one per zonotope, each point re-solved from the previous
+    basis) gives the gauge a cold ``scipy.optimize.linprog`` solve gives, point by point, on
+    sets from 2 to 4000 generators, inside, outside and at the centre."""
+    rng = np.random.default_rng(3)
+    for n, m in ((2, 1), (3, 7), (5, 40), (12, 4000)):
+        Z = Zonotope(G=rng.normal(size=(n, m)) / np.sqrt(m), c=rng.normal(size=n))
+        X = Z.center + rng.normal(size=(25, n)) * rng.uniform(0.01, 3.0, size=(25, 1))
+        X[0] = Z.center
+        warm, cold = Z._gauge(X), Z._gauge_linprog(X)
+        assert warm[0] == 0.0 and np.allclose(warm, cold, rtol=1e-6, atol=0), (n, m)
+
+
+def test_the_first_highs_instance_prints_nothing(tmp_path):
+    """HiGHS prints a banner on the C-level stdout with a process's first instance; the gauge
+    LP makes that one silently, so ``--format json`` output stays one document."""
+    import subprocess
+    import sys
+
+    code = ("import numpy as np; from workbench.sets import Zonotope; "
+            "print(float(Zonotope(G=np.eye(2) * 2)._gauge(np.array([[1.0, 0.0]]))[0]))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout == "0.5\n"

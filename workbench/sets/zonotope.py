@@ -7,10 +7,14 @@ h(η) = ηᵀc + ‖Gᵀη‖₁;  M·Z = Z(Mc, MG);  Z₁ ⊕ Z₂ = Z(c₁ + c
 from __future__ import annotations
 
 import math
+import os
+import sys
+import weakref
 from itertools import combinations
 from typing import TYPE_CHECKING
 
 import cvxpy as cp
+import highspy
 import numpy as np
 import scipy.linalg
 import scipy.optimize
@@ -162,6 +166,22 @@ class Zonotope(ConvexSet):
         return found
 
     def _gauge(self, X):
+        """γ at the rows of X by the gauge LP (``_GaugeLP``: HiGHS, built once per zonotope and
+        warm-started from point to point); ``_gauge_linprog`` where it does not end optimal."""
+        n, m = self.G.shape
+        if m == 0:
+            return np.where(np.all(np.isclose(X, self.center, atol=1e-12), axis=1), 0.0, np.inf)
+        lp = _GaugeLP.of(self)
+        out = np.empty(len(X))
+        for k, x in enumerate(X):
+            out[k] = lp(x - self.center)
+        redo = np.isnan(out)
+        if np.any(redo):
+            out[redo] = self._gauge_linprog(X[redo])
+        return out
+
+    def _gauge_linprog(self, X):
+        """The gauge LP by ``scipy.optimize.linprog`` (HiGHS), one cold solve per point."""
         n, m = self.G.shape
         out = np.empty(len(X))
         if m == 0:
@@ -240,3 +260,88 @@ class Zonotope(ConvexSet):
             raise ValueError(f"Zonotope: {m} generators give 2^{m} sign vectors; use support()")
         signs = np.array(np.meshgrid(*[[-1.0, 1.0]] * m, indexing="ij")).reshape(m, -1).T if m else np.zeros((1, 0))
         return self.center + signs @ self.G.T
+
+
+def _highs() -> "highspy.Highs":
+    """A silent HiGHS instance. HiGHS prints its banner on the process's first instance, on the
+    C-level standard output (where it would corrupt e.g. ``--format json``), so that one is made
+    with file descriptor 1 pointed at the null device."""
+    global _BANNER_DONE
+    if _BANNER_DONE:
+        h = highspy.Highs()
+    else:
+        sys.stdout.flush()
+        saved, null = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(null, 1)
+            h = highspy.Highs()
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
+            os.close(null)
+        _BANNER_DONE = True
+    h.setOptionValue("output_flag", False)
+    return h
+
+
+_BANNER_DONE = False
+
+
+class _GaugeLP:
+    """y* = max{y : Gξ − y d = 0, −1 ≤ ξ ≤ 1, y ≥ 0} for d = x − c, γ(x) = 1/y*.
+
+    Built once per zonotope: a point changes only the n coefficients of y's column, and HiGHS's
+    dual simplex restarts from the previous point's optimal basis (it stays dual feasible, the
+    cost being unchanged), a few pivots instead of a cold solve: about 5× faster than
+    ``linprog`` per point on the 4000-generator tube. Only n equality rows, so the basis stays
+    n × n however many generators there are.
+    """
+
+    _cache: "weakref.WeakKeyDictionary[Zonotope, _GaugeLP]" = weakref.WeakKeyDictionary()
+    #: Primal and dual feasibility tolerance (HiGHS's default, which ``linprog`` uses, is 1e-7).
+    TOL = 1e-9
+
+    def __init__(self, Z: Zonotope) -> None:
+        n, m = Z.G.shape
+        self.n, self.m = n, m
+        lp = highspy.HighsLp()
+        lp.num_col_, lp.num_row_ = m + 1, n
+        lp.col_cost_ = np.r_[np.zeros(m), -1.0]  # HiGHS minimises: min −y
+        lp.col_lower_ = np.r_[-np.ones(m), 0.0]
+        lp.col_upper_ = np.r_[np.ones(m), highspy.kHighsInf]
+        lp.row_lower_ = lp.row_upper_ = np.zeros(n)
+        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+        lp.a_matrix_.start_ = np.arange(0, n * (m + 1) + 1, n, dtype=np.int32)
+        lp.a_matrix_.index_ = np.tile(np.arange(n, dtype=np.int32), m + 1)
+        lp.a_matrix_.value_ = np.r_[np.asarray(Z.G, float).T.ravel(), np.zeros(n)]
+        self.h = _highs()
+        self.h.setOptionValue("presolve", "off")  # a warm start needs the original model
+        self.h.setOptionValue("simplex_strategy", 1)  # dual simplex
+        for tol in ("primal_feasibility_tolerance", "dual_feasibility_tolerance"):
+            self.h.setOptionValue(tol, self.TOL)
+        self.h.passModel(lp)
+
+    @classmethod
+    def of(cls, Z: Zonotope) -> "_GaugeLP":
+        lp = cls._cache.get(Z)
+        if lp is None:
+            lp = cls._cache[Z] = cls(Z)
+        return lp
+
+    def __call__(self, d: np.ndarray) -> float:
+        """γ for one d = x − c; NaN when HiGHS does not end optimal or unbounded (then the
+        caller solves that point cold with ``linprog``)."""
+        if not np.any(d):
+            return 0.0
+        h, m = self.h, self.m
+        for i in range(self.n):
+            h.changeCoeff(i, m, -float(d[i]))
+        h.run()
+        status = h.getModelStatus()
+        if status == highspy.HighsModelStatus.kUnbounded:
+            return 0.0
+        if status != highspy.HighsModelStatus.kOptimal:
+            h.clearSolver()  # the next point starts cold rather than from a failed basis
+            return math.nan
+        y = float(h.getSolution().col_value[m])
+        return 1.0 / y if y > 0 else math.inf
