@@ -63,8 +63,20 @@ def _close(a, b) -> bool:
     return a == b
 
 
+#: The order the notebooks execute in here: the longest first (``pytest --durations``: 15-27 s
+#: each for the first three), so that none starts last on one worker while the other idles, and
+#: the two that read the quick Monte Carlo study (table3 and conservatism) far apart, so that the
+#: second finds it computed instead of computing it at the same time.
+BY_COST = ("nonlinear_guarantee", "table3_attitude_tracking", "certified_delay", "ablations",
+           "table1_rpi_extents", "table2_conditioning", "certificate_conservatism")
+
+
+def test_every_notebook_is_executed():
+    assert sorted(BY_COST) == sorted(EXPECTED)
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("name", EXPECTED)
+@pytest.mark.parametrize("name", BY_COST)
 def test_notebook_executes_and_its_stored_numbers_are_current(name, results_dir):
     path = NOTEBOOKS / f"{name}.ipynb"
     stored = run_notebooks.key_numbers(nbformat.read(path, as_version=4))

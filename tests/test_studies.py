@@ -242,3 +242,38 @@ def test_every_registered_study_job_runs_without_allow_import():
 
     for name in MODULES:
         assert get_study(name).spec(True).job in registered_jobs(), name
+
+
+def test_concurrent_readers_of_a_missing_study_run_it_once(monkeypatch, tmp_path):
+    """Two notebooks asking at once for a study that is not stored: the first runs it, the
+    second waits on the lock beside the results and reads what the first stored."""
+    import dataclasses
+    import threading
+    import time
+
+    import pandas as pd
+
+    from workbench.studies import base
+
+    done, runs = [], []
+
+    def fake_execute(study, **kw):
+        runs.append(threading.get_ident())
+        time.sleep(0.3)  # long enough for the other reader to arrive meanwhile
+        done.append(True)
+        table = pd.DataFrame({"key": ["a"]})
+        return type("R", (), {"table": table, "summary": table, "directory": kw["out_dir"]})()
+
+    monkeypatch.setattr(base, "execute", fake_execute)
+    monkeypatch.setattr(base, "stored", lambda study, out_dir: (pd.DataFrame({"key": ["a"]}), "quick")
+                        if done else None)
+    study = dataclasses.replace(get_study("delay-bound"), summarise=lambda table: table)
+    sources = []
+    readers = [threading.Thread(target=lambda: sources.append(base.load_or_run(study, tmp_path)[2]))
+               for _ in range(2)]
+    for t in readers:
+        t.start()
+    for t in readers:
+        t.join(timeout=30)
+    assert len(runs) == 1
+    assert sorted(s.split(" ")[0] for s in sources) == ["quick", "stored"]

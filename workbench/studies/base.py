@@ -8,6 +8,7 @@ A study module defines ``STUDY = Study(...)``; ``execute`` runs its sweep throug
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 from dataclasses import dataclass, field
@@ -15,6 +16,11 @@ from pathlib import Path
 from typing import Any, Callable
 
 import pandas as pd
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: concurrent readers may each run the study
+    fcntl = None
 
 from ..outputs import OutputError, atomic_write
 from ..paper.scenario import Scenario
@@ -130,13 +136,37 @@ def stored(study: Study, out_dir: str | Path = "results") -> tuple[pd.DataFrame,
     return None
 
 
+@contextlib.contextmanager
+def _exclusive(path: Path):
+    """An exclusive advisory lock on ``path`` (POSIX ``flock``; a no-op elsewhere)."""
+    if fcntl is None:
+        yield
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
 def load_or_run(study: Study, out_dir: str | Path = "results", *, workers: int = 1,
                 progress: bool = False) -> tuple[pd.DataFrame, pd.DataFrame, str]:
     """(table, summary, source) for notebooks: the stored study if present, else a quick run
-    now (stored too, so the next reader finds it). ``source`` says which it was."""
+    now (stored too, so the next reader finds it). ``source`` says which it was.
+
+    Readers of one ``out_dir`` take turns on a lock file beside the study's results, so that
+    two notebooks (or processes) asking for a study not yet stored run it once: the second
+    waits for the first and then reads what it stored.
+    """
     found = stored(study, out_dir)
-    if found is not None:
-        table, kind = found
-        return table, study.summarise(table), f"stored {kind} run in {out_dir}"
-    res = execute(study, quick=True, workers=workers, out_dir=out_dir, progress=progress)
-    return res.table, res.summary, f"quick run just now (stored in {res.directory})"
+    if found is None:
+        with _exclusive(Path(out_dir) / f".{sweep_name(study, True)}.lock"):
+            found = stored(study, out_dir)
+            if found is None:
+                res = execute(study, quick=True, workers=workers, out_dir=out_dir,
+                              progress=progress)
+                return res.table, res.summary, f"quick run just now (stored in {res.directory})"
+    table, kind = found
+    return table, study.summarise(table), f"stored {kind} run in {out_dir}"
