@@ -121,7 +121,6 @@ def session_dir() -> Path:
 LONG_FIRST = (
     "test_figures.py::test_reproduce_reruns_are_byte_identical_and_timings_stay_out",
     "test_notebooks.py::test_notebook_executes_and_its_stored_numbers_are_current",
-    "test_exact_certificates.py::test_every_proved_certificate_passes_an_independent_exact_check",
     "test_exact_certificates.py::test_reproduce_exits_non_zero_and_says_why_when_solves_fail",
 )
 

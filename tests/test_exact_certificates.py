@@ -2,8 +2,10 @@
 
 Independent checks used below:
 * ellipsoid E with polytopic W: for each vertex w the successor gauge² max_{‖z‖≤1} ‖Mz + b‖² is
-  computed by minimising the dual φ(λ) = λ + ‖b‖² + gᵀ(λI − MᵀM)⁻¹g over λ > λ_max (scipy's
-  bounded scalar minimiser, np.linalg.solve; no eigen-decomposition, no secular equation);
+  bounded above by the dual φ(λ) = λ + ‖b‖² + gᵀ(λI − MᵀM)⁻¹g for λ > λ_max, minimised on a grid
+  of λ for every vertex at once (one Cholesky factor per λ), then by scipy's bounded scalar
+  minimiser where the grid leaves it above 1 (np.linalg; no eigen-decomposition, no secular
+  equation);
 * 2-D zonotopes: vertices by sorting the generators by angle, facets from consecutive
   vertices, supports as maxima over vertices;
 * α°(s) = min{α : AˢW ⊆ αW} for a box W as the largest W-gauge of Aˢv over the vertices v of W.
@@ -46,11 +48,42 @@ def dual_gauge2(M: np.ndarray, b: np.ndarray) -> float:
     return float(min(res.fun, phi(-25.0)))
 
 
+def dual_gauge2_grid(M: np.ndarray, B: np.ndarray, points: int = 80) -> np.ndarray:
+    """The same dual bound for every column b of B at once, minimised over a grid of λ only
+    (each value is an upper bound on its own, the grid minimum too): one Cholesky factor of
+    λI − H per grid point serves every column."""
+    H = M.T @ M
+    hmax = float(np.linalg.norm(H, 2))
+    n = H.shape[0]
+    G = M.T @ B
+    best = np.full(B.shape[1], np.inf)
+    for t in np.linspace(-25.0, 5.0, points):
+        lam = hmax * (1 + np.exp(t)) + 1e-300
+        try:
+            C = np.linalg.cholesky(lam * np.eye(n) - H)
+        except np.linalg.LinAlgError:
+            continue
+        Y = np.linalg.solve(C, G)
+        best = np.minimum(best, lam + np.einsum("ij,ij->j", B, B) + np.einsum("ij,ij->j", Y, Y))
+    return best
+
+
 def independent_ellipsoid_growth(E: Ellipsoid, A: np.ndarray, V: np.ndarray) -> float:
+    """An upper bound of max_{w ∈ V} max_{η∈E} gauge_E(Aη + w): the grid bound for every
+    vertex, refined by the scalar minimiser (``dual_gauge2``) where the grid leaves it above 1,
+    largest first, until one stays above 1 (every value is an upper bound, so the maximum is
+    one too: ≤ 1 proves invariance, and > 1 follows whenever the set is not invariant)."""
     L = np.linalg.cholesky(E.Q)
     M = np.linalg.solve(L, A @ L)
     B = np.linalg.solve(L, (V + A @ E.center - E.center).T)
-    return float(np.sqrt(max(dual_gauge2(M, B[:, j]) for j in range(B.shape[1]))))
+    bound = dual_gauge2_grid(M, B)
+    for j in np.argsort(-bound):
+        if bound[j] <= 1.0:
+            break
+        bound[j] = min(bound[j], dual_gauge2(M, B[:, j]))
+        if bound[j] > 1.0:
+            break
+    return float(np.sqrt(bound.max()))
 
 
 def zonotope_vertices_2d(Z: Zonotope) -> np.ndarray:
@@ -169,6 +202,9 @@ def test_every_proved_certificate_passes_an_independent_exact_check(all_certs, p
         V = polytope_vertices(W)
         if isinstance(cert.set, Ellipsoid) and V is not None:
             assert independent_ellipsoid_growth(cert.set, A, V) <= 1.0, (dm, name)
+            # the bound can fail: 2 % smaller, the set is no longer invariant, and it says so
+            small = Ellipsoid(Q=0.98 ** 2 * cert.set.Q, c=cert.set.center)
+            assert independent_ellipsoid_growth(small, A, V) > 1.0, (dm, name)
             checked += 1
         elif name == "mrpi-eps" and isinstance(W, Box):
             s, alpha, lift = cert.params["s"], cert.params["alpha"], cert.params["lift"]
