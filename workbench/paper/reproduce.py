@@ -99,11 +99,10 @@ def _pool(workers: int):
     return ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
 
 
-def _relinearization_rows(scenario: Scenario, variants: tuple, known: dict | None = None
-                          ) -> tuple[pd.DataFrame, dict]:
-    """The rows of ``variants`` and the cross-check of those of their runs on the fast path."""
+def _relinearization_rows(scenario: Scenario, variants: tuple) -> tuple[pd.DataFrame, dict]:
+    """The rows of ``variants`` (a pool job) and the cross-check of their fast-path runs."""
     runs: dict = {}
-    df = relinearization_table(scenario, variants=variants, known=known, runs_out=runs)
+    df = relinearization_table(scenario, variants=variants, runs_out=runs)
     return df, crosscheck(scenario, list(runs.values()), CROSSCHECK_STEPS)
 
 
@@ -265,7 +264,6 @@ def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), f
 def _reproduce(scenario: Scenario, out_dir: Path, fmt: str, *, ablate: bool, stream,
                progress: bool) -> int:
     stream = stream or sys.stdout
-    out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     tables: dict[str, pd.DataFrame] = {}
     failures: list[str] = []
@@ -306,7 +304,7 @@ def _reproduce(scenario: Scenario, out_dir: Path, fmt: str, *, ablate: bool, str
     pool = _pool(workers)
     relin_futures: dict[str, Any] = {}  # label -> future of its one-row table
     if pool is not None and ablate:  # independent of everything else: start first, collect last
-        # only the re-linearised rows (cvxpy, the long ones); the fixed-model row is a run the
+        # only the re-linearised rows (the long ones); the fixed-model row is a run the
         # ablation makes anyway and is taken from it
         relin_futures = {v[0]: pool.submit(_relinearization_rows, scenario, (v,))
                          for v in _relinearization_variants() if v[1].get("relinearize_every")}
@@ -373,19 +371,19 @@ def _reproduce(scenario: Scenario, out_dir: Path, fmt: str, *, ablate: bool, str
                 df = mine
             tables["Fixed vs re-linearised prediction (Tube-MPC, random delay)"] = df
             crosscheck_result.update(combine(crosscheck_result, *checks))
-            _require_agreement()
+            _require_agreement(combine(*checks))  # these rows' own runs
     crosscheck_result: dict = {}
 
-    def _require_agreement():
-        if not passed(crosscheck_result):
+    def _require_agreement(check: dict) -> None:
+        if not passed(check):
             raise RuntimeError("the fast path disagrees with cvxpy + Clarabel: "
-                               f"max relative deviation {crosscheck_result['max_rel_dev']:.2e} "
-                               f"(tolerance {TOLERANCE:g}; {crosscheck_result['worst']}), the "
-                               f"reference failed on {crosscheck_result['failed_reference']} steps")
+                               f"max relative deviation {check['max_rel_dev']:.2e} "
+                               f"(tolerance {TOLERANCE:g}; {check['worst']}), the "
+                               f"reference failed on {check['failed_reference']} steps")
 
     def _crosscheck():
         crosscheck_result.update(crosscheck(scenario, checked, CROSSCHECK_STEPS))
-        _require_agreement()
+        _require_agreement(crosscheck_result)
 
     written: list[Path] = []
     if results:
