@@ -765,9 +765,10 @@ def targets(df: pd.DataFrame) -> pd.DataFrame:
         detail = ""
         if v is not None and v / 1e3 > 10:
             detail = (f"missed by {v / 1e4:.2f}x: imports alone take {imports / 1e3:.1f} s in a fresh "
-                      "process; then the closed loops, the figures (matplotlib) and the "
-                      "re-linearised rows (cvxpy: their model changes every step) on "
-                      f"{os.cpu_count()} shared cores" if imports else "")
+                      "process (one core); then about 13 s of CPU (measured in one process) "
+                      f"on {os.cpu_count()} shared cores: the figures (PNG and PDF, ~4.5 s), the "
+                      "re-linearised rows (~5 s, the one about (x_k, u_k-1) on cvxpy), the "
+                      "cross-check's reference solves, the closed loops" if imports else "")
         if code not in (None, 0):
             detail = f"reproduce exited {code:.0f}; " + detail
         add(f"workbench reproduce, {label} (fresh process)", None if v is None else v / 1e3, 10.0, "s",
