@@ -81,3 +81,15 @@ def test_the_first_highs_instance_prints_nothing(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout == "0.5\n"
+
+
+def test_support_in_blocks_equals_the_one_product_formula():
+    """h(η) = ηᵀc + ‖Gᵀη‖₁, formed a block of directions at a time once the product would
+    leave the cache: the same values as the whole product, for any number of directions."""
+    rng = np.random.default_rng(5)
+    Z = Zonotope(G=rng.normal(size=(12, 4000)), c=rng.normal(size=12))
+    assert len(rng.normal(size=(2000, 12))) > Z.SUPPORT_BLOCK // Z.n_generators  # blocks used
+    for k in (1, 16, 17, 2000):
+        D = rng.normal(size=(k, 12))
+        whole = D @ Z.center + np.abs(D @ Z.G).sum(axis=1)
+        assert np.allclose(Z.support(D), whole, rtol=1e-14, atol=0)

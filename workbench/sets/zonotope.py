@@ -62,8 +62,21 @@ class Zonotope(ConvexSet):
         s = np.linalg.svd(self.G, compute_uv=False)
         return bool(s[-1] > tol * max(s[0], 1e-300)) if s.size else False
 
+    #: Elements of the (directions × generators) product ``_support`` forms at a time: a block
+    #: that stays in cache (the whole product for 2000 directions of the certified 4000-generator
+    #: tube is 64 MB, and three times slower to form and reduce than in blocks).
+    SUPPORT_BLOCK = 1 << 16
+
     def _support(self, D):
-        return D @ self.center + np.abs(D @ self.G).sum(axis=1)
+        m = self.G.shape[1]
+        rows = max(1, self.SUPPORT_BLOCK // max(m, 1))
+        if len(D) <= rows:
+            return D @ self.center + np.abs(D @ self.G).sum(axis=1)
+        out = np.empty(len(D))
+        for i in range(0, len(D), rows):
+            P = D[i:i + rows] @ self.G
+            out[i:i + rows] = np.abs(P, out=P).sum(axis=1)
+        return D @ self.center + out
 
     def _support_point(self, D):
         return self.center + np.sign(D @ self.G) @ self.G.T
