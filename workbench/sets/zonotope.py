@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+import threading
 import weakref
 from itertools import combinations
 from typing import TYPE_CHECKING
@@ -146,8 +147,8 @@ class Zonotope(ConvexSet):
         residual back on the unclipped generators by least norm (their Gram matrix is GGᵀ less
         the clipped columns' outer products, n × n); accepted when no entry exceeds cap and
         ‖Gξ − d‖∞ is round-off. A closed-loop deviation deep inside E but where the least-norm
-        ξ overshoots is typically settled in one correction (0.1 ms against ~35 ms for the LP
-        with 4000 generators).
+        ξ overshoots is typically settled in one correction (~0.4 ms a point with 4000
+        generators, against ~10 ms for the warm-started LP and 20–35 ms for a cold one).
         """
         chol = self._gram_cholesky()
         found = np.zeros(len(X), bool)
@@ -280,19 +281,24 @@ def _highs() -> "highspy.Highs":
     C-level standard output (where it would corrupt e.g. ``--format json``), so that one is made
     with file descriptor 1 pointed at the null device."""
     global _BANNER_DONE
-    if _BANNER_DONE:
-        h = highspy.Highs()
-    else:
-        sys.stdout.flush()
-        saved, null = os.dup(1), os.open(os.devnull, os.O_WRONLY)
-        try:
-            os.dup2(null, 1)
-            h = highspy.Highs()
-        finally:
-            os.dup2(saved, 1)
-            os.close(saved)
-            os.close(null)
+    h = None
+    if not _BANNER_DONE:
         _BANNER_DONE = True
+        try:
+            sys.stdout.flush()
+            saved, null = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+        except (OSError, ValueError):  # no usable fd 1 (a closed stdout): nothing to protect
+            pass
+        else:
+            try:
+                os.dup2(null, 1)
+                h = highspy.Highs()
+            finally:
+                os.dup2(saved, 1)
+                os.close(saved)
+                os.close(null)
+    if h is None:
+        h = highspy.Highs()
     h.setOptionValue("output_flag", False)
     return h
 
@@ -305,9 +311,10 @@ class _GaugeLP:
 
     Built once per zonotope: a point changes only the n coefficients of y's column, and HiGHS's
     dual simplex restarts from the previous point's optimal basis (it stays dual feasible, the
-    cost being unchanged), a few pivots instead of a cold solve: about 5× faster than
+    cost being unchanged), a few pivots instead of a cold solve: 2.5–3× faster than
     ``linprog`` per point on the 4000-generator tube. Only n equality rows, so the basis stays
-    n × n however many generators there are.
+    n × n however many generators there are. One HiGHS instance serves one zonotope, so calls
+    take turns on a lock (threads sharing a set); a forked process inherits a working copy.
     """
 
     _cache: "weakref.WeakKeyDictionary[Zonotope, _GaugeLP]" = weakref.WeakKeyDictionary()
@@ -333,6 +340,7 @@ class _GaugeLP:
         for tol in ("primal_feasibility_tolerance", "dual_feasibility_tolerance"):
             self.h.setOptionValue(tol, self.TOL)
         self.h.passModel(lp)
+        self.lock = threading.Lock()
 
     @classmethod
     def of(cls, Z: Zonotope) -> "_GaugeLP":
@@ -347,14 +355,15 @@ class _GaugeLP:
         if not np.any(d):
             return 0.0
         h, m = self.h, self.m
-        for i in range(self.n):
-            h.changeCoeff(i, m, -float(d[i]))
-        h.run()
-        status = h.getModelStatus()
-        if status == highspy.HighsModelStatus.kUnbounded:
-            return 0.0
-        if status != highspy.HighsModelStatus.kOptimal:
-            h.clearSolver()  # the next point starts cold rather than from a failed basis
-            return math.nan
-        y = float(h.getSolution().col_value[m])
+        with self.lock:
+            for i in range(self.n):
+                h.changeCoeff(i, m, -float(d[i]))
+            h.run()
+            status = h.getModelStatus()
+            if status == highspy.HighsModelStatus.kUnbounded:
+                return 0.0
+            if status != highspy.HighsModelStatus.kOptimal:
+                h.clearSolver()  # the next point starts cold rather than from a failed basis
+                return math.nan
+            y = float(h.getSolution().col_value[m])
         return 1.0 / y if y > 0 else math.inf
