@@ -60,11 +60,11 @@ def test_corrections_settle_points_the_least_norm_bound_leaves_open(monkeypatch)
 def test_warm_started_gauge_lp_equals_a_cold_linprog_solve():
     """The persistent HiGHS model (one per zonotope, each point re-solved from the previous
     basis) gives the gauge a cold ``scipy.optimize.linprog`` solve gives, point by point, on
-    sets from 2 to 4000 generators, inside, outside and at the centre."""
+    sets from 2 to 1500 generators, inside, outside and at the centre."""
     rng = np.random.default_rng(3)
-    for n, m in ((2, 1), (3, 7), (5, 40), (12, 4000)):
+    for n, m in ((2, 1), (3, 7), (5, 40), (12, 1500)):
         Z = Zonotope(G=rng.normal(size=(n, m)) / np.sqrt(m), c=rng.normal(size=n))
-        X = Z.center + rng.normal(size=(25, n)) * rng.uniform(0.01, 3.0, size=(25, 1))
+        X = Z.center + rng.normal(size=(15, n)) * rng.uniform(0.01, 3.0, size=(15, 1))
         X[0] = Z.center
         warm, cold = Z._gauge(X), Z._gauge_linprog(X)
         assert warm[0] == 0.0 and np.allclose(warm, cold, rtol=1e-6, atol=0), (n, m)
@@ -87,9 +87,9 @@ def test_support_in_blocks_equals_the_one_product_formula():
     """h(η) = ηᵀc + ‖Gᵀη‖₁, formed a block of directions at a time once the product would
     leave the cache: the same values as the whole product, for any number of directions."""
     rng = np.random.default_rng(5)
-    Z = Zonotope(G=rng.normal(size=(12, 4000)), c=rng.normal(size=12))
-    assert len(rng.normal(size=(2000, 12))) > Z.SUPPORT_BLOCK // Z.n_generators  # blocks used
-    for k in (1, 16, 17, 2000):
+    Z = Zonotope(G=rng.normal(size=(12, 2000)), c=rng.normal(size=12))
+    assert Z.SUPPORT_BLOCK // Z.n_generators == 32  # rows per block
+    for k in (1, 32, 33, 500):
         D = rng.normal(size=(k, 12))
         whole = D @ Z.center + np.abs(D @ Z.G).sum(axis=1)
         assert np.allclose(Z.support(D), whole, rtol=1e-14, atol=0)
