@@ -60,7 +60,7 @@ SLOW: dict[str, tuple[str, ...]] = {
     "test_docs.py": ("test_api_reference_builds",),
     "test_readme.py": ("test_readme_quick_start_is_short_scenario_free_and_runs",),
     "test_guarantee.py": ("test_fixed_point_converges_on_the_reduced_scenario", "test_non_converged_point_is_never_certified", "test_monte_carlo_of_a_certified_set"),
-    "test_bad_inputs.py": ("test_disk_full_in_reproduce_prints_everything_and_keeps_what_was_written", "test_ctrl_c_is_one_line_exit_130_and_rerun_resumes", "test_reproduce_records_the_state_box_override", "test_two_runs_writing_the_same_out_at_once_both_succeed", "test_workers_exit_when_the_parent_is_killed"),
+    "test_bad_inputs.py": ("test_disk_full_in_reproduce_prints_everything_and_keeps_what_was_written", "test_ctrl_c_is_one_line_exit_130_and_rerun_resumes", "test_reproduce_records_the_state_box_override", "test_a_fast_path_that_disagrees_with_cvxpy_fails_the_run_and_says_where", "test_two_runs_writing_the_same_out_at_once_both_succeed", "test_workers_exit_when_the_parent_is_killed"),
     "test_switched_certificates.py": ("test_zero_exits_under_adversarial_delays_with_violations_counted",
                                       "test_spacecraft_d1_certificate_export_record"),
     "test_tube_core.py": ("test_reproduce_studies_and_bench_share_one_tube_design",),

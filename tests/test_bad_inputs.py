@@ -393,6 +393,28 @@ def test_disk_full_in_reproduce_prints_everything_and_keeps_what_was_written(tmp
     assert "run.csv" in written and all((tmp_path / n).stat().st_size > 0 for n in written)
 
 
+def test_a_fast_path_that_disagrees_with_cvxpy_fails_the_run_and_says_where(tmp_path, monkeypatch,
+                                                                           capsys):
+    """The cross-check finds a sampled step 1e-3 off cvxpy + Clarabel: reproduce exits 1, the
+    "fast path vs cvxpy" part is the failed one (the re-linearisation rows, whose own runs
+    agree, are not), and the Run table names the deviation and the step."""
+    import workbench.paper.reproduce as reproduce
+
+    _light_reproduce(monkeypatch)
+    monkeypatch.setattr(reproduce, "write_paper_figures", lambda *a, **k: [])
+    bad = {"max_rel_dev": 1e-3, "worst": "tube run, step 7 (optimal)", "steps": 4, "runs": 1,
+           "failed_reference": 0}
+    monkeypatch.setattr(reproduce, "crosscheck", lambda scenario, runs, per_run: dict(bad) if runs
+                        else {})
+    code = reproduce.reproduce(reproduce.Scenario(), tmp_path, progress=False)
+    err = capsys.readouterr().err
+    assert code == 1
+    assert "fast path disagrees with cvxpy + Clarabel" in err and "step 7" in err
+    run = pd.read_csv(tmp_path / "run.csv").set_index("item")["value"]
+    assert run["failed parts"] == "fast path vs cvxpy"
+    assert "1.0e-03" in run["fast path vs cvxpy"] and "step 7" in run["fast path vs cvxpy"]
+
+
 def test_reproduce_records_the_state_box_override(tmp_path, monkeypatch, capsys):
     import workbench.paper.reproduce as reproduce
 
