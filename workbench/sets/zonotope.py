@@ -106,11 +106,17 @@ class Zonotope(ConvexSet):
         hi[~np.any(D != 0, axis=1)] = 0.0
         return lo, hi
 
+    def _gram(self) -> np.ndarray:
+        """GGᵀ (n × n), formed once."""
+        if not hasattr(self, "_gg"):
+            self._gg = self.G @ self.G.T
+        return self._gg
+
     def _gram_cholesky(self):
         if not hasattr(self, "_chol"):
             try:
-                GG = self.G @ self.G.T
-                self._chol = scipy.linalg.cho_factor(GG) if self.has_interior(1e-9) else None
+                interior = self.has_interior(1e-9)
+                self._chol = scipy.linalg.cho_factor(self._gram()) if interior else None
             except np.linalg.LinAlgError:
                 self._chol = None
         return self._chol
@@ -154,8 +160,7 @@ class Zonotope(ConvexSet):
         found = np.zeros(len(X), bool)
         if chol is None:
             return found
-        G = self.G
-        GG = G @ G.T
+        G, GG = self.G, self._gram()
         for k, x in enumerate(X):
             d = x - self.center
             xi = G.T @ scipy.linalg.cho_solve(chol, d)
@@ -195,11 +200,10 @@ class Zonotope(ConvexSet):
         return out
 
     def _gauge_linprog(self, X):
-        """The gauge LP by ``scipy.optimize.linprog`` (HiGHS), one cold solve per point."""
+        """The gauge LP by ``scipy.optimize.linprog`` (HiGHS), one cold solve per point (m ≥ 1
+        generators: ``_gauge`` settles m = 0 before it gets here)."""
         n, m = self.G.shape
         out = np.empty(len(X))
-        if m == 0:
-            return np.where(np.all(np.isclose(X, self.center, atol=1e-12), axis=1), 0.0, np.inf)
         # γ = 1/y* with y* = max{y : Gξ = y(x − c), ‖ξ‖∞ ≤ 1}: only n equality rows, so the
         # simplex basis stays n×n however many generators there are (the min-t form needs 2m rows)
         cost = np.zeros(m + 1)
