@@ -99,11 +99,15 @@ def _pool(workers: int):
     return ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
 
 
-def _relinearization_rows(scenario: Scenario, variants: tuple) -> tuple[pd.DataFrame, dict]:
-    """The rows of ``variants`` (a pool job) and the cross-check of their fast-path runs."""
+def _relinearization_rows(scenario: Scenario, variants: tuple, known: dict | None = None,
+                          checked: tuple = ()) -> tuple[pd.DataFrame, dict]:
+    """The rows of ``variants`` (in a pool worker, or in this process with the runs ``known``
+    so far) and the cross-check of their fast-path runs not among those ``checked`` already."""
     runs: dict = {}
-    df = relinearization_table(scenario, variants=variants, runs_out=runs)
-    return df, crosscheck(scenario, list(runs.values()), CROSSCHECK_STEPS)
+    df = relinearization_table(scenario, variants=variants, known=known, runs_out=runs)
+    seen = {id(r) for r in checked}
+    return df, crosscheck(scenario, [r for r in runs.values() if id(r) not in seen],
+                          CROSSCHECK_STEPS)
 
 
 def _relinearization_variants() -> tuple:
@@ -355,12 +359,10 @@ def _reproduce(scenario: Scenario, out_dir: Path, fmt: str, *, ablate: bool, str
         def _relinearization():
             variants = _relinearization_variants()
             local = tuple(v for v in variants if v[0] not in relin_futures)
-            runs: dict = {}
-            mine = (relinearization_table(scenario, variants=local, known=known, runs_out=runs)
-                    if local else None)
-            seen = {id(r) for r in checked}  # e.g. the fixed-model row: a run of the ablation
-            checks = [crosscheck(scenario, [r for r in runs.values() if id(r) not in seen],
-                                 CROSSCHECK_STEPS)]
+            # the fixed-model row is a run of the ablation, cross-checked with it already
+            mine, check = (_relinearization_rows(scenario, local, known, tuple(checked))
+                           if local else (None, {}))
+            checks = [check]
             if relin_futures:  # one row per variant, in the order of ``variants``
                 rows = iter(range(len(local)))  # mine has local's rows, in order
                 done = {label: fut.result() for label, fut in relin_futures.items()}
