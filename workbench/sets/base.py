@@ -253,23 +253,32 @@ def frozen(a: Any) -> np.ndarray:
     return out
 
 
-class _ProgramGauge:
-    """min t s.t. x ∈ c + t(S − c), built once per set around a Parameter x and re-solved."""
+class PerSet:
+    """A program built once per set and re-solved: ``Sub.of(S)`` is the one instance of a
+    subclass for the live set S (held weakly: it goes with the set, never confused with
+    another). A subclass builds itself from S in ``__init__(S)``."""
 
-    #: One compiled program per live set (weak: it goes with the set, never confused with another).
-    _cache: "weakref.WeakKeyDictionary[ConvexSet, _ProgramGauge]" = weakref.WeakKeyDictionary()
+    _cache: "weakref.WeakKeyDictionary[ConvexSet, PerSet]"
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        cls._cache = weakref.WeakKeyDictionary()  # one per subclass
+
+    @classmethod
+    def of(cls, S: ConvexSet):
+        program = cls._cache.get(S)
+        if program is None:
+            program = cls._cache[S] = cls(S)
+        return program
+
+
+class _ProgramGauge(PerSet):
+    """min t s.t. x ∈ c + t(S − c), built once per set around a Parameter x and re-solved."""
 
     def __init__(self, S: ConvexSet):
         self.x = cp.Parameter(S.dim)
         self.t = cp.Variable(nonneg=True)
         self.problem = cp.Problem(cp.Minimize(self.t), S.scaled_constraints(self.x, self.t))
-
-    @classmethod
-    def of(cls, S: ConvexSet) -> "_ProgramGauge":
-        program = cls._cache.get(S)
-        if program is None:
-            program = cls._cache[S] = cls(S)
-        return program
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         out = np.empty(len(X))

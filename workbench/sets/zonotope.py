@@ -10,7 +10,6 @@ import math
 import os
 import sys
 import threading
-import weakref
 from itertools import combinations
 from typing import TYPE_CHECKING
 
@@ -20,7 +19,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from .base import ConvexSet, frozen
+from .base import ConvexSet, PerSet, frozen
 
 if TYPE_CHECKING:  # for the annotation only: box.py imports this module
     from .box import Box
@@ -310,7 +309,7 @@ def _highs() -> "highspy.Highs":
 _BANNER_DONE = False
 
 
-class _GaugeLP:
+class _GaugeLP(PerSet):
     """y* = max{y : Gξ − y d = 0, −1 ≤ ξ ≤ 1, y ≥ 0} for d = x − c, γ(x) = 1/y*.
 
     Built once per zonotope: a point changes only the n coefficients of y's column, and HiGHS's
@@ -321,7 +320,6 @@ class _GaugeLP:
     take turns on a lock (threads sharing a set); a forked process inherits a working copy.
     """
 
-    _cache: "weakref.WeakKeyDictionary[Zonotope, _GaugeLP]" = weakref.WeakKeyDictionary()
     #: Primal and dual feasibility tolerance (HiGHS's default, which ``linprog`` uses, is 1e-7).
     TOL = 1e-9
 
@@ -345,13 +343,6 @@ class _GaugeLP:
             self.h.setOptionValue(tol, self.TOL)
         self.h.passModel(lp)
         self.lock = threading.Lock()
-
-    @classmethod
-    def of(cls, Z: Zonotope) -> "_GaugeLP":
-        lp = cls._cache.get(Z)
-        if lp is None:
-            lp = cls._cache[Z] = cls(Z)
-        return lp
 
     def __call__(self, d: np.ndarray) -> float:
         """γ for one d = x − c; NaN when HiGHS does not end optimal or unbounded (then the
