@@ -1,8 +1,10 @@
 """Table output shared by every CLI command: ``--format table|csv|json``.
 
 ``table`` fits the terminal: at most ``TABLE_WIDTH`` (100) columns. Long text cells (notes,
-statuses, parameters) become numbered footnotes ``[n]`` printed below the table, and a table
-still too wide is split into column blocks, each repeating the first (key) column. ``--wide``
+statuses, parameters) become numbered footnotes ``[n]`` printed below the table; a row label
+(first column) longer than ``LABEL_WIDTH`` is cut to ``...[n]`` and given in full in footnote
+``[n]``; a table still too wide is split into column blocks, each repeating the first (key)
+column. ``--wide``
 (``TABLE_WIDTH = None``) prints the unwrapped layout. ``csv`` and ``json`` are never wrapped:
 ``json`` is one document (a list of row objects), ``csv`` one table.
 """
@@ -22,6 +24,8 @@ FORMATS = ("table", "csv", "json")
 TABLE_WIDTH: int | None = 100
 #: A text cell longer than this goes to a footnote in the narrow layout.
 FOOTNOTE_AFTER = 24
+#: A row label (first column) longer than this is cut, its full text in a footnote.
+LABEL_WIDTH = 48
 
 
 def _jsonable(v: Any) -> Any:
@@ -76,12 +80,20 @@ def narrow_table(text: pd.DataFrame, width: int = 100) -> str:
         n = notes.setdefault(s, len(notes) + 1)
         return f"[{n}]"
 
+    def cut_label(s: str) -> str:
+        # the label keeps its start (it names the row) and points at its full text; numbered
+        # with the notes, in one sequence, so that "[n]" below the table has one meaning
+        if len(s) <= LABEL_WIDTH:
+            return s
+        mark = f"...[{notes.setdefault(s, len(notes) + 1)}]"
+        return s[:LABEL_WIDTH - len(mark)] + mark
+
     first = text.columns[0]
     body = text.copy()
+    body[first] = body[first].map(cut_label)  # first: labels are read before the cells
     for c in body.columns:
         if c != first:
             body[c] = body[c].map(footnote)
-    body[first] = body[first].map(lambda s: s if len(s) <= 48 else s[:45] + "...")
     widths = {c: max([len(str(c))] + [len(s) for s in body[c]]) for c in body.columns}
     blocks, current, used = [], [], widths[first]
     for c in body.columns[1:]:
