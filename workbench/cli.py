@@ -81,14 +81,18 @@ def _out(args: argparse.Namespace) -> Path:
 def _add_common(p: argparse.ArgumentParser, *, table: bool = True) -> None:
     from .report import FORMATS  # in main, not at import (module docstring)
 
-    p.add_argument("--scenario", type=Path, help="TOML file with scenario overrides")
+    p.add_argument("--scenario", type=Path, metavar="FILE.toml",
+                   help="TOML file of scenario values, one table per part as workbench scenario "
+                        "prints them (default: none, the paper's scenario)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override one scenario field (repeatable), e.g. --set N=30")
+                   help="override one scenario field, VALUE a TOML literal (repeatable: --set N=30 "
+                        "--set delay.max=4; default: none)")
     if table:
         p.add_argument("--format", choices=FORMATS, default="table",
-                       help="output: table (fits 100 columns), csv (one table), json (one document)")
+                       help="output format: table (fits 100 columns, footnotes below), csv (one "
+                            "CSV table), json (one JSON document)")
         p.add_argument("--wide", action="store_true",
-                       help="table format: one unwrapped line per row, notes inline")
+                       help="with --format table: one unwrapped line per row, notes inline")
 
 
 def cmd_scenario(args: argparse.Namespace) -> int:
@@ -234,8 +238,8 @@ def _print_check(result, fmt: str, *, rerun_failed: bool) -> int:
         side = sys.stderr
     else:
         print("# differences beyond tolerance")
-        # a leading number: the first column is cut at 48 characters, the others keep their
-        # full text (in footnotes), so that every file name is printed whole
+        # a leading number names each difference, so that the file names are cells, whose
+        # long text goes to footnotes, not row labels, which are cut (with a footnote too)
         numbered = result.differences.copy()
         numbered.insert(0, "#", [str(i) for i in range(1, len(numbered) + 1)])
         print(render(numbered) if len(numbered) else "none")
@@ -270,69 +274,211 @@ def cmd_bench(args: argparse.Namespace) -> int:
                               update_committed=args.update_committed, scenario=scenario) or 0)
 
 
+#: ``workbench --help``: what the command is for, in plain words (the module docstring is for
+#: developers).
+_DESCRIPTION = """\
+Reproduce and scrutinise the paper "Delay-Robust Tube Model-Predictive Control for Six-DOF
+Spacecraft Rendezvous and Docking": the paper's scenario end to end (tables beside the
+paper's values, figures), its invariant-set certificates, the studies it leaves as future work
+and benchmarks.
+
+Every command takes --scenario FILE.toml and --set KEY=VALUE to change the scenario. Tables
+fit 100 columns (long notes and cut row labels become numbered footnotes below the table);
+--wide prints one unwrapped line per row, --format csv one CSV table, --format json one JSON
+document."""
+
+#: (command, what it shows) pairs of ``workbench --help``'s epilog.
+_TOP_EXAMPLES = (
+    ("workbench reproduce", "the paper end to end: tables, figures, CSVs"),
+    ("workbench diagnose --set linearization=x0", "Table II numbers, linearised at x0"),
+    ("workbench study --help", "the studies, one line each"),
+    ("workbench scenario > my.toml", "a scenario template to edit, then --scenario my.toml"),
+)
+
+
+def _examples(pairs) -> str:
+    """An epilog: ``examples:``, each command with what it does beside it, aligned, or every
+    one on the line below its command when one pair does not fit in 100 columns."""
+    width = max(len(cmd) for cmd, _ in pairs)
+    lines = ["examples:"]
+    if all(2 + width + 2 + len(what) <= 100 for _, what in pairs):
+        lines += [f"  {cmd:<{width}}  {what}" for cmd, what in pairs]
+    else:
+        lines += [f"  {line}" for cmd, what in pairs for line in (cmd, f"    {what}")]
+    return "\n".join(lines)
+
+
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Descriptions and epilogs as written (the examples keep their lines); every option's help
+    ends with its default: ``(default: off)`` for a flag, the value otherwise, unless the help
+    states it itself (the options whose default is "none" say what that means)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if ("default" in text or not action.option_strings or action.default is None
+                or action.default is argparse.SUPPRESS):
+            return text
+        if action.default is False:  # a store_true flag
+            return f"{text} (default: off)"
+        return f"{text} (default: %(default)s)"
+
+    def add_argument(self, action: argparse.Action) -> None:
+        super().add_argument(action)
+        # argparse (3.11) sizes the help column by the command names without the extra indent
+        # it prints them with, so "certificates" pushed its summary onto the next line
+        if isinstance(action, argparse._SubParsersAction) and action.help is not argparse.SUPPRESS:
+            longest = max(len(a.metavar or a.dest) for a in action._get_subactions())
+            self._action_max_length = max(self._action_max_length,
+                                          longest + self._current_indent + self._indent_increment)
+
+
 class _Parser(argparse.ArgumentParser):
-    """Usage errors as one line (``workbench study: error: ...``), exit code 2."""
+    """Usage errors as one line (``workbench study: error: ...``), exit code 2.
+
+    ``epilog_from``: a function returning the epilog, called when the help is printed (the
+    study list needs the studies' modules, which a plain run of another command never imports).
+    """
+
+    epilog_from = None
 
     def error(self, message: str):  # type: ignore[override]
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
+    def format_help(self) -> str:
+        if self.epilog_from is not None:
+            self.epilog = self.epilog_from()
+        return super().format_help()
+
+
+def _study_epilog() -> str:
+    """The registered studies (``workbench.studies.MODULES``, the names ``get_study`` accepts),
+    each with its title, then the examples."""
+    from .studies import MODULES, get_study  # only when the help is printed (module docstring)
+
+    width = max(len(n) for n in MODULES)
+    lines = ["studies (NAME):"]
+    lines += [f"  {name:<{width}}  {get_study(name).title}" for name in MODULES]
+    lines.append("  FILE.toml" + " " * max(2, width - 7) + "a sweep file: its grid, its job")
+    first = next(iter(MODULES))
+    return "\n".join(lines) + "\n\n" + _examples((
+        (f"workbench study {first} --quick", "a small version, into ./results"),
+        ("workbench study monte-carlo --workers 2", "on two local processes"),
+        ("workbench study monte-carlo --scheduler tcp://host:8786", "on a Dask cluster"),
+        ("workbench study conservatism --format json", "its tables as one JSON document"),
+    ))
+
+
+def _here(name: str) -> str:
+    """``name`` in the current directory, as the help says where a relative default resolves."""
+    try:
+        return str(Path.cwd() / name)
+    except OSError:  # the current directory was removed
+        return f"./{name}"
+
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="workbench", description=__doc__,
-                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("scenario", help="print the effective scenario as TOML (a template for --scenario)")
+    parser = _Parser(prog="workbench", description=_DESCRIPTION, epilog=_examples(_TOP_EXAMPLES)
+                     + "\n\nworkbench COMMAND --help describes each command and its options.",
+                     formatter_class=_HelpFormatter)
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}",
+                        help="print the version and exit")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", title="commands")
+
+    def command(name: str, summary: str, examples, description: str = "") -> argparse.ArgumentParser:
+        return sub.add_parser(name, help=summary, formatter_class=_HelpFormatter,
+                              description=summary[0].upper() + summary[1:] + "."
+                              + (f"\n\n{description}" if description else ""),
+                              epilog=_examples(examples) if examples else None)
+
+    p = command("scenario", "print the effective scenario as TOML, unstated paper parameters marked",
+                (("workbench scenario", "the paper's scenario as this workbench reads it"),
+                 ("workbench scenario --set N=30 > n30.toml", "a template with a longer horizon"),
+                 ("workbench diagnose --scenario n30.toml", "use it in any command")),
+                "The output is a template for --scenario: one TOML table per part (plant, "
+                "synthesis,\ndisturbance, delay, mpc, simulation).")
     _add_common(p, table=False)
     p.set_defaults(func=cmd_scenario)
 
-    p = sub.add_parser("diagnose", help="Sec. III-B, VII and Table II numbers beside the paper's")
+    p = command("diagnose", "Sec. III-B, Sec. VII and Table II: the paper's value, the workbench's, why",
+                (("workbench diagnose", "linearisation, weights, LQR, poles (a few seconds)"),
+                 ("workbench diagnose --set linearization=x0", "linearised at the paper's x0"),
+                 ("workbench diagnose --format csv > table2.csv", "the same table as CSV")))
     _add_common(p)
     p.set_defaults(func=cmd_diagnose)
 
-    p = sub.add_parser("certificates", help="RPI certificates x disturbance models; Table I")
+    p = command("certificates", "every RPI certificate x disturbance model, or the Table I reproduction",
+                (("workbench certificates", "extents, log-volume, input consumed, verdict, time"),
+                 ("workbench certificates --table1", "Table I beside the paper's values"),
+                 ("workbench certificates --export certs/", "also each certificate as JSON")),
+                "Each set's verdict (proved, refuted, undecided) comes from an exact check; only "
+                "proved sets\ncount as verified.")
     _add_common(p)
-    p.add_argument("--table1", action="store_true", help="print the Table I reproduction instead")
+    p.add_argument("--table1", action="store_true",
+                   help="print the Table I reproduction instead of the certificate table")
     p.add_argument("--export", type=Path, default=None, metavar="DIR",
                    help="also write one JSON file per certificate x disturbance model into DIR "
-                        "(reload with workbench.certificates.export.load_certificate)")
+                        "(reload with workbench.certificates.export.load_certificate; default: "
+                        "none, nothing exported)")
     p.set_defaults(func=cmd_certificates)
 
-    p = sub.add_parser("reproduce", help="the paper end to end: Tables I-III and Figures 1-3")
+    p = command("reproduce", "the main job: the paper's scenario end to end, tables beside the paper's values",
+                (("workbench reproduce", "every table printed, files in ./paper_figures"),
+                 ("workbench reproduce --out /tmp/run", "the same run, written elsewhere"),
+                 ("workbench reproduce --check", "rerun and compare with the committed outputs"),
+                 ("workbench reproduce --check --from /tmp/run", "compare a finished run, no rerun")),
+                "Diagnostics, certificates, the three benchmark cases, Table III, the ablation, "
+                "Figures 1a,\n1b, 2, 3, per-step trajectories, the effective scenario, a manifest "
+                "of versions and\nfile hashes and a requirements lock, all written to --out.")
     _add_common(p)
-    p.add_argument("--out", type=Path, default=Path("paper_figures"), help="figure directory")
+    p.add_argument("--out", type=Path, default=Path("paper_figures"), metavar="DIR",
+                   help="output directory (default: paper_figures in the current directory, here "
+                        f"{_here('paper_figures')}: the committed outputs when run from the root "
+                        "of the repository)")
     p.add_argument("--check", action="store_true",
                    help="rerun into a temporary directory (quietly: a failing part is named on "
-                        "stderr) and compare with "
-                        "--against within its tolerances.toml; exit 0 only when nothing differs "
-                        "beyond tolerance, 1 otherwise (or when the rerun fails)")
+                        "stderr) and compare with --against within its tolerances.toml; exit 0 "
+                        "only when nothing differs beyond tolerance, 1 otherwise (or when the "
+                        "rerun fails)")
     p.add_argument("--from", dest="from_dir", type=Path, default=None, metavar="DIR",
-                   help="with --check: compare the finished run in DIR instead of rerunning")
+                   help="with --check: compare the finished run in DIR instead of rerunning "
+                        "(default: none, rerun)")
     p.add_argument("--against", type=Path, default=None, metavar="DIR",
-                   help="with --check: the outputs to compare with (default: --out, i.e. "
-                        "paper_figures); must hold manifest.json")
+                   help="with --check: the outputs to compare with, holding manifest.json "
+                        "(default: --out)")
     p.add_argument("--tolerances", type=Path, default=None, metavar="FILE",
                    help="with --check: the tolerance file (default: tolerances.toml in --against)")
     p.set_defaults(func=cmd_reproduce)
 
-    p = sub.add_parser("study", help="run a study: delay-bound, disturbance-model, monte-carlo, conservatism")
+    p = command("study", "run one of the studies the paper leaves as future work, or a sweep file",
+                None, "The studies are listed below. Each finished run is kept on disk under "
+                      "--out: a stopped\nstudy resumes where it stopped (see studies/README.md).")
+    p.epilog_from = _study_epilog
     _add_common(p)
-    p.add_argument("name")
+    p.add_argument("name", metavar="NAME", help="a study name (listed below) or a sweep .toml file")
     p.add_argument("--quick", action="store_true", help="a small version of the study")
-    p.add_argument("--workers", type=int, default=1, help="local worker processes")
-    p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:port)")
-    p.add_argument("--out", type=Path, default=Path("results"), help="result directory")
+    p.add_argument("--workers", type=int, default=1, metavar="N", help="local worker processes")
+    p.add_argument("--scheduler", default=None, metavar="ADDR",
+                   help="run on the Dask cluster at ADDR, tcp://host:port (default: none, local "
+                        "processes)")
+    p.add_argument("--out", type=Path, default=Path("results"), metavar="DIR",
+                   help="result directory, one subdirectory per study")
     p.add_argument("--allow-import", action="store_true",
                    help="let a sweep file's job import a function other than the study jobs")
     p.set_defaults(func=cmd_study)
 
-    p = sub.add_parser("bench", help="benchmarks: solve times, scaling, certificates, throughput")
+    p = command("bench", "solve times, scaling, certificates and throughput, each beside its target",
+                (("workbench bench --quick", "a short version of every section, into ./results/bench"),
+                 ("workbench bench --out /tmp/bench", "the full benchmark, written elsewhere"),
+                 ("workbench bench --update-committed", "refresh the committed benchmarks/results")),
+                "Solve times per solver path, horizon scaling, certificates, the closed loop, Monte "
+                "Carlo\nthroughput, reproduce in a fresh process; each section beside its target.")
     _add_common(p)
     p.add_argument("--quick", action="store_true", help="a short version of every section")
     p.add_argument("--full", action="store_true",
                    help="also the opt-in long cases (10,000-run Dask Monte Carlo, test-suite timings)")
-    p.add_argument("--out", type=Path, default=None,
-                   help="output directory (default results/bench; never the committed benchmarks/results)")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="output directory (default: results/bench in the current directory; never "
+                        "the committed benchmarks/results)")
     p.add_argument("--update-committed", action="store_true",
                    help="write benchmarks/results (the committed tables) on purpose")
     p.set_defaults(func=cmd_bench)
