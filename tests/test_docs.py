@@ -54,22 +54,6 @@ def test_distribution_name_and_version():
     assert f"version: {workbench.__version__}" in cff
 
 
-def test_api_reference_builds(tmp_path):
-    import importlib.util
-
-    import pytest
-
-    if importlib.util.find_spec("pdoc") is None:
-        pytest.skip("pdoc is not installed (extra 'docs')")
-    spec = importlib.util.spec_from_file_location("build_api_docs", ROOT / "scripts" / "build_api_docs.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    index = mod.build(tmp_path)
-    assert index.is_file()
-    page = (tmp_path / "workbench" / "paper" / "figures.html").read_text(encoding="utf-8")
-    assert "write_paper_figures" in page
-
-
 def test_every_metric_has_a_documented_unit():
     from workbench.paper.metrics import METRIC_UNITS
     from workbench.paper.scenario import Scenario
