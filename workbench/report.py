@@ -14,10 +14,12 @@ from __future__ import annotations
 import json
 import math
 import textwrap
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
+
+if TYPE_CHECKING:  # annotations only: ``workbench scenario`` and ``--version`` load no pandas
+    import pandas as pd
 
 FORMATS = ("table", "csv", "json")
 #: Width of ``table`` output in characters; None: no limit (``--wide``). The CLI sets it.
