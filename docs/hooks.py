@@ -59,9 +59,14 @@ _example_runs: dict[str, tuple[str, bytes | None]] = {}  # script sha256 -> (std
 
 # --- tables and captions of paper_figures/ ------------------------------------------------------
 
+#: characters markdown would read as markup inside a cell, backslash-escaped so the text stays as written
+_MARKUP = re.compile(r"([\\`*_\[\]|])")
+
+
 def _cell(text: str) -> str:
-    # a cell is one line of a markdown table: pipes escaped, line breaks kept as <br>
-    return html.escape(text, quote=False).replace("|", "\\|").replace("\r", "").replace("\n", "<br>")
+    # a cell is one line of a markdown table: markup escaped, line breaks kept as <br>
+    escaped = _MARKUP.sub(r"\\\1", html.escape(text, quote=False))
+    return escaped.replace("\r", "").replace("\n", "<br>")
 
 
 def csv_to_markdown(path: Path) -> str:

@@ -73,10 +73,10 @@ def test_the_reproduction_page_shows_the_committed_tables_and_figures(site):
             assert cell in text, cell
     col = header.index("wb tube random")
     assert re.search(rf"<td>{re.escape(body[0][col])}</td>", page.read_text(encoding="utf-8"))
-    for name in ("table_i__disturbance_bounds_and_rpi_extents", "table_ii_and_sec__iii_b_vii_diagnostics",
-                 "sec__viii_claims_beside_the_data", "run"):
-        first = list(csv.reader((PAPER / f"{name}.csv").open(encoding="utf-8")))[1]
-        assert all(cell in text for cell in first), name
+    for table in sorted(set(PAPER.glob("*.csv")) - {PAPER / "timings.csv"}):  # timings.csv: not committed
+        for row in csv.reader(table.open(encoding="utf-8")):  # every cell of every table, markup kept as text
+            for cell in row:
+                assert " ".join(cell.split()) in " ".join(text.split()), f"{table.name}: {cell!r}"
     for png in PAPER.glob("*.png"):
         assert (site / "paper-reproduction" / png.name).read_bytes() == png.read_bytes()
         assert f'src="{png.name}"' in page.read_text(encoding="utf-8"), png.name
@@ -164,3 +164,54 @@ def test_every_dotted_reference_to_a_workbench_name_exists():
     assert len(refs) > 100  # the finder found the references (docstrings and docs use them throughout)
     broken = sorted({f"{where}: {name}" for where, name in refs if not resolve(name)})
     assert not broken, "references to names that do not exist:\n" + "\n".join(broken)
+
+
+# --- the guide's code -----------------------------------------------------------------------------
+
+#: a line of a guide's python block that states its result: "EXPR   # VALUE ..." (VALUE a number or bool)
+STATED = re.compile(r"^(?P<expr>[^=#\s][^#]*?)\s+#\s+(?P<value>True|False|-?\d[\d.eE+-]*)\b")
+
+
+def test_the_guides_code_runs_and_its_stated_results_hold():
+    import numpy as np
+
+    checked = 0
+    for md in sorted((DOCS / "guide").glob("*.md")):
+        for block in re.findall(r"^```python\n(.*?)^```$", md.read_text(encoding="utf-8"), re.M | re.S):
+            scope: dict = {}
+            pending: list[str] = []  # statements before the next stated result, run as one chunk
+            for line in block.splitlines():
+                m = STATED.match(line)
+                if m and "(" in m["expr"] and "=" not in m["expr"].split("(")[0]:
+                    exec("\n".join(pending), scope)  # noqa: S102 (the repository's own docs)
+                    pending = []
+                    got, want = eval(m["expr"], scope), m["value"]  # noqa: S307
+                    if want in ("True", "False"):
+                        assert got is (want == "True"), f"{md.name}: {line}"
+                    else:
+                        assert np.isclose(float(got), float(want), rtol=1e-12, atol=0), f"{md.name}: {line} gives {got}"
+                    checked += 1
+                else:
+                    pending.append(line)
+            exec("\n".join(pending), scope)  # noqa: S102
+    assert checked >= 4
+
+
+@pytest.mark.slow
+def test_the_full_build_shows_each_example_output_and_figure(tmp_path):
+    """The build that runs docs/examples/*.py (about 20 s of CPU): each script's printed text and
+    its figure are on the gallery page, the temporary directory it wrote to is not."""
+    if importlib.util.find_spec("mkdocs") is None or importlib.util.find_spec("mkdocstrings") is None:
+        pytest.skip("mkdocs/mkdocstrings are not installed (extra 'docs' or 'test')")
+    spec = importlib.util.spec_from_file_location("build_docs", ROOT / "scripts" / "build_docs.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    mod.build(tmp_path / "site", examples=True)
+    page = (tmp_path / "site" / "examples" / "index.html").read_text(encoding="utf-8")
+    text = _text(tmp_path / "site" / "examples" / "index.html")
+    assert "40 of 40 steps certified" in text and "certified delay margin: d_max = 6 samples" in text
+    assert "/tmp" not in text and "wrote double_integrator.png" in text
+    for script in (DOCS / "examples").glob("*.py"):
+        png = tmp_path / "site" / "examples" / f"{script.stem}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", script.name
+        assert f'src="{script.stem}.png"' in page, script.name
