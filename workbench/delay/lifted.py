@@ -53,7 +53,7 @@ from .channel import ActuatorChannel, applied_indices
 
 
 def applied_ages(delays: np.ndarray) -> np.ndarray:
-    """σ_k = k − a_k of the channel for the delays d_k (a_k from ``delay.applied_indices``)."""
+    """σ_k = k − a_k of the channel for the delays d_k (a_k from ``workbench.delay.channel.applied_indices``)."""
     d = np.asarray(delays, dtype=int)
     return np.arange(d.size) - applied_indices(d)
 
