@@ -1,14 +1,52 @@
 """Control on arrays: the MPC QP, its solvers (cvxpy reference, exact fast path, compared
 solvers behind one ``QPSolver`` protocol), constraint tightening (boxes and polytopes) and the
-``TubeDesign`` with its Tube-MPC."""
+``TubeDesign`` with its Tube-MPC.
 
-from .mpc import NominalMPC
-from .qp import MPCProblemData, MPCResult
-from .solvers import QPSolver
-from .tightening import TightenedConstraints, TightenedSets, tighten_boxes, tighten_sets
-from .tube import (InfeasibleStartError, InfeasibleStartWarning, TubeDesign, TubeMPCController,
-                   design_tube, tube_mpc)
+The names are imported on first use (PEP 562 ``__getattr__``), so importing the package
+costs only the submodules of the names used; ``from workbench.control import X`` works as
+before and ``__all__`` lists every name (documentation tools, ``import *``).
+"""
 
-__all__ = ["InfeasibleStartError", "InfeasibleStartWarning", "MPCProblemData", "MPCResult", "NominalMPC",
-           "QPSolver", "TightenedConstraints", "TightenedSets", "TubeDesign", "TubeMPCController",
-           "design_tube", "tighten_boxes", "tighten_sets", "tube_mpc"]
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
+#: Public name -> the submodule that defines it.
+_WHERE = {
+    "NominalMPC": "mpc",
+    "MPCProblemData": "qp", "MPCResult": "qp",
+    "QPSolver": "solvers",
+    "TightenedConstraints": "tightening", "TightenedSets": "tightening",
+    "tighten_boxes": "tightening", "tighten_sets": "tightening",
+    "InfeasibleStartError": "tube", "InfeasibleStartWarning": "tube", "TubeDesign": "tube",
+    "TubeMPCController": "tube", "design_tube": "tube", "tube_mpc": "tube",
+}
+
+__all__ = ["design_tube", "InfeasibleStartError", "InfeasibleStartWarning",
+           "MPCProblemData", "MPCResult", "NominalMPC", "QPSolver", "tighten_boxes",
+           "tighten_sets", "TightenedConstraints", "TightenedSets", "tube_mpc",
+           "TubeDesign", "TubeMPCController"]
+
+if TYPE_CHECKING:  # static analysers see each name where it is defined
+    from .mpc import NominalMPC
+    from .qp import MPCProblemData, MPCResult
+    from .solvers import QPSolver
+    from .tightening import TightenedConstraints, TightenedSets, tighten_boxes, tighten_sets
+    from .tube import (InfeasibleStartError, InfeasibleStartWarning, TubeDesign, TubeMPCController,
+                       design_tube, tube_mpc)
+
+
+def __getattr__(name: str):
+    """The public ``name``, imported from its submodule on first use (then kept here)."""
+    try:
+        module = _WHERE[name]
+    except KeyError:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -37,7 +37,6 @@ import warnings
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-import cvxpy as cp
 import numpy as np
 
 from ..sets.base import frozen
@@ -81,6 +80,8 @@ class EllipsoidalTerminalSet:
 
     def constraints(self, dz: cp.Expression) -> list[cp.Constraint]:
         """dz ∈ X_f for the deviation dz = x_N − x_ref."""
+        import cvxpy as cp  # local: the fast path and the import of this module need no cvxpy
+
         return [cp.sum_squares(_sqrt_psd(np.asarray(self.P)) @ dz) <= self.level]
 
 
@@ -195,6 +196,8 @@ class NominalMPC:
     # ------------------------------------------------------------------ build
     def _build(self, d: MPCProblemData, terminal_set: Any, parametric_model: bool,
                initial_set: Any) -> None:
+        import cvxpy as cp  # local: the fast path and the import of this module need no cvxpy
+
         nx, nu, N = d.nx, d.nu, int(d.N)
         self.X = cp.Variable((nx, N + 1), name="x")
         self.U = cp.Variable((nu, N), name="u")
@@ -308,6 +311,8 @@ class NominalMPC:
             raise ValueError("NominalMPC.solve: x_init must be finite")
         if self._fast is not None:
             return self._fast.solve(x_init)
+        import cvxpy as cp  # local (cached after _build): the fast path needs no cvxpy
+
         self.x_init.value = x_init
         try:
             with warnings.catch_warnings():  # "may be inaccurate" is reported in the status

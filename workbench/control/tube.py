@@ -30,7 +30,6 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import cvxpy as cp
 import numpy as np
 import scipy.linalg
 
@@ -497,6 +496,8 @@ def _diagnose_start(d: dict, x0: np.ndarray, status: str) -> str:
         i = int(argmax_tied(np.where(viol > tol, viol / (1.0 + np.abs(hx)), -np.inf)))
         return (f"{head}: x0 is outside the tightened state set X ⊖ E at {xn[i]} "
                 f"({Hx[i] @ x0:.4g} > {hx[i]:.4g}); start inside X ⊖ E")
+    import cvxpy as cp  # local: only this diagnosis of an infeasible start needs cvxpy here
+
     A, B = d["A"], d["B"]
     nx, nu = B.shape
     Xv, Uv = cp.Variable((nx, N + 1)), cp.Variable((nu, N))

@@ -1,6 +1,39 @@
-"""Delay on arrays: the actuator/measurement channel and its lifted switched-linear model."""
+"""Delay on arrays: the actuator/measurement channel and its lifted switched-linear model.
 
-from .channel import ActuatorChannel, MeasurementChannel, delay_schedule
-from .lifted import lifted_error_modes
+The names are imported on first use (PEP 562 ``__getattr__``), so importing the package
+costs only the submodules of the names used; ``from workbench.delay import X`` works as
+before and ``__all__`` lists every name (documentation tools, ``import *``).
+"""
 
-__all__ = ["ActuatorChannel", "MeasurementChannel", "delay_schedule", "lifted_error_modes"]
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
+#: Public name -> the submodule that defines it.
+_WHERE = {
+    "ActuatorChannel": "channel", "MeasurementChannel": "channel", "delay_schedule": "channel",
+    "lifted_error_modes": "lifted",
+}
+
+__all__ = ["ActuatorChannel", "delay_schedule", "lifted_error_modes",
+           "MeasurementChannel"]
+
+if TYPE_CHECKING:  # static analysers see each name where it is defined
+    from .channel import ActuatorChannel, MeasurementChannel, delay_schedule
+    from .lifted import lifted_error_modes
+
+
+def __getattr__(name: str):
+    """The public ``name``, imported from its submodule on first use (then kept here)."""
+    try:
+        module = _WHERE[name]
+    except KeyError:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -1,10 +1,46 @@
 """Convex sets with one protocol: support, support point, gauge/membership, cvxpy constraints,
-extents, log-volume, implicit linear images and Minkowski sums (``base.ConvexSet``)."""
+extents, log-volume, implicit linear images and Minkowski sums (``base.ConvexSet``).
 
-from .base import ConvexSet, LinearImage, MinkowskiSum
-from .box import Box
-from .ellipsoid import Ellipsoid
-from .polytope import HPolytope
-from .zonotope import Zonotope
+The names are imported on first use (PEP 562 ``__getattr__``), so importing the package
+costs only the submodules of the names used; ``from workbench.sets import X`` works as
+before and ``__all__`` lists every name (documentation tools, ``import *``).
+"""
 
-__all__ = ["Box", "ConvexSet", "Ellipsoid", "HPolytope", "LinearImage", "MinkowskiSum", "Zonotope"]
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
+#: Public name -> the submodule that defines it.
+_WHERE = {
+    "ConvexSet": "base", "LinearImage": "base", "MinkowskiSum": "base",
+    "Box": "box",
+    "Ellipsoid": "ellipsoid",
+    "HPolytope": "polytope",
+    "Zonotope": "zonotope",
+}
+
+__all__ = ["Box", "ConvexSet", "Ellipsoid", "HPolytope", "LinearImage", "MinkowskiSum",
+           "Zonotope"]
+
+if TYPE_CHECKING:  # static analysers see each name where it is defined
+    from .base import ConvexSet, LinearImage, MinkowskiSum
+    from .box import Box
+    from .ellipsoid import Ellipsoid
+    from .polytope import HPolytope
+    from .zonotope import Zonotope
+
+
+def __getattr__(name: str):
+    """The public ``name``, imported from its submodule on first use (then kept here)."""
+    try:
+        module = _WHERE[name]
+    except KeyError:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -29,10 +29,12 @@ import json
 import operator
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any, Callable, Protocol, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Protocol, Sequence
 
 import numpy as np
-import pandas as pd
+
+if TYPE_CHECKING:  # the frame's type; pandas itself is imported when a run is recorded
+    import pandas as pd
 
 from ..control.qp import OK_STATUSES
 from ..control.tube import TubeDesign
@@ -544,6 +546,8 @@ def closed_loop(plant: Plant, controller: Controller, x0, steps: int, *, Ts: flo
     rows: list[dict[str, Any]] = []
 
     def finish(x_last: np.ndarray) -> ClosedLoopRun:
+        import pandas as pd  # local: importing the core (e.g. for a design) needs no pandas
+
         rows.append({"step": len(rows), "time": len(rows) * dt,
                      **dict(zip(names, x_last)), "status": "end"})
         return ClosedLoopRun(frame=pd.DataFrame(rows), design=design, state_names=names,
