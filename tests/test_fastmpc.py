@@ -307,12 +307,32 @@ def test_wrong_active_set_guess_is_rejected_by_the_kkt_check():
     U_opt = res.u_pred.reshape(-1)
     free = np.flatnonzero((U_opt > d.u_min[0] + 1e-9) & (U_opt < d.u_max[0] - 1e-9))
     if free.size:  # pinning a free input to its upper bound is not optimal
-        U, _, _, _ = fast._try_active_set(U_unc, free[:1], np.zeros(0, int))
+        U, *_ = fast._try_active_set(U_unc, free[:1], np.zeros(0, int))
         assert U is None
     everything = np.arange(U_opt.size)
-    U, _, _, _ = fast._try_active_set(U_unc, everything, np.zeros(0, int))
+    U, *_ = fast._try_active_set(U_unc, everything, np.zeros(0, int))
     if U is not None:  # only if all inputs at u_max really is the optimum
         np.testing.assert_allclose(U, U_opt, atol=1e-9)
+
+
+def test_the_kept_active_set_stays_sorted_so_the_shifted_guess_is_the_stage_shift():
+    """The shifted guess finds "index >= n_u" by binary search, which is the stage shift
+    (i -> i - n_u, the last stage kept) only on sorted indices: the active sets kept between
+    steps (from a guess, the refinement or DAQP) must be sorted."""
+    d = small_data(N=6, seed=2, box=0.15)
+    fast = FastMPC(d)
+    nU = d.N * d.nu
+    rng = np.random.default_rng(3)
+    seen = 0
+    for _ in range(40):
+        fast.solve(rng.normal(size=d.nx) * 2.0)
+        if fast._active is None:
+            continue
+        for idx in fast._active:
+            assert np.all(np.diff(idx) > 0), idx
+            assert np.all((idx >= 0) & (idx < nU)), idx
+        seen += 1
+    assert seen > 5  # the box is tight enough that most steps end on a bound
 
 
 def test_update_bounds_back_to_loose_returns_to_unconstrained_path(paper):

@@ -293,6 +293,10 @@ class FastMPC:
         MX = policy.X.reshape(N + 1, nx, nx + 1)
         self._Jz = (np.einsum("iaj,ab,ibk->jk", MU, R, MU)
                     + np.einsum("iaj,ab,ibk->jk", MX[:N], Q, MX[:N]) + MX[N].T @ P @ MX[N])
+        # its blocks, split once: J = dx_0ᵀ J_xx dx_0 + dx_0ᵀ (2 j_x) + j_0
+        self._Jxx = np.ascontiguousarray(self._Jz[:nx, :nx])
+        self._jx2 = 2.0 * self._Jz[:nx, nx]
+        self._j0 = float(self._Jz[nx, nx])
         self._daqp: dict = {}
         self._daqp_buffers: dict = {}
         self._cond = None
@@ -359,7 +363,7 @@ class FastMPC:
         x_init = np.asarray(x_init, dtype=float).reshape(-1)
         if x_init.shape != (self.nx,):
             raise ValueError(f"FastMPC.solve: x_init must have length {self.nx}, got {x_init.size}")
-        if not np.all(np.isfinite(x_init)):
+        if not np.isfinite(x_init).all():
             raise ValueError("FastMPC.solve: x_init has NaN or inf entries")
         self.stats["solves"] += 1
         if self._bound_x0 and (np.any(x_init < self._x_lo[0]) or np.any(x_init > self._x_hi[0])):
@@ -419,56 +423,67 @@ class FastMPC:
         return np.asarray(U, dtype=float), int(exitflag), info
 
     def _try_active_set(self, U_unc: np.ndarray, up: np.ndarray,
-                        lo: np.ndarray) -> tuple[np.ndarray | None, np.ndarray, np.ndarray]:
+                        lo: np.ndarray) -> tuple[np.ndarray | None, np.ndarray, np.ndarray, float,
+                                                 np.ndarray]:
         """The input-box QP's KKT point for a guessed active set, or None if it is not one.
 
         With U_i = u_max,i on ``up`` and u_min,i on ``lo`` (A = up ∪ lo, b the bounds there),
         HU + f + E_Aᵀμ = 0 gives μ = (H⁻¹)_AA⁻¹ (U_unc,A − b) and U = U_unc − (H⁻¹)_{:,A} μ,
         U_unc = −H⁻¹f. Accepted only if every input is within its bounds and μ ≥ 0 on ``up``,
         μ ≤ 0 on ``lo``: the KKT conditions, so the point is then the exact optimum.
-        Returns (U or None, U before clipping, μ, J(U) − J(U_unc)).
+        Returns (U or None, U before clipping, μ, J(U) − J(U_unc), A = up ∪ lo in that order).
+
+        This runs on every bounded step of a closed loop, where its cost is the count of numpy
+        calls on small arrays rather than arithmetic: hence ``take`` (no fancy-index parsing),
+        ndarray methods instead of the ``np.all`` wrappers, and μ's sign test before the bounds.
         """
-        A = np.concatenate([up, lo])
-        if A.size == 0:
-            return None, U_unc, np.zeros(0), 0.0
-        rows = self._cond["Hinv"][A]  # H⁻¹ is symmetric: rows A are (H⁻¹)_{:,A}ᵀ, contiguous
-        b = np.concatenate([self._U_hi[up], self._U_lo[lo]])
-        S = rows[:, A]  # (H⁻¹)_AA, positive definite: one LAPACK Cholesky solve
-        _, mu, info = dposv(S, U_unc[A] - b)
+        nup = up.size
+        if nup + lo.size == 0:
+            return None, U_unc, np.zeros(0), 0.0, up
+        A = np.concatenate((up, lo))
+        rows = self._cond["Hinv"].take(A, axis=0)  # H⁻¹ symmetric: rows A are (H⁻¹)_{:,A}ᵀ
+        b = np.concatenate((self._U_hi.take(up), self._U_lo.take(lo)))
+        S = rows.take(A, axis=1)  # (H⁻¹)_AA, positive definite: one LAPACK Cholesky solve
+        _, mu, info = dposv(S, U_unc.take(A) - b)
         if info != 0:
-            return None, U_unc, np.zeros(A.size), 0.0
+            return None, U_unc, np.zeros(A.size), 0.0, A
         U = U_unc - mu @ rows
         raw = U.copy()
         U[A] = b
-        ok = bool((mu[: up.size] >= 0.0).all() and (mu[up.size:] <= 0.0).all()
+        # μ ≥ 0 on the upper bounds, ≤ 0 on the lower ones (a NaN fails both comparisons)
+        ok = bool(mu[:nup].min(initial=0.0) >= 0.0 and mu[nup:].max(initial=0.0) <= 0.0
                   and (U >= self._U_lo).all() and (U <= self._U_hi).all())
         # J(U) − J(U_unc) = ½ΔUᵀHΔU = ½ μᵀ(H⁻¹)_AA μ: the objective without re-evaluating it
-        return (U if ok else None), raw, mu, 0.5 * float(mu @ S @ mu)
+        return (U if ok else None), raw, mu, 0.5 * float(mu @ S @ mu), A
 
     def _guess_active_set(self, U_unc: np.ndarray) -> tuple[np.ndarray | None, str, tuple | None,
-                                                            np.ndarray, float]:
+                                                            np.ndarray, float, np.ndarray]:
         """Exact solution of the input-box QP from guessed active sets, without a QP solver.
 
         Guesses, in order: the previous step's active set shifted by one stage (the receding
         horizon), the same set unshifted, then the bounds the unconstrained optimum violates,
         refined by up to ``_PDAS_ITERS`` primal-dual active-set updates. Each guess is accepted
         only through the KKT check of ``_try_active_set``. Returns (U or None, which guess,
-        the active (upper, lower) indices, μ, J(U) − J(U_unc)).
+        the active (upper, lower) indices, μ, J(U) − J(U_unc), their concatenation A).
         """
         nu, nU = self.nu, self._nU
+
+        def shift(idx):  # stage i+1 -> i; the new last stage repeats the old last stage
+            # idx is sorted (flatnonzero, union1d, setdiff1d and this shift keep it so), so
+            # "idx >= nu" and "idx >= nU - nu" are suffixes: two binary searches, no masks
+            return np.concatenate((idx[idx.searchsorted(nu):] - nu, idx[idx.searchsorted(nU - nu):]))
+
         def guesses():  # lazily: the first one usually holds
             if self._active is not None:
                 up, lo = self._active
-                last = nU - nu  # the new last stage repeats the old last stage
-                yield ("shifted", np.concatenate([up[up >= nu] - nu, up[up >= last]]),
-                       np.concatenate([lo[lo >= nu] - nu, lo[lo >= last]]))
+                yield ("shifted", shift(up), shift(lo))
                 yield ("previous", up, lo)
             yield ("violated", np.flatnonzero(U_unc > self._U_hi), np.flatnonzero(U_unc < self._U_lo))
 
         for name, up, lo in guesses():
-            U, raw, mu, dJ = self._try_active_set(U_unc, up, lo)
+            U, raw, mu, dJ, A = self._try_active_set(U_unc, up, lo)
             if U is not None:
-                return U, name, (up, lo), mu, dJ
+                return U, name, (up, lo), mu, dJ, A
         for it in range(_PDAS_ITERS):  # primal-dual active-set steps from the last guess
             keep_up = up[mu[: up.size] > 0.0]
             keep_lo = lo[mu[up.size:] < 0.0]
@@ -478,10 +493,10 @@ class FastMPC:
             if np.array_equal(new_up, up) and np.array_equal(new_lo, lo):
                 break
             up, lo = new_up.astype(int), new_lo.astype(int)
-            U, raw, mu, dJ = self._try_active_set(U_unc, up, lo)
+            U, raw, mu, dJ, A = self._try_active_set(U_unc, up, lo)
             if U is not None:
-                return U, f"pdas-{it + 1}", (up, lo), mu, dJ
-        return None, "", None, np.zeros(0), 0.0
+                return U, f"pdas-{it + 1}", (up, lo), mu, dJ, A
+        return None, "", None, np.zeros(0), 0.0, np.zeros(0, dtype=int)
 
     def _prepare_fallback(self) -> None:
         """Condense and set up both DAQP workspaces at dx_0 = 0 (no online set-up later)."""
@@ -506,17 +521,17 @@ class FastMPC:
         cd = self._condense()
 
         def states_ok(DXs):
-            return not self._has_state_bounds or (np.all(DXs >= self._dx_lo)
-                                                  and np.all(DXs <= self._dx_hi))
+            return not self._has_state_bounds or bool((DXs >= self._dx_lo).all()
+                                                      and (DXs <= self._dx_hi).all())
 
-        U, how, active, mu, dJ = self._guess_active_set(z[: self._nU])
+        U, how, active, mu, dJ, A = self._guess_active_set(z[: self._nU])
         if U is not None:
-            A = np.concatenate(active) if active[1].size else active[0]
-            DXs = z[self._nU + self.nx:] - mu @ cd["HinvGt"][A]  # Γ(U − U_unc) = −ΓH⁻¹_{:,A}μ
+            # Γ(U − U_unc) = −ΓH⁻¹_{:,A}μ
+            DXs = z[self._nU + self.nx:] - mu @ cd["HinvGt"].take(A, axis=0)
             if states_ok(DXs):
                 self.stats["guess"] += 1
                 self._active = active
-                DX = np.vstack([dx0, DXs.reshape(self.N, self.nx)])
+                DX = np.concatenate((dx0, DXs)).reshape(self.N + 1, self.nx)
                 return self._result(U.reshape(self.N, self.nu), DX, "optimal", "fast-qp", t0,
                                     {"path": f"active-set-{how}", "active_bounds": int(A.size)},
                                     objective=self._unconstrained_objective(dx0) + dJ)
@@ -631,8 +646,7 @@ class FastMPC:
 
     def _unconstrained_objective(self, dx0: np.ndarray) -> float:
         """J(U_unc) as the quadratic form [dx_0; 1]ᵀ J_z [dx_0; 1] of the Riccati roll-out."""
-        Jz, n = self._Jz, self.nx
-        return float(dx0 @ (Jz[:n, :n] @ dx0 + 2.0 * Jz[:n, n]) + Jz[n, n])
+        return float(dx0 @ (self._Jxx @ dx0 + self._jx2) + self._j0)
 
     def _result(self, U, DX, status, solver, t0, info, objective: float | None = None) -> MPCResult:
         X = DX + self._x_ref
