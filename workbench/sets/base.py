@@ -220,8 +220,25 @@ class MinkowskiSum(ConvexSet):
         self.offset = np.zeros(self.dim) if offset is None else np.asarray(offset, float).reshape(self.dim)
         self.center = self.offset + sum(s.center for s in self.sets)
 
+    #: From this many ellipsoids on, ``_support`` evaluates them as one stacked product.
+    STACK_ELLIPSOIDS = 8
+
+    def _ellipsoid_stack(self) -> np.ndarray | None:
+        """The summands' shape matrices (s, n, n) when every summand is an ellipsoid, else None."""
+        if not hasattr(self, "_stack"):
+            ell = all(type(s).__name__ == "Ellipsoid" for s in self.sets)
+            self._stack = np.stack([np.asarray(s.Q) for s in self.sets]) if ell else None
+        return self._stack
+
     def _support(self, D):
-        return D @ self.offset + sum(s._support(D) for s in self.sets)
+        Q = self._ellipsoid_stack() if len(self.sets) >= self.STACK_ELLIPSOIDS else None
+        if Q is None:
+            return D @ self.offset + sum(s._support(D) for s in self.sets)
+        # Σ_i (ηᵀc_i + √(ηᵀQ_iη)) in one (s, k, n) product instead of s calls (an mRPI set of
+        # an ellipsoidal W has hundreds of summands); the same sum, in another rounding order
+        quad = np.einsum("skj,kj->sk", np.matmul(D[None], Q), D)
+        centres = D @ sum(s.center for s in self.sets)
+        return D @ self.offset + centres + np.sqrt(np.maximum(quad, 0.0)).sum(axis=0)
 
     def _support_point(self, D):
         return self.offset + sum(s._support_point(D) for s in self.sets)
@@ -233,6 +250,18 @@ class MinkowskiSum(ConvexSet):
             cons += s.scaled_constraints(z, t)
         return cons
 
+    def _gauge(self, X):
+        """γ by the dual of the membership program where every summand is an ellipsoid
+        (``_ellipsoid_sum_gauge``), by the generic conic program otherwise and at the points
+        where the dual's bounds do not close."""
+        Q = self._ellipsoid_stack() if len(X) else None
+        if Q is not None:
+            g, ok = _ellipsoid_sum_gauge(Q, np.asarray(X, float) - self.center)
+            if not np.all(ok):
+                g[~ok] = super()._gauge(X[~ok])
+            return g
+        return super()._gauge(X)
+
     def minkowski_sum(self, other):
         self._check_dim(other)
         return MinkowskiSum([*self.sets, other], self.offset)
@@ -243,6 +272,94 @@ class MinkowskiSum(ConvexSet):
     def linear_map(self, M):
         M = np.asarray(M, float)
         return MinkowskiSum([s.linear_map(M) for s in self.sets], M @ self.offset)
+
+
+#: ``_ellipsoid_sum_gauge`` accepts a point when its upper and lower bounds agree to this (relative).
+SUM_GAUGE_GAP = 1e-10
+
+
+def _ellipsoid_sum_gauge(Q: np.ndarray, D: np.ndarray, iterations: int = 30) -> tuple[np.ndarray, np.ndarray]:
+    """γ(d) for F = E(0, Q_1) ⊕ … ⊕ E(0, Q_s) (Q_i ⪰ 0) at the rows d of D, and a mask of
+    the rows where the value is settled to ``SUM_GAUGE_GAP`` (relative).
+
+    Duality: h_F(η) = Σ_i √(ηᵀQ_iη), and γ(d) = max_η ηᵀd / h_F(η) = 1 / min{h_F(η) : ηᵀd = 1},
+    an (n − 1)-dimensional smooth convex minimisation, solved by damped Newton steps on the
+    hyperplane for all rows at once. Every η gives the lower bound lo = ηᵀd / h_F(η) (weak
+    duality: ηᵀx ≤ t·h_F(η) on tF). The support point p = ∇h_F(η) lies on ∂F (γ(p) = 1), so
+    for any a ≥ 0, d = a·p + r gives the upper bound γ(d) ≤ a + γ_F(r) (a = dᵀp/pᵀp, the least
+    residual), and γ_F(r) ≤ 1 / Σ_i 1/γ_{E_i}(r) (r = Σ_i θ_i r with θ_i ∝ 1/γ_{E_i}(r), each
+    θ_i r ∈ t·E_i). The value returned is lo where hi − lo ≤ ``SUM_GAUGE_GAP``·hi; the rows
+    where the bounds do not close are left to the caller (the conic program). O(s n²) per row
+    and iteration for s summands, against one conic program with s second-order cones per row.
+    """
+    k, n = D.shape
+    out = np.zeros(k)
+    ok = np.ones(k, bool)
+    nrm2 = np.einsum("ki,ki->k", D, D)
+    live = np.flatnonzero(nrm2 > 0)
+    if not len(live):
+        return out, ok
+    lam, V = np.linalg.eigh(Q)  # per summand, for γ_{E_i}(r)² = Σ_j (v_jᵀr)²/λ_j
+    inv_lam = np.where(lam > 0, 1.0 / np.where(lam > 0, lam, 1.0), np.inf)
+    Dl = D[live]
+    eta = Dl / nrm2[live][:, None]  # on the hyperplane ηᵀd = 1
+    # orthonormal bases of d⊥: the last n − 1 columns of a full QR of d
+    N = np.stack([np.linalg.qr(d[:, None], mode="complete")[0][:, 1:] for d in Dl])
+    Nt = N.transpose(0, 2, 1)
+
+    def parts(E):
+        QE = np.tensordot(E, Q, axes=([1], [2]))  # (k, s, n): Q_i η
+        q = np.sqrt(np.maximum(np.einsum("ksi,ki->ks", QE, E), 1e-300))
+        return QE, q
+
+    QE, q = parts(eta)
+    h = q.sum(axis=1)
+    for _ in range(iterations):
+        grad = np.einsum("ksi,ks->ki", QE, 1.0 / q)
+        H = np.tensordot(1.0 / q, Q, axes=([1], [0])) - (QE * (q**-3)[..., None]).transpose(0, 2, 1) @ QE
+        gz = (Nt @ grad[..., None])[..., 0]
+        Hz = Nt @ H @ N
+        try:
+            step = -np.linalg.solve(Hz, gz[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            break
+        dec = -np.einsum("ki,ki->k", gz, step)  # Newton decrement², ≥ 0 for a convex h
+        move = (N @ step[..., None])[..., 0]
+        t = np.ones(len(Dl))
+        for _ in range(40):  # backtracking (Armijo) row by row
+            trial = eta + t[:, None] * move
+            QT, qt = parts(trial)
+            ht = qt.sum(axis=1)
+            better = ht <= h - 0.25 * t * dec
+            if np.all(better | (t < 1e-12)):
+                break
+            t = np.where(better, t, 0.5 * t)
+        take = ht < h
+        # near the optimum h falls by (gradient)², below its round-off: there the full Newton
+        # step is taken where it shrinks the gradient on the hyperplane instead
+        stuck = ~take & (ht <= h * (1.0 + 1e-14))
+        if np.any(stuck):
+            full = eta + move
+            QF, qf = parts(full)
+            gf = (Nt @ np.einsum("ksi,ks->ki", QF, 1.0 / qf)[..., None])[..., 0]
+            shrinks = stuck & (np.einsum("ki,ki->k", gf, gf) < np.einsum("ki,ki->k", gz, gz))
+            trial[shrinks], QT[shrinks], qt[shrinks] = full[shrinks], QF[shrinks], qf[shrinks]
+            ht[shrinks] = qf[shrinks].sum(axis=1)
+            take |= shrinks
+        if not np.any(take):
+            break
+        eta[take], QE[take], q[take], h[take] = trial[take], QT[take], qt[take], ht[take]
+    lo = 1.0 / h
+    p = np.einsum("ksi,ks->ki", QE, 1.0 / q)  # ∇h_F(η): the support point of F in direction η
+    a = np.maximum(np.einsum("ki,ki->k", Dl, p) / np.einsum("ki,ki->k", p, p), 0.0)
+    r = Dl - p * a[:, None]
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        # 0·inf where r has no component on a null axis; r = 0 gives γ_{E_i}(r) = 0, hence 0
+        g2 = np.nan_to_num(np.einsum("sij,ki->ksj", V, r) ** 2 * inv_lam[None], nan=0.0).sum(axis=2)
+        hi = a + 1.0 / np.sum(1.0 / np.sqrt(g2), axis=1)
+    out[live] = lo
+    ok[live] = hi - lo <= SUM_GAUGE_GAP * hi
+    return out, ok
 
 
 def frozen(a: Any) -> np.ndarray:
