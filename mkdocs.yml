@@ -63,6 +63,9 @@ markdown_extensions:
   - tables
   - toc:
       permalink: true
+  # the docstrings write an optimum as X* and ξ*: "smart" emphasis never reads an intraword * as markup
+  - pymdownx.betterem:
+      smart_enable: all
   - pymdownx.details
   - pymdownx.highlight
   - pymdownx.superfences

@@ -61,6 +61,9 @@ def test_the_site_builds_strictly_with_every_page(site):
     api = _text(site / "api" / "control" / "index.html")
     # the API page holds the docstring's mathematics, rendered from the source
     assert "design_tube" in api and "X ⊖ E" in api and "u = v_0 − K(x − z_0)" in api
+    # an optimum written X* or ξ* in a docstring stays text, never the start of an emphasis
+    assert "least-norm ξ* = " in _text(site / "api" / "sets" / "index.html")
+    assert "X* is feasible" in _text(site / "api" / "certificates" / "index.html")
 
 
 def test_the_reproduction_page_shows_the_committed_tables_and_figures(site):
