@@ -104,6 +104,16 @@ def test_the_gallery_shows_every_example_script(site):
         assert (site / "examples" / script.name).is_file()
 
 
+def test_every_module_has_an_api_page():
+    """Each module file of the package is rendered by a ``:::`` of docs/api (package __init__ files
+    only re-export their modules' names; ``__main__`` is the command's entry)."""
+    listed = {name for md in (DOCS / "api").glob("*.md")
+              for name in DIRECTIVE.findall(md.read_text(encoding="utf-8"))}
+    modules = {".".join(p.relative_to(ROOT).with_suffix("").parts) for p in (ROOT / "workbench").rglob("*.py")
+               if p.name not in ("__init__.py", "__main__.py")}
+    assert not sorted(modules - listed), f"modules without an API page: {sorted(modules - listed)}"
+
+
 # --- dotted references ----------------------------------------------------------------------------
 
 def _docstrings(path: Path) -> list[tuple[int, str]]:
