@@ -107,11 +107,14 @@ def test_the_gallery_shows_every_example_script(site):
 def test_every_module_has_an_api_page():
     """Each module file of the package is rendered by a ``:::`` of docs/api (package __init__ files
     only re-export their modules' names; ``__main__`` is the command's entry)."""
-    listed = {name for md in (DOCS / "api").glob("*.md")
-              for name in DIRECTIVE.findall(md.read_text(encoding="utf-8"))}
+    pages = "\n".join(md.read_text(encoding="utf-8") for md in (DOCS / "api").glob("*.md"))
+    listed = set(DIRECTIVE.findall(pages))
+    # a package rendered with show_submodules: true renders every module below it
+    whole = set(re.findall(r"^::: *(\S+)\n(?:[ ]{4}.*\n)*?[ ]{6}show_submodules: true$", pages, re.M))
     modules = {".".join(p.relative_to(ROOT).with_suffix("").parts) for p in (ROOT / "workbench").rglob("*.py")
                if p.name not in ("__init__.py", "__main__.py")}
-    assert not sorted(modules - listed), f"modules without an API page: {sorted(modules - listed)}"
+    missing = sorted(m for m in modules - listed if not any(m.startswith(w + ".") for w in whole))
+    assert not missing, f"modules without an API page: {missing}"
 
 
 # --- dotted references ----------------------------------------------------------------------------
