@@ -10,7 +10,7 @@ READING = ROOT / "docs" / "paper_reading.md"
 
 
 def _user_facing() -> list[Path]:
-    files = [ROOT / "README.md", *ROOT.glob("*/README.md"), *ROOT.glob("docs/*.md"),
+    files = [ROOT / "README.md", *ROOT.glob("*/README.md"), *ROOT.glob("docs/**/*.md"),
              *ROOT.glob("notebooks/*.ipynb"), *ROOT.glob("workbench/**/*.py"),
              *ROOT.glob("studies/*.py"), *ROOT.glob("benchmarks/**/*.md")]
     return [f for f in files if f.is_file()]
