@@ -210,7 +210,7 @@ def test_the_guides_code_runs_and_its_stated_results_hold():
                 else:
                     pending.append(line)
             exec("\n".join(pending), scope)  # noqa: S102
-    assert checked >= 4
+    assert checked >= 9  # sets.md and certificates.md state their results
 
 
 @pytest.mark.slow
