@@ -18,6 +18,7 @@ import pandas as pd
 
 from ..certificates import CERTIFICATE_NAMES, Certificate, certify
 from ..certificates import certify as _certify
+from ..certificates.cache import cached_certify
 from ..certificates.export import export_certificate
 from ..certificates.lyapunov import lyapunov_matrix
 from ..certificates.tube_radius import tube_radius
@@ -62,7 +63,10 @@ def certificates_table(scenario: Scenario, certificates=CERTIFICATE_NAMES, distu
                        design=None, verify: bool = True, export_dir=None) -> pd.DataFrame:
     """One row per certificate × disturbance model (see the module docstring).
 
-    ``export_dir``: also write each certificate as JSON there (``export.export_certificate``).
+    Each certificate comes from the on-disk cache when it holds it (``cache.cached_certify``:
+    the stored set is proved again on read, its sampled falsification record is reused), else
+    it is built, proved and falsification-tested. ``export_dir``: also write each certificate
+    as JSON there (``export.export_certificate``).
     """
 
     design = design or _design(scenario)
@@ -73,7 +77,10 @@ def certificates_table(scenario: Scenario, certificates=CERTIFICATE_NAMES, distu
             t0 = time.perf_counter()
             row: dict = {"certificate": cname, "disturbance": dname}
             try:
-                cert = certify(cname, design.A_cl, model.set, disturbance=dname, verify=verify)
+                # verify=True is certify's default: left out, so that the entry is the one
+                # simulate.tube_certificate stores for the same (A_cl, W)
+                cert = cached_certify(cname, design.A_cl, model.set, disturbance=dname,
+                                      **({} if verify else {"verify": False}))
             except (ValueError, RuntimeError) as exc:
                 row.update(exists=False, label="error", verdict="none", verified=False, status=str(exc))
                 rows.append(row)

@@ -15,7 +15,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import copy
+import hashlib
+from collections import OrderedDict
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -84,9 +87,38 @@ def _delay_induced(scenario: Scenario, design=None) -> DisturbanceModel:
         "no interior in R^12)")
 
 
+#: The last few residual models, keyed by everything they are computed from (``_residual_key``):
+#: ``workbench certificates`` asks for the model once per certificate, and each costs 4096
+#: plant steps.
+_RESIDUALS: "OrderedDict[tuple, DisturbanceModel]" = OrderedDict()
+_RESIDUALS_KEPT = 4
+
+
+def _residual_key(scenario: Scenario, model, samples, seed, region) -> tuple:
+    arrays = hashlib.sha256()
+    for a in (model.x_op, model.u_op, model.A, model.B, model.x_next_op):
+        a = np.ascontiguousarray(np.asarray(a, float))
+        arrays.update(f"{a.shape}".encode() + a.tobytes())
+    return (scenario, samples, seed, repr(sorted((region or {}).items())), arrays.hexdigest())
+
+
 def _residual(scenario: Scenario, design=None, samples: int = 4096, seed: int | None = None,
               region: dict[str, float] | None = None) -> DisturbanceModel:
     model = design.model if design is not None else nominal_model(scenario)
+    key = _residual_key(scenario, model, samples, seed, region)
+    if key in _RESIDUALS:
+        _RESIDUALS.move_to_end(key)
+        hit = _RESIDUALS[key]
+        return replace(hit, params=copy.deepcopy(hit.params))  # callers may edit their params
+    out = _residual_model(scenario, model, samples, seed, region)
+    _RESIDUALS[key] = replace(out, params=copy.deepcopy(out.params))
+    while len(_RESIDUALS) > _RESIDUALS_KEPT:
+        _RESIDUALS.popitem(last=False)
+    return out
+
+
+def _residual_model(scenario: Scenario, model, samples: int, seed: int | None,
+                    region: dict[str, float] | None) -> DisturbanceModel:
     reg = {"position": 10.0, "velocity": 0.1, "attitude": 0.1, "rate": 0.01, "input_fraction": 1.0}
     reg.update(region or {})
     if samples < 1:
