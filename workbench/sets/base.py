@@ -12,10 +12,12 @@ import math
 import weakref
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import cvxpy as cp
 import numpy as np
+
+if TYPE_CHECKING:  # cvxpy is imported where a program is built: set arithmetic does not pay for it
+    import cvxpy as cp
 
 
 def as_directions(directions: np.ndarray, dim: int) -> tuple[np.ndarray, bool]:
@@ -200,6 +202,8 @@ class LinearImage(ConvexSet):
         return self.base._support_point(D @ self.M) @ self.M.T
 
     def scaled_constraints(self, x, t):
+        import cvxpy as cp
+
         z = cp.Variable(self.base.dim)
         return [x == self.M @ z] + self.base.scaled_constraints(z, t)
 
@@ -244,6 +248,8 @@ class MinkowskiSum(ConvexSet):
         return self.offset + sum(s._support_point(D) for s in self.sets)
 
     def scaled_constraints(self, x, t):
+        import cvxpy as cp
+
         parts = [cp.Variable(self.dim) for _ in self.sets]
         cons = [x - self.center == sum(z - s.center for s, z in zip(self.sets, parts))]
         for s, z in zip(self.sets, parts):
@@ -393,6 +399,9 @@ class _ProgramGauge(PerSet):
     """min t s.t. x ∈ c + t(S − c), built once per set around a Parameter x and re-solved."""
 
     def __init__(self, S: ConvexSet):
+        import cvxpy as cp
+
+        self.solver = cp.CLARABEL
         self.x = cp.Parameter(S.dim)
         self.t = cp.Variable(nonneg=True)
         self.problem = cp.Problem(cp.Minimize(self.t), S.scaled_constraints(self.x, self.t))
@@ -401,7 +410,7 @@ class _ProgramGauge(PerSet):
         out = np.empty(len(X))
         for k, x in enumerate(X):
             self.x.value = x
-            self.problem.solve(solver=cp.CLARABEL)
+            self.problem.solve(solver=self.solver)
             if self.problem.status in ("infeasible", "infeasible_inaccurate"):
                 out[k] = math.inf
             elif self.problem.status in ("optimal", "optimal_inaccurate"):

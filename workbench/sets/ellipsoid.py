@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import math
 
-import cvxpy as cp
 import numpy as np
 import scipy.special
 
@@ -74,6 +73,8 @@ class Ellipsoid(ConvexSet):
         return np.where(off <= 1e-9 * (1.0 + np.linalg.norm(d, axis=1)), g, np.inf)
 
     def scaled_constraints(self, x, t):
+        import cvxpy as cp  # only where a program is built
+
         u = cp.Variable(self.dim)
         return [x - self.center == self.L @ u, cp.norm(u, 2) <= t]
 

@@ -13,7 +13,6 @@ import threading
 from itertools import combinations
 from typing import TYPE_CHECKING
 
-import cvxpy as cp
 import highspy
 import numpy as np
 import scipy.linalg
@@ -237,6 +236,8 @@ class Zonotope(ConvexSet):
     def scaled_constraints(self, x, t):
         if self.n_generators == 0:
             return [x == self.center]
+        import cvxpy as cp  # only where a program is built
+
         xi = cp.Variable(self.n_generators)
         return [x - self.center == self.G @ xi, xi <= t, xi >= -t]
 
