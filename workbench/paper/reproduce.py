@@ -28,11 +28,13 @@ deviation is in the "Run" table, and one above ``crosscheck.TOLERANCE`` fails th
 closed loop is run once per distinct ``SimOptions`` and reused wherever it recurs (a case in
 the ablation, the fixed-model re-linearisation row). The one exception is the row
 re-linearised about (x_k, u_{k−1}), which stays on cvxpy (``_relinearization_variants`` says
-why). The re-linearised rows run in a pool of ``WORKERS`` forked processes from the start,
-each cross-checked there, and the figures, which depend on the cases only, are queued there
-once the cases are done; the main process meanwhile runs the ablation and the cross-check,
-then draws every figure no worker has started (``WORKBENCH_REPRODUCE_WORKERS=0``: everything
-in turn, in this process). Each figure is a function of its runs alone, so the files are the
+why). By default (``WORKERS = 0``) every part runs in turn in this process: a pool costs CPU
+(each forked worker designs, proves its tube certificates and builds its programs again: about
+30 % more CPU than one process, for about 25 % less wall time on two cores).
+``WORKBENCH_REPRODUCE_WORKERS=2`` runs the re-linearised rows in a pool of two forked
+processes from the start, each cross-checked there, and queues the figures, which depend on
+the cases only, there once the cases are done; the main process meanwhile runs the ablation
+and the cross-check, then draws every figure no worker has started. Each figure is a function of its runs alone, so the files are the
 same bytes either way. Certificates come from the on-disk cache
 (``workbench.certificates.cache``) when it holds them.
 """
@@ -89,8 +91,9 @@ from .tube_policy import TUBE_POLICY, choose_tube
 #: Closed loops on the fast path (each cross-checked against cvxpy on CROSSCHECK_STEPS steps).
 SOLVER = "fast"
 CROSSCHECK_STEPS = 4
-#: Worker processes for the parts that can run beside the main sequence (0: none).
-WORKERS = 2
+#: Worker processes for the parts that can run beside the main sequence (0: none, the default:
+#: one process costs the least CPU; ``WORKBENCH_REPRODUCE_WORKERS`` overrides it).
+WORKERS = 0
 #: BLAS threads while ``reproduce`` runs (its bytes must not depend on the machine's threading).
 BLAS_THREADS = 1
 #: The case runs the figures draw.
