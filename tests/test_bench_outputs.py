@@ -128,7 +128,14 @@ def test_a_replay_row_has_both_clocks_and_the_active_step_statistics():
 def test_quick_and_full_replay_the_same_closed_loop_steps():
     quick, full = bench.BenchConfig(quick=True), bench.BenchConfig()
     assert quick.steps == full.steps is None  # the scenario's steps in both
-    assert quick.repeats < full.repeats
+    assert quick.repeats == full.repeats == 3 and full.replay_budget_s is None
+    assert quick.replay_budget_s > 0
+
+
+def test_a_replay_stops_repeating_once_its_budget_is_spent():
+    seq = QPSequence("c", None, {}, np.zeros((3, 2)), "note", None)
+    assert replay(seq, _FakePath, None, repeats=3, budget_s=None)["repeats"] == 3
+    assert replay(seq, _FakePath, None, repeats=3, budget_s=0.0)["repeats"] == 1
 
 
 def test_a_tiny_run_records_the_machine_the_baseline_and_x_baseline(monkeypatch, tmp_path):

@@ -43,8 +43,15 @@ class BenchConfig:
 
     @property
     def repeats(self) -> int:
-        """Replays per solver path (per-step minimum kept)."""
-        return 1 if self.quick else 3
+        """Replays per solver path (each step's minimum kept)."""
+        return 3
+
+    @property
+    def replay_budget_s(self) -> float | None:
+        """``--quick``: no further replay of a path once its replays took this long, so the
+        fast path and the direct solvers (well under a second a replay) are replayed 3 times
+        as in the full run, the same statistic, and the cvxpy paths (3-30 ms a step) once."""
+        return 1.0 if self.quick else None
 
     @property
     def mc_runs(self) -> int:

@@ -115,7 +115,7 @@ def _rel_err(U: np.ndarray, U_ref: np.ndarray, u_max: np.ndarray) -> np.ndarray:
 
 
 def replay(seq: QPSequence, make: Callable[[MPCProblemData], Any], U_ref: np.ndarray | None,
-           repeats: int = 1) -> dict[str, Any]:
+           repeats: int = 1, budget_s: float | None = None) -> dict[str, Any]:
     """Build a path, warm it up once, then time every QP of the sequence in order.
 
     With ``repeats`` > 1 the whole replay is repeated on a fresh path and each step keeps its
@@ -127,11 +127,16 @@ def replay(seq: QPSequence, make: Callable[[MPCProblemData], Any], U_ref: np.nda
 
     Each step is timed on both clocks: wall (``perf_counter``, inside) and CPU
     (``process_time``, outside the wall reads); ``cpu_ms`` is the median step's CPU time, the
-    same statistic as ``median_ms`` (each step's minimum over the repeats).
+    same statistic as ``median_ms`` (each step's minimum over the repeats). ``budget_s``: no
+    further replay once the replays so far took that long (``repeats`` records how many ran).
     """
     T = np.full((max(1, int(repeats)), len(seq.x_inits)), np.nan)
     C = np.full_like(T, np.nan)
+    start = time.perf_counter()
     for r in range(T.shape[0]):
+        if r and budget_s is not None and time.perf_counter() - start > budget_s:
+            T, C = T[:r], C[:r]
+            break
         t0 = time.perf_counter()
         path = make(seq.data)
         path.solve(seq.x_inits[0])  # compile / set up / first factorisation
@@ -186,7 +191,7 @@ def bench_solve(scenario, cfg: BenchConfig) -> tuple[pd.DataFrame, list[QPSequen
         U_ref = _reference_inputs(seq)
         for name, make in _path_factories(include_scs=not cfg.quick):
             try:
-                row = replay(seq, make, U_ref, cfg.repeats)
+                row = replay(seq, make, U_ref, cfg.repeats, cfg.replay_budget_s)
             except ImportError as exc:
                 row = {"path": name, "note": f"skipped: {exc}"}
             except Exception as exc:  # noqa: BLE001 - a failing path is a row, not a crash
@@ -207,7 +212,7 @@ def bench_scaling(seq: QPSequence, cfg: BenchConfig) -> pd.DataFrame:
         U_ref = _reference_inputs(s_N)
         for name in names:
             try:
-                row = replay(s_N, fac[name], U_ref, cfg.repeats)
+                row = replay(s_N, fac[name], U_ref, cfg.repeats, cfg.replay_budget_s)
             except Exception as exc:  # noqa: BLE001
                 row = {"path": name, "note": f"error: {type(exc).__name__}: {exc}"[:160]}
             rows.append({"section": "scaling", "case": seq.case, "N": N, **row})
