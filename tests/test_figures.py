@@ -1,22 +1,343 @@
-"""Figures render headlessly and are written as PNG and PDF."""
+"""The paper figures: IEEE sizes, legible fonts, legends off the data, curves that a greyscale
+print keeps apart, no figure repeating another, and deterministic PNG + PDF files.
+
+The figures are drawn from the committed per-step trajectories (``paper_figures/
+trajectories.parquet``) and small synthetic sets, and rendered at 72 dpi (font sizes are in
+points and every check is relative to the figure, so the print resolution changes nothing
+checked here): the whole module costs a few CPU seconds.
+"""
+
+from pathlib import Path
+from types import SimpleNamespace
 
 import matplotlib
 
 matplotlib.use("Agg")
 
+import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
 import pytest  # noqa: E402
 
-from workbench.paper.cases import run_cases  # noqa: E402
-from workbench.paper.figures import fig1b, position_bound  # noqa: E402
+from workbench.paper import figures as F  # noqa: E402
 from workbench.paper.scenario import Scenario  # noqa: E402
-from workbench.sets import Box  # noqa: E402
+from workbench.paper.simulate import SimOptions, SimResult  # noqa: E402
+from workbench.sets import Box, Ellipsoid  # noqa: E402
+
+TRAJECTORIES = Path(__file__).resolve().parents[1] / "paper_figures" / "trajectories.parquet"
+#: Half-widths of a tube like the Tube-MPC case's (p, v, Θ, ω per axis; m, m/s, rad, rad/s).
+E_HALF = np.repeat([63.9, 1.06, 0.135, 0.0087], 3)
+
+
+def _runs() -> dict[str, SimResult]:
+    """The committed cases as SimResults (scenario: the default, which wrote them)."""
+    frame = pd.read_parquet(TRAJECTORIES)
+    scenario, runs = Scenario(), {}
+    for case, f in frame.groupby("case", sort=False):
+        f = f.drop(columns="case").reset_index(drop=True)
+        p = np.linalg.norm(f[["px", "py", "pz"]].to_numpy(), axis=1)
+        outside = np.flatnonzero(p >= 3.0668)
+        entry = float(f["time"].iloc[outside[-1] + 1]) if outside.size and outside[-1] + 1 < len(f) else 0.0
+        tube = None
+        if case == "tube_random":
+            lo, hi = np.array(scenario.u_min), np.array(scenario.u_max)
+            tube = SimpleNamespace(E=Box.symmetric(E_HALF),
+                                   bounds={"u_min": 0.5 * lo, "u_max": 0.5 * hi})
+        runs[case] = SimResult(frame=f, metrics={"entry_time": entry}, scenario=scenario,
+                               options=SimOptions(), tube=tube)
+    return runs
+
+
+def _certificates() -> list:
+    """Sets of the sizes the real ones have: two proved ellipsoids, a refuted needle, a refuted
+    box far larger than the rest, one undecided set and one without a set."""
+    Q = np.diag(np.repeat([4.0e4, 9.0, 0.2, 1e-3], 3))
+    Q[0, 3] = Q[3, 0] = -0.8 * np.sqrt(Q[0, 0] * Q[3, 3])
+    return [SimpleNamespace(name="lmi-logdet", set=Ellipsoid(Q=Q), verdict="proved"),
+            SimpleNamespace(name="mrpi-eps", set=Box.symmetric(np.repeat([60.0, 1.0, 0.13, 0.009], 3)),
+                            verdict="proved"),
+            SimpleNamespace(name="lyapunov-paper", set=Ellipsoid(Q=np.diag(np.repeat([0.08, 44.0, 1.5e-5, 4e-4], 3))),
+                            verdict="refuted"),
+            SimpleNamespace(name="tube-radius", set=Box.symmetric(np.full(12, 1.45)), verdict="refuted"),
+            SimpleNamespace(name="custom", set=Box.symmetric(np.full(12, 0.5)), verified=False),
+            SimpleNamespace(name="box-iteration", set=None, verdict="none")]
 
 
 @pytest.fixture(scope="module")
-def results():
-    """The paper's cases, 8 steps: what every figure here is drawn from."""
-    return run_cases(Scenario(sim_steps=8))
+def runs():
+    return _runs()
+
+
+@pytest.fixture(scope="module")
+def drawn(runs):
+    """Every figure of ``FIGURES`` (stem -> figure), drawn once at 72 dpi."""
+    E = Box.symmetric(E_HALF)
+    figs = {"fig1a_tube_states": F.fig1a(runs["tube_random"], E),
+            "fig1b_deviation_norms": F.fig1b(runs["tube_random"], E),
+            "fig2_baseline": F.fig2(runs["baseline"]),
+            "fig3_nominal_delay2": F.fig3(runs["nominal_delay"], runs["baseline"]),
+            "fig_inputs_tube": F.fig_inputs(runs["tube_random"]),
+            "fig_certificates_2d": F.fig_certificates(_certificates())}
+    assert set(figs) == set(F.FIGURES)
+    for fig in figs.values():
+        fig.set_dpi(72)
+        with F.paper_style():
+            fig.canvas.draw()
+    yield figs
+    for fig in figs.values():
+        plt.close(fig)
+
+
+def _data_axes(fig):
+    return [ax for ax in fig.axes if ax.axison and ax.lines]
+
+
+def _data_lines(ax):
+    """Visible lines of ``ax`` with at least two finite points (legend proxies are not in ax)."""
+    out = []
+    for line in ax.lines:
+        xy = np.asarray(line.get_xydata(), float)
+        if line.get_visible() and np.isfinite(xy).all(axis=1).sum() >= 2:
+            out.append(line)
+    return out
+
+
+def _display_points(line, ax, spacing: float = 1.0) -> np.ndarray:
+    """The line as display-space points at most ``spacing`` px apart along each segment (so a
+    long straight segment under a legend is caught, not only its end vertices), kept where the
+    axes show them (a line is clipped to its axes)."""
+    xy = line.get_transform().transform(np.asarray(line.get_xydata(), float))
+    pts = []
+    for a, b in zip(xy[:-1], xy[1:]):
+        if not (np.isfinite(a).all() and np.isfinite(b).all()):
+            continue
+        n = max(2, int(np.ceil(np.hypot(*(b - a)) / spacing)) + 1)
+        pts.append(a + np.linspace(0.0, 1.0, n)[:, None] * (b - a))
+    if not pts:
+        return np.empty((0, 2))
+    P = np.vstack(pts)
+    box = ax.get_window_extent()
+    inside = (P[:, 0] >= box.x0) & (P[:, 0] <= box.x1) & (P[:, 1] >= box.y0) & (P[:, 1] <= box.y1)
+    return P[inside]
+
+
+def _style(line) -> tuple:
+    """What tells a line apart besides its colour: its dash pattern and its marker."""
+    dashes = getattr(line, "_unscaled_dash_pattern", (None, None))
+    dashes = (line.get_linestyle(), None if dashes[1] is None else tuple(np.round(dashes[1], 3)))
+    return dashes, line.get_marker()
+
+
+@pytest.mark.parametrize("name", F.FIGURES)
+def test_figure_has_an_ieee_width_tagged_panels_and_no_title(drawn, name):
+    fig = drawn[name]
+    assert fig.get_figwidth() in (F.SINGLE, F.DOUBLE)
+    assert fig.get_figheight() <= 8.5  # fits an IEEE page's text height with its caption
+    assert not fig._suptitle and all(not ax.get_title() for ax in fig.axes)
+    axes = _data_axes(fig)
+    tags = [t.get_text() for ax in axes for t in ax.texts if t.get_text().startswith("(")]
+    assert tags == [f"({c})" for c in "abcdefgh"[:len(axes)]]
+    for ax in axes:  # every axis names its quantity and unit (shared time axes: the bottom row)
+        for label in [ax.get_ylabel()] + [ax.get_xlabel()] * bool(ax.get_xlabel()):
+            assert label.endswith(")") and "(" in label, label
+    assert all(ax.get_xlabel() for ax in axes[-2:] if ax.get_subplotspec().is_last_row())
+
+
+def _undrawn_tick_labels(fig) -> set[int]:
+    """ids of the tick labels matplotlib keeps for ticks outside the view limits (not drawn)."""
+    out = set()
+    for ax in fig.findobj(matplotlib.axes.Axes):
+        for axis in (ax.xaxis, ax.yaxis):
+            lo, hi = sorted(axis.get_view_interval())
+            for tick in axis.get_major_ticks() + axis.get_minor_ticks():
+                loc = tick.get_loc()
+                if loc is None or not lo - 1e-9 * abs(hi - lo) <= loc <= hi + 1e-9 * abs(hi - lo):
+                    out |= {id(tick.label1), id(tick.label2)}
+    return out
+
+
+@pytest.mark.parametrize("name", F.FIGURES)
+def test_every_text_is_at_least_7_pt_and_inside_the_figure(drawn, name):
+    fig = drawn[name]
+    renderer = fig.canvas.get_renderer()
+    page = fig.bbox
+    undrawn = _undrawn_tick_labels(fig)
+    texts = [t for t in fig.findobj(matplotlib.text.Text)
+             if t.get_visible() and t.get_text() and id(t) not in undrawn]
+    assert len(texts) > 10
+    for t in texts:
+        assert t.get_fontsize() >= max(7.0, F.MIN_FONT_PT), (t.get_text(), t.get_fontsize())
+        box = t.get_window_extent(renderer)
+        assert box.x0 >= page.x0 - 0.5 and box.x1 <= page.x1 + 0.5, t.get_text()
+        assert box.y0 >= page.y0 - 0.5 and box.y1 <= page.y1 + 0.5, t.get_text()
+        assert "$" not in t.get_text()  # mathtext is off: a "$" would be drawn as is
+
+
+@pytest.mark.parametrize("name", F.FIGURES)
+def test_no_legend_covers_a_data_line(drawn, name):
+    fig = drawn[name]
+    renderer = fig.canvas.get_renderer()
+    legends = list(fig.legends) + [ax.get_legend() for ax in fig.axes if ax.get_legend()]
+    assert legends
+    for ax in _data_axes(fig):
+        points = np.vstack([_display_points(line, ax) for line in _data_lines(ax)])
+        assert len(points) > 100
+        for legend in legends:
+            box = legend.get_window_extent(renderer)
+            inside = ((points[:, 0] > box.x0) & (points[:, 0] < box.x1)
+                      & (points[:, 1] > box.y0) & (points[:, 1] < box.y1))
+            assert not inside.any(), f"a legend of {name} covers a line at {points[inside][0]}"
+
+
+@pytest.mark.parametrize("name", F.FIGURES)
+def test_greyscale_print_keeps_the_curves_apart(drawn, name):
+    """Within each axes, two lines whose grey levels are within 0.1 differ in dash pattern or
+    marker; and the three body axes' colours are themselves 0.1 apart in grey."""
+    lum = [F.luminance(s["color"]) for s in F.AXIS_STYLE]
+    assert min(abs(a - b) for i, a in enumerate(lum) for b in lum[i + 1:]) >= 0.1
+    for ax in _data_axes(fig := drawn[name]):
+        lines = _data_lines(ax)
+        for i, a in enumerate(lines):
+            for b in lines[i + 1:]:
+                if abs(F.luminance(a.get_color()) - F.luminance(b.get_color())) < 0.1:
+                    assert _style(a) != _style(b), (name, a.get_label(), b.get_label())
+    del fig
+
+
+def test_no_figure_repeats_another(drawn):
+    """No panel draws the same set of curves as a panel of another figure (Fig. 3 shows the
+    delayed run beside the baseline and the differences, not the baseline's panels again)."""
+    def curves(ax):
+        return frozenset(np.round(np.nan_to_num(line.get_ydata()), 9).tobytes()
+                         for line in _data_lines(ax))
+    seen = {}
+    for name, fig in drawn.items():
+        for ax in _data_axes(fig):
+            c = curves(ax)
+            assert c not in seen or seen[c] == name, (name, seen.get(c))
+            seen[c] = name
+
+
+def test_fig1a_draws_the_trajectories_on_their_own_range_and_writes_the_tube(drawn, runs):
+    fig = drawn["fig1a_tube_states"]
+    X = runs["tube_random"].states()
+    for ax, (sl, _, scale, unit) in zip(_data_axes(fig), F._PANELS):
+        lo, hi = ax.get_ylim()
+        x = X[:, sl] * scale
+        assert lo <= np.nanmin(x) and np.nanmax(x) <= hi
+        assert hi - lo <= 1.3 * (np.nanmax(x) - np.nanmin(x))  # the tube does not set the range
+        note = ax.texts[1].get_text()
+        assert f"±{E_HALF[sl][0] * scale:.3g} {unit}" in note and "off scale" in note
+        t = [line.get_xdata() for line in _data_lines(ax)]
+        assert all(np.nanmax(x) <= ax.get_xlim()[1] for x in t)
+        assert ax.get_xlim() == (0.0, float(runs["tube_random"].frame["time"].iloc[-1]))
+
+
+def test_fig1b_names_every_line_and_floors_the_log_axis_at_the_data(drawn, runs):
+    fig = drawn["fig1b_deviation_norms"]
+    top, bot = _data_axes(fig)
+    levels = {ax: sorted(round(float(np.asarray(line.get_ydata())[0]), 4) for line in ax.lines
+                         if len(set(np.asarray(line.get_ydata()))) == 1) for ax in (top, bot)}
+    # the certified bound is the 2-norm of E's half-widths on p (m) and on Θ (deg)
+    assert round(np.linalg.norm(E_HALF[:3]), 4) in levels[top] and 3.0668 in levels[top]
+    assert round(np.degrees(np.linalg.norm(E_HALF[6:9])), 4) in levels[bot]
+    assert "(m)" in top.get_ylabel() and "(deg)" in bot.get_ylabel()
+    # every line drawn (the entry time included) has a legend entry of its colour and style
+    legend = [(h.get_color(), _style(h)) for h in fig.legends[0].legend_handles]
+    for ax in (top, bot):
+        for line in _data_lines(ax):
+            assert (line.get_color(), _style(line)) in legend, line.get_label()
+        floor = ax.get_ylim()[0]
+        smallest = min(np.nanmin(np.where(y > 0, y, np.nan)) for y in
+                       (np.asarray(line.get_ydata(), float) for line in _data_lines(ax)))
+        assert floor <= smallest < 10 * floor  # the decade below the smallest value drawn
+
+
+def test_fig_inputs_draws_in_range_bounds_and_writes_the_others(drawn, runs):
+    force, torque = _data_axes(drawn["fig_inputs_tube"])
+    # synthetic tube: the tightened bounds are half the true ones (±10 N, ±2.5 N·m)
+    U = runs["tube_random"].frame[["u_tx", "u_ty", "u_tz"]].to_numpy()[:-1]
+    assert np.nanmax(np.abs(U)) < 0.2  # a 0.1 N·m signal: the ±5 N·m box would flatten it
+    lo, hi = torque.get_ylim()
+    assert hi - lo < 1.0
+    assert "true ±5 N·m" in torque.texts[1].get_text() and "tightened ±2.5 N·m" in torque.texts[1].get_text()
+    assert "true ±20 N" in force.texts[1].get_text()
+    for ax in (force, torque):  # every step spans the run, as the states of Fig. 1a
+        assert ax.get_xlim() == (0.0, 300.0)
+
+
+def test_certificate_figure_is_linear_with_reader_names_and_a_detail_window(drawn):
+    fig = drawn["fig_certificates_2d"]
+    axes = _data_axes(fig)
+    assert len(axes) == 4 and all(ax.get_xscale() == ax.get_yscale() == "linear" for ax in axes)
+    labels = {line.get_label(): _style(line)[0][0] for line in axes[0].lines}
+    assert labels == {"LMI ellipsoid, min. volume (proved)": "-",
+                      "mRPI outer approximation (proved)": "-",
+                      "paper's Lyapunov ellipsoid (refuted)": "--",
+                      "box of the tube radius (refuted)": "--", "custom (not proved)": "--"}
+    # (p_x, v_x): the overview spans the 200 m ellipsoid; the detail is the small sets' box
+    full, detail = axes[0].get_xlim()[1], axes[1].get_xlim()[1]
+    assert full == pytest.approx(1.08 * 200.0) and detail == pytest.approx(1.15 * 1.45)
+    # (roll, ω_x): the tube-radius box (83°) sets the overview, the detail leaves it out
+    assert axes[2].get_xlim()[1] == pytest.approx(1.08 * np.degrees(1.45))
+    assert axes[3].get_ylim()[1] < np.degrees(1.45) / 3
+    # every outline point lies on its set's boundary (support points) — the ellipse is smooth
+    for line in axes[1].lines[:1]:
+        P = np.asarray(line.get_xydata())
+        Q = np.array([[4.0e4, -0.8 * 600.0], [-0.8 * 600.0, 9.0]])
+        r = np.einsum("ij,jk,ik->i", P, np.linalg.inv(Q), P)
+        assert np.allclose(r, 1.0)
+
+
+def test_detail_window_takes_the_bounding_box_of_the_small_sets():
+    ext = np.array([[200.0, 6.0], [0.3, 6.6], [6.6, 0.14]])
+    # small: the last two (0.3 ≤ 200/8, 0.14 ≤ 6.6/8); window 1.15 × (6.6, 6.6), y capped at 1.08 × 6.6
+    assert F.detail_window(ext) == pytest.approx([1.15 * 6.6, 1.08 * 6.6])
+    assert F.detail_window(np.array([[1.0, 1.0], [0.9, 0.8]])) is None  # no small set
+    assert F.detail_window(np.array([[1.0, 1.0], [0.1, 0.9]])) == pytest.approx([0.115, 1.035])
+    assert F.detail_window(np.array([[1.0, 1.0], [0.1, 1.0]])) == pytest.approx([0.115, 1.08])
+    with pytest.raises(ValueError, match="extents"):
+        F.detail_window(np.array([1.0, 2.0]))
+
+
+def test_fig3_shows_the_delay_beside_the_baseline_and_the_rad_axis_of_the_paper(drawn, runs):
+    fig = drawn["fig3_nominal_delay2"]
+    att, rate, dp, dv = _data_axes(fig)
+    assert len(_data_lines(att)) == 6  # three axes, delayed and baseline
+    sec = att.child_axes[0]
+    assert "(rad)" in sec.get_ylabel()
+    d, b = runs["nominal_delay"].states(), runs["baseline"].states()
+    assert np.allclose(np.sort([np.nanmax(np.abs(line.get_ydata())) for line in _data_lines(dp)]),
+                       np.sort(np.nanmax(np.abs(d - b)[:, :3], axis=0)))
+
+
+def test_luminance_is_the_bt601_grey_level():
+    assert F.luminance("white") == pytest.approx(1.0) and F.luminance("black") == 0.0
+    assert F.luminance("#0072B2") == pytest.approx((0.587 * 0x72 + 0.114 * 0xB2) / 255)
+
+
+def test_figures_are_byte_identical_when_redrawn_and_carry_no_timestamp(tmp_path, runs, monkeypatch):
+    from PIL import Image
+
+    monkeypatch.setattr(F, "DPI", 100)  # the same code path as 300 dpi, at a ninth of the pixels
+    a = F.save(F.fig_inputs(runs["tube_random"]), tmp_path / "a", "f")
+    b = F.save(F.fig_inputs(runs["tube_random"]), tmp_path / "b", "f")
+    assert [p.read_bytes() for p in a] == [p.read_bytes() for p in b]
+    with Image.open(a[0]) as im:
+        assert im.size == (round(F.DOUBLE * F.DPI), round(2.6 * F.DPI))
+        assert im.info["dpi"] == pytest.approx((F.DPI, F.DPI), abs=0.01)
+        assert set(im.info) == {"dpi"}  # no text chunk (software, time)
+    pdf = a[1].read_bytes()
+    assert b"CreationDate" not in pdf and b"ModDate" not in pdf and b"Producer" not in pdf
+    import re  # Unicode text only: one typeface (no mathtext italics, no bold)
+    assert {m.split(b"+")[-1] for m in re.findall(rb"/BaseFont /([A-Za-z0-9+-]+)", pdf)} == {b"DejaVuSans"}
+
+
+def test_write_figure_skips_the_certificate_figure_without_sets(tmp_path):
+    assert F.write_figure(F.FIGURES[5], {}, tmp_path, certificates=[]) == []
+    assert F.write_figure(F.FIGURES[5], {}, tmp_path, certificates=_certificates()[-1:]) == []
+    with pytest.raises(ValueError, match="unknown figure"):
+        F.write_figure("fig9", {}, tmp_path)
 
 
 def test_paper_figures_are_written(reproduced):
@@ -30,70 +351,6 @@ def test_paper_figures_are_written(reproduced):
     for name in written:
         head = (where / name).read_bytes()[:8]
         assert head.startswith(b"\x89PNG") if name.endswith(".png") else head.startswith(b"%PDF")
-
-
-def test_fig1b_draws_both_bounds_in_their_units(results):
-    # Fig. 1b draws the certified bound from the set's half-widths on p: ‖(3, 4, 0)‖ = 5
-    E = Box.symmetric(np.array([3.0, 4.0, 0.0] + [1.0] * 9))
-    assert position_bound(E) == 5.0
-    fig = fig1b(results["tube_random"], E)
-
-    def levels(ax):
-        return sorted(round(line.get_ydata()[0], 6) for line in ax.lines
-                      if len(set(line.get_ydata())) == 1)
-
-    # one unit per panel: the position bounds in m on top, the attitude bound in deg below
-    assert 5.0 in levels(fig.axes[0]) and 3.0668 in levels(fig.axes[0])
-    assert round(np.degrees(np.sqrt(3.0)), 6) in levels(fig.axes[1])
-    assert "(m)" in fig.axes[0].get_ylabel() and "(deg)" in fig.axes[1].get_ylabel()
-
-
-def test_figures_are_paper_sized_with_legible_fonts_and_no_titles(tmp_path, results):
-    from PIL import Image
-
-    from workbench.paper.figures import (DOUBLE, DPI, MIN_FONT_PT, SINGLE, fig1a, fig2, fig3,
-        fig_inputs)
-
-    figs = [fig1a(results["tube_random"]), fig1b(results["tube_random"]), fig2(results["baseline"]),
-            fig3(results["nominal_delay"], results["baseline"]), fig_inputs(results["tube_random"])]
-    for fig in figs:
-        assert fig.get_figwidth() in (SINGLE, DOUBLE)
-        assert not fig._suptitle and all(not ax.get_title() for ax in fig.axes)
-        sizes = [t.get_fontsize() for t in fig.findobj(matplotlib.text.Text) if t.get_text()]
-        assert min(sizes) >= MIN_FONT_PT
-        for ax in fig.axes:  # every axis names its unit
-            assert "(" in ax.get_ylabel() and ")" in ax.get_ylabel()
-            assert "rad" not in ax.get_ylabel()
-    from workbench.paper.figures import save
-
-    paths = save(figs[1], tmp_path, "f")
-    with Image.open(paths[0]) as im:
-        assert im.size == (round(SINGLE * DPI), round(fig1b(results["tube_random"]).get_figheight() * DPI))
-    pdf = paths[1].read_bytes()
-    assert b"CreationDate" not in pdf and b"ModDate" not in pdf
-
-
-def test_figures_are_byte_identical_when_redrawn(tmp_path, results):
-    from workbench.paper.figures import save
-
-    a = save(fig1b(results["tube_random"]), tmp_path / "a", "f")
-    b = save(fig1b(results["tube_random"]), tmp_path / "b", "f")
-    assert [p.read_bytes() for p in a] == [p.read_bytes() for p in b]
-
-
-def test_certificate_projection_figure_draws_every_set():
-    from types import SimpleNamespace
-
-    from workbench.paper.figures import fig_certificates
-    from workbench.sets import Ellipsoid
-
-    sets = [SimpleNamespace(name="a", set=Box.symmetric(np.full(12, 0.5)), verified=True),
-            SimpleNamespace(name="b", set=Ellipsoid(Q=np.eye(12) * 4.0), verified=False),
-            SimpleNamespace(name="none", set=None, verified=False)]
-    fig = fig_certificates(sets)
-    assert len(fig.axes) == 2
-    styles = {line.get_label(): line.get_linestyle() for line in fig.axes[0].lines}
-    assert styles == {"a (verified)": "-", "b (heuristic, not verified)": "--"}
 
 
 def _reproduce_into(out_dir, workers: int | None = None):
@@ -225,11 +482,13 @@ def test_pdf_fonts_keep_every_glyph_and_metric_without_layout_tables(tmp_path):
         ax.legend()
         return fig
 
+    # Both figures are built outside paper_style, so their texts keep mathtext (the paper's
+    # figures turn it off) and the PDFs embed math fonts as well as the text font.
     lean = _embedded_fonts(save(figure(), tmp_path, "lean")[1].read_bytes())
+    fig = figure()
     with paper_style():
-        fig = figure()
         fig.savefig(tmp_path / "full.pdf", metadata=METADATA["pdf"])
-        plt.close(fig)
+    plt.close(fig)
     full = _embedded_fonts((tmp_path / "full.pdf").read_bytes())
     assert len(lean) == len(full) >= 2  # text and math fonts
     assert any("GPOS" in f for f in full)  # matplotlib's default keeps the layout tables
@@ -242,3 +501,23 @@ def test_pdf_fonts_keep_every_glyph_and_metric_without_layout_tables(tmp_path):
         for name in a.getGlyphOrder():
             assert a["hmtx"][name] == b["hmtx"][name], name
             assert glyf_a[name].compile(glyf_a) == glyf_b[name].compile(glyf_b), name
+
+
+def test_the_checks_catch_a_legend_on_the_data_and_curves_told_apart_by_colour_only():
+    """The helpers above fail the figures they are meant to fail."""
+    with F.paper_style():
+        fig, ax = plt.subplots(figsize=(F.SINGLE, 2.0))
+        t = np.linspace(0.0, 1.0, 50)
+        ax.plot(t, t, color="#0072B2", label="a")
+        ax.plot(t, 1 - t, color="#D55E00", label="b")  # grey levels 0.34 and 0.47: apart
+        ax.plot(t, 0.5 + 0 * t, color="#009E73", label="c")  # 0.42: within 0.1 of both
+        legend = ax.legend(loc="center")
+        fig.set_dpi(72)
+        fig.canvas.draw()
+    box = legend.get_window_extent(fig.canvas.get_renderer())
+    covered = [((P[:, 0] > box.x0) & (P[:, 0] < box.x1) & (P[:, 1] > box.y0) & (P[:, 1] < box.y1)).any()
+               for P in (_display_points(line, ax) for line in _data_lines(ax))]
+    assert all(covered)  # the centred legend sits on all three lines, the flat one included
+    a, b, c = _data_lines(ax)
+    assert _style(a) == _style(c) and abs(F.luminance(a.get_color()) - F.luminance(c.get_color())) < 0.1
+    plt.close(fig)
