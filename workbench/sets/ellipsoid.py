@@ -6,6 +6,7 @@ log vol = log vol(B₂ⁿ) + ½ log det Q. Degenerate Q (rank < n) is allowed: t
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -42,8 +43,13 @@ class Ellipsoid(ConvexSet):
         n = Q.shape[0]
         self.Q, self.dim = frozen(Q), n
         self.center = frozen(np.zeros(n) if c is None else np.asarray(c, float).reshape(n))
-        self.L = frozen(_factor(Q))
         self.rank = int(np.sum(lam > rtol * max(lam.max(), 1e-300)))
+
+    @functools.cached_property
+    def L(self) -> np.ndarray:
+        """A square root of Q (Q = L Lᵀ, eigen-based), formed on first use: an mRPI set of an
+        ellipsoidal W is a sum of hundreds of ellipsoids whose factors are rarely needed."""
+        return frozen(_factor(self.Q))
 
     def __repr__(self) -> str:
         return f"Ellipsoid(dim={self.dim}, semi_axes={np.array2string(self.semi_axes(), precision=4)})"
