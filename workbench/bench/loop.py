@@ -143,8 +143,9 @@ def _mc_pool(scenario, opts, runs: int, workers: int) -> tuple[float, float, flo
     return t2 - t0, t2 - t1, (time.process_time() - c0) + (children_cpu() - k0)
 
 
-def _mc_dask(scenario, opts, runs: int, workers: int) -> tuple[float, float]:
+def _mc_dask(scenario, opts, runs: int, workers: int) -> tuple[float, float, float]:
     """The same on a Dask ``LocalCluster`` (processes, one thread each); raises ImportError.
+    The CPU figure counts this process and the cluster's processes once they have exited.
 
     The workers are configured for CPU-bound tasks (``sweep.DASK_CPU_BOUND``: no profiler,
     slow ticks): Dask's defaults cost these loops about a third of their speed.
@@ -152,6 +153,7 @@ def _mc_dask(scenario, opts, runs: int, workers: int) -> tuple[float, float]:
     import dask  # optional dependency (extra 'distributed')
     from dask.distributed import Client, LocalCluster  # optional dependency (extra 'distributed')
 
+    c0, k0 = time.process_time(), children_cpu()
     t0 = time.perf_counter()
     with (dask.config.set(DASK_CPU_BOUND),
           LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
@@ -165,7 +167,7 @@ def _mc_dask(scenario, opts, runs: int, workers: int) -> tuple[float, float]:
         batches = [jobs[i:i + size] for i in range(0, len(jobs), size)]
         client.gather(client.map(_run_batch, batches, pure=False))
         t2 = time.perf_counter()
-    return t2 - t0, t2 - t1
+    return t2 - t0, t2 - t1, (time.process_time() - c0) + (children_cpu() - k0)
 
 
 def _run_batch(jobs: list[tuple]) -> float:
@@ -199,11 +201,12 @@ def bench_montecarlo(scenario, cfg: BenchConfig) -> pd.DataFrame:
     rows[-1]["parallel_efficiency"] = rates["2"] / (2 * rates["1"])
     runs = cfg.dask_runs
     try:
-        total, wall = _mc_dask(scenario, opts, runs, 2)
+        total, wall, cpu = _mc_dask(scenario, opts, runs, 2)
         rate = runs / wall
         rows.append({"section": "montecarlo", "case": f"{runs} tube runs", "path": "dask LocalCluster, 2 workers",
                      "n": runs, "median_ms": wall / runs * 1e3, "runs_per_s": rate,
                      "runs_per_s_per_core": rate / 2, "end_to_end_s": total,
+                     "end_to_end_cpu_s": cpu, "cpu_ms": cpu / runs * 1e3,
                      "parallel_efficiency": rate / (2 * rates["1"]),
                      "note": ("10,000 runs (--full)" if runs >= 10000 else
                               f"{runs} runs; the 10,000-run case is opt-in (--full)")
