@@ -277,3 +277,121 @@ def test_concurrent_readers_of_a_missing_study_run_it_once(monkeypatch, tmp_path
         t.join(timeout=30)
     assert len(runs) == 1
     assert sorted(s.split(" ")[0] for s in sources) == ["quick", "stored"]
+
+
+# ----------------------------------------------------------------- stored full results
+
+def test_histogram_bins_follow_freedman_diaconis_with_sqrt_n_fallbacks():
+    from workbench.studies.common import histogram_bins
+
+    # uniform grid 0..99: IQR = 49.5, h = 2·49.5·100^(−1/3) = 21.33…, range 99 → ⌈4.64⌉ = 5 bins
+    x = np.arange(100.0)
+    edges = histogram_bins(x)
+    assert len(edges) - 1 == 5 and edges[0] == 0 and edges[-1] == 99
+    # most values equal (IQR 0): ⌈√n⌉ bins; a constant sample: one unit bin around it
+    assert len(histogram_bins([0.06] * 99 + [0.07])) - 1 == 10
+    assert list(histogram_bins([2.0, 2.0])) == [1.5, 2.5]
+    # NaN and text are ignored, not binned
+    assert len(histogram_bins([np.nan, 1.0, 2.0, 3.0, 4.0])) >= 2
+
+
+def test_row_labels_are_words_with_units():
+    """Every full study's point labels read as words: no 'key=value' code fragments, no
+    slash-joined numbers; delays carry their units."""
+    import re
+
+    from workbench.studies import MODULES, get_study
+
+    code = re.compile(r"\w=\w|\d/\d|^mc |Δv (inside|exceeding)$")
+    for name in MODULES:
+        for c in get_study(name).spec(False).configurations():
+            assert not code.search(c.label), f"{name}: {c.label!r}"
+    labels = {c.label for c in get_study("delay-bound").spec(False).configurations()}
+    assert "constant delay d = 3 steps (6 s)" in labels
+    assert "random delay d_k ∈ {0…3} steps (≤ 6 s)" in labels
+
+
+def _fake_study(tmp_path):
+    """A two-point study on the scalar test job (tests/sweep_jobs.py), run for real."""
+    from workbench.studies.base import Study
+    from workbench.sweep import SweepSpec, run_sweep
+
+    spec = SweepSpec(name="fake", job="sweep_jobs:scalar_loop", seeds=(0, 1),
+                     points=({"label": "gain one half", "options": {"a": 0.5}},
+                             {"label": "gain nine tenths", "options": {"a": 0.9}}))
+
+    def summarise(t):
+        return t.groupby("label", sort=False)["peak"].mean().reset_index()
+
+    study = Study(name="fake", title="fake", spec=lambda quick: spec, summarise=summarise)
+    return study, run_sweep(spec, tmp_path / "work", progress=False, allow_import=True).table
+
+
+def test_export_is_tidy_rounded_relabelled_and_byte_identical_on_rerun(tmp_path):
+    from workbench.precision import round_significant
+    from workbench.studies.results import export, read_results, tidy
+
+    study, table = _fake_study(tmp_path)
+    t = table.copy()
+    t["label"] = "an old label"  # labels are not part of the key: the current spec's win
+    t["lmi_time_s[d=1]"] = 0.123  # a wall-clock column never reaches a stored table
+    t["peak"] = t["peak"] + 1e-13  # round-off below the 6th digit disappears
+    out = tidy(study, t)
+    assert list(out["label"]) == [c.label for c in study.spec(False).configurations()]
+    assert not {"git_commit", "code_hash", "lmi_time_s[d=1]"} & set(out.columns)
+    assert np.array_equal(out["peak"].to_numpy(), round_significant(table["peak"].to_numpy()))
+    with pytest.raises(ValueError, match="full spec"):
+        tidy(study, t.iloc[:1])
+    first = [p.read_bytes() for p in export(study, t, tmp_path / "a")]
+    again = [p.read_bytes() for p in export(study, t, tmp_path / "b")]
+    assert first == again
+    with pytest.raises(FileNotFoundError, match="compute_study_results.py --only delay-bound"):
+        read_results("delay-bound", tmp_path / "a")
+
+
+def _stored(name):
+    from workbench.studies.results import read_results
+
+    return read_results(name)
+
+
+def test_every_study_has_its_full_results_stored_small():
+    from workbench.studies import MODULES, get_study
+    from workbench.studies.results import RESULTS_DIR
+
+    files = sorted(RESULTS_DIR.glob("*.parquet"))
+    assert sum(p.stat().st_size for p in files) < 2_000_000
+    for name in MODULES:
+        res = _stored(name)
+        keys = [c.key for c in get_study(name).spec(False).configurations()]
+        assert list(res.table["key"]) == keys, f"{name}: not the full study, or not in grid order"
+        assert (res.table["status"] == "ok").all(), name
+        assert not {"git_commit", "code_hash"} & set(res.table.columns)
+
+
+@pytest.mark.parametrize("name", ["conservatism", "delay-bound", "disturbance-model", "monte-carlo",
+                                  "certified-delay", "tube-codesign"])
+def test_stored_summaries_are_what_the_study_gives_for_the_stored_table(name):
+    """The committed summary and further tables follow from the committed per-run table by the
+    current code (no stale summary beside a newer table)."""
+    from workbench.studies import get_study
+    from workbench.studies.results import rounded
+
+    study, res = get_study(name), _stored(name)
+    pd = pytest.importorskip("pandas")
+    pd.testing.assert_frame_equal(rounded(study.summarise(res.table)), res.summary, check_dtype=False)
+    for tname, fn in study.tables.items():
+        pd.testing.assert_frame_equal(rounded(fn(res.table)), res.tables[tname],
+                                      check_dtype=False)
+
+
+def test_stored_monte_carlo_has_1000_runs_and_no_verified_set_is_left():
+    from workbench.studies import get_study
+
+    res = _stored("monte-carlo")
+    assert len(res.table) >= 1000
+    cont = res.tables["containment"]
+    verified = cont[cont["verified"].astype(bool)]
+    assert len(verified) >= 1 and (verified["model_exit_steps"] == 0).all()
+    assert (verified["model_worst_gauge"] <= 1 + 1e-7).all()
+    assert get_study("monte-carlo").check(res.table, res.summary) == []

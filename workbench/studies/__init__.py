@@ -2,13 +2,15 @@
 
 ``delay-bound``        closed loop against the delay bound d̄ (``delay_bound``)
 ``disturbance-model``  each disturbance model: certificates, tightening, closed loop (``disturbance_model``)
-``monte-carlo``        ≥ 500 randomised runs; metric distributions and exits from each set (``monte_carlo``)
+``monte-carlo``        2 × 500 randomised runs; metric distributions and exits from each set (``monte_carlo``)
 ``conservatism``       every certificate: its size and what it does to the closed loop (``conservatism``)
 ``certified-delay``    certified delay margin of the lifted switched model; Monte Carlo (``certified_delay``)
 ``tube-codesign``      co-designed tube certified for the nonlinear plant, Pareto curve (``tube_codesign``)
 
 ``run_study`` is what ``workbench study NAME`` calls; a path to a sweep TOML file instead of a
-name runs that sweep and prints its table.
+name runs that sweep and prints its table. The full studies' results are committed as small tidy
+tables in ``studies/results/`` (``results.export``, written by
+``python scripts/compute_study_results.py``); notebooks read them with ``results.read_results``.
 """
 
 from __future__ import annotations

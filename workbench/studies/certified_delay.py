@@ -192,20 +192,28 @@ def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
             row[f"rho_constant[d={d}]"] = constant_delay_spectral(scenario, d)
             if c.set is not None:
                 row[f"position_extent_m[d={d}]"] = float(np.max(c.set.extents()[:3]))
-            row[f"lmi_time_s[d={d}]"] = c.compute_time
         return row
     return lifted_monte_carlo(scenario, int(options.get("d_max", D_MC)), runs=int(options["runs"]),
                               steps=int(options["steps"]), schedule=options["schedule"],
                               increments=options["increments"], seed=scenario.seed)
 
 
+#: Reader names of the Monte Carlo settings (delay schedule, nominal increments Δv).
+MC_SETTING_NAMES = {
+    ("random", "inside"): f"random delays d_k ∈ {{0…{D_MC}}} steps, |Δv| within du_max",
+    ("random", "exceeding"): f"random delays d_k ∈ {{0…{D_MC}}} steps, |Δv| up to 1.5 × du_max",
+    ("adversarial", "inside"): "adversarial delays and Δv, |Δv| within du_max",
+    ("adversarial", "exceeding"): "adversarial delays and Δv, |Δv| up to 1.5 × du_max",
+}
+
+
 def spec(quick: bool) -> SweepSpec:
-    points = [{"label": "margin", "options": {"kind": "margin",
+    points = [{"label": "certified delay margin per approach", "options": {"kind": "margin",
                                               "d_range": list(range(0, 5)) if quick else list(D_RANGE)},
                "scenario": {}}]
     for sched in ("random", "adversarial"):
         for inc in ("inside", "exceeding"):
-            points.append({"label": f"mc {sched} Δv {inc}", "scenario": {},
+            points.append({"label": MC_SETTING_NAMES[(sched, inc)], "scenario": {},
                            "options": {"kind": "mc", "schedule": sched, "increments": inc,
                                        "runs": RUNS_PER_ROW[quick], "steps": STEPS[quick], "d_max": D_MC}})
     return SweepSpec(name="certified-delay-quick" if quick else "certified-delay", job=f"{__name__}:job",
@@ -213,7 +221,7 @@ def spec(quick: bool) -> SweepSpec:
 
 
 def _margin_rows(table: pd.DataFrame) -> pd.DataFrame:
-    return table[(table["label"] == "margin") & (table["status"] == "ok")]
+    return table[(table["option.kind"] == "margin") & (table["status"] == "ok")]
 
 
 def summarise(table: pd.DataFrame) -> pd.DataFrame:
@@ -256,13 +264,12 @@ def jsr_table(table: pd.DataFrame) -> pd.DataFrame:
                           "jsr_lower_constrained": r[f"jsr_lower_constrained[d={d}]"],
                           "jsr_upper_cqlf": r[f"jsr_upper[d={d}]"],
                           "rho_constant_delay": r[f"rho_constant[d={d}]"],
-                          "position_extent_m": r.get(f"position_extent_m[d={d}]", np.nan),
-                          "time_s": r[f"lmi_time_s[d={d}]"]} for d in ds])
+                          "position_extent_m": r.get(f"position_extent_m[d={d}]", np.nan)} for d in ds])
 
 
 def monte_carlo_table(table: pd.DataFrame) -> pd.DataFrame:
     t = ok_rows(table) if "runs" in table else table
-    t = t[t["label"] != "margin"]
+    t = t[t["option.kind"] != "margin"]
     rows = []
     for label, part in t.groupby("label", sort=False):
         cs = part["certified_steps"].sum()
@@ -311,7 +318,7 @@ def figures(table: pd.DataFrame, summary: pd.DataFrame, where: Path) -> list[Pat
         x = np.arange(len(mc))
         ax[0, 1].bar(x - 0.2, mc["exits_certified"], width=0.4, label="exits, certified steps")
         ax[0, 1].bar(x + 0.2, mc["exits_uncertified"], width=0.4, label="exits, uncertified steps")
-        ax[0, 1].set_xticks(x, [s.replace("mc ", "").replace(" Δv", "\nΔv") for s in mc["setting"]], fontsize=7)
+        ax[0, 1].set_xticks(x, [s.replace(", ", ",\n") for s in mc["setting"]], fontsize=6)
         ax[0, 1].set_ylabel("steps with η ∉ E")
         ax[0, 1].legend(fontsize=7)
         ax[0, 1].grid(alpha=0.3, axis="y")

@@ -75,6 +75,23 @@ def new_figure(ncols: int = 1, nrows: int = 1, size: tuple[float, float] = (5.0,
     return fig, axes
 
 
+def histogram_bins(values, *, max_bins: int = 80) -> np.ndarray:
+    """Bin edges for a histogram of ``values``: the Freedman–Diaconis width
+    h = 2·IQR·n^(−1/3), or ⌈√n⌉ equal bins when the IQR is 0 (most values equal) or when the
+    rule would give more than ``max_bins``; one bin of width 1 around a constant sample."""
+    v = pd.to_numeric(pd.Series(np.asarray(values).ravel()), errors="coerce").to_numpy(dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return np.array([0.0, 1.0])
+    lo, hi = float(v.min()), float(v.max())
+    if hi == lo:
+        return np.array([lo - 0.5, hi + 0.5])
+    iqr = float(np.subtract(*np.quantile(v, [0.75, 0.25])))
+    sqrt_n = int(math.ceil(math.sqrt(v.size)))
+    n = sqrt_n if iqr == 0 else int(math.ceil((hi - lo) / (2.0 * iqr * v.size ** (-1.0 / 3.0))))
+    return np.linspace(lo, hi, max(1, min(n if n <= max_bins else sqrt_n, max_bins)) + 1)
+
+
 def quantiles(x: pd.Series) -> dict[str, float]:
     v = pd.to_numeric(x, errors="coerce").to_numpy(dtype=float)
     v = v[np.isfinite(v)]
@@ -85,5 +102,5 @@ def quantiles(x: pd.Series) -> dict[str, float]:
             "max": float(v.max())}
 
 
-__all__ = ["STUDY_SOLVER", "TABLE3", "TIMING_METRICS", "closed_loop", "new_figure", "ok_rows",
+__all__ = ["STUDY_SOLVER", "TABLE3", "TIMING_METRICS", "closed_loop", "histogram_bins", "new_figure", "ok_rows",
            "quantiles", "save", "sim_options"]

@@ -41,10 +41,19 @@ def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
     return row
 
 
+def point_label(schedule: str, d: int, Ts: float = Scenario().Ts) -> str:
+    """The reader's name of a grid point, e.g. 'random delay d_k ∈ {0…3} steps (≤ 6 s)'."""
+    if d == 0:
+        return f"no delay ({schedule} schedule with d̄ = 0)"
+    if schedule == "constant":
+        return f"constant delay d = {d} steps ({d * Ts:g} s)"
+    return f"random delay d_k ∈ {{0…{d}}} steps (≤ {d * Ts:g} s)"
+
+
 def spec(quick: bool) -> SweepSpec:
     bounds = (0, 3) if quick else tuple(range(7))
-    points = [{"label": f"{s} d={d}", "scenario": {"delay_max": d, "delay_schedule": s,
-                                                   "delay_constant": d}}
+    points = [{"label": point_label(s, d), "scenario": {"delay_max": d, "delay_schedule": s,
+                                                        "delay_constant": d}}
               for d in bounds for s in SCHEDULES]
     return SweepSpec(
         name="delay-bound-quick" if quick else "delay-bound",

@@ -48,6 +48,7 @@ from .certs import (
 from .common import (
     TABLE3,
     TIMING_METRICS,
+    histogram_bins,
     new_figure,
     ok_rows,
     quantiles,
@@ -59,10 +60,10 @@ from .containment import MODES, deviation_exits, exit_statistics
 X0_SPREAD = (5.0,) * 3 + (0.01,) * 3 + (0.02,) * 3 + (0.002,) * 3
 EXPENSIVE_SEEDS = {False: 25, True: 1}
 SETTINGS = (
-    {"label": "paper-box + additive w", "scenario": {"disturbance_model": "paper-box"},
+    {"label": "paper's box W, additive disturbance w_k ∈ W", "scenario": {"disturbance_model": "paper-box"},
      "options": {"additive": True}},
-    {"label": "delay-induced", "scenario": {"disturbance_model": "delay-induced"},
-     "options": {"additive": False}},
+    {"label": "delay-induced W (the delay is the only disturbance)",
+     "scenario": {"disturbance_model": "delay-induced"}, "options": {"additive": False}},
 )
 RUNS_FULL, RUNS_QUICK = 500, 4
 #: The quick version: the delay-induced setting only, 40 steps (its cost is mostly the one-off
@@ -172,12 +173,14 @@ def check(table: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
 def figures(table: pd.DataFrame, summary: pd.DataFrame, where: Path) -> list[Path]:
     t = ok_rows(table)
     fig, ax = new_figure(ncols=3, nrows=1, size=(4.6, 3.4))
-    for label, part in t.groupby("label", sort=False):
-        for j, m in enumerate(("rms_roll", "max_attitude", "rms_effort")):
-            v = pd.to_numeric(part[m], errors="coerce")
-            ax[0, j].hist(np.degrees(v) if m != "rms_effort" else v, bins=30, alpha=0.55, label=label)
+    for j, m in enumerate(("rms_roll", "max_attitude", "rms_effort")):
+        scale = (lambda v: v) if m == "rms_effort" else np.degrees
+        edges = histogram_bins(scale(pd.to_numeric(t[m], errors="coerce")))  # one grid per panel
+        for label, part in t.groupby("label", sort=False):
+            ax[0, j].hist(scale(pd.to_numeric(part[m], errors="coerce")), bins=edges, alpha=0.55,
+                          label=label)
     for j, (m, unit) in enumerate((("RMS roll error", "deg"), ("max attitude error", "deg"),
-                                   ("RMS control effort", "SI"))):
+                                   ("RMS control effort", "N, N·m: 2-norm of u"))):
         ax[0, j].set_xlabel(f"{m} ({unit})")
         ax[0, j].grid(alpha=0.3)
     ax[0, 0].set_ylabel("runs")

@@ -97,15 +97,27 @@ def _region_options(r) -> dict:
             "torque_fraction": r.torque_fraction}
 
 
+#: Reader names of the disturbance models in row labels.
+MODEL_NAMES = {"paper-box": "paper's box W", "delay-induced": "delay-induced W"}
+
+
+def region_words(r) -> str:
+    """A nominal region in words with units: '|Θ| ≤ 0.07 rad, |ω| ≤ 0.006 rad/s, |F| ≤ 10 % of u_max'."""
+    return (f"|Θ| ≤ {r.attitude:g} rad, |ω| ≤ {r.rate:g} rad/s, "
+            f"|F| ≤ {100 * r.force_fraction:g} % of u_max")
+
+
 def spec(quick: bool) -> SweepSpec:
     models = ("delay-induced",) if quick else MODELS
     fs = F_GRID_QUICK if quick else F_GRID
-    points = [{"label": f"{m} f={f:g}", "options": {"model": m, "f": f, "mc": (m == "delay-induced" and f == 0.3)}}
+    points = [{"label": f"{MODEL_NAMES[m]}, co-designed gain, input fraction f = {f:g}",
+               "options": {"model": m, "f": f, "mc": (m == "delay-induced" and f == 0.3)}}
               for m in models for f in fs]
-    points += [{"label": f"{m} LQR", "options": {"model": m, "f": 0.0, "lqr": True}} for m in models]
+    points += [{"label": f"{MODEL_NAMES[m]}, LQR gain", "options": {"model": m, "f": 0.0, "lqr": True}}
+               for m in models]
     grid = REGION_GRID[-1:] if quick else REGION_GRID
     fr = (0.3,) if quick else (0.3, 0.5)
-    points += [{"label": f"delay-induced f={f:g} region {r.attitude:g}/{r.rate:g}/{r.force_fraction:g}",
+    points += [{"label": f"{MODEL_NAMES['delay-induced']}, f = {f:g}, nominal region {region_words(r)}",
                 "options": {"model": "delay-induced", "f": f, "region": _region_options(r)}}
                for r in grid for f in fr]
     return SweepSpec(name="tube-codesign-quick" if quick else "tube-codesign", job=f"{__name__}:job",
