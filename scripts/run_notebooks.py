@@ -1,13 +1,18 @@
 """Execute the notebooks of ``notebooks/`` and store them *with* their outputs.
 
 Usage: ``python scripts/run_notebooks.py [NAME ...]`` (needs the ``notebooks`` or ``test``
-extra). Each notebook runs in a fresh kernel that imports this checkout's ``workbench`` and reads
-study results from one empty scratch directory (``WORKBENCH_RESULTS``), exactly as
-``tests/test_notebooks.py`` runs them in CI, so the stored outputs are what CI reproduces; that
+extra). Each notebook runs in a fresh kernel that imports this checkout's ``workbench``, exactly
+as ``tests/test_notebooks.py`` runs them in CI, so the stored outputs are what CI reproduces; that
 test fails when the stored key numbers (the cell tagged ``key-numbers``) no longer match.
-Run this after any change that moves a number a notebook shows, and commit the notebooks.
 
-Stored outputs follow the precision policy of every committed output (issue 21): re-executing
+The notebooks compute no study and no result of the main job: they read the committed outputs,
+``paper_figures/`` (``workbench reproduce``) and ``studies/results/`` (the full studies,
+``python scripts/compute_study_results.py``), so that a notebook and the command show one table.
+Run this after either of those commands changed a committed file, and commit the notebooks. The
+kernel still gets an empty scratch directory as ``WORKBENCH_RESULTS``, so that nothing a cell
+might write lands in the repository's ``results/``.
+
+Stored outputs follow the precision policy of every committed output: re-executing
 the notebooks on the machine and library versions that wrote them gives byte-identical files.
 
 * ``STARTUP`` runs in each kernel before the notebook's first cell (not stored, not counted):
@@ -39,7 +44,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 NOTEBOOKS = ROOT / "notebooks"
 KEY_TAG = "key-numbers"
-#: The order CI executes them in (a quick study one notebook runs is reused by the next).
+#: The notebooks, in the paper's order.
 ORDER = ("table1_rpi_extents", "table2_conditioning", "table3_attitude_tracking",
          "certificate_conservatism", "ablations", "certified_delay", "nonlinear_guarantee")
 #: Significant digits of every float a notebook displays: the precision policy's, whose
@@ -179,8 +184,8 @@ def normalize(nb, scratch: str | None = None):
 
 
 def run(paths, out_dir: Path | None = None, results_dir: Path | None = None) -> list[Path]:
-    """Execute ``paths`` in order in one scratch results directory (a quick study one notebook
-    runs is reused by the next), normalize them and write them in place, or into ``out_dir``."""
+    """Execute ``paths`` in order with one scratch results directory, normalize them and write
+    them in place, or into ``out_dir``."""
     import nbformat
 
     written = []

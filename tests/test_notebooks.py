@@ -2,13 +2,13 @@
 
 The notebooks are committed *with* their outputs (plots show on a code host without running
 anything; ``python scripts/run_notebooks.py`` refreshes them). Each one is executed here exactly
-as that script does it: a kernel that imports this checkout's ``workbench``, study results read
-from one session-wide scratch directory (``WORKBENCH_RESULTS``), so a quick study that one
-notebook runs is reused by the next and nothing is written into the repository's ``results/``.
-The same execution then serves the staleness check: the key numbers the stored notebook printed
-(the cell tagged ``key-numbers``) must match the fresh ones.
+as that script does it: a kernel that imports this checkout's ``workbench`` and reads the
+committed outputs (``paper_figures/`` of ``workbench reproduce``, ``studies/results/`` of the full
+studies); no notebook recomputes them. The same execution then serves the staleness check: the
+key numbers the stored notebook printed (the cell tagged ``key-numbers``) must match the fresh
+ones. The Table III the notebook shows is compared with the committed CSV cell for cell.
 
-The stored outputs follow the precision policy (issue 21; ``scripts/run_notebooks.py``): floats
+The stored outputs follow the precision policy (``scripts/run_notebooks.py``): floats
 shown with 6 significant digits, PNGs without the matplotlib version, no timings, so that
 re-executing a notebook on the machine that wrote it gives a byte-identical file.
 """
@@ -20,6 +20,7 @@ import importlib.util
 import json
 import math
 import re
+from html.parser import HTMLParser
 from pathlib import Path
 
 import pytest
@@ -42,9 +43,8 @@ def _images(nb) -> int:
 
 @pytest.fixture(scope="session")
 def results_dir(session_dir):
-    """One study-results directory for the whole session, shared by the xdist workers: a quick
-    study one notebook ran is found by the next whichever worker runs it (a study's table is
-    used only once complete, ``workbench.studies.stored``)."""
+    """A scratch ``WORKBENCH_RESULTS`` for the kernels (the notebooks read committed tables;
+    anything a cell wrote would land here, not in the repository's ``results/``)."""
     path = session_dir / "notebook_results"
     path.mkdir(exist_ok=True)
     return path
@@ -64,16 +64,103 @@ def test_notebook_is_stored_with_its_outputs(name):
     assert not errors
 
 
+class _HTMLTable(HTMLParser):
+    """The cells of the first <table> of an HTML text: header row and body rows, as text
+    (character references resolved), the index column included."""
+
+    def __init__(self):
+        super().__init__(convert_charrefs=True)
+        self.rows: list[list[str]] = []
+        self._cell: list[str] | None = None
+        self._depth = 0
+
+    def handle_starttag(self, tag, attrs):
+        if tag == "table":
+            self._depth += 1
+        elif tag == "tr" and self._depth == 1:
+            self.rows.append([])
+        elif tag in ("td", "th") and self._depth == 1:
+            self._cell = []
+
+    def handle_endtag(self, tag):
+        if tag == "table":
+            self._depth -= 1
+        elif tag in ("td", "th") and self._cell is not None:
+            self.rows[-1].append("".join(self._cell).strip())
+            self._cell = None
+
+    def handle_data(self, data):
+        if self._cell is not None:
+            self._cell.append(data)
+
+
+def _displayed_table(name: str, tag: str) -> list[list[str]]:
+    """The table the stored notebook displays in its cell tagged ``tag`` (exactly one cell)."""
+    nb = nbformat.read(NOTEBOOKS / f"{name}.ipynb", as_version=4)
+    cells = [c for c in nb.cells if tag in c.get("metadata", {}).get("tags", [])]
+    assert len(cells) == 1, f"{name}: one cell tagged {tag!r}"
+    html = ["".join(o["data"]["text/html"]) for o in cells[0].get("outputs", [])
+            if "text/html" in o.get("data", {})]
+    assert len(html) == 1, f"{name}: the {tag!r} cell displays one table"
+    parser = _HTMLTable()
+    parser.feed(html[0])
+    return parser.rows
+
+
+def test_the_table_iii_notebook_displays_the_committed_table_iii():
+    """One Table III: what table3_attitude_tracking shows is, cell for cell, the CSV
+    ``workbench reproduce`` committed (certified tube active), not a recomputation. Numbers
+    are shown with the table writer's 6 significant digits, so the texts are equal; an empty
+    CSV cell is pandas' NaN."""
+    import csv
+
+    committed = ROOT / "paper_figures" / "table_iii__attitude_tracking_and_control_effort.csv"
+    with committed.open(encoding="utf-8", newline="") as fh:
+        header, *body = list(csv.reader(fh))
+    rows = _displayed_table("table3_attitude_tracking", "table-iii")
+    shown_header, shown_body = rows[0], rows[1:]
+    assert shown_header == [""] + header  # the first column is the frame's index
+    assert len(shown_body) == len(body)
+    for i, (shown, want) in enumerate(zip(shown_body, body)):
+        assert shown[0] == str(i)
+        for col, got, exp in zip(header, shown[1:], want):
+            assert got == (exp if exp != "" else "NaN"), f"row {i} ({want[0]}), column {col!r}"
+    # the table is the one with the certified tube active: tube and nominal differ under the
+    # same delays, as reproduce reports it
+    roll = dict(zip(header, body[0]))
+    assert roll["metric"] == "rms roll (rad)"
+    assert float(roll["wb tube random"]) != float(roll["wb nominal same d_k"])
+
+
+#: Calls that recompute what a committed output already holds: ``workbench reproduce``
+#: (cases, Table I/II/III, ablation) or a study (``load_or_run``, ``execute``, ``run_study``).
+_RECOMPUTE = re.compile(r"\b(load_or_run|run_study|execute|run_cases|paper_cases|table1|table3|"
+                        r"diagnostics_table|ablation|ablation_variants|run_sweep)\(")
+
+
+@pytest.mark.parametrize("name", EXPECTED)
+def test_notebook_opens_with_what_it_shows_and_the_command_for_its_data(name):
+    """The first cell is markdown saying what the notebook shows and giving, in a bash block,
+    the command that writes the data it reads; no cell recomputes a study or the main job."""
+    nb = nbformat.read(NOTEBOOKS / f"{name}.ipynb", as_version=4)
+    first = nb.cells[0]
+    assert first.cell_type == "markdown" and "**What it shows.**" in first.source
+    block = re.search(r"```bash\n(.*?)```", first.source, re.S)
+    assert block, f"{name}: the first cell gives the command in a ```bash block"
+    assert "workbench reproduce" in block.group(1) or "scripts/compute_study_results.py" in block.group(1)
+    code = "\n".join(c.source for c in nb.cells if c.cell_type == "code")
+    assert not _RECOMPUTE.findall(code), f"{name}: recomputes {_RECOMPUTE.findall(code)}"
+
+
 def _close(a, b) -> bool:
     if isinstance(a, float) or isinstance(b, float):
         return math.isclose(float(a), float(b), rel_tol=1e-4, abs_tol=1e-12)
     return a == b
 
 
-#: The order the notebooks execute in here: the longest first (``pytest --durations``: 15-27 s
-#: each for the first three), so that none starts last on one worker while the other idles, and
-#: the two that read the quick Monte Carlo study (table3 and conservatism) far apart, so that the
-#: second finds it computed instead of computing it at the same time.
+#: The order the notebooks execute in here: the longest first (nonlinear_guarantee runs its own
+#: 1020-run nonlinear Monte Carlo; the others only read committed tables), so that none starts
+#: last on one worker while the other idles.
 BY_COST = ("nonlinear_guarantee", "table3_attitude_tracking", "certified_delay", "ablations",
            "table1_rpi_extents", "table2_conditioning", "certificate_conservatism")
 
