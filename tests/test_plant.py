@@ -108,14 +108,18 @@ def test_rk4_converges_at_fourth_order():
     assert np.all(orders > 3.7) and np.all(orders < 4.3)
 
 
-def test_batched_step_equals_per_state_step():
+@pytest.mark.parametrize("k", [7, Plant.PER_STATE_BELOW + 5])  # stepped as floats / as one array
+def test_batched_step_equals_per_state_step(k):
     plant = Plant(mass=500.0, J=J_ASYM, r_off=np.array([0.01, 0.0, 0.02]))
     rng = np.random.default_rng(0)
-    X = rng.normal(size=(7, 12)) * 0.1
-    U = rng.normal(size=(7, 6))
+    X = rng.normal(size=(k, 12)) * 0.1
+    U = rng.normal(size=(k, 6))
     batched = plant.step(X, U, 2.0)
-    single = np.stack([plant.step(X[i], U[i], 2.0) for i in range(7)])
+    single = np.stack([plant.step(X[i], U[i], 2.0) for i in range(k)])
     assert np.array_equal(batched, single)  # one formula, two paths: bit-identical
+    # one input broadcast over the states
+    shared = np.stack([plant.step(X[i], U[0], 2.0) for i in range(3)])
+    assert np.array_equal(plant.step(X[:3], U[0], 2.0), shared)
 
 
 def test_componentwise_rhs_equals_the_matrix_form_of_eqs_1_to_4():

@@ -143,11 +143,21 @@ class Plant:
         return np.stack(np.broadcast_arrays(*self._rhs(s, F, T_in)), axis=-1) if shape \
             else np.array(self._rhs(s, F, T_in))
 
+    #: Batches of fewer states are stepped one state at a time on plain floats (the same bits,
+    #: ``test_batched_step_equals_per_state_step``): one array operation costs ~1 µs whatever
+    #: its size, so a handful of closed loops stepped in lockstep is ~5x faster as floats, and
+    #: a finite-difference linearisation (37 states) faster as one array.
+    PER_STATE_BELOW = 16
+
     def step(self, x: np.ndarray, u: np.ndarray, Ts: float, substeps: int | None = None) -> np.ndarray:
         """x(t + Ts) under ZOH input u, by ``substeps`` RK4 steps (4th-order global error)."""
         n = self.substeps if substeps is None else int(substeps)
         h = Ts / n
         s, F, T_in, shape = self._components(x, u)
+        if shape and math.prod(shape) < self.PER_STATE_BELOW:
+            xb = np.broadcast_to(np.asarray(x, float), shape + (NX,)).reshape(-1, NX)
+            ub = np.broadcast_to(np.asarray(u, float), shape + (NU,)).reshape(-1, NU)
+            return np.stack([self.step(xi, ui, Ts, n) for xi, ui in zip(xb, ub)]).reshape(shape + (NX,))
         f = self._rhs
         if not shape:
             for _ in range(n):
