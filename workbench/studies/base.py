@@ -166,8 +166,9 @@ def _exclusive(path: Path):
 
 def load_or_run(study: Study, out_dir: str | Path = "results", *, workers: int = 1,
                 progress: bool = False) -> tuple[pd.DataFrame, pd.DataFrame, str]:
-    """(table, summary, source) for notebooks: the stored study if present, else a quick run
-    now (stored too, so the next reader finds it). ``source`` says which it was.
+    """(table, summary, source) for interactive use: the stored study in ``out_dir`` if present,
+    else a quick run now (stored too, so the next reader finds it). ``source`` says which it was.
+    The committed notebooks read the committed full results instead (``results.read_results``).
 
     Readers of one ``out_dir`` take turns on a lock file beside the study's results, so that
     two notebooks (or processes) asking for a study not yet stored run it once: the second
