@@ -168,6 +168,9 @@ def run_benchmarks(quick: bool, out_dir: Path | str | None, fmt: str, *, full: b
     scenario = Scenario() if scenario is None else scenario
     t_start = time.perf_counter()
     load_start, info, base_start = load_average(), machine_info(), baseline()
+    print(f"# bench: CPU {info['cpu model']} ({info['cores']} cores), BLAS {info['blas']}, load "
+          f"average {_load(load_start)}, baseline {base_start['total_ms']:.1f} ms CPU",
+          file=sys.stderr)
     out_dir.mkdir(parents=True, exist_ok=True)
     seqs: list[QPSequence] = []
     module = sys.modules[__name__]
@@ -245,6 +248,9 @@ def run_benchmarks(quick: bool, out_dir: Path | str | None, fmt: str, *, full: b
                 print(f"== {title}\n{render(part, 'table')}\n")
     else:
         print(render(df, fmt))
+    print(f"# bench: load average at the end {_load(load_end)}, baseline "
+          f"{base_end['total_ms']:.1f} ms CPU (at the start {base_start['total_ms']:.1f} ms)",
+          file=sys.stderr)
     for line in failed:  # each failing section named; the others' results are kept above
         print(f"# bench: section {line}", file=sys.stderr)
     if failed:
