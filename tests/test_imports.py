@@ -71,9 +71,9 @@ def test_the_core_example_imports_neither_pandas_nor_matplotlib():
     assert not _loaded_after(CORE_IMPORTS) & {"pandas", "matplotlib"}
 
 
-@pytest.mark.xfail(reason="workbench.sets.base, .ellipsoid, .zonotope and workbench.certificates.lmi "
-                          "import cvxpy at module level (only their cvxpy-constraint methods and "
-                          "the SDP path use it)", strict=False)
+@pytest.mark.xfail(reason="workbench.certificates.lmi (imported by workbench.certificates, which "
+                          "control.tube imports) imports cvxpy at module level; only its SDP path "
+                          "uses it", strict=False)
 def test_the_core_example_imports_no_cvxpy():
     assert "cvxpy" not in _loaded_after(CORE_IMPORTS)
 
