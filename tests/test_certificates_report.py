@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from workbench.paper.certificates import PAPER_SBAR, certificates_table, lyapunov_readings, table1
-from workbench.paper.disturbances import paper_wbar
+from workbench.paper.disturbances import disturbance_set, paper_wbar
 from workbench.report import render
 
 
@@ -66,3 +66,22 @@ def test_table1_paper_column_is_numeric_with_the_printed_text_beside_it(t1):
     assert ranges["paper"].isna().all() and ranges["paper_text"].str.contains("–").all()
     sbar = t1[t1.quantity.str.startswith("sbar [paper form, axis, angles in deg]")]
     assert np.allclose(sbar["paper"], [0.16, 6.67, 0.09, 0.74])
+
+
+def test_certificates_table_reads_the_cache_it_fills(scenario, paper_design, monkeypatch, tmp_path):
+    """A second table is read from the cache (each set proved again on read): same rows, same
+    verdicts and the same falsification record; the entries are the ones tube_certificate uses."""
+    from workbench.certificates import cache
+
+    monkeypatch.setenv(cache.ENV, str(tmp_path))
+    kw = dict(certificates=("lyapunov-paper", "lmi-trace"), disturbances=("paper-box",), design=paper_design)
+    first = certificates_table(scenario, **kw)
+    entries = sorted(p.name for p in (tmp_path / "certificates").glob("*.json"))
+    assert [e.split("-")[0] for e in entries] == ["lmi", "lyapunov"]
+    second = certificates_table(scenario, **kw)
+    timing = ["compute_time_s", "total_time_s"]
+    assert first.drop(columns=timing).equals(second.drop(columns=timing))
+    assert list(second.verdict) == ["refuted", "proved"]
+    W = disturbance_set("paper-box", scenario, paper_design).set
+    key = cache.cache_key("lmi-trace", paper_design.A_cl, W, "paper-box", {})
+    assert any(key in e for e in entries)  # the key of cached_certify(name, A_cl, W) without options
