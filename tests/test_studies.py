@@ -338,7 +338,7 @@ def test_export_is_tidy_rounded_relabelled_and_byte_identical_on_rerun(tmp_path)
     t["peak"] = t["peak"] + 1e-13  # round-off below the 6th digit disappears
     out = tidy(study, t)
     assert list(out["label"]) == [c.label for c in study.spec(False).configurations()]
-    assert not {"git_commit", "code_hash", "lmi_time_s[d=1]"} & set(out.columns)
+    assert not {"git_commit", "code_hash", "code_version", "lmi_time_s[d=1]"} & set(out.columns)
     assert np.array_equal(out["peak"].to_numpy(), round_significant(table["peak"].to_numpy()))
     with pytest.raises(ValueError, match="full spec"):
         tidy(study, t.iloc[:1])
@@ -366,7 +366,7 @@ def test_every_study_has_its_full_results_stored_small():
         keys = [c.key for c in get_study(name).spec(False).configurations()]
         assert list(res.table["key"]) == keys, f"{name}: not the full study, or not in grid order"
         assert (res.table["status"] == "ok").all(), name
-        assert not {"git_commit", "code_hash"} & set(res.table.columns)
+        assert not {"git_commit", "code_hash", "code_version"} & set(res.table.columns)
 
 
 @pytest.mark.parametrize("name", ["conservatism", "delay-bound", "disturbance-model", "monte-carlo",

@@ -12,7 +12,8 @@ Notebooks read them with ``read_results`` and never recompute a full study. What
 fixed by the code and the seeds, so a rerun on one machine gives byte-identical files:
 
 * no timestamps, paths or wall-clock values (timing columns are dropped, ``TIMING``), and none of
-  the bookkeeping that changes with every commit (``git_commit``, ``code_hash``);
+  the bookkeeping that changes with every commit or release (``git_commit``, ``code_hash``,
+  ``code_version``);
 * row labels from the current spec (a label is not part of a configuration's key);
 * every float cell rounded to ``precision.SIGNIFICANT_DIGITS`` significant digits
   (``precision.round_significant``, the table writer's rule: a results table is a table, each
@@ -42,8 +43,9 @@ from .base import Study
 RESULTS_DIR = Path(__file__).resolve().parents[2] / "studies" / "results"
 #: The command that writes them (named by ``read_results`` when a table is missing).
 COMMAND = "python scripts/compute_study_results.py"
-#: Bookkeeping columns of a sweep row that change with every commit or edit, not with the result.
-VOLATILE = ("git_commit", "code_hash")
+#: Bookkeeping columns of a sweep row that change with every commit, edit or release, not with
+#: the result (the stored tables are results and configurations; provenance is the git history).
+VOLATILE = ("git_commit", "code_hash", "code_version")
 #: A column whose name says it holds a wall-clock time (a stored table must not). Simulated
 #: times (``entry_time``: when the loop entered the tube, in s of the manoeuvre) are results.
 TIMING = re.compile(r"solve_time|compute_time|lmi_time|time_s\b|(^|_)seconds|(^|_)wall")
