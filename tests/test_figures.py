@@ -195,13 +195,12 @@ def test_greyscale_print_keeps_the_curves_apart(drawn, name):
     marker; and the three body axes' colours are themselves 0.1 apart in grey."""
     lum = [F.luminance(s["color"]) for s in F.AXIS_STYLE]
     assert min(abs(a - b) for i, a in enumerate(lum) for b in lum[i + 1:]) >= 0.1
-    for ax in _data_axes(fig := drawn[name]):
+    for ax in _data_axes(drawn[name]):
         lines = _data_lines(ax)
         for i, a in enumerate(lines):
             for b in lines[i + 1:]:
                 if abs(F.luminance(a.get_color()) - F.luminance(b.get_color())) < 0.1:
                     assert _style(a) != _style(b), (name, a.get_label(), b.get_label())
-    del fig
 
 
 def test_no_figure_repeats_another(drawn):

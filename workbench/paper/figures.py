@@ -432,7 +432,8 @@ def detail_window(extents: np.ndarray) -> np.ndarray | None:
     """
     ext = np.asarray(extents, float)
     if ext.ndim != 2 or ext.shape[1] != 2 or not np.all(np.isfinite(ext)) or np.any(ext < 0):
-        raise ValueError(f"detail_window: extents must be finite half-widths of shape (n, 2), got {ext.shape}")
+        raise ValueError("detail_window: extents must be finite half-widths of shape (n, 2), "
+                         f"got shape {ext.shape}")
     full = 1.08 * ext.max(axis=0)
     small = np.any(ext <= DETAIL_SHARE * ext.max(axis=0), axis=1)
     if not small.any() or small.all():
