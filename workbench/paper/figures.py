@@ -49,6 +49,8 @@ matplotlib.use("Agg", force=False)  # headless unless a backend was chosen expli
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from fontTools import subset  # noqa: E402  (matplotlib's own dependency)
+from PIL import Image  # noqa: E402  (matplotlib's own dependency)
+from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.colors import to_rgb  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch, Rectangle  # noqa: E402
@@ -549,9 +551,6 @@ def _png_bytes(fig: plt.Figure) -> bytes:
     chunks). Figures here are opaque (white face), so the alpha channel matplotlib's own PNG
     writer keeps carries nothing; without it PIL encodes a quarter fewer bytes, which is most of
     a PNG's time. The drawing runs the layout engine, as ``savefig`` would."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from PIL import Image
-
     dpi = fig.dpi
     fig.dpi = DPI
     try:
