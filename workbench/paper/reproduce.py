@@ -29,8 +29,8 @@ closed loop is run once per distinct ``SimOptions`` and reused wherever it recur
 the ablation, the fixed-model re-linearisation row). The one exception is the row
 re-linearised about (x_k, u_{k−1}), which stays on cvxpy (``_relinearization_variants`` says
 why). By default (``WORKERS = 0``) every part runs in turn in this process: a pool costs CPU
-(each forked worker designs, proves its tube certificates and builds its programs again: about
-30 % more CPU than one process, for about 25 % less wall time on two cores).
+(each forked worker designs, proves its tube certificates and builds its programs again; on
+2 shared cores, 28.2 s CPU with two workers against 21.6 s in one process, the same files).
 ``WORKBENCH_REPRODUCE_WORKERS=2`` runs the re-linearised rows in a pool of two forked
 processes from the start, each cross-checked there, and queues the figures, which depend on
 the cases only, there once the cases are done; the main process meanwhile runs the ablation
