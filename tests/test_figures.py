@@ -520,3 +520,11 @@ def test_the_checks_catch_a_legend_on_the_data_and_curves_told_apart_by_colour_o
     a, b, c = _data_lines(ax)
     assert _style(a) == _style(c) and abs(F.luminance(a.get_color()) - F.luminance(c.get_color())) < 0.1
     plt.close(fig)
+
+
+def test_every_figure_has_a_caption_naming_its_files_and_panels():
+    assert list(F.CAPTIONS) == list(F.FIGURES)
+    for stem, caption in F.CAPTIONS.items():
+        assert f"`{stem}.{{png,pdf}}`" in caption
+        assert "(single column)" in caption or "(double column)" in caption
+        assert "$" not in caption and "verified RPI" not in caption

@@ -586,6 +586,66 @@ def save(fig: plt.Figure, out_dir: Path, name: str) -> list[Path]:
     return paths
 
 
+#: The caption of each figure for ``paper_figures/README.md`` (markdown; the numbers are those
+#: of the default scenario), by file stem. The README is where a reader finds them; they are
+#: kept here beside the code that draws what they describe.
+CAPTIONS = {
+    "fig1a_tube_states": (
+        "**Fig. 1a** — `fig1a_tube_states.{png,pdf}` (double column). Tube-MPC under a random "
+        "actuator delay d_k ∈ [0, 3] (seeded), on the nonlinear plant from the paper's x0. Laid "
+        "out as the paper's Fig. 1a, translation left and rotation right, each quantity in its "
+        "own panel and unit: (a) position (m), (c) velocity (m/s), (b) attitude (deg), (d) body "
+        "rate (deg/s); the x, y, z axes (roll, pitch, yaw) are black circles, blue squares and "
+        "orange triangles, the nominal trajectory x_nom grey dashed (it ends at 298 s, the last "
+        "planned step). Each panel's range is the trajectories'; the half-widths of the tube E "
+        "(the verified certificate that tightens the Tube-MPC, named in `run.csv`: the ε-outer "
+        "approximation of the minimal RPI set for the default scenario) are written above it: "
+        "±63.9 m, ±1.06 m/s, ±7.74 deg, ±0.499 deg/s, wider than the whole transient, so the "
+        "band x_nom ± E would fill every panel. Fig. 1b compares the deviations with E as norms."),
+    "fig1b_deviation_norms": (
+        "**Fig. 1b** — `fig1b_deviation_norms.{png,pdf}` (single column). Euclidean norms of the "
+        "deviations, one unit per panel (the paper draws both in one panel): (a) position (m): "
+        "‖p − p_r‖₂ to the reference (solid blue, as the paper's), ‖p − p_nom‖₂ to the nominal "
+        "(dotted), the paper's heuristic tube radius 3.0668 m (dashed, as the paper's red line) "
+        "and the certified bound max_{e∈E} ‖e_p‖₂ ≤ ‖half-widths of E on p‖₂ = 111 m (dash-dot); "
+        "the grey dotted vertical line is the entry time, 220 s, after which ‖p − p_r‖₂ stays "
+        "below 3.0668 (the paper reads ≈ 200 s). (b) attitude (deg): the same for Θ (orange), "
+        "certified bound 13.4 deg. Log axes, each floored at the decade below its smallest value; "
+        "the deviation from the nominal is 0 at t = 0 (the rigid tube starts on it) and is not "
+        "drawn there."),
+    "fig2_baseline": (
+        "**Fig. 2** — `fig2_baseline.{png,pdf}` (double column). Nominal MPC without delay (the "
+        "baseline), in the layout of Fig. 1a: (a) position, (b) attitude, (c) velocity, (d) rate."),
+    "fig3_nominal_delay2": (
+        "**Fig. 3** — `fig3_nominal_delay2.{png,pdf}` (double column). Nominal MPC under a constant "
+        "two-step actuator delay beside the delay-free baseline of Fig. 2 (dashed), in the same "
+        "axes: (a) attitude, in deg and, on the right axis, in rad as the paper's Fig. 3; (b) body "
+        "rate. (c), (d): what the delay does to the translation, p − p_base (m) and v − v_base "
+        "(m/s). The delayed roll peaks at 0.0635 rad (baseline 0.0474 rad), the pitch's maximum "
+        "is its initial 0.06 rad; the paper reports peaks above 0.10 rad."),
+    "fig_inputs_tube": (
+        "**Fig. 4** — `fig_inputs_tube.{png,pdf}` (double column). Applied forces (N, a) and "
+        "torques (N·m, b) of the Tube-MPC case of Fig. 1a, each panel on its signals' own range, "
+        "held to the end of the run. A bound within that range is drawn: the tightened force bound "
+        "U ⊖ KE, ±2.67 N (dashed), which bounds the nominal input u_nom in the QP; the applied "
+        "input u = u_nom − K(x − x_nom) may exceed it by the feedback term (which lies in −KE), and "
+        "the plateau of the force during the first minute is u_nom held at it. Bounds beyond the "
+        "range are written above the panel: the true bounds ±20 N and ±5 N·m, the tightened "
+        "torque bound ±4.55 N·m. Peaks: 3.07 N and 0.149 N·m (the paper reports 7.58 N and 0.13 N·m)."),
+    "fig_certificates_2d": (
+        "**Fig. 5** — `fig_certificates_2d.{png,pdf}` (double column). Every certificate's set for "
+        "the error dynamics e⁺ = A_cl e + w, w ∈ W (W the paper's disturbance box), projected onto "
+        "the (x-position, x-velocity) error plane (a, b; m, m/s) and the (roll, roll rate) plane "
+        "(c, d; deg, deg/s), on linear axes: all sets on the left, a detail window on the small "
+        "ones on the right (its frame dotted on the left; ×29 in x for the first plane, ×3 in x "
+        "and ×37 in y for the second). Sets an exact check proved RPI are solid and shaded (the "
+        "LMI ellipsoids of minimum trace and minimum volume, the ε-outer approximation of the "
+        "minimal RPI set); the paper's heuristic sets, which the exact check refutes, are dashed "
+        "(its Lyapunov ellipsoid, the covariance form, the box of the tube radius ‖w‖∞/(1 − ρ) = "
+        "1.45 for this W). Each set has its own colour and marker."),
+}
+
+
 #: File stem of each figure ``write_paper_figures`` writes, in order.
 FIGURES = ("fig1a_tube_states", "fig1b_deviation_norms", "fig2_baseline", "fig3_nominal_delay2",
            "fig_inputs_tube", "fig_certificates_2d")
@@ -619,7 +679,7 @@ def write_paper_figures(results: dict[str, SimResult], out_dir: Path, E: Any = N
     return [p for name in FIGURES for p in write_figure(name, results, out_dir, E, certificates)]
 
 
-__all__ = ["AXIS_STYLE", "DOUBLE", "DPI", "FIGURES", "LAYOUT_TABLES", "METADATA", "MIN_FONT_PT",
+__all__ = ["AXIS_STYLE", "CAPTIONS", "DOUBLE", "DPI", "FIGURES", "LAYOUT_TABLES", "METADATA", "MIN_FONT_PT",
            "PLANES", "SET_NAMES", "SINGLE", "STYLE", "attitude_bound", "detail_window", "fig1a",
            "fig1b", "fig2", "fig3", "fig_certificates", "fig_inputs", "luminance", "paper_style",
            "position_bound", "save", "set_label", "verdict", "write_figure", "write_paper_figures"]
