@@ -202,7 +202,7 @@ class LinearImage(ConvexSet):
         return self.base._support_point(D @ self.M) @ self.M.T
 
     def scaled_constraints(self, x, t):
-        import cvxpy as cp
+        import cvxpy as cp  # only where a program is built: set arithmetic does not load it
 
         z = cp.Variable(self.base.dim)
         return [x == self.M @ z] + self.base.scaled_constraints(z, t)
@@ -248,7 +248,7 @@ class MinkowskiSum(ConvexSet):
         return self.offset + sum(s._support_point(D) for s in self.sets)
 
     def scaled_constraints(self, x, t):
-        import cvxpy as cp
+        import cvxpy as cp  # only where a program is built: set arithmetic does not load it
 
         parts = [cp.Variable(self.dim) for _ in self.sets]
         cons = [x - self.center == sum(z - s.center for s, z in zip(self.sets, parts))]
@@ -399,7 +399,7 @@ class _ProgramGauge(PerSet):
     """min t s.t. x ∈ c + t(S − c), built once per set around a Parameter x and re-solved."""
 
     def __init__(self, S: ConvexSet):
-        import cvxpy as cp
+        import cvxpy as cp  # only where a program is built: set arithmetic does not load it
 
         self.solver = cp.CLARABEL
         self.x = cp.Parameter(S.dim)
