@@ -73,6 +73,7 @@ STYLE = {
     "lines.linewidth": 1.0, "lines.markersize": 3.2, "axes.linewidth": 0.6, "grid.linewidth": 0.4,
     "legend.handlelength": 2.6, "legend.columnspacing": 1.2, "legend.borderaxespad": 0.3,
     "legend.frameon": False, "axes.xmargin": 0.0,
+    "figure.autolayout": False, "figure.constrained_layout.use": False,  # see ``save``
     # Unicode text only, no mathtext: one embedded font per PDF instead of five, and no math
     # parser (together about half of a figure's drawing time); a "$" is then drawn as is.
     "text.parse_math": False,
@@ -577,10 +578,12 @@ def save(fig: plt.Figure, out_dir: Path, name: str) -> list[Path]:
     with paper_style(), _lean_font_subsets():
         png = _png_bytes(fig)
         atomic_write(paths[0], lambda tmp: tmp.write_bytes(png))
-        # The PNG's drawing placed every axis (constrained layout); without a layout engine
-        # the PDF keeps those positions and skips the extra draw savefig makes to run the
-        # engine again (about a quarter of a PDF's time). Both files then share one layout.
-        fig.set_layout_engine("none")
+        # The PNG's drawing placed every axis (constrained layout); with no layout engine at
+        # all the PDF keeps those positions and savefig skips the extra draw it makes for an
+        # engine ("none" would leave a placeholder engine, which still costs that draw: about
+        # a third of a PDF's time). Both files then share one layout. ``STYLE`` turns off the
+        # rcParams that would make None mean an engine again.
+        fig.set_layout_engine(None)
         atomic_write(paths[1], lambda tmp: fig.savefig(tmp, format="pdf", metadata=METADATA["pdf"]))
     plt.close(fig)
     return paths
