@@ -47,9 +47,8 @@ import math
 import time
 import warnings
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import cvxpy as cp
 import numpy as np
 import scipy.linalg
 import scipy.optimize
@@ -59,6 +58,9 @@ from ..synthesis.lqr import spectral_radius
 from ..ties import argmin_tied
 from .base import Certificate, centred_generators, error_scale, fixed_point_shift
 from .exact import PROOF_MARGIN
+
+if TYPE_CHECKING:  # cvxpy is imported where an SDP is built (the closed forms and proofs need none)
+    import cvxpy as cp
 
 OBJECTIVES = ("trace", "logdet")
 SOLVERS = ("CLARABEL", "SCS")
@@ -101,6 +103,8 @@ class _Program:
     """One cvxpy problem around the Parameter λ for a fixed (A, G, objective, formulation)."""
 
     def __init__(self, A: np.ndarray, G: np.ndarray, norm: str, objective: str, vertices: np.ndarray | None):
+        import cvxpy as cp  # only the SDP needs it: importing the certificates does not load it
+
         n, m = A.shape[0], G.shape[1]
         self.lam = cp.Parameter(nonneg=True)
         lam = self.lam
@@ -162,6 +166,8 @@ class _Program:
         self.solver_time, self.iterations = 0.0, 0
 
     def solve(self, lam: float, solver: str) -> tuple[str, float]:
+        import cvxpy as cp  # loaded already by __init__; for its SolverError
+
         self.lam.value = lam
         opts = SCS_OPTIONS if solver == "SCS" else {}
         try:
