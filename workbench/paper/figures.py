@@ -601,7 +601,7 @@ CAPTIONS = {
         "rate (deg/s); the x, y, z axes (roll, pitch, yaw) are black circles, blue squares and "
         "orange triangles, the nominal trajectory x_nom grey dashed (it ends at 298 s, the last "
         "planned step). Each panel's range is the trajectories'; the half-widths of the tube E "
-        "(the verified certificate that tightens the Tube-MPC, named in `run.csv`: the ε-outer "
+        "(the proved certificate that tightens the Tube-MPC, named in `run.csv`: the ε-outer "
         "approximation of the minimal RPI set for the default scenario) are written above it: "
         "±63.9 m, ±1.06 m/s, ±7.74 deg, ±0.499 deg/s, wider than the whole transient, so the "
         "band x_nom ± E would fill every panel. Fig. 1b compares the deviations with E as norms."),
