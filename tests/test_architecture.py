@@ -22,7 +22,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "workbench"
 
 #: Rank of each top-level part of the package; an import must not go to a higher rank.
 RANK = {
-    "report": 0, "outputs": 0, "precision": 0, "ties": 0,
+    "report": 0, "outputs": 0, "precision": 0, "ties": 0, "lazy": 0,
     "synthesis": 1, "sets": 1,
     "delay": 2,
     "certificates": 3,
@@ -89,7 +89,7 @@ def test_imports_point_down_the_pipeline(name, path):
 def test_the_core_never_imports_the_paper_layer():
     for name, path in _modules():
         if _part(name) in CORE:
-            bad = [(line, t) for line, t, _ in _imports(name, path) if _part(t) not in CORE + ("report", "outputs", "precision", "ties")]
+            bad = [(line, t) for line, t, _ in _imports(name, path) if _part(t) not in CORE + ("report", "outputs", "precision", "ties", "lazy")]
             assert not bad, f"{name} imports {bad}"
 
 

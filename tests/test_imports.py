@@ -71,9 +71,6 @@ def test_the_core_example_imports_neither_pandas_nor_matplotlib():
     assert not _loaded_after(CORE_IMPORTS) & {"pandas", "matplotlib"}
 
 
-@pytest.mark.xfail(reason="workbench.certificates.lmi (imported by workbench.certificates, which "
-                          "control.tube imports) imports cvxpy at module level; only its SDP path "
-                          "uses it", strict=False)
 def test_the_core_example_imports_no_cvxpy():
     assert "cvxpy" not in _loaded_after(CORE_IMPORTS)
 
@@ -84,7 +81,7 @@ def test_the_core_example_needs_cvxpy_only_for_its_default_tube_mpc():
     code = CORE_IMPORTS + textwrap.dedent("""
         import sys
         import numpy as np
-        had = "cvxpy" in sys.modules  # today the imports load it (see the xfail above)
+        had = "cvxpy" in sys.modules
         A = np.array([[1.0, 1.0], [0.0, 1.0]]); B = np.array([[0.5], [1.0]])
         W = Box.symmetric([0.05, 0.1]); X, U = Box.symmetric([10.0, 2.0]), Box.symmetric([1.0])
         tube = design_tube(A, B, W, X, U, certificate="mrpi-eps")

@@ -8,8 +8,9 @@ before and ``__all__`` lists every name (documentation tools, ``import *``).
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING
+
+from ..lazy import exports
 
 #: Public name -> the submodule that defines it.
 _WHERE = {
@@ -30,17 +31,4 @@ if TYPE_CHECKING:  # static analysers see each name where it is defined
     from .polytope import HPolytope
     from .zonotope import Zonotope
 
-
-def __getattr__(name: str):
-    """The public ``name``, imported from its submodule on first use (then kept here)."""
-    try:
-        module = _WHERE[name]
-    except KeyError:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = exports(__name__, _WHERE)

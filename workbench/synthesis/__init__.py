@@ -11,8 +11,9 @@ bound to the module instead of the function.
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING
+
+from ..lazy import exports
 
 from .linearize import linearize
 
@@ -36,17 +37,4 @@ if TYPE_CHECKING:  # static analysers see each name where it is defined
                       is_schur, is_stabilizable, spectral_radius, state_weight)
     from .model import LinearModel, controllability_matrix, controllability_rank
 
-
-def __getattr__(name: str):
-    """The public ``name``, imported from its submodule on first use (then kept here)."""
-    try:
-        module = _WHERE[name]
-    except KeyError:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = exports(__name__, _WHERE)
