@@ -52,3 +52,15 @@ def test_stacked_support_is_the_sum_of_the_summands_supports():
     D = rng.standard_normal((50, 4))
     direct = D @ F.offset + sum(E.support(D) for E in F.sets)
     np.testing.assert_allclose(F.support(D), direct, rtol=1e-13, atol=1e-13)
+
+
+def test_many_points_are_taken_in_blocks_with_the_same_values(monkeypatch):
+    import workbench.sets.base as base
+
+    rng = np.random.default_rng(11)
+    F = _random_sum(rng, n=3, s=4)
+    X = F.center + rng.standard_normal((50, 3))
+    whole = F.gauge(X)
+    monkeypatch.setattr(base, "SUM_GAUGE_BLOCK", 3 * 4 * 7)  # blocks of 7 rows
+    # the rows are solved independently; only when the iteration stops is shared
+    np.testing.assert_allclose(F.gauge(X), whole, rtol=1e-12)

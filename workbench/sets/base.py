@@ -262,7 +262,11 @@ class MinkowskiSum(ConvexSet):
         where the dual's bounds do not close."""
         Q = self._ellipsoid_stack() if len(X) else None
         if Q is not None:
-            g, ok = _ellipsoid_sum_gauge(Q, np.asarray(X, float) - self.center)
+            D = np.asarray(X, float) - self.center
+            # in blocks of rows: the Newton iteration holds (rows, summands, n) arrays
+            rows = max(1, SUM_GAUGE_BLOCK // (len(self.sets) * self.dim))
+            parts = [_ellipsoid_sum_gauge(Q, D[i:i + rows]) for i in range(0, len(D), rows)]
+            g, ok = np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
             if not np.all(ok):
                 g[~ok] = super()._gauge(X[~ok])
             return g
@@ -282,6 +286,8 @@ class MinkowskiSum(ConvexSet):
 
 #: ``_ellipsoid_sum_gauge`` accepts a point when its upper and lower bounds agree to this (relative).
 SUM_GAUGE_GAP = 1e-10
+#: Elements (rows × summands × n) of the arrays one ``_ellipsoid_sum_gauge`` call holds.
+SUM_GAUGE_BLOCK = 1 << 20
 
 
 def _ellipsoid_sum_gauge(Q: np.ndarray, D: np.ndarray, iterations: int = 30) -> tuple[np.ndarray, np.ndarray]:
