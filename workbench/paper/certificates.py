@@ -66,7 +66,7 @@ def certificates_table(scenario: Scenario, certificates=CERTIFICATE_NAMES, distu
     Each certificate comes from the on-disk cache when it holds it (``cache.cached_certify``:
     the stored set is proved again on read, its sampled falsification record is reused), else
     it is built, proved and falsification-tested. ``export_dir``: also write each certificate
-    as JSON there (``export.export_certificate``).
+    as JSON there (``workbench.certificates.export.export_certificate``).
     """
 
     design = design or _design(scenario)

@@ -496,7 +496,7 @@ def compare_png(committed: Path, now: Path, tolerances: Tolerances, found: _Foun
     if committed.read_bytes() == now.read_bytes():
         return 0.0  # the same bytes: the same image
     # local: matplotlib.testing.compare runs Ghostscript and Inkscape to probe for them when it
-    # is imported (it fails where a sandbox, e.g. pdoc's, forbids it); only a figure pays for it
+    # is imported (it fails where a sandbox forbids starting them); only a figure pays for it
     from matplotlib.testing.compare import compare_images  # local: see above
     from matplotlib.testing.exceptions import ImageComparisonFailure  # local: with it
 

@@ -2,7 +2,7 @@
 
 Rows of the sweep:
 
-* ``margin``: the certified delay margin per approach (``certificates.switched.delay_margin_table``)
+* ``margin``: the certified delay margin per approach (``workbench.paper.delay_certificates.delay_margin_table``)
   — the lifted switched model (common quadratic Lyapunov function, every delay sequence), the
   constant-delay spectral test, and the 'delay-induced' W — beside the paper's d_k ∈ [0, 3], with
   the JSR bounds of each d̄.
