@@ -395,3 +395,15 @@ def test_stored_monte_carlo_has_1000_runs_and_no_verified_set_is_left():
     assert len(verified) >= 1 and (verified["model_exit_steps"] == 0).all()
     assert (verified["model_worst_gauge"] <= 1 + 1e-7).all()
     assert get_study("monte-carlo").check(res.table, res.summary) == []
+
+
+def test_stored_results_missing_outside_a_checkout_say_where_they_live(tmp_path, monkeypatch):
+    """An installed package has no studies/results/ (nor the script that writes them): the error
+    says the tables live in the repository and how to compute the study instead."""
+    from workbench.studies import results
+
+    monkeypatch.setattr(results, "RESULTS_DIR", tmp_path / "studies" / "results")
+    with pytest.raises(FileNotFoundError, match=r"installed package does not include.*workbench study monte-carlo"):
+        results.read_results("monte-carlo")
+    with pytest.raises(FileNotFoundError, match=r"compute_study_results\.py --only monte-carlo"):
+        results.read_results("monte-carlo", directory=tmp_path)

@@ -162,6 +162,13 @@ def read_results(name: str, directory: str | Path | None = None) -> StoredResult
     files.update({n: where / f"{name}.{file_stem(n)}.parquet" for n in study.tables})
     missing = [str(p) for p in files.values() if not p.is_file()]
     if missing:
+        if directory is None and not (RESULTS_DIR.parent / "README.md").is_file():
+            # an installed wheel: the tables and the script that writes them live in the repository
+            raise FileNotFoundError(
+                f"the stored results of study {name!r} are committed in the repository's studies/results/, "
+                f"which an installed package does not include: read them from a checkout "
+                f"(read_results({name!r}, directory='<checkout>/studies/results')), or compute the study "
+                f"with: workbench study {name}")
         raise FileNotFoundError(f"the stored results of study {name!r} are missing ({', '.join(missing)}); "
                                 f"write them with: {COMMAND} --only {name}")
     frames = {k: pd.read_parquet(p) for k, p in files.items()}
