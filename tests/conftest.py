@@ -36,43 +36,14 @@ from workbench.paper.scenario import Scenario
 from workbench.paper.design import design
 
 
-#: The slow tier (marker ``slow``): tests that run the 12-state pipeline (certificates, closed
-#: loops, studies, notebooks, reproduce), chosen from ``pytest --durations=0`` (>= 1 s on the
-#: shared 2-core machine). The fast tier is ``-m "not slow"``; ``.ci/run`` runs both, each test
-#: once. A test can also carry ``@pytest.mark.slow`` itself.
+#: The slow tier is the marker ``slow``, set on each test that runs the 12-state pipeline
+#: (certificates, closed loops, studies, notebooks, reproduce): ``@pytest.mark.slow`` on the
+#: test itself, chosen from ``pytest --durations=0`` (>= 1 s on the shared 2-core machine). The
+#: fast tier is ``-m "not slow"``; ``.ci/run`` runs both, each test once.
+#: Modules whose tests are marked here until they carry the marker themselves.
 SLOW: dict[str, tuple[str, ...]] = {
-    "test_cases.py": ("test_ablation_names_what_makes_them_differ", "test_cases_are_the_papers_three_plus_the_same_realisation", "test_relinearisation_about_zero_input_stays_close_to_the_fixed_model"),
-    "test_certificates_closed_forms.py": ("test_every_verified_certificate_passes_an_independent_interior_sampling_check", "test_mrpi_lifts_a_flat_disturbance_and_says_so", "test_rakovic_2005_example_eq15"),
-    "test_certificates_report.py": ("test_table1_closest_reading_is_the_paper_form_with_principal_axes",),
-    "test_certificates_spacecraft.py": ("test_box_iteration_does_not_converge_and_reports_both_tests", "test_delay_induced_mrpi_is_verified", "test_paper_tube_radius_is_not_a_bound", "test_rigorous_sets_are_rpi_and_pass_an_independent_sampling_check"),
-    "test_diagnostics.py": ("test_bad_scenario_file_gives_one_line_error_naming_the_field",),
-    "test_exact_certificates.py": ("test_every_proved_certificate_passes_an_independent_exact_check", "test_failed_solves_are_uncertified_never_contained", "test_reproduce_exits_non_zero_and_says_why_when_solves_fail"),
-    "test_fastmpc.py": ("test_benchmark_direct_solver_paths_solve_the_identical_qp", "test_paper_qp_agrees_with_cvxpy_clarabel_along_the_lqr_run", "test_random_bounded_qps_agree_with_cvxpy_clarabel", "test_riccati_map_equals_condensed_normal_equations"),
-    "test_figures.py": ("test_paper_figures_are_written", "test_fig1b_draws_both_bounds_in_their_units", "test_pdf_fonts_keep_every_glyph_and_metric_without_layout_tables", "test_reproduce_writes_figures_and_machine_readable_tables", "test_figures_are_byte_identical_when_redrawn", "test_figures_are_paper_sized_with_legible_fonts_and_no_titles"),
-    "test_mpc.py": ("test_msr_tube_with_a_sets_ellipsoid_in_closed_loop", "test_parameter_updates_never_recompile", "test_relinearised_model_is_a_parameter_update", "test_solvers_agree_on_a_constrained_instance", "test_terminal_set_constraint_binds_when_it_must", "test_tube_equals_nominal_without_active_constraints_and_lqr_gain"),
-    "test_notebooks.py": ("test_notebook_executes",),
-    "test_sets_zonotope_membership.py": ("test_bounds_bracket_the_gauge_and_contains_agrees_with_the_lp", "test_the_first_highs_instance_prints_nothing"),
-    "test_simulate.py": ("test_actuator_predictor_is_exact_for_a_matching_constant_delay", "test_bit_for_bit_deterministic_for_scenario_and_seed", "test_certificate_tube_records_containment", "test_forced_infeasibility_is_survived_recorded_and_reported", "test_frame_layout", "test_lockstep_runs_equal_single_runs", "test_measurement_delay_with_exact_predictor_recovers_the_delay_free_loop", "test_tight_input_bound_is_never_exceeded_in_closed_loop"),
-    "test_studies.py": ("test_monte_carlo_verified_sets_are_never_left_and_heuristic_ones_are", "test_the_tube_is_tightened_by_the_verified_certificate_leaving_most_input_authority", "test_untightened_tube_equals_nominal_mpc_and_zero_delay_schedules_agree"),
-    "test_sweep.py": ("test_dask_local_cluster_gives_the_same_table_as_the_local_executor", "test_killed_sweep_restarts_and_completes_with_one_row_per_configuration"),
-    "test_synthesis.py": ("test_design_cache_ignores_fields_that_cannot_change_it",),
-    "test_tightening.py": ("test_paper_box_lmi_tube_does_not_fit_the_actuators",),
-    "test_docs.py": ("test_api_reference_builds",),
-    "test_readme.py": ("test_readme_quick_start_is_short_scenario_free_and_runs",),
     "test_guarantee.py": ("test_fixed_point_converges_on_the_reduced_scenario", "test_non_converged_point_is_never_certified", "test_monte_carlo_of_a_certified_set"),
-    "test_bad_inputs.py": ("test_disk_full_in_reproduce_prints_everything_and_keeps_what_was_written", "test_ctrl_c_is_one_line_exit_130_and_rerun_resumes", "test_reproduce_records_the_state_box_override", "test_a_fast_path_that_disagrees_with_cvxpy_fails_the_run_and_says_where", "test_two_runs_writing_the_same_out_at_once_both_succeed", "test_workers_exit_when_the_parent_is_killed"),
-    "test_switched_certificates.py": ("test_zero_exits_under_adversarial_delays_with_violations_counted",
-                                      "test_spacecraft_d1_certificate_export_record"),
-    "test_tube_core.py": ("test_reproduce_studies_and_bench_share_one_tube_design",),
-    "test_residual.py": ("test_planar_rigid_body_bound_against_sampling_and_the_hand_bound", "test_enclosure_contains_the_float_map_and_a_non_isotropic_plant", "test_spacecraft_bound_is_sound_and_reports_its_looseness"),
-    "test_rate_limit.py": ("test_rate_limit_holds_on_every_nominal_increment_cvxpy_and_fast_agrees", "test_closed_loop_monitors_every_premise_of_the_switched_certificate"),
 }
-
-
-#: Module fixtures that compute the 12-state pipeline (every certificate, the paper's cases):
-#: a test that uses one is in the slow tier too.
-SLOW_FIXTURES = {"test_exact_certificates.py": "all_certs", "test_certificates_spacecraft.py": "certs",
-                 "test_cases.py": "results", "test_certificates_report.py": "t1"}
 
 
 def pytest_unconfigure(config):
@@ -146,8 +117,7 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         path, _, name = item.nodeid.partition("::")
         module = path.rsplit("/", 1)[-1]
-        if (name.split("[")[0] in SLOW.get(module, ())
-                or SLOW_FIXTURES.get(module) in getattr(item, "fixturenames", ())):
+        if name.split("[")[0] in SLOW.get(module, ()):
             item.add_marker(pytest.mark.slow)
     items.sort(key=_long_rank)  # stable: the rest keep their order
 

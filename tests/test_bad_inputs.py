@@ -362,6 +362,7 @@ def _light_reproduce(monkeypatch) -> pd.DataFrame:
     return df
 
 
+@pytest.mark.slow
 def test_disk_full_in_reproduce_prints_everything_and_keeps_what_was_written(tmp_path, monkeypatch,
                                                                              capsys):
     """The write function fails for two tables and for the figures (disk full)."""
@@ -393,6 +394,7 @@ def test_disk_full_in_reproduce_prints_everything_and_keeps_what_was_written(tmp
     assert "run.csv" in written and all((tmp_path / n).stat().st_size > 0 for n in written)
 
 
+@pytest.mark.slow
 def test_a_fast_path_that_disagrees_with_cvxpy_fails_the_run_and_says_where(tmp_path, monkeypatch,
                                                                            capsys):
     """The cross-check finds a sampled step 1e-3 off cvxpy + Clarabel: reproduce exits 1, the
@@ -415,6 +417,7 @@ def test_a_fast_path_that_disagrees_with_cvxpy_fails_the_run_and_says_where(tmp_
     assert "1.0e-03" in run["fast path vs cvxpy"] and "step 7" in run["fast path vs cvxpy"]
 
 
+@pytest.mark.slow
 def test_reproduce_records_the_state_box_override(tmp_path, monkeypatch, capsys):
     import workbench.paper.reproduce as reproduce
 
@@ -469,6 +472,7 @@ def _cli(*args: str, **kw) -> subprocess.Popen:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
 
 
+@pytest.mark.slow
 def test_two_runs_writing_the_same_out_at_once_both_succeed(tmp_path):
     spec = _sleepy_sweep(tmp_path, 6, 0.05)
     procs = [_cli("study", str(spec), "--allow-import", "--out", str(tmp_path / "r"))
@@ -508,6 +512,7 @@ def _alive(pid: int) -> bool:
     return "\nState:\tZ" not in status  # a zombie has exited
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_workers_exit_when_the_parent_is_killed(tmp_path):
     spec = _sleepy_sweep(tmp_path, 8, 30.0)
@@ -526,6 +531,7 @@ def test_workers_exit_when_the_parent_is_killed(tmp_path):
             os.kill(k, signal.SIGKILL)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("workers", [1, 2])
 def test_ctrl_c_is_one_line_exit_130_and_rerun_resumes(tmp_path, workers):
     spec = _sleepy_sweep(tmp_path, 5, 0.3)

@@ -17,6 +17,7 @@ def results(once):
     return once("cases_short", lambda: run_cases(SHORT))
 
 
+@pytest.mark.slow
 def test_cases_are_the_papers_three_plus_the_same_realisation(results):
     cases = {c.key: c for c in paper_cases(SHORT)}
     assert cases["baseline"].options.delay_schedule == "none"
@@ -28,6 +29,7 @@ def test_cases_are_the_papers_three_plus_the_same_realisation(results):
     assert d[:-1].min() >= 0 and d[:-1].max() <= SHORT.delay_max
 
 
+@pytest.mark.slow
 def test_tube_equals_nominal_under_the_same_delay_as_stated(results):
     """PAPER_NOTES 6: LQR ancillary gain, DARE terminal cost, no active bound → u = −Kx for both."""
     assert input_gap(results["tube_random"], results["nominal_random"]) < 1e-6
@@ -36,6 +38,7 @@ def test_tube_equals_nominal_under_the_same_delay_as_stated(results):
             results["nominal_random"].metrics[key], rel=1e-6)
 
 
+@pytest.mark.slow
 def test_table3_carries_paper_values_and_the_improvement_formula(results):
     t = table3(results).set_index("metric")
     row = t.loc["rms roll (rad)"]
@@ -49,6 +52,7 @@ def test_table3_carries_paper_values_and_the_improvement_formula(results):
     assert summary_table(results).shape[0] == 4
 
 
+@pytest.mark.slow
 def test_ablation_names_what_makes_them_differ():
     base = SimOptions(delay_schedule="random", steps=20)
     tube = base.replace(controller="tube")
@@ -65,6 +69,7 @@ def test_ablation_names_what_makes_them_differ():
     assert gap["other gain"] > 1e-2 and gap["active input box"] > 1.0
 
 
+@pytest.mark.slow
 def test_text_claims_are_computed_from_the_runs(results):
     from workbench.paper.cases import text_claims
 
@@ -76,6 +81,7 @@ def test_text_claims_are_computed_from_the_runs(results):
                                        "workbench"]
 
 
+@pytest.mark.slow
 def test_relinearisation_about_zero_input_stays_close_to_the_fixed_model():
     from workbench.paper.cases import relinearization_table
 

@@ -65,6 +65,7 @@ def test_paper_sufficient_test_is_stricter_than_the_exact_one():
 
 # s at the published eps from the definitions (exact rationals, tests/test_mrpi_precision.py):
 # 6, 8, 10; the earlier absolute margin 1e-6 on alpha gave 11 at eps = 5e-5
+@pytest.mark.slow
 @pytest.mark.parametrize("eps,s_expected", [(1e-2, 6), (1e-3, 8), (5e-5, 10)])
 def test_rakovic_2005_example_eq15(eps, s_expected):
     F, rep = mrpi_outer(RAKOVIC_A, RAKOVIC_W, eps=eps)
@@ -98,6 +99,7 @@ def test_mrpi_raises_when_the_cap_on_s_is_hit():
         mrpi_outer(A, Box.symmetric([1.0]), eps=1e-6, s_max=50)
 
 
+@pytest.mark.slow
 def test_mrpi_lifts_a_flat_disturbance_and_says_so():
     A = 0.8 * np.array([[np.cos(0.5), -np.sin(0.5)], [np.sin(0.5), np.cos(0.5)]])
     W = Zonotope(G=[[0.0], [1.0]])  # a segment: no interior in R²
@@ -135,6 +137,7 @@ def test_lmi_ellipsoid_contains_the_minimal_rpi_set():
     assert np.all(cert.set.support(D) >= Fs.support(D) - 1e-6)
 
 
+@pytest.mark.slow
 def test_every_verified_certificate_passes_an_independent_interior_sampling_check():
     rng = np.random.default_rng(5)
     for name in ("box-iteration", "lmi-trace", "lmi-logdet", "mrpi-eps", "lyapunov-paper",

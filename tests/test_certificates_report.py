@@ -29,6 +29,7 @@ def test_certificates_table_rows_and_columns(scenario, paper_design):
     assert render(df, "json").startswith("[")
 
 
+@pytest.mark.slow
 def test_table1_closest_reading_is_the_paper_form_with_principal_axes(t1):
     df = t1
     assert {"quantity", "subsystem", "paper", "workbench", "note"} <= set(df.columns)
@@ -51,6 +52,7 @@ def test_covariance_form_swaps_the_groups_of_the_paper_form(paper_design):
     assert np.all(np.isfinite(paper))
 
 
+@pytest.mark.slow
 def test_table1_tube_radius_rows_show_the_inconsistency(t1):
     df = t1.set_index("quantity")
     implied = df.loc["||w||inf implied by the tube radius", "workbench_lower"]
@@ -60,6 +62,7 @@ def test_table1_tube_radius_rows_show_the_inconsistency(t1):
     assert df.loc["rigorous sup ||e||inf (minimal RPI set)", "workbench_lower"] > 3.0668
 
 
+@pytest.mark.slow
 def test_table1_paper_column_is_numeric_with_the_printed_text_beside_it(t1):
     assert t1["paper"].dtype == float
     ranges = t1[t1.quantity == "wbar"]

@@ -38,12 +38,14 @@ def _successor_outside(E, A, W):
     return e, w, A @ e + w
 
 
+@pytest.mark.slow
 def test_box_iteration_does_not_converge_and_reports_both_tests(certs, paper_design):
     c = certs["box-iteration"]
     assert c.set is None and "does not converge" in c.status
     assert paper_design.rho < 1 < c.params["rho_abs_Acl"] < c.params["inf_norm_abs_Acl"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["lyapunov-paper", "lyapunov-covariance"])
 def test_lyapunov_ellipsoids_are_not_rpi(certs, paper_design, W, name):
     c = certs[name]
@@ -54,6 +56,7 @@ def test_lyapunov_ellipsoids_are_not_rpi(certs, paper_design, W, name):
     assert c.verification.worst_excursion > 2.0
 
 
+@pytest.mark.slow
 def test_paper_tube_radius_is_not_a_bound(certs):
     c = certs["tube-radius"]
     p = c.params
@@ -65,6 +68,7 @@ def test_paper_tube_radius_is_not_a_bound(certs):
     assert p["transient_factor"] > 1.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["lmi-trace", "lmi-logdet", "mrpi-eps"])
 def test_rigorous_sets_are_rpi_and_pass_an_independent_sampling_check(certs, paper_design, W, name):
     c = certs[name]
@@ -78,6 +82,7 @@ def test_rigorous_sets_are_rpi_and_pass_an_independent_sampling_check(certs, pap
     assert np.all(c.set.contains(X @ A.T + Wv, tol=1e-5))
 
 
+@pytest.mark.slow
 def test_lmi_logdet_is_fast_and_scaled(certs):
     c = certs["lmi-logdet"]
     assert c.params["lambda"] > c.params["rho2"]
@@ -85,6 +90,7 @@ def test_lmi_logdet_is_fast_and_scaled(certs):
     assert c.status == "optimal"
 
 
+@pytest.mark.slow
 def test_mrpi_is_the_least_conservative_rigorous_set(certs):
     """F(α, s) ⊆ any RPI set up to ε in every direction; in particular inside the LMI ellipsoid."""
     F, E = certs["mrpi-eps"].set, certs["lmi-logdet"].set
@@ -93,6 +99,7 @@ def test_mrpi_is_the_least_conservative_rigorous_set(certs):
     assert np.all(F.support(D) <= E.support(D) + eps * np.abs(D).sum(axis=1) + 1e-9)
 
 
+@pytest.mark.slow
 def test_exactly_the_rigorous_sets_are_verified(certs):
     verified = {n for n, c in certs.items() if c.verified}
     assert verified == {"lmi-trace", "lmi-logdet", "mrpi-eps"}
@@ -103,6 +110,7 @@ def test_certificate_names_are_complete():
                                       "lmi-trace", "lmi-logdet", "mrpi-eps", "tube-radius"}
 
 
+@pytest.mark.slow
 def test_delay_induced_mrpi_is_verified(scenario, paper_design):
     c = compute_certificate("mrpi-eps", scenario, "delay-induced", paper_design)
     assert c.params["lift"] is not None  # B·box has no interior in R¹²: the lift is stated

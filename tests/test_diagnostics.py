@@ -42,6 +42,7 @@ def test_diagnose_reports_the_gramian_that_does_not_exist(scenario):
     assert np.isnan(df.loc["Wc = A Wc A^T + B B^T", "workbench"])
 
 
+@pytest.mark.slow
 def test_bad_scenario_file_gives_one_line_error_naming_the_field(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("mass = -5.0\n")

@@ -195,6 +195,7 @@ def all_certs(scenario, paper_design, once):
     return once("all_certs", compute)
 
 
+@pytest.mark.slow
 def test_every_proved_certificate_passes_an_independent_exact_check(all_certs, paper_design):
     A = paper_design.A_cl
     checked = 0
@@ -219,6 +220,7 @@ def test_every_proved_certificate_passes_an_independent_exact_check(all_certs, p
     assert checked >= 6
 
 
+@pytest.mark.slow
 def test_each_lmi_certificate_is_proved_with_margin_or_not_verified(all_certs):
     for (dm, name), (W, cert) in all_certs.items():
         if name.startswith("lmi-"):
@@ -236,6 +238,7 @@ def test_each_lmi_certificate_is_proved_with_margin_or_not_verified(all_certs):
     assert 1.0 < sdp.params["repair_inflation"] < 1.001
 
 
+@pytest.mark.slow
 def test_the_paper_heuristics_are_refuted_with_their_one_step_growth(all_certs):
     growth = {name: all_certs["paper-box", name][1].growth
               for name in ("lyapunov-paper", "lyapunov-covariance", "tube-radius")}
@@ -245,6 +248,7 @@ def test_the_paper_heuristics_are_refuted_with_their_one_step_growth(all_certs):
     assert growth["tube-radius"] == pytest.approx(2.96, rel=1e-2)
 
 
+@pytest.mark.slow
 def test_unproved_sets_are_never_verified(all_certs):
     for (dm, name), (W, cert) in all_certs.items():
         assert cert.verified == (cert.verdict == "proved")
@@ -346,6 +350,7 @@ def _fail_every_seventh_solve(monkeypatch):
     monkeypatch.setattr(mpc._PlanFollower, "_solve", failing)
 
 
+@pytest.mark.slow
 def test_failed_solves_are_uncertified_never_contained(monkeypatch, scenario):
     from workbench.paper.simulate import simulate
 
@@ -367,6 +372,7 @@ def test_failed_solves_are_uncertified_never_contained(monkeypatch, scenario):
     assert m["contained_fraction"] == pytest.approx(f.loc[~failed, "contained"].mean())
 
 
+@pytest.mark.slow
 def test_reproduce_exits_non_zero_and_says_why_when_solves_fail(monkeypatch, tmp_path, scenario):
     import io
 

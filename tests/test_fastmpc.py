@@ -161,6 +161,7 @@ def test_unconstrained_solution_solves_the_kkt_system(x_ref):
     np.testing.assert_allclose(res.x_pred, X, rtol=1e-9, atol=1e-11)
 
 
+@pytest.mark.slow
 @settings(max_examples=25, deadline=None)
 @given(seed=st.integers(0, 10_000), N=st.integers(1, 8), nx=st.integers(1, 4),
        nu=st.integers(1, 3))
@@ -195,6 +196,7 @@ def test_condensed_predictions_match_simulation():
                                rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.slow
 @settings(max_examples=15, deadline=None)
 @given(seed=st.integers(0, 10_000), N=st.integers(1, 6), box=st.floats(0.05, 2.0),
        xcap=st.floats(0.5, 5.0))
@@ -224,6 +226,7 @@ def paper():
     return d, CvxpyReference(d)
 
 
+@pytest.mark.slow
 def test_paper_qp_agrees_with_cvxpy_clarabel_along_the_lqr_run(paper):
     """Paper's scenario (bounds inactive): first input equal to the reference to 1e-5 rel."""
     d, ref = paper
@@ -407,6 +410,7 @@ def test_bad_solve_input_and_options_raise_value_error():
 
 
 # ------------------------------------------------------------------ the benchmark's direct paths
+@pytest.mark.slow
 @pytest.mark.parametrize("cls_name", ["DirectOSQP", "DirectClarabel", "DirectDAQP", "cvxpy+CLARABEL"])
 def test_benchmark_direct_solver_paths_solve_the_identical_qp(cls_name):
     """Every ``workbench.control.solvers.QPSolver`` encodes the same QP: the same first input as the fast path."""

@@ -339,6 +339,7 @@ def test_write_figure_skips_the_certificate_figure_without_sets(tmp_path):
         F.write_figure("fig9", {}, tmp_path)
 
 
+@pytest.mark.slow
 def test_paper_figures_are_written(reproduced):
     """``write_paper_figures`` (the shared run draws its figures in turn, without the pool)
     writes every figure of ``FIGURES`` as PNG and PDF, and nothing else."""
@@ -465,6 +466,7 @@ def _embedded_fonts(pdf: bytes) -> list:
     return fonts
 
 
+@pytest.mark.slow
 def test_pdf_fonts_keep_every_glyph_and_metric_without_layout_tables(tmp_path):
     """``save`` embeds each font without the tables a PDF cannot use, and with the very glyph
     outlines, advance widths and character map that matplotlib's own subsetting embeds; the

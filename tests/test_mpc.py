@@ -52,6 +52,7 @@ def test_unconstrained_first_input_is_the_lqr_law(paper, scale):
     np.testing.assert_allclose(res.x_pred[1] - x_ref, d.A_cl @ (x - x_ref), atol=1e-5)
 
 
+@pytest.mark.slow
 def test_solvers_agree_on_a_constrained_instance(paper):
     s, _, data = paper
     from dataclasses import replace
@@ -124,6 +125,7 @@ def test_tube_error_dynamics_are_exactly_A_minus_BK(paper):
         np.testing.assert_allclose(e_next, (A - B @ K) @ e + w, atol=1e-8)
 
 
+@pytest.mark.slow
 def test_tube_equals_nominal_without_active_constraints_and_lqr_gain(paper):
     s, d, _ = paper
     nom, tube = build_controller(s, kind="nominal"), build_controller(s, kind="tube")
@@ -150,6 +152,7 @@ def test_msr_tube_keeps_initial_error_in_E_and_is_lqr_when_unconstrained(paper):
     np.testing.assert_allclose(out.u, -d.K @ x, rtol=1e-4, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_relinearised_model_is_a_parameter_update(paper):
     s, d, data = paper
     mpc = NominalMPC(data, parametric_model=True)
@@ -210,6 +213,7 @@ def test_bad_input_is_a_clear_error(paper):
                        variant="loose")
 
 
+@pytest.mark.slow
 def test_msr_tube_with_a_sets_ellipsoid_in_closed_loop():
     """The sets package's Ellipsoid plugs into the MSR QP; unconstrained it is still u = −Kx."""
     from workbench.sets import Ellipsoid
@@ -226,6 +230,7 @@ def test_msr_tube_with_a_sets_ellipsoid_in_closed_loop():
         x = d.A @ x + d.B @ out.u
 
 
+@pytest.mark.slow
 def test_parameter_updates_never_recompile(paper):
     """Model, bounds and x_init are Parameters: cvxpy keeps its one compiled program."""
     s, _, data = paper
@@ -241,6 +246,7 @@ def test_parameter_updates_never_recompile(paper):
     assert mpc.problem._cache.param_prog is program
 
 
+@pytest.mark.slow
 def test_terminal_set_constraint_binds_when_it_must(paper):
     s, d, data = paper
     from workbench.sets import Box

@@ -28,6 +28,7 @@ def _linear_tube_loop(scenario, solver: str, steps: int = 30):
     return out, du
 
 
+@pytest.mark.slow
 def test_rate_limit_holds_on_every_nominal_increment_cvxpy_and_fast_agrees(scenario):
     loop, du = _linear_tube_loop(scenario, "CLARABEL")
     prev = np.zeros(6)  # v_{-1} = 0: the first increment is v_0 itself
@@ -82,6 +83,7 @@ def test_bad_rate_limit_is_a_clear_error(scenario):
         build_controller(scenario, kind="tube", rate_limit=-np.ones(6))
 
 
+@pytest.mark.slow
 def test_closed_loop_monitors_every_premise_of_the_switched_certificate(scenario):
     """Without the rate limit |Δv| ≤ du_max breaks and is counted; with it (cvxpy path) it holds
     on every step. The nonlinear plant's model residual breaks the linear certificate's premise

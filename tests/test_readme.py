@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -16,6 +18,7 @@ def first_python_block() -> str:
     return m.group(1)
 
 
+@pytest.mark.slow
 def test_readme_quick_start_is_short_scenario_free_and_runs(tmp_path):
     code = first_python_block()
     assert len(code.strip().splitlines()) <= 20

@@ -33,6 +33,7 @@ def _planar():
     return plant, model, -x_hi, x_hi, -u_hi, u_hi
 
 
+@pytest.mark.slow
 def test_planar_rigid_body_bound_against_sampling_and_the_hand_bound():
     plant, model, xl, xh, ul, uh = _planar()
     rb = proved_residual_bound(plant, model, xl, xh, ul, uh)
@@ -51,6 +52,7 @@ def test_planar_rigid_body_bound_against_sampling_and_the_hand_bound():
     assert np.all(rb.bound[[2, 5, 6, 7, 8, 9, 10, 11]] < 1e-8)
 
 
+@pytest.mark.slow
 def test_enclosure_contains_the_float_map_and_a_non_isotropic_plant():
     # point intervals: the enclosure of Φ contains Plant.step at random points (J not isotropic)
     plant = Plant(mass=400.0, J=np.array([[90.0, 1.0, 0.5], [1.0, 110.0, -2.0], [0.5, -2.0, 130.0]]),
@@ -72,6 +74,7 @@ def test_enclosure_contains_the_float_map_and_a_non_isotropic_plant():
     assert np.all(sampled_residual(plant, model, -xh, xh, -uh, uh, samples=4000, corners=2000) <= rb.bound)
 
 
+@pytest.mark.slow
 def test_spacecraft_bound_is_sound_and_reports_its_looseness():
     from workbench.paper.linearize import nominal_model
     from workbench.paper.scenario import Scenario

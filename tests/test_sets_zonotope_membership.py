@@ -2,6 +2,7 @@
 agrees with the LP everywhere (inside, outside, flat sets, the centre)."""
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -12,6 +13,7 @@ def _lp_contains(Z, X, tol=1e-9):
     return Z._gauge(np.atleast_2d(X)) <= 1.0 + tol
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None)
 @given(st.integers(0, 10_000), st.integers(2, 5), st.integers(1, 12))
 def test_bounds_bracket_the_gauge_and_contains_agrees_with_the_lp(seed, n, m):
@@ -70,6 +72,7 @@ def test_warm_started_gauge_lp_equals_a_cold_linprog_solve():
         assert warm[0] == 0.0 and np.allclose(warm, cold, rtol=1e-6, atol=0), (n, m)
 
 
+@pytest.mark.slow
 def test_the_first_highs_instance_prints_nothing(tmp_path):
     """HiGHS prints a banner on the C-level stdout with a process's first instance; the gauge
     LP makes that one silently, so ``--format json`` output stays one document."""

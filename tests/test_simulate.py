@@ -12,6 +12,7 @@ from workbench.paper.state import INPUT_NAMES, STATE_NAMES
 SHORT = 25  # steps: enough for the transient, keeps each run well under a second
 
 
+@pytest.mark.slow
 def test_frame_layout():
     r = simulate(Scenario(), steps=3)
     f = r.frame
@@ -25,6 +26,7 @@ def test_frame_layout():
     np.testing.assert_array_equal(r.states()[0], Scenario().x0)
 
 
+@pytest.mark.slow
 def test_bit_for_bit_deterministic_for_scenario_and_seed():
     s = Scenario(seed=7)
     opts = SimOptions(controller="tube", delay_schedule="random", disturbance_box=(0.01,) * 12,
@@ -36,6 +38,7 @@ def test_bit_for_bit_deterministic_for_scenario_and_seed():
     assert not np.array_equal(a.frame["delay"], c.frame["delay"])
 
 
+@pytest.mark.slow
 def test_tight_input_bound_is_never_exceeded_in_closed_loop():
     u_max = np.array([1.0, 1.0, 1.0, 0.02, 0.02, 0.02])
     s = Scenario(u_min=tuple(-u_max), u_max=tuple(u_max))
@@ -55,6 +58,7 @@ def test_actuator_delay_applies_the_command_issued_d_steps_earlier():
     np.testing.assert_array_equal(app[2:], cmd[:-2])
 
 
+@pytest.mark.slow
 def test_measurement_delay_with_exact_predictor_recovers_the_delay_free_loop():
     """Timestamped measurements + the plant as predictor reconstruct x_k exactly."""
     s = Scenario(delay_channel="measurement")
@@ -66,6 +70,7 @@ def test_measurement_delay_with_exact_predictor_recovers_the_delay_free_loop():
     assert np.abs(blind.states() - free.states()).max() > 1e-3
 
 
+@pytest.mark.slow
 def test_actuator_predictor_is_exact_for_a_matching_constant_delay():
     """With d̂ = d and the plant as model, the command is computed for the state it meets."""
     s = Scenario()
@@ -77,6 +82,7 @@ def test_actuator_predictor_is_exact_for_a_matching_constant_delay():
     np.testing.assert_allclose(x_hat, x_true, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_forced_infeasibility_is_survived_recorded_and_reported():
     margins = (199.0,) * 3 + (0.0,) * 9  # tightened |p| <= 1 m: infeasible from p0 = -50 m
     r = simulate(Scenario(), controller="tube", x_tighten=margins, steps=SHORT)
@@ -126,6 +132,7 @@ def test_bad_options_are_clear_errors():
         simulate(Scenario(), controller="tube", u_tighten=(25.0,) * 6, steps=2)
 
 
+@pytest.mark.slow
 def test_lockstep_runs_equal_single_runs():
     """simulate_many batches only the plant step; every run equals its own simulate()."""
     from workbench.paper.simulate import simulate_many
@@ -157,6 +164,7 @@ def test_tightened_bounds_closed_form_for_a_box():
         tightened_bounds(s, Box.symmetric(np.full(12, 100.0)), K)
 
 
+@pytest.mark.slow
 def test_certificate_tube_records_containment():
     r = simulate(Scenario(), controller="tube", certificate="lyapunov-covariance",
                  certificate_disturbance="delay-induced", delay_schedule="random", steps=10)

@@ -125,6 +125,7 @@ def _tiny(spec, **kw):
     return SweepSpec.from_dict(d)
 
 
+@pytest.mark.slow
 def test_untightened_tube_equals_nominal_mpc_and_zero_delay_schedules_agree(tmp_path):
     # PAPER_NOTES 6: with the LQR K as ancillary gain and no active constraint both laws are
     # u = −Kx, so every metric of the two controllers coincides, with or without delay
@@ -150,6 +151,7 @@ def test_untightened_tube_equals_nominal_mpc_and_zero_delay_schedules_agree(tmp_
     assert set(summary["delay_max"]) == {0, 2} and (summary["runs"] == 1).all()
 
 
+@pytest.mark.slow
 def test_the_tube_is_tightened_by_the_verified_certificate_leaving_most_input_authority():
     from workbench.paper.scenario import Scenario
     from workbench.studies import delay_bound

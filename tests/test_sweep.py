@@ -165,6 +165,7 @@ def test_malformed_job_output_is_recorded_not_raised(job, match):
     assert row["status"] == "error" and match in row["error"]
 
 
+@pytest.mark.slow
 def test_killed_sweep_restarts_and_completes_with_one_row_per_configuration(tmp_path):
     log = tmp_path / "calls.log"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), str(ROOT)]),
@@ -194,6 +195,7 @@ def test_killed_sweep_restarts_and_completes_with_one_row_per_configuration(tmp_
     pd.testing.assert_frame_equal(_comparable(df), _comparable(fresh))
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_gives_the_same_table_as_the_local_executor(tmp_path):
     distributed = pytest.importorskip("distributed")
     local = run_sweep(SPEC, tmp_path / "local", progress=False, allow_import=True).table

@@ -97,6 +97,7 @@ def test_jsr_lower_bound_is_exact_on_commuting_modes_and_blocks_the_sdp():
     assert jsr_lower_bound(modes, 5, d_max=2).value <= jsr_lower_bound(modes, 5).value + 1e-15
 
 
+@pytest.mark.slow
 def test_spacecraft_d1_certificate_export_record():
     from workbench.paper.delay_certificates import switched_certificates_json
     from workbench.paper.scenario import Scenario
@@ -113,6 +114,7 @@ def test_spacecraft_d1_certificate_export_record():
     assert rec["jsr"]["lower_arbitrary"] <= rec["jsr"]["upper"] < 1
 
 
+@pytest.mark.slow
 def test_zero_exits_under_adversarial_delays_with_violations_counted():
     from workbench.paper.scenario import Scenario
     from workbench.studies.certified_delay import lifted_monte_carlo

@@ -92,6 +92,7 @@ def test_given_q_bias_skips_calibration(scenario):
     assert abs(d.rho - 0.964) > 1e-3
 
 
+@pytest.mark.slow
 def test_design_cache_ignores_fields_that_cannot_change_it(scenario):
     d = design(scenario)
     assert design(scenario.replace(seed=7, x0=(0.1,) * 12, delay_max=5, sim_steps=3)) is d

@@ -46,6 +46,7 @@ def test_too_big_a_tube_raises_naming_the_constraint(scenario, paper_design):
         tighten(scenario, paper_design, None)
 
 
+@pytest.mark.slow
 def test_paper_box_lmi_tube_does_not_fit_the_actuators(scenario, paper_design):
     """The verified RPI ellipsoid for the paper box needs more than ±20 N: tightening is empty."""
     c = compute_certificate("lmi-logdet", scenario, "paper-box", paper_design, verify=False)

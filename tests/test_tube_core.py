@@ -64,6 +64,7 @@ def test_scenario_tightening_is_the_array_tightening(scenario, paper_design):
     assert np.array_equal(a.x_max, b.x_max) and np.array_equal(a.u_min, b.u_min)
 
 
+@pytest.mark.slow
 def test_reproduce_studies_and_bench_share_one_tube_design(scenario):
     """The main job, the studies and the benchmark obtain the same TubeDesign for the same policy."""
     from workbench.paper.reproduce import select_tube_certificate
