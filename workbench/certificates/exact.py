@@ -43,19 +43,56 @@ whose centre is not known exactly (an H-polytope) keeps its absolute coordinates
 u·|c| in the round-off, so a large offset makes it ``undecided``, never ``proved``.
 
 The minimal-RPI zonotope is proved by its own theorem (``mrpi.mrpi_proof``), not here.
+
+Self-validating ellipsoid proofs (``ball_check_vertices``, ``ball_check_two_multiplier``). The
+floating-point pass above is only the first pass: an ellipsoid it calls ``proved`` is proved only
+when S-procedure multipliers taken from its solution pass a check in ball arithmetic (python-flint
+arb), and the multipliers travel with the proof (``Proof.multipliers``), so anyone can re-check
+them. In the centred coordinates x = e − c, E₀ = {x : xᵀPx ≤ 1} with P = Q⁻¹ (Q the stored shape,
+times scale²), the successor of x under the vertex ω_i of W₀ is A_cl x + w̃_i with
+
+    w̃_i = ρ + ω_i,   ρ = A_cl c_E + w_c − c_E (exact, above).
+
+A_cl E ⊕ W ⊆ E iff for every vertex i: xᵀPx ≤ 1 ⇒ (A_cl x + w̃_i)ᵀP(A_cl x + w̃_i) ≤ 1 (the
+successor gauge is convex in w). One quadratic constraint: by the S-lemma (exact, Slater holds at
+x = 0) this holds iff some τ_i ≥ 0 makes 1 − (A_cl x + w̃_i)ᵀP(A_cl x + w̃_i) − τ_i(1 − xᵀPx) ≥ 0
+for all x, i.e.
+
+    M_i(τ_i) = [[τ_i P − A_clᵀPA_cl,  −A_clᵀPw̃_i], [−w̃_iᵀPA_cl,  1 − τ_i − w̃_iᵀPw̃_i]] ⪰ 0
+
+(τ_i ≤ 1 follows from the corner entry). The check proves M_i(τ_i) ≻ 0 from an LDLᵀ in ball
+arithmetic: its pivots are those of S(τ) = τP − A_clᵀPA_cl and then the Schur complement
+s_i = 1 − τ − w̃_iᵀR(τ)w̃_i, R = P + PA_cl S⁻¹A_clᵀP; proved iff every pivot's lower bound is > 0.
+τ_i is the secular root λ_i of the vertex's trust-region problem (in z = L⁻¹x coordinates the
+same matrix up to the congruence diag(L⁻¹, 1), and s_i = 1 − γ_i² there), moved inside the
+interval where the vertex's Schur complement is at least half its float slack, and vertices
+share a τ where those intervals overlap (so one factorisation of S serves many vertices). P is
+enclosed by an arb inverse of Q; every stored float is an exact dyadic rational; ρ is the exact
+rational above. A failed ball check makes the verdict ``undecided``, never ``refuted`` (a
+refutation needs the float witness).
+
+An ellipsoidal W = w_c + {ω : ωᵀQ_W⁻¹ω ≤ 1} (or a zonotope W with too many vertices, relaxed to
+{Gσ : σᵀσ ≤ m}): with ω = Gν and νᵀΠν ≤ 1 (G = I, Π = Q_W⁻¹; or G, Π = I/m) two multipliers
+τ, μ ≥ 0 with
+
+    [[τP − AᵀPA, −AᵀPG, −AᵀPρ], [−GᵀPA, μΠ − GᵀPG, −GᵀPρ], [−ρᵀPA, −ρᵀPG, 1 − τ − μ − ρᵀPρ]] ⪰ 0
+
+suffice (the S-procedure with two constraints is sufficient, not necessary); τ, μ are the τ₁, τ₂
+of the two-ball bound above, and the (n + dim ν + 1)-matrix is factorised in ball arithmetic.
 """
 
 from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from fractions import Fraction
 from typing import Any
 
 import numpy as np
 import scipy.linalg
 import scipy.optimize
+from flint import arb, arb_mat, ctx
 
 from ..sets import Box, ConvexSet, Ellipsoid, HPolytope, Zonotope
 from ..sets.trust_region import trust_region_max
@@ -90,6 +127,9 @@ class Proof:
     witness: dict | None = None
     reference: str = ""
     details: dict[str, Any] = field(default_factory=dict)
+    #: The S-procedure multipliers a proved ellipsoid rests on and their ball-arithmetic check
+    #: (module docstring, Self-validating ellipsoid proofs); None for other methods.
+    multipliers: dict | None = None
 
     def __post_init__(self) -> None:
         if self.verdict not in VERDICTS:
@@ -109,7 +149,9 @@ class Proof:
                 "growth_lower": _num(self.growth_lower), "margin": self.margin,
                 "roundoff": _num(self.roundoff), "reason": self.reason, "reference": self.reference,
                 "witness": None if self.witness is None else {k: _jsonable(v) for k, v in self.witness.items()},
-                "details": {k: _jsonable(v) for k, v in self.details.items()}}
+                "details": {k: _jsonable(v) for k, v in self.details.items()},
+                "multipliers": None if self.multipliers is None else
+                {k: _jsonable(v) for k, v in self.multipliers.items()}}
 
 
 def _num(x: float) -> float | None:
@@ -117,8 +159,10 @@ def _num(x: float) -> float | None:
 
 
 def _jsonable(v):
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
     if isinstance(v, np.ndarray):
-        return v.tolist()
+        return [_jsonable(x) for x in v.tolist()] if v.dtype.kind == "f" else v.tolist()
     if isinstance(v, (np.floating, np.integer)):
         return v.item()
     if isinstance(v, float) and not math.isfinite(v):
@@ -271,7 +315,7 @@ def _ellipsoid_factor(E: Ellipsoid) -> tuple[np.ndarray, float] | None:
 
 
 def ellipsoid_growth(E: Ellipsoid, A_cl: np.ndarray, W: ConvexSet, *, margin: float = PROOF_MARGIN,
-                     scale: float = 1.0) -> Proof:
+                     scale: float = 1.0, ball_check: bool = True) -> Proof:
     """Exact γ for E scaled by ``scale`` about its centre (see the module docstring).
 
     With Q = LLᵀ (L scaled), M = L⁻¹A_cl L and, per vertex ω of W₀ = W − w_c,
@@ -279,6 +323,11 @@ def ellipsoid_growth(E: Ellipsoid, A_cl: np.ndarray, W: ConvexSet, *, margin: fl
     γ² = max_ω max_{‖z‖≤1} ‖Mz + b_ω‖². The round-off allowance is the relative estimate
     32·n·u·cond(L)·max(1, γ², ‖M‖²) plus ‖L⁻¹‖₂ times the absolute error of ρ and of the vertices
     (``_offset``, ``centred_vertices``), so a large offset cannot hide in the float subtraction.
+
+    That float pass is the first pass only: with ``ball_check`` (the default) a ``proved`` float
+    verdict stands only if the S-procedure multipliers τ_i (``vertex_multipliers``) pass
+    ``ball_check_vertices``; they are attached as ``Proof.multipliers``. Without it (the
+    bisection of ``smallest_inflation``) the verdict is the float pass's alone.
     """
     A = np.asarray(A_cl, float)
     n = A.shape[0]
@@ -290,7 +339,7 @@ def ellipsoid_growth(E: Ellipsoid, A_cl: np.ndarray, W: ConvexSet, *, margin: fl
     cv = centred_vertices(W)
     ref = "Moré & Sorensen (1983), trust-region subproblem per vertex of W"
     if cv is None:
-        return _ellipsoid_growth_bound(E, L, M_of(L, A), A, W, margin, condL)
+        return _ellipsoid_growth_bound(E, L, M_of(L, A), A, W, margin, condL, scale, ball_check)
     D, vert_err = cv
     c, w_c, rho, rho_err = _offset(E, A, W)
     M = M_of(L, A)
@@ -316,13 +365,62 @@ def ellipsoid_growth(E: Ellipsoid, A_cl: np.ndarray, W: ConvexSet, *, margin: fl
     # e = c + Lz and w = w_c + ω as floats (rounded where the centres are large)
     e = c + L @ Z[:, j]
     witness = {"e": e, "w": w_c + D[j], "value": g_lo, "z": Z[:, j], "w_offset": D[j]}
-    return decide(g_up, g_lo, method="ellipsoid: trust-region subproblem per vertex of W (exact)",
-                  margin=margin, roundoff=roundoff, witness=witness, reference=ref,
-                  details={"vertices": int(len(D)), "contraction_norm": float(np.linalg.norm(M, 2)),
-                           "cond_L": condL, "scale": scale,
-                           "translation_residual_gauge": float(np.linalg.norm(
-                               scipy.linalg.solve_triangular(L, rho, lower=True))),
-                           "offset_roundoff": offset_term})
+    proof = decide(g_up, g_lo, method="ellipsoid: trust-region subproblem per vertex of W (exact)",
+                   margin=margin, roundoff=roundoff, witness=witness, reference=ref,
+                   details={"vertices": int(len(D)), "contraction_norm": float(np.linalg.norm(M, 2)),
+                            "cond_L": condL, "scale": scale,
+                            "translation_residual_gauge": float(np.linalg.norm(
+                                scipy.linalg.solve_triangular(L, rho, lower=True))),
+                            "offset_roundoff": offset_term})
+    if not (proof.proved and ball_check):
+        return proof
+    # the float pass is the first pass: the proof rests on its multipliers, checked in balls
+    tau = vertex_multipliers(H, M.T @ B, (B**2).sum(axis=0), lam, 0.5 * (1.0 + g_up * g_up))
+    rho_x = _exact_rho(E, A, W)
+    struct = _vertex_structure(W)
+    if struct is None:
+        return _ball_failed(proof, f"W has more than {MAX_BALL_VERTICES} explicit vertices for the ball check")
+    G_x, signs, verts, order = struct
+    res = ball_check_vertices(E.Q, A, rho_x, G_x, signs, tau, vertices=verts, scale=scale)
+    mult = {"form": "s-lemma per vertex", "tau": tau, "scale": float(scale), "vertex_order": order,
+            "ball_check": res}
+    if not res["proved"]:
+        return _ball_failed(replace(proof, multipliers=mult), res["reason"])
+    return replace(proof, multipliers=mult, reason=f"{proof.reason}; {res['reason']}")
+
+
+def _ball_failed(proof: Proof, why: str) -> Proof:
+    """The float pass said proved but the ball check did not: undecided (never refuted)."""
+    return replace(proof, verdict="undecided", witness=None,
+                   reason=f"the float pass gives {proof.reason}, but the ball-arithmetic check of its "
+                          f"S-procedure multipliers does not prove it: {why}")
+
+
+def _exact_rho(E: ConvexSet, A: np.ndarray, W: ConvexSet) -> list[Fraction]:
+    """ρ = A c_E + w_c − c_E exactly (w_c = 0 for a W without an exact centre, as ``_offset``)."""
+    n = A.shape[0]
+    return translation_residual(A, exact_center(E) or [Fraction(0)] * n, exact_center(W) or [Fraction(0)] * n)
+
+
+def _vertex_structure(W: ConvexSet):
+    """(G, signs, vertices, order) for the ball check, in the row order of ``centred_vertices``:
+    a box: G = the exact half-widths (hi − lo)/2 on the coordinates with a positive width; a
+    zonotope: its non-zero generators; both with the sign vectors of ``_sign_vectors``; another
+    polytope: its vertices (absolute, w_c = 0), or None above ``MAX_BALL_VERTICES``."""
+    n = W.dim
+    if isinstance(W, Box):
+        keep = np.flatnonzero(W.radius > 0)
+        G = [[Fraction(0)] * len(keep) for _ in range(n)]
+        for j, i in enumerate(keep):
+            G[i][j] = (Fraction(float(W.hi[i])) - Fraction(float(W.lo[i]))) / 2
+        return G, _sign_vectors(len(keep)), None, "box: sign vectors over the coordinates with a positive width"
+    if isinstance(W, Zonotope):
+        Gf = W.G[:, np.linalg.norm(W.G, axis=0) > 0]
+        return Gf, _sign_vectors(Gf.shape[1]), None, "zonotope: sign vectors over the non-zero generators"
+    V = polytope_vertices(W)
+    if V is None or len(V) > MAX_BALL_VERTICES:
+        return None
+    return None, np.zeros((len(V), 0)), [[Fraction(float(x)) for x in v] for v in V], "polytope: its vertices"
 
 
 def M_of(L: np.ndarray, A: np.ndarray) -> np.ndarray:
@@ -330,8 +428,11 @@ def M_of(L: np.ndarray, A: np.ndarray) -> np.ndarray:
     return scipy.linalg.solve_triangular(L, A @ L, lower=True)
 
 
-def _ellipsoid_growth_bound(E, L, M, A, W, margin, condL) -> Proof:
-    """Sound upper bound for an ellipsoidal (or many-generator) W: the two-ball S-procedure."""
+def _ellipsoid_growth_bound(E, L, M, A, W, margin, condL, scale=1.0, ball_check=True) -> Proof:
+    """Sound upper bound for an ellipsoidal (or many-generator) W: the two-ball S-procedure.
+
+    A ``proved`` float bound is proved only when its multipliers (τ, μ) = (τ₁, τ₂) pass
+    ``ball_check_two_multiplier`` (module docstring)."""
     n = A.shape[0]
     c, w_c, rho, rho_err = _offset(E, A, W)
     if isinstance(W, Ellipsoid):
@@ -378,7 +479,8 @@ def _ellipsoid_growth_bound(E, L, M, A, W, margin, condL) -> Proof:
     # one free multiplier: τ₂ follows from τ₁, and a bounded 1-D search settles τ₁
     res = scipy.optimize.minimize_scalar(lambda x: min(over_t1(x), 1e300), bounds=(-30.0, 6.0),
                                          method="bounded", options={"xatol": 1e-10})
-    val = min(over_t1(res.x), over_t1(-30.0))
+    x_best = res.x if over_t1(res.x) <= over_t1(-30.0) else -30.0
+    val = over_t1(x_best)
     g_up = math.sqrt(val) if math.isfinite(val) else math.inf
     # a lower bound from the support points in the top singular direction
     u, s, vt = np.linalg.svd(K)
@@ -396,10 +498,329 @@ def _ellipsoid_growth_bound(E, L, M, A, W, margin, condL) -> Proof:
     sigma_min = float(np.linalg.svd(L, compute_uv=False)[-1])
     roundoff = (32.0 * n * _EPS * condL * max(1.0, val if math.isfinite(val) else 1.0)
                 + rho_err / max(sigma_min, 1e-300))
-    return decide(g_up, g_lo if witness else 0.0, method=f"ellipsoid: two-ball S-procedure bound ({ball}), sound upper bound",
-                  margin=margin, roundoff=roundoff, witness=witness,
-                  reference="S-procedure (Boyd et al. 1994, LMIs in System and Control Theory, Sec. 2.6.3)",
-                  details={"contraction_norm": math.sqrt(mn)})
+    proof = decide(g_up, g_lo if witness else 0.0, method=f"ellipsoid: two-ball S-procedure bound ({ball}), sound upper bound",
+                   margin=margin, roundoff=roundoff, witness=witness,
+                   reference="S-procedure (Boyd et al. 1994, LMIs in System and Control Theory, Sec. 2.6.3)",
+                   details={"contraction_norm": math.sqrt(mn)})
+    if not (proof.proved and ball_check):
+        return proof
+    t1 = mn * (1 + math.exp(x_best)) + 1e-300
+    t2 = tau2_for(t1)
+    rho_x = _exact_rho(E, A, W)
+    if isinstance(W, Ellipsoid):
+        G_x, Pi, form = np.eye(n), None, "two-multiplier S-procedure, ellipsoidal W (nu = w - w_c, Pi = Q_W^-1)"
+        Q_W = W.Q
+    else:
+        if isinstance(W, Box):
+            G_x = [[(Fraction(float(W.hi[i])) - Fraction(float(W.lo[i]))) / 2 if i == j else Fraction(0)
+                    for j in range(n)] for i in range(n)]
+        else:
+            G_x = W.G
+        m_cols = n if isinstance(W, Box) else W.G.shape[1]
+        Pi, Q_W = [[Fraction(1, m_cols) if i == j else Fraction(0) for j in range(m_cols)] for i in range(m_cols)], None
+        form = "two-multiplier S-procedure, W in {G sigma : sigma'sigma <= m} (Pi = I/m)"
+    resb = ball_check_two_multiplier(E.Q, A, rho_x, G_x, Pi, t1, t2, scale=scale, Q_W=Q_W)
+    mult = {"form": form, "tau": float(t1), "mu": float(t2), "scale": float(scale), "ball_check": resb}
+    if not resb["proved"]:
+        return _ball_failed(replace(proof, multipliers=mult), resb["reason"])
+    return replace(proof, multipliers=mult, reason=f"{proof.reason}; {resb['reason']}")
+
+
+# ----------------------------------------------------------------------------------------- #
+# ball arithmetic: the S-procedure multipliers of an ellipsoid proof, checked in arb
+# ----------------------------------------------------------------------------------------- #
+#: Precisions (bits) the ball check tries in turn (the second only when the first fails).
+BALL_PRECISIONS = (128, 256)
+#: Largest number of vertices of a general (H-polytope) W checked one by one in arb.
+MAX_BALL_VERTICES = 4096
+
+
+class _precision:
+    """Sets python-flint's working precision for a block, restoring it afterwards."""
+
+    def __init__(self, bits: int):
+        self.bits = int(bits)
+
+    def __enter__(self):
+        self.saved = ctx.prec
+        ctx.prec = self.bits
+
+    def __exit__(self, *exc):
+        ctx.prec = self.saved
+
+
+def _arb_exact(x) -> arb:
+    """x as a ball: a float or an int exactly; a Fraction (dyadic for every quantity here) as the
+    tightest ball at the working precision."""
+    if isinstance(x, Fraction):
+        return arb(x.numerator) / arb(x.denominator)
+    return arb(float(x))
+
+
+def _arb_matrix(X) -> arb_mat:
+    """A float or Fraction matrix as an arb matrix (floats exactly)."""
+    return arb_mat([[_arb_exact(v) for v in row] for row in X])
+
+
+def ldl_pivots(M: arb_mat) -> list[arb]:
+    """The pivots d_1, …, d_k of an LDLᵀ factorisation of the symmetric ball matrix M, from its
+    lower triangle, stopping after the first pivot not certainly positive: M ≻ 0 for every
+    matrix in the balls iff all n pivots are returned and each is > 0 (Sylvester: d_k is the ratio
+    of consecutive leading principal minors)."""
+    n = M.nrows()
+    a = [[M[i, j] for j in range(i + 1)] for i in range(n)]
+    piv: list[arb] = []
+    for k in range(n):
+        d = a[k][k]
+        piv.append(d)
+        if not d > 0:
+            return piv
+        for i in range(k + 1, n):
+            lik = a[i][k] / d
+            row_i = a[i]
+            for j in range(k + 1, i + 1):
+                row_i[j] = row_i[j] - lik * a[j][k]
+    return piv
+
+
+def _lower(x: arb) -> float:
+    """A float not above the ball's lower end (reporting only)."""
+    lo = float(x.lower())
+    return float(np.nextafter(lo, -np.inf)) if arb(lo) > x.lower() else lo
+
+
+def _precision_inverse(Q: arb_mat) -> arb_mat | None:
+    """P = Q⁻¹ in balls, symmetrised (the exact inverse of a symmetric Q is symmetric), or None."""
+    try:
+        P = Q.inv()
+    except (ZeroDivisionError, ValueError):
+        return None
+    return (P + P.transpose()) * arb(0.5)
+
+
+def ball_check_vertices(Q: np.ndarray, A_cl: np.ndarray, rho: list[Fraction], G: list[list[Fraction]] | None,
+                        signs: np.ndarray, tau: np.ndarray, *, vertices: list[list[Fraction]] | None = None,
+                        scale: float = 1.0, precisions: tuple[int, ...] = BALL_PRECISIONS) -> dict:
+    """Proves M_i(τ_i) ≻ 0 for every vertex i in ball arithmetic (module docstring).
+
+    E₀ = {x : xᵀPx ≤ 1}, P = (scale²Q)⁻¹; vertex i of the successor offset is
+    w̃_i = ρ + G σ_i (σ_i the i-th row of ``signs``, ±1) or, with ``vertices``, w̃_i = ρ + v_i.
+    ``tau`` holds τ_i per vertex. The pivots of M_i(τ) are those of S(τ) = τP − AᵀPA (once per
+    distinct τ) and s_i = 1 − τ − w̃_iᵀR w̃_i, R = P + PA S⁻¹AᵀP. For sign vectors s_i is
+    enclosed as 1 − τ − q(σ_i) with q(σ) = c₀ + 2gᵀσ + σᵀHσ (H = GᵀRG, g = GᵀRρ, c₀ = ρᵀRρ in
+    arb), evaluated at the float midpoints for all σ at once; the distance of the balls to their
+    midpoints and the float evaluation's error (N = m² + m + 1 exact terms: ≤ 2N·u·Σ|terms|) are
+    added as a ball radius, so the enclosure is rigorous. Returns a dict with ``proved``,
+    ``min_pivot_lower`` (the smallest lower bound of any pivot), ``precision``, ``groups`` (the
+    distinct τ) and ``reason``.
+    """
+    tau = np.asarray(tau, float)
+    out: dict = {}
+    for bits in precisions:
+        out = _ball_check_vertices(Q, A_cl, rho, G, signs, tau, vertices, scale, bits)
+        if out["proved"]:
+            break
+    return out
+
+
+def _ball_check_vertices(Q, A_cl, rho, G, signs, tau, vertices, scale, bits) -> dict:
+    A = np.asarray(A_cl, float)
+    n = A.shape[0]
+    K = len(tau)
+    res = {"proved": False, "precision": bits, "min_pivot_lower": -math.inf, "groups": 0, "reason": ""}
+    if not np.all(np.isfinite(tau)) or np.any(tau < 0):
+        res["reason"] = "a multiplier τ is negative or not finite"
+        return res
+    with _precision(bits):
+        Qa = _arb_matrix(Q) * (arb(float(scale)) * arb(float(scale)))
+        P = _precision_inverse(Qa)
+        if P is None:
+            res["reason"] = "the shape matrix is not invertible in ball arithmetic"
+            return res
+        Aa = _arb_matrix(A)
+        AtP = Aa.transpose() * P
+        AtPA = AtP * Aa
+        rho_a = arb_mat([[_arb_exact(x)] for x in rho])
+        Ga = None if G is None else _arb_matrix(G)
+        worst = math.inf
+        distinct, index = np.unique(tau, return_inverse=True)
+        res["groups"] = int(len(distinct))
+        for gi, t in enumerate(distinct):
+            members = np.flatnonzero(index == gi)
+            ta = arb(float(t))
+            S = P * ta - AtPA
+            piv = ldl_pivots(S)
+            worst = min(worst, min(_lower(d) for d in piv))
+            if len(piv) < n or not piv[-1] > 0:
+                res.update(min_pivot_lower=worst, reason=f"τ = {t!r}: τP − A_clᵀPA_cl is not certainly "
+                                                         f"positive definite (pivot {len(piv)} of {n})")
+                return res
+            try:
+                X = S.solve(AtP)  # S⁻¹AᵀP
+            except (ZeroDivisionError, ValueError):
+                res.update(min_pivot_lower=worst, reason=f"τ = {t!r}: S(τ) cannot be inverted in balls")
+                return res
+            R = P + AtP.transpose() * X
+            one_minus_t = arb(1) - ta
+            if vertices is None:
+                s_low = _schur_sign_vectors(R, Ga, rho_a, signs[members], one_minus_t)
+            else:
+                s_low = _schur_vertices(R, rho_a, [vertices[i] for i in members], one_minus_t)
+            worst = min(worst, _lower(s_low))
+            if not s_low > 0:
+                res.update(min_pivot_lower=worst, reason=f"τ = {t!r}: the Schur complement 1 − τ − w̃ᵀRw̃ "
+                                                         f"is not certainly positive for every vertex "
+                                                         f"with this τ (lower bound {_lower(s_low):.3e})")
+                return res
+    res.update(proved=True, min_pivot_lower=worst,
+               reason=f"M_i(τ_i) ≻ 0 for all {K} vertices in ball arithmetic ({bits} bits, "
+                      f"{res['groups']} distinct τ; smallest pivot ≥ {worst:.3e})")
+    return res
+
+
+def _schur_sign_vectors(R: arb_mat, Ga: arb_mat, rho_a: arb_mat, sig: np.ndarray, one_minus_t: arb) -> arb:
+    """A ball below min_σ (1 − τ − q(σ)) over the rows σ of ``sig`` (``ball_check_vertices``)."""
+    m = Ga.ncols()
+    GtR = Ga.transpose() * R
+    H = GtR * Ga
+    g = GtR * rho_a
+    c0 = (rho_a.transpose() * R * rho_a)[0, 0]
+    Hm = np.array([[float(H[i, j].mid()) for j in range(m)] for i in range(m)]).reshape(m, m)
+    gm = np.array([float(g[i, 0].mid()) for i in range(m)])
+    c0m = float(c0.mid())
+    # the balls' distance to the float midpoints, bounded for every σ ∈ {±1}^m at once
+    dev = abs(c0 - arb(c0m)) + arb(2) * sum((abs(g[i, 0] - arb(gm[i])) for i in range(m)), arb(0)) \
+        + sum((abs(H[i, j] - arb(Hm[i, j])) for i in range(m) for j in range(m)), arb(0))
+    terms = arb(abs(c0m)) + arb(2) * sum((arb(abs(x)) for x in gm), arb(0)) \
+        + sum((arb(abs(x)) for x in Hm.ravel()), arb(0))
+    N = m * m + m + 1
+    q = c0m + 2.0 * (sig @ gm) + ((sig @ Hm) * sig).sum(axis=1)  # N exact terms per σ, summed in floats
+    qmax = float(np.max(q)) if q.size else 0.0
+    err = arb(2 * N) * arb(_EPS) * terms + dev
+    return one_minus_t - arb(qmax) - err.upper() if q.size else one_minus_t
+
+
+def _schur_vertices(R: arb_mat, rho_a: arb_mat, verts: list, one_minus_t: arb) -> arb:
+    """min_i (1 − τ − w̃_iᵀRw̃_i) over explicit vertices v_i (w̃_i = ρ + v_i), one by one in arb."""
+    low = None
+    for v in verts:
+        w = rho_a + arb_mat([[_arb_exact(x)] for x in v])
+        s = one_minus_t - (w.transpose() * R * w)[0, 0]
+        low = s if low is None or s.lower() < low.lower() else low
+    return one_minus_t if low is None else low
+
+
+def ball_check_two_multiplier(Q: np.ndarray, A_cl: np.ndarray, rho: list[Fraction], G, Pi, tau: float,
+                              mu: float, *, scale: float = 1.0, Q_W: np.ndarray | None = None,
+                              precisions: tuple[int, ...] = BALL_PRECISIONS) -> dict:
+    """Proves the two-multiplier S-procedure matrix (module docstring) ≻ 0 in ball arithmetic.
+
+    ``G`` (n×p) and ``Pi`` (p×p, float or Fraction matrices; with ``Q_W`` instead Π = Q_W⁻¹ in
+    balls) describe W₀ ⊆ {Gν : νᵀΠν ≤ 1}; sufficient for A_cl E ⊕ W ⊆ E, not necessary.
+    Returns the dict of ``ball_check_vertices``.
+    """
+    res: dict = {}
+    for bits in precisions:
+        res = {"proved": False, "precision": bits, "min_pivot_lower": -math.inf, "groups": 1, "reason": ""}
+        if not (math.isfinite(tau) and math.isfinite(mu) and tau >= 0 and mu >= 0):
+            res["reason"] = "a multiplier is negative or not finite"
+            return res
+        with _precision(bits):
+            Qa = _arb_matrix(Q) * (arb(float(scale)) * arb(float(scale)))
+            P = _precision_inverse(Qa)
+            Ga = _arb_matrix(G)
+            Pa = _precision_inverse(_arb_matrix(Q_W)) if Q_W is not None else _arb_matrix(Pi)
+            if P is None or Pa is None:
+                res["reason"] = "a shape matrix (of E or of W) is not invertible in ball arithmetic"
+                return res
+            Aa = _arb_matrix(A_cl)
+            rho_a = arb_mat([[_arb_exact(x)] for x in rho])
+            n, p = Aa.nrows(), Ga.ncols()
+            F = [[Aa[i, j] for j in range(n)] + [Ga[i, j] for j in range(p)] + [rho_a[i, 0]] for i in range(n)]
+            Fa = arb_mat(F)  # [A G ρ]: the successor offset as a linear map of (x, ν, 1)
+            FtPF = Fa.transpose() * P * Fa
+            size = n + p + 1
+            D = [[arb(0)] * size for _ in range(size)]
+            for i in range(n):
+                for j in range(n):
+                    D[i][j] = arb(float(tau)) * P[i, j]
+            for i in range(p):
+                for j in range(p):
+                    D[n + i][n + j] = arb(float(mu)) * Pa[i, j]
+            D[size - 1][size - 1] = arb(1) - arb(float(tau)) - arb(float(mu))
+            Mx = arb_mat(D) - FtPF
+            piv = ldl_pivots(Mx)
+            worst = min(_lower(d) for d in piv)
+            res["min_pivot_lower"] = worst
+            if len(piv) == size and piv[-1] > 0:
+                res.update(proved=True, reason=f"the two-multiplier S-procedure matrix is ≻ 0 in ball "
+                                               f"arithmetic ({bits} bits; smallest pivot ≥ {worst:.3e})")
+                return res
+            res["reason"] = (f"the two-multiplier S-procedure matrix is not certainly positive definite "
+                             f"(pivot {len(piv)} of {size}, lower bound {worst:.3e})")
+    return res
+
+
+def vertex_multipliers(H: np.ndarray, Gm: np.ndarray, beta: np.ndarray, lam: np.ndarray,
+                       target: float) -> np.ndarray:
+    """τ_i per vertex with f_i(τ_i) ≤ ``target`` < 1, shared between vertices where possible.
+
+    f_i(τ) = τ + β_i + g_iᵀ(τI − H)⁻¹g_i (H = MᵀM, g_i = Mᵀb_i, β_i = ‖b_i‖²) is convex on
+    (λ_max(H), ∞) with minimum γ_i² at the secular root λ_i; 1 − f_i(τ) is the last pivot of
+    M_i(τ) in z-coordinates. Each vertex's interval {f_i ≤ target} is found by bisection either
+    side of λ_i (inner ends kept), and a greedy interval stabbing (sorted by right ends) gives
+    groups sharing one τ: the median of their λ_i clipped to their common interval (so a single
+    vertex, or vertices with one λ, get τ = λ, the optimal multiplier). NaN for a vertex whose interval
+    is empty (f_i(λ_i) > target).
+    """
+    h, V = np.linalg.eigh(0.5 * (H + H.T))
+    gt2 = (V.T @ Gm) ** 2
+    hmax = float(h[-1])
+    floor = hmax + max(abs(hmax), 1e-300) * 1e-12
+
+    def f(t, idx=slice(None)):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return t + beta[idx] + (gt2[:, idx] / (t[None, :] - h[:, None])).sum(axis=0)
+
+    K = len(beta)
+    mid = np.maximum(np.asarray(lam, float), floor)
+    ok = f(mid) <= target
+    # left end: f(floor) may already be ≤ target (hard case), else bisect on [floor, λ_i]
+    a, b = np.full(K, floor), mid.copy()
+    fa = f(a)
+    left_ok = fa <= target
+    for _ in range(80):
+        c = 0.5 * (a + b)
+        good = f(c) <= target
+        b = np.where(good, c, b)
+        a = np.where(good, a, c)
+    lo = np.where(left_ok, floor, b)
+    a, b = mid.copy(), np.maximum(mid, 1.0 - beta)
+    for _ in range(80):
+        c = 0.5 * (a + b)
+        good = f(c) <= target
+        a = np.where(good, c, a)
+        b = np.where(good, b, c)
+    hi = a
+    tau = np.full(K, np.nan)
+    order = [i for i in np.argsort(hi, kind="stable") if ok[i]]
+    k = 0
+    while k < len(order):
+        H_end = hi[order[k]]
+        L_end = lo[order[k]]
+        j = k + 1
+        while j < len(order) and lo[order[j]] <= H_end:
+            L_end = max(L_end, lo[order[j]])
+            j += 1
+        members = order[k:j]
+        # the members' optimum where it is common (a symmetric W: ±w share λ), else the nearest
+        # point of the common interval
+        t = float(np.clip(np.median(mid[members]), L_end, H_end))
+        if not np.all(f(np.full(len(members), t), members) <= target):
+            t = H_end  # an inner end of every member's interval
+        tau[members] = t
+        k = j
+    return tau
 
 
 # ----------------------------------------------------------------------------------------- #
@@ -528,7 +949,9 @@ def smallest_inflation(E: Ellipsoid, A_cl: np.ndarray, W: ConvexSet, *, margin: 
     """The smallest t ≥ 1 (to ``rel_tol``) with c + t(E − c) proved RPI, and its proof; None if none ≤ t_max.
 
     γ(t) decreases in t towards ‖L⁻¹A_cl L‖₂ (the disturbance term shrinks as 1/t), so bisection
-    on t is exact; no t helps when that contraction norm is ≥ 1 − margin.
+    on t is exact; no t helps when that contraction norm is ≥ 1 − margin. The bisection runs on
+    the float pass; the t returned is proved with its multipliers checked in ball arithmetic
+    (raised by ``rel_tol`` steps, at most four, where the ball check needs it).
     """
     p = ellipsoid_growth(E, A_cl, W, margin=margin)
     if p.proved:
@@ -541,13 +964,18 @@ def smallest_inflation(E: Ellipsoid, A_cl: np.ndarray, W: ConvexSet, *, margin: 
         hi *= 2.0
         if hi > t_max:
             return None
-        ph = ellipsoid_growth(E, A_cl, W, margin=margin, scale=hi)
+        ph = ellipsoid_growth(E, A_cl, W, margin=margin, scale=hi, ball_check=False)
     lo = hi / 2.0
     while hi - lo > rel_tol * hi:
         mid = 0.5 * (lo + hi)
-        pm = ellipsoid_growth(E, A_cl, W, margin=margin, scale=mid)
+        pm = ellipsoid_growth(E, A_cl, W, margin=margin, scale=mid, ball_check=False)
         if pm.proved:
             hi, ph = mid, pm
         else:
             lo = mid
-    return hi, ph
+    for _ in range(5):
+        ph = ellipsoid_growth(E, A_cl, W, margin=margin, scale=hi)
+        if ph.proved:
+            return hi, ph
+        hi *= 1.0 + rel_tol
+    return None

@@ -8,12 +8,22 @@ One file per certificate × disturbance model, with the keys
 {x : (x − c)ᵀ shape⁻¹ (x − c) ≤ 1}, or {"type": "minkowski_sum", "terms": [...]}), ``proof``
 (method, growth, margin, s and α where they apply, the witness when refuted) and ``params``.
 
+Format version 2 adds ``proof.multipliers`` to every proved ellipsoid (and, for a switched
+model, to each mode's proof under ``proof.check_rpi``): the S-procedure multipliers — ``tau``,
+one per vertex of W in the order of ``exact.centred_vertices`` (sign vectors over a box's
+positive widths or a zonotope's non-zero generators), or ``tau`` and ``mu`` for an ellipsoidal
+(or relaxed) W — with the result of their ball-arithmetic check (``exact.ball_check_vertices``).
+With them anyone can re-check the certificate without this package
+(``scripts/recheck_certificates.py``: numpy, json and python-flint only). Version-1 files (no
+multipliers) are read as before.
+
 Loading trusts nothing in the file: the shapes, the finiteness, the size (``MAX_DIM``,
 ``MAX_FILE_BYTES``, ``MAX_SET_DEPTH``) and the stored status are validated, and the verdict is
 re-derived from the loaded set, W and A_cl by the exact check (``exact.check_rpi``; for
 'mrpi-eps' the mRPI theorem for the stored set, ``mrpi.mrpi_proof``; for a switched model
 ``check_rpi`` per mode, proved only when every mode is). The stored status is kept as
-``stored_status`` and never used as the verdict.
+``stored_status`` and never used as the verdict; so are stored multipliers: ``check_rpi``
+recomputes them and checks its own in ball arithmetic, whatever the file's version.
 """
 
 from __future__ import annotations
@@ -32,7 +42,9 @@ from .base import Certificate
 from .exact import Proof, check_rpi
 from .mrpi import S_CAP, mrpi_proof
 
-FORMAT_VERSION = 1
+#: 2: proofs carry their S-procedure multipliers (module docstring); 1 is still read.
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)
 #: A certificate file larger than this is refused before it is parsed (a 1000-state A_cl in
 #: JSON is about 25 MB).
 MAX_FILE_BYTES = 64 * 2**20
@@ -252,6 +264,9 @@ def load_certificate(path: str | Path) -> LoadedCertificate:
     except KeyError as exc:
         raise ValueError(f"load_certificate: {path} has no key {exc}") from None
     try:
+        version = doc.get("format_version", 1)
+        if version not in READABLE_VERSIONS or isinstance(version, bool):
+            raise ValueError(f"key 'format_version' is {version!r}; this package reads {list(READABLE_VERSIONS)}")
         for k, v in (("certificate", name), ("disturbance", disturbance), ("status", status)):
             if not isinstance(v, str):
                 raise ValueError(f"key '{k}' must be a string, got {type(v).__name__}")

@@ -24,7 +24,9 @@ of the channel's sequences, so what it proves holds for every delay sequence d_k
    worst w at a vertex. The smallest r with growth ≤ 1 is found by bisection on these exact values.
 4. Proof mode by mode: the growth γ_σ = max_{η∈E, w∈W} gauge_E(A_σ η + w) is bracketed by the dual
    (upper) and a primal point (lower); ``proved`` iff every γ_σ upper bound ≤ 1 − margin, and
-   ``workbench.certificates.exact.check_rpi`` per mode must agree.
+   ``workbench.certificates.exact.check_rpi`` per mode must agree. That check proves each mode
+   from S-procedure multipliers, a τ per mode and vertex, checked in ball arithmetic (the
+   module docstring of ``exact``); they are exported per mode under ``proof.check_rpi``.
 
 **JSR bounds.** Lower: max over products Π of length k ≤ L of ρ(Π)^{1/k} (every product for
 arbitrary switching; periodic admissible sequences, wrap-around included, for the channel's
@@ -284,7 +286,9 @@ class SwitchedCertificate:
         """The export record: certificate, disturbance, status, A_cl_modes, W, set, proof."""
         E = self.set
         st = {"proved": "proved", "refuted": "refuted", "undecided": "undecided"}.get(self.status, "none")
+        from .export import FORMAT_VERSION  # the export module reads these records too
         return {
+            "format_version": FORMAT_VERSION,
             "certificate": self.name, "disturbance": self.disturbance, "status": st,
             "A_cl_modes": [np.asarray(M).tolist() for M in self.modes],
             "W": {"type": "zonotope", "center": self.W.center.tolist(), "generators": self.W.G.tolist()},
