@@ -210,3 +210,16 @@ def test_every_exported_certificate_rechecks(tmp_path):
             assert "SKIPPED: mRPI set of an ellipsoidal W" in line
         else:
             assert "re-checked proved" in line, line
+
+
+def test_polytope_w_checked_vertex_by_vertex():
+    """An H-polytope W (the same square as the box) takes the explicit-vertex path: same verdict,
+    same multipliers as the box."""
+    from workbench.sets import HPolytope
+
+    Wh = HPolytope(A=np.vstack([np.eye(2), -np.eye(2)]), b=np.full(4, D2))
+    E = _disc(1.01 * R_TIGHT)
+    ph, pb = check_rpi(E, A2 * np.eye(2), Wh), check_rpi(E, A2 * np.eye(2), _box())
+    assert ph.proved and pb.proved
+    assert ph.multipliers["vertex_order"] == "polytope: its vertices"
+    assert np.allclose(ph.multipliers["tau"], A2 * pb.growth, rtol=1e-9)

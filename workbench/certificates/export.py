@@ -218,7 +218,8 @@ def _recheck(name: str, E: ConvexSet | None, A: np.ndarray, W: ConvexSet | None,
         p = proofs[worst]
         verdict = "proved" if all(v == "proved" for v in verdicts) else ("refuted" if "refuted" in verdicts else "undecided")
         return Proof(verdict, f"check_rpi per mode ({len(proofs)} modes)", p.growth, p.growth_lower, p.margin,
-                     p.roundoff, f"mode {worst}: {p.reason}", p.witness, p.reference, {"modes": verdicts})
+                     p.roundoff, f"mode {worst}: {p.reason}", p.witness, p.reference, {"modes": verdicts},
+                     multipliers={"modes": [q.multipliers for q in proofs]} if verdict == "proved" else None)
     proof = check_rpi(E, A, W)
     if name == "mrpi-eps" and proof.verdict == "undecided":
         rec = dict(doc.get("params") or {}) if isinstance(doc.get("params"), dict) else {}
