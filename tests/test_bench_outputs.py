@@ -1,6 +1,9 @@
 """workbench bench: where it writes, its rows, columns, machine record and targets file, on
 synthetic rows and a tiny run with replaced sections (no timing asserted)."""
 
+from pathlib import Path
+from types import SimpleNamespace
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -171,3 +174,17 @@ def test_the_core_imports_row_runs_the_readme_core_example_imports():
     block = readme.split("```python", 1)[1].split("```", 1)[0]
     imports = [ln.strip() for ln in block.splitlines() if ln.startswith("from workbench")]
     assert imports and fresh.CORE_IMPORTS == "; ".join(imports)
+
+
+def test_an_installed_package_refuses_to_update_the_committed_results_and_still_has_its_targets(monkeypatch):
+    """Outside a checkout there is no benchmarks/results/ to refresh (it would land in
+    site-packages) and no test suite to time; the targets are package data, so they are there."""
+    monkeypatch.setattr(bench, "IN_CHECKOUT", False)
+    with pytest.raises(ValueError, match=r"--update-committed: .*installed package"):
+        bench.resolve_out(None, True)
+    assert bench.resolve_out(None, False) == bench.DEFAULT_OUT
+    monkeypatch.setattr(fresh, "IN_CHECKOUT", False)
+    rows = fresh.bench_tests(None, SimpleNamespace(full=True))
+    assert rows["note"].str.contains("installed package").all() and "value" not in rows
+    assert bench.TARGETS_FILE.parent == Path(bench.__file__).parent  # shipped with the package
+    assert {"reproduce-cpu-empty", "certificates-cpu-empty", "import-version"} <= set(bench.load_targets())

@@ -51,7 +51,7 @@ def package_sources() -> set[str]:
     """Every module and data file of the package in this checkout, as a wheel names them."""
     files = {p.relative_to(ROOT).as_posix() for p in (ROOT / "workbench").rglob("*.py")
              if "__pycache__" not in p.parts}
-    return files | {"workbench/py.typed"}
+    return files | {"workbench/py.typed", "workbench/bench/targets.toml"}
 
 
 def first_python_block() -> str:

@@ -17,7 +17,7 @@ One module per section, this module the runner:
 * ``commands``, ``reproduce``, ``hooks``, ``tests`` (``fresh.py``) — fresh processes: the import
   cost of each command, ``diagnose``, ``certificates`` and ``reproduce`` with an empty cache, the
   benchmarks kept beside their code, the test tiers (``--full``).
-* ``targets`` (``targets.py``) — the limits of ``benchmarks/targets.toml`` against the values.
+* ``targets`` (``targets.py``) — the limits of ``workbench/bench/targets.toml`` (data shipped with the package) against the values.
 
 Clocks (``machine.py``): ``median_ms`` is wall time (``perf_counter``), ``cpu_ms`` the same
 figure in CPU time (user + system: ``process_time`` in process, ``RUSAGE_CHILDREN`` over a
@@ -52,7 +52,7 @@ from .certs import bench_certificates
 from .common import BenchConfig, clocks
 from .fresh import HOOK_STUDIES, HOOKS, bench_commands, bench_hooks, bench_reproduce, bench_tests
 from .loop import bench_loop, bench_montecarlo
-from .machine import ROOT, baseline, load_average, machine_info
+from .machine import IN_CHECKOUT, ROOT, baseline, load_average, machine_info
 from .solve import QPSequence, bench_scaling, bench_solve, closed_loop_sequences, replay, tube_choice
 from .targets import TARGETS_FILE, load_targets, targets
 
@@ -88,6 +88,10 @@ def resolve_out(out_dir: Path | str | None, update_committed: bool) -> Path:
     (a benchmark run never silently replaces the committed tables).
     """
     if update_committed:
+        if not IN_CHECKOUT:
+            raise ValueError(f"--update-committed: the committed benchmark is benchmarks/results/ of a "
+                             f"checkout, and this workbench runs from an installed package ({ROOT}); "
+                             "run it from a clone, or pass --out DIR")
         if out_dir is not None and Path(out_dir).resolve() != COMMITTED:
             raise ValueError(f"--update-committed writes {COMMITTED}; do not combine it with --out {out_dir}")
         return COMMITTED

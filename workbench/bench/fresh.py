@@ -17,6 +17,7 @@ from ..paper.delay_certificates import bench_switched_lmi
 from ..paper.guarantee import bench_pareto_point
 from ..paper.scenario import Scenario
 from .common import BenchConfig, _quiet
+from .machine import IN_CHECKOUT
 from .machine import fresh_env, run_fresh
 
 #: The imports of the first ```python block of README.md (the core example).
@@ -140,9 +141,10 @@ def _scenario_args(scenario, tmp: str) -> list[str]:
 def bench_tests(scenario, cfg: BenchConfig) -> pd.DataFrame:
     """Wall time of the fast test tier (one process) and of the full suite (``-n 2`` with
     pytest-xdist), ``--full`` only, as ``.ci/run`` runs them."""
-    if not cfg.full:
-        return pd.DataFrame([{"section": "tests", "case": c, "path": "pytest",
-                              "note": "not measured: opt-in (--full); .ci/run runs both tiers"}
+    if not cfg.full or not IN_CHECKOUT:
+        why = ("opt-in (--full); .ci/run runs both tiers" if not cfg.full else
+               "the test suite lives in a checkout, and this workbench runs from an installed package")
+        return pd.DataFrame([{"section": "tests", "case": c, "path": "pytest", "note": f"not measured: {why}"}
                              for c in ("fast tier (-m 'not slow')", "full suite")])
     env = fresh_env(OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
     rows = []

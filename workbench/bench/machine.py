@@ -27,6 +27,9 @@ import numpy as np
 
 #: The checkout's root (fresh processes start there, so ``python -m workbench`` runs its code).
 ROOT = Path(__file__).resolve().parents[2]
+#: Whether this package runs from a checkout (the committed results and the test suite live
+#: there) rather than from an installed wheel.
+IN_CHECKOUT = (ROOT / "pyproject.toml").is_file() and (ROOT / "benchmarks").is_dir()
 
 
 def cpu_model() -> str:

@@ -1,4 +1,5 @@
-"""The performance targets: limits read from ``benchmarks/targets.toml`` (data), each compared
+"""The performance targets: limits read from ``targets.toml`` beside this module (data, shipped in
+the wheel), each compared
 with the value the run measured (this module says only where each value comes from).
 
 Every target is a row of section ``targets`` even when nothing was measured for it (then
@@ -15,10 +16,9 @@ from pathlib import Path
 
 import pandas as pd
 
-from .machine import ROOT
 
-#: The targets file of the checkout.
-TARGETS_FILE = ROOT / "benchmarks" / "targets.toml"
+#: The targets file, package data beside this module (so an installed package has it too).
+TARGETS_FILE = Path(__file__).with_name("targets.toml")
 CLOCKS = ("wall", "cpu", "-")
 
 
@@ -50,7 +50,7 @@ def load_targets(path: Path | str = TARGETS_FILE) -> dict[str, Target]:
         doc = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ValueError(f"targets file {str(path)!r} does not exist (workbench bench reads its "
-                         "limits from benchmarks/targets.toml of a checkout)") from None
+                         f"limits from {TARGETS_FILE})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"targets file {str(path)!r}: {exc}") from None
     out = {}
