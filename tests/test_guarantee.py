@@ -95,3 +95,115 @@ def test_monte_carlo_of_a_certified_set(certified):
         assert key in dl and dl[key] >= 0
     if dl["exit_steps"] > 0:  # exits under delay only with the Δu assumption failing
         assert dl["du_violations"] > 0
+
+
+# ------------------------------------------------------------------ largest certified fraction of W
+
+from workbench.certificates.exact import check_rpi  # noqa: E402
+from workbench.paper.guarantee import (  # noqa: E402
+    BUDGET_RTOL,
+    REGION_GRID,
+    evaluate_fraction,
+    largest_certified_fraction,
+    scaled_disturbance,
+)
+
+
+@pytest.fixture(scope="module")
+def linear_brackets():
+    """Paper scenario, paper box, f = 0.2 and 0.3, coarse (tol 0.05, ≤ 6 evaluations): ~1 s CPU."""
+    s = Scenario()
+    return s, largest_certified_fraction(s, "paper-box", (0.2, 0.3), on="linear", tol=0.05, max_evals=6)
+
+
+def _independent_proof(s, b):
+    """check_rpi per block of the returned product tube for the returned W, rebuilt from s·w̄, and
+    a sampled brute force of successors A_cl e + w (e in ΠE_b, w a vertex of W_s) inside ΠE_b."""
+    d = design(s)
+    W_box = disturbance_set("paper-box", s, d).set
+    W = scaled_disturbance(W_box, b.s_certified)
+    assert np.array_equal(W.radius, b.W.radius) and np.array_equal(W.radius, b.s_certified * W_box.radius)
+    A_cl = np.asarray(d.A) - np.asarray(d.B) @ b.K
+    for k, ((sx, _), Q) in enumerate(zip(b.tube.blocks, b.tube.Qs)):
+        p = check_rpi(Ellipsoid(Q=Q), A_cl[np.ix_(list(sx), list(sx))], block_disturbance(b.tube, A_cl, W, k))
+        assert p.verdict == "proved", (k, p.reason)
+    rng = np.random.default_rng(1)
+    E = np.zeros((3000, 12))
+    for (sx, _), Q in zip(b.tube.blocks, b.tube.Qs):
+        z = rng.standard_normal((3000, 2))
+        z /= np.linalg.norm(z, axis=1, keepdims=True) / rng.uniform(0.95, 1.0, (3000, 1))
+        E[:, list(sx)] = z @ np.linalg.cholesky(Q).T
+    w = W.center + W.radius * rng.choice([-1.0, 1.0], (3000, 12))
+    assert np.all(b.tube.gauge(E @ A_cl.T + w) <= 1.0 + 1e-9)
+    # the input budget |K_j e| ≤ f·u_max,j holds on the returned tube (exact for a product)
+    assert np.all(b.tube.consumption() <= b.f * np.array(s.u_max) * (1 + BUDGET_RTOL))
+
+
+def test_linear_bracket_is_proved_at_s_certified_and_fails_at_s_failed(linear_brackets):
+    s, brackets = linear_brackets
+    for b in brackets:
+        assert b.s_certified is not None and b.s_failed is not None
+        assert 0 < b.s_certified < b.s_failed <= 1 and b.s_failed - b.s_certified <= b.tol
+        assert len(b.evaluations) <= 6
+        ev = {e.s: e for e in b.evaluations}  # every evaluated s is reported, with its verdict
+        assert ev[b.s_certified].certified and not ev[b.s_failed].certified
+        assert all(e.certified for e in b.evaluations if e.s <= b.s_certified)
+        assert not any(e.certified for e in b.evaluations if e.s >= b.s_failed)
+        _independent_proof(s, b)
+        again, _ = evaluate_fraction(s, "paper-box", b.f, b.s_failed, on="linear")
+        assert not again.certified and again.reason == b.failure.reason
+        # the full paper box is not certified at any of these budgets (the audit's finding)
+        assert ev[1.0].reason == "infeasible" and ev[1.0].iteration == 0
+
+
+def test_linear_fraction_shrinks_with_the_input_fraction(linear_brackets):
+    """What is proved: at a fixed λ the translation block's LMI feasible at (s, f) stays feasible at
+    (s' ≤ s, f' ≥ f). So an 'infeasible' verdict at (s_failed(0.3), 0.3) must recur at f = 0.2, a
+    certified s at f = 0.2 must not be infeasible at f = 0.3, and with the same dyadic bisection
+    the certified fraction cannot grow as f shrinks."""
+    s, (b2, b3) = linear_brackets
+    assert b2.f < b3.f
+    assert b2.s_certified <= b3.s_certified and b2.s_failed <= b3.s_failed
+    if b3.failure.reason == "infeasible":
+        low, _ = evaluate_fraction(s, "paper-box", b2.f, b3.s_failed, on="linear")
+        assert low.reason == "infeasible"
+    high, _ = evaluate_fraction(s, "paper-box", b3.f, b2.s_certified, on="linear")
+    assert high.reason != "infeasible"
+
+
+def test_largest_certified_fraction_rejects_bad_input():
+    s = Scenario()
+    with pytest.raises(ValueError, match="on must be"):
+        largest_certified_fraction(s, on="plant")
+    with pytest.raises(ValueError, match="tol"):
+        largest_certified_fraction(s, tol=0.0)
+    with pytest.raises(ValueError, match="f_grid"):
+        largest_certified_fraction(s, f_grid=(0.0,))
+    with pytest.raises(ValueError, match="scale s"):
+        scaled_disturbance(disturbance_set("paper-box", s).set, -1.0)
+
+
+@pytest.mark.slow
+def test_nonlinear_bracket_reproduces():
+    """On the nonlinear plant (smallest nominal region of the grid, f = 0.3, coarse): at s_certified
+    the fixed point converges and the tube passes the independent check; at s_failed it fails again."""
+    s = Scenario()
+    reg = REGION_GRID[-1]
+    b, = largest_certified_fraction(s, "paper-box", (0.3,), on="nonlinear", tol=0.1, max_evals=5, region=reg)
+    assert b.s_certified is not None and b.s_failed is not None and b.s_certified < b.s_failed
+    fp = fixed_point(s, "paper-box", 0.3, reg, w_scale=b.s_certified)
+    assert fp.certified_nonlinear
+    _independent_proof_nonlinear(s, b, fp)
+    again, _ = evaluate_fraction(s, "paper-box", 0.3, b.s_failed, on="nonlinear", region=reg)
+    assert not again.certified and again.reason == b.failure.reason
+
+
+def _independent_proof_nonlinear(s, b, fp):
+    d = design(s)
+    A_cl = np.asarray(d.A) - np.asarray(d.B) @ b.K
+    for k, ((sx, _), Q) in enumerate(zip(b.tube.blocks, b.tube.Qs)):
+        p = check_rpi(Ellipsoid(Q=Q), A_cl[np.ix_(list(sx), list(sx))], block_disturbance(b.tube, A_cl, b.W, k))
+        assert p.verdict == "proved"
+    # the W it is proved for contains s·w̄ ⊕ the proved residual over the region
+    W_s = scaled_disturbance(disturbance_set("paper-box", s, d).set, b.s_certified).radius
+    assert np.all(b.W.radius >= W_s + fp.residual - 1e-15)

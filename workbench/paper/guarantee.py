@@ -34,6 +34,11 @@ for the smallest region) exceeds the attitude part of W_model (3.6e-3 rad), and 
 r̄ → E → r̄ through |Θ|·|ω| exceeds 1. With Δu_max / 10 and the region (0.02 rad, 0.002 rad/s, 5 %
 force, 1 % torque) it converges in 3 iterations (``tests/test_guarantee.py``).
 
+The paper's box W (Table I as printed) fails before any residual: the co-design is infeasible for
+it at iteration 0 for every f ≤ 0.7. ``largest_certified_fraction`` brackets the largest scale s of
+W_s = s·W that is certified — on the linear model and on the nonlinear plant (study
+'tube-codesign', table 'certified fraction').
+
 Assumptions of the certificate (counted in the Monte Carlo): the nominal state stays in X_nom and
 the nominal input in σ·U (constraints of the nominal MPC, so a violation is a failed solve); for
 the delay-induced model, |u_k − u_{k−1}| ≤ Δu_max per channel; e₀ ∈ E.
@@ -42,6 +47,7 @@ the delay-induced model, |u_k − u_{k−1}| ≤ Δu_max per channel; e₀ ∈ E
 from __future__ import annotations
 
 import math
+import resource
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -183,16 +189,33 @@ class FixedPoint:
         return out
 
 
+def scaled_disturbance(W, s: float):
+    """W_s = c + s·(W − c), c the centre of the box or zonotope W (the paper box is centred at 0).
+
+    For s ≤ 1 and a centrally symmetric W (box, zonotope), W_s ⊆ W: a set RPI for W is RPI for W_s.
+    """
+    s = float(s)
+    if not (math.isfinite(s) and s > 0):
+        raise ValueError(f"scaled_disturbance: the scale s must be finite and > 0, got {s!r}")
+    if isinstance(W, Box):
+        return Box.symmetric(s * np.asarray(W.radius, float), W.center)
+    if isinstance(W, Zonotope):
+        return Zonotope(c=W.center, G=s * np.asarray(W.G, float))
+    raise ValueError(f"scaled_disturbance: W must be a Box or Zonotope, got {type(W).__name__}")
+
+
 def fixed_point(scenario: Scenario, model: str, f: float | None, region: NominalRegion = NominalRegion(), *,
                 lqr: bool = False, structure: str = "axis", max_iter: int = 8, margin: float = 0.05,
-                splits: dict | None = None, sample_check: int = 0, torque_cap: float = TORQUE_CAP) -> FixedPoint:
+                splits: dict | None = None, sample_check: int = 0, torque_cap: float = TORQUE_CAP,
+                w_scale: float = 1.0) -> FixedPoint:
     """The residual–tube fixed point of the module docstring for one disturbance model and f.
 
     ``structure``: 'axis' — E a product of 2-D ellipsoids, one per axis and subsystem
     (``certificates.codesign.AXIS_BLOCKS``; proved per block with the exact cross-coupling hull);
     'joint' — one 12-D ellipsoid. ``lqr``: keep the design's LQR gain (the Pareto marker; f is
     then not imposed). Each iterate is proved by the exact check (repaired by the smallest
-    inflation, else rejected).
+    inflation, else rejected). ``w_scale`` s > 0: W_model replaced by c + s(W_model − c), c its
+    centre (``scaled_disturbance``; 1 leaves it unchanged).
     """
 
     if structure not in ("axis", "joint"):
@@ -203,6 +226,8 @@ def fixed_point(scenario: Scenario, model: str, f: float | None, region: Nominal
     lin = nominal_model(scenario)
     plant = Plant.from_scenario(scenario)
     W_model = disturbance_set(model, scenario, d).set
+    if w_scale != 1.0:
+        W_model = scaled_disturbance(W_model, w_scale)
     u_max, x_max = np.array(scenario.u_max), np.array(scenario.x_max)
     fp = FixedPoint(model=model, f=None if lqr else f, gain="lqr" if lqr else "codesign", structure=structure,
                     converged=False, reason="")
@@ -316,6 +341,242 @@ def region_search(scenario: Scenario, model: str, f_grid=(0.3, 0.5), regions=REG
             fp = fixed_point(scenario, model, f, reg, **kw)
             rows.append(fp.row(scenario, reg))
     return rows
+
+
+# ------------------------------------------------------------------------------ largest certified fraction of W
+
+#: The input fractions of the certified-fraction search (linear model; the nonlinear plant uses a subset).
+FRACTION_F_GRID = (0.2, 0.3, 0.5, 0.7)
+FRACTION_F_GRID_QUICK = (0.3,)
+#: Relative slack on the input budget |K_j e| ≤ f·u_max,j: the SDP solver meets the LMI to ~1e-8, so
+#: a consumption within 1e-6 relative of the budget is the budget (a repair inflation is not).
+BUDGET_RTOL = 1e-6
+#: Failure reasons of one evaluation (``FractionEvaluation.reason``).
+FRACTION_REASONS = ("certified", "infeasible", "exact-check", "input-budget", "state-box", "diverged")
+
+
+@dataclass(frozen=True)
+class FractionEvaluation:
+    """One evaluation of the co-design at W_s = s·W (centre kept): certified or the reason it failed.
+
+    ``reason``: 'certified'; 'infeasible' — the co-design LMI is infeasible on every contraction
+    λ of its grid (at ``iteration`` 0 for the linear model: W_s itself is too large for the input
+    budget f); 'exact-check' — the LMI tube (after the smallest repair inflation ≤ 1.2) is not
+    proved RPI by the exact check (refuted or undecided); 'input-budget' — it is proved but
+    consumes more than f·u_max on some channel (the repair inflated it); 'state-box' — it leaves
+    the state box; 'diverged' — nonlinear only: the residual–tube fixed point did not converge
+    (``detail`` says how: the LMI became infeasible at ``iteration`` k ≥ 1 for W_s ⊕ Box((1 + δ) r̄_k),
+    or the iterations ran out). ``input_consumed`` = max_j max_{e∈E} |K_j e| / u_max,j, the largest
+    channel share of u_max the tube uses (exact for a product of ellipsoids); ``tube_size`` =
+    max_i extent_i / x_max,i; both of the last tube made (NaN when there is none).
+    """
+
+    s: float
+    certified: bool
+    reason: str
+    detail: str
+    iteration: int
+    tube_size: float = math.nan
+    input_consumed: float = math.nan
+    growth_upper: float = math.nan
+
+    def to_json(self) -> dict[str, Any]:
+        return {"s": self.s, "certified": self.certified, "reason": self.reason, "detail": self.detail,
+                "iteration": self.iteration, "tube_size": self.tube_size,
+                "input_consumed": self.input_consumed, "growth_upper": self.growth_upper}
+
+
+@dataclass(frozen=True)
+class FractionBracket:
+    """The certified fraction of W for one input fraction f: proved at ``s_certified``, not
+    certified by this construction at ``s_failed`` (``failure``: why), every evaluation in
+    ``evaluations`` (in the order made).
+
+    What is claimed is about those two points only: at s_certified the tube ``tube`` (gain ``K``)
+    is proved RPI for s_certified·W by the exact check (``on='nonlinear'``: for
+    s_certified·W ⊕ Box((1 + δ) r̄) with the fixed point converged, so r̄ bounds the proved
+    residual over the region), within the budget |K_j e| ≤ f·u_max,j; at s_failed the co-design
+    did not certify. Between them, and below s_certified where not evaluated, nothing is claimed:
+    the construction (LMI optimum, repair, fixed point) is not proved monotone in s. ``s_certified``
+    None: no evaluated s was certified; ``s_failed`` None: s = 1 (the full W) was certified.
+    ``cpu_seconds``: user + system CPU of the search (this process; the SDP solver runs in it).
+    """
+
+    model: str
+    f: float
+    on: str
+    region: NominalRegion | None
+    s_certified: float | None
+    s_failed: float | None
+    failure: FractionEvaluation | None
+    evaluations: tuple[FractionEvaluation, ...]
+    tol: float
+    max_evals: int
+    tube: ProductTube | None = None
+    K: np.ndarray | None = None
+    W: Any = None
+    cpu_seconds: float = 0.0
+
+    @property
+    def certified(self) -> FractionEvaluation | None:
+        return next((e for e in self.evaluations if e.s == self.s_certified and e.certified), None)
+
+    def row(self) -> dict[str, Any]:
+        """Flat: bracket, failure reason, and every evaluated s as 's:reason' in evaluation order."""
+        c, fl = self.certified, self.failure
+        out: dict[str, Any] = {
+            "model": self.model, "on": self.on, "f": self.f,
+            "s_certified": math.nan if self.s_certified is None else self.s_certified,
+            "s_failed": math.nan if self.s_failed is None else self.s_failed,
+            "failure_reason": "none (the full W is certified)" if fl is None else fl.reason,
+            "failure_iteration": -1 if fl is None else fl.iteration,
+            "failure_detail": "" if fl is None else fl.detail,
+            "tube_size_certified": math.nan if c is None else c.tube_size,
+            "input_consumed_certified": math.nan if c is None else c.input_consumed,
+            "evaluations": len(self.evaluations),
+            "evaluated": "; ".join(f"{e.s:g}:{e.reason}" for e in self.evaluations),
+            "tol": self.tol, "max_evals": self.max_evals}
+        if self.region is not None:
+            out.update(region_attitude=self.region.attitude, region_rate=self.region.rate,
+                       region_force=self.region.force_fraction, region_torque=self.region.torque_fraction)
+        return out
+
+
+def _tube_checks(scenario: Scenario, tube: ProductTube, fv: np.ndarray) -> tuple[str, str, float, float]:
+    """(reason, detail, tube size, input share) of a proved tube: the budget and the state box."""
+    u_max, x_max = np.array(scenario.u_max), np.array(scenario.x_max)
+    cons, ext = tube.consumption(), tube.extents()
+    size, share = float(np.max(ext / x_max)), float(np.max(cons / u_max))
+    over = exceeds(cons, fv * u_max, rtol=BUDGET_RTOL)
+    if np.any(over):
+        j = int(np.flatnonzero(over)[0])
+        return ("input-budget", f"max_E |K_{j} e| = {cons[j] / u_max[j]:.6g}·u_max > f = {fv[j]:g} (repair inflation)",
+                size, share)
+    if np.any(ext >= x_max):
+        return "state-box", f"tube extent / x_max up to {size:.6g} (≥ 1)", size, share
+    return "certified", "", size, share
+
+
+def evaluate_fraction(scenario: Scenario, model: str, f: float, s: float, *, on: str = "linear",
+                      region: NominalRegion = NominalRegion(), max_iter: int = 8,
+                      torque_cap: float = TORQUE_CAP) -> tuple[FractionEvaluation, Any]:
+    """One evaluation of ``largest_certified_fraction``: (verdict, (tube, K, W) or None).
+
+    'linear': the per-axis co-design for W_s = s·W_model with the input budget f
+    (``codesign_product``), repaired and proved by ``exact_check_product`` — iteration 0 of
+    ``fixed_point`` exactly — then the budget and the state box. 'nonlinear': ``fixed_point`` with
+    ``w_scale = s``; certified when ``certified_nonlinear`` and its last tube passes the same budget
+    and box checks.
+    """
+    if on not in ("linear", "nonlinear"):
+        raise ValueError(f"evaluate_fraction: on must be 'linear' or 'nonlinear', got {on!r}")
+    fv = np.r_[[f] * 3, [min(f, torque_cap)] * 3]
+    if on == "nonlinear":
+        fp = fixed_point(scenario, model, f, region, max_iter=max_iter, w_scale=s, torque_cap=torque_cap)
+        k = len(fp.iterations) - 1
+        if fp.certified_nonlinear:
+            reason, detail, size, share = _tube_checks(scenario, fp.tube, fv)
+            ev = FractionEvaluation(s, reason == "certified", reason, detail or fp.reason, k, size, share,
+                                    float(fp.proof.growth_upper))
+            return ev, ((fp.tube, fp.K, fp.W) if ev.certified else None)
+        last = fp.iterations[-1] if fp.iterations else {}
+        if last.get("lmi_status") == "infeasible":
+            # at iteration 0 W_s alone is too large for the budget; later, W_s ⊕ Box((1 + δ) r̄_k) is:
+            # the residual grew with the tube until no tube fits — the fixed point diverged
+            reason = "infeasible" if k == 0 else "diverged"
+        elif "check" in last and last["check"] != "proved":
+            reason = "exact-check"
+        elif "r_out" not in last:  # proved, but no residual bound: the tube left the state box
+            reason = "state-box"
+        else:
+            reason = "diverged"
+        size = math.nan if fp.tube is None else float(np.max(fp.tube.extents() / np.array(scenario.x_max)))
+        return FractionEvaluation(s, False, reason, fp.reason, k, size,
+                                  math.nan if fp.tube is None else
+                                  float(np.max(fp.tube.consumption() / np.array(scenario.u_max))),
+                                  math.nan if fp.proof is None else float(fp.proof.growth_upper)), None
+    d = design(scenario)
+    W = scaled_disturbance(disturbance_set(model, scenario, d).set, s)
+    try:
+        tube0, _ = codesign_product(d.A, d.B, W, fv, np.array(scenario.u_max), np.array(scenario.x_max),
+                                    blocks=AXIS_BLOCKS, K_ref=np.array(d.K))
+    except (RuntimeError, ValueError) as exc:
+        return FractionEvaluation(s, False, "infeasible", f"iteration 0: LMI infeasible ({exc})", 0), None
+    A_cl = np.asarray(d.A) - np.asarray(d.B) @ tube0.K
+    tube, chk, _ = repair_product(tube0, A_cl, W)
+    if tube is None:
+        return FractionEvaluation(s, False, "exact-check",
+                                  f"iteration 0: the LMI tube fails the exact check ({chk.verdict}, growth "
+                                  f"{chk.growth_upper:.6f})", 0, growth_upper=float(chk.growth_upper)), None
+    reason, detail, size, share = _tube_checks(scenario, tube, fv)
+    ev = FractionEvaluation(s, reason == "certified", reason, detail, 0, size, share, float(chk.growth_upper))
+    return ev, ((tube, tube.K, W) if ev.certified else None)
+
+
+def _cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def largest_certified_fraction(scenario: Scenario, model: str = "paper-box", f_grid=FRACTION_F_GRID, *,
+                               on: str = "linear", tol: float = 0.02, max_evals: int = 8,
+                               region: NominalRegion = NominalRegion(), max_iter: int = 8,
+                               torque_cap: float = TORQUE_CAP) -> list[FractionBracket]:
+    """Per input fraction f, the largest s ∈ (0, 1] found at which the co-design certifies W_s = s·W.
+
+    W_s = c + s(W_model − c) (``scaled_disturbance``; the paper box is centred at 0, so W_s ⊆ W).
+    Search per f: s = 1 first; if it fails, bisection on [0, 1] (midpoints 1/2, then 1/4 or 3/4, …:
+    dyadic, so no s is a round-off value) until s_failed − s_certified ≤ ``tol`` (absolute, in
+    units of the full W) or ``max_evals`` evaluations. ``on='linear'``: certified = the co-designed
+    tube is proved RPI for W_s on x⁺ = Ax + Bu + w by the exact check, within the input budget
+    f·u_max and the state box (``evaluate_fraction``); ``on='nonlinear'``: additionally the
+    residual–tube fixed point converges for the nominal ``region`` (``FixedPoint.certified_nonlinear``).
+
+    Monotonicity. For one block with no coupling input (a translation axis), the co-design LMI at a
+    fixed λ feasible for (s, f) is feasible for every (s' ≤ s, f' ≥ f): scaling G by t = s'/s is the
+    congruence diag(I, tI, I) with μ → t²μ (Σμ only decreases), and the budget LMI
+    [[f² u², Y_j], [Y_jᵀ, X]] ⪰ 0 relaxes as f grows. The rotation blocks see the translation
+    gain's consumption through the thruster offset, which depends on the LMI optimum; the repair,
+    the budget after repair and the fixed point (whose region grows with f and with E) carry no
+    such guarantee. So the bracket is a statement about the two evaluated points, not about the
+    interval: every evaluated s is returned.
+    """
+    if on not in ("linear", "nonlinear"):
+        raise ValueError(f"largest_certified_fraction: on must be 'linear' or 'nonlinear', got {on!r}")
+    if model not in MODELS:
+        raise ValueError(f"largest_certified_fraction: model must be one of {MODELS}, got {model!r}")
+    if not (0 < tol < 1):
+        raise ValueError(f"largest_certified_fraction: tol must be in (0, 1), got {tol!r}")
+    if int(max_evals) < 1:
+        raise ValueError(f"largest_certified_fraction: max_evals must be ≥ 1, got {max_evals!r}")
+    fs = [float(f) for f in f_grid]
+    if not fs or not all(math.isfinite(f) and 0 < f <= 1 for f in fs):
+        raise ValueError(f"largest_certified_fraction: every f of f_grid must be in (0, 1], got {f_grid!r}")
+    out = []
+    for f in fs:
+        c0 = _cpu()
+        evals: list[FractionEvaluation] = []
+        best = None
+        lo, hi, fail = 0.0, 1.0, None
+        s = 1.0
+        while True:
+            ev, found = evaluate_fraction(scenario, model, f, s, on=on, region=region, max_iter=max_iter,
+                                          torque_cap=torque_cap)
+            evals.append(ev)
+            if ev.certified:
+                lo, best = s, found
+            else:
+                hi, fail = s, ev
+            if lo == 1.0 or len(evals) >= max_evals or hi - lo <= tol:
+                break
+            s = 0.5 * (lo + hi)
+        tube, K, W = best if best is not None else (None, None, None)
+        out.append(FractionBracket(model=model, f=f, on=on, region=region if on == "nonlinear" else None,
+                                   s_certified=lo if best is not None else None,
+                                   s_failed=hi if fail is not None else None, failure=fail,
+                                   evaluations=tuple(evals), tol=float(tol), max_evals=int(max_evals), tube=tube, K=K, W=W,
+                                   cpu_seconds=_cpu() - c0))
+    return out
 
 
 # ------------------------------------------------------------------------------ Monte Carlo
@@ -482,5 +743,7 @@ def bench_pareto_point(scenario: Scenario | None = None) -> dict[str, Any]:
                     f"check: {chk.verdict})", "value": dt, "target": 2.0, "unit": "s", "met": bool(dt <= 2.0)}
 
 
-__all__ = ["F_GRID", "FixedPoint", "MODELS", "NominalRegion", "bench_pareto_point", "export", "fixed_point",
-           "monte_carlo", "nominal_policy", "pareto", "region_boxes", "region_search", "REGION_GRID"]
+__all__ = ["BUDGET_RTOL", "F_GRID", "FRACTION_F_GRID", "FRACTION_REASONS", "FixedPoint", "FractionBracket",
+           "FractionEvaluation", "MODELS", "NominalRegion", "bench_pareto_point", "evaluate_fraction", "export",
+           "fixed_point", "largest_certified_fraction", "monte_carlo", "nominal_policy", "pareto", "region_boxes",
+           "region_search", "REGION_GRID", "scaled_disturbance"]
