@@ -207,3 +207,23 @@ def _independent_proof_nonlinear(s, b, fp):
     # the W it is proved for contains s·w̄ ⊕ the proved residual over the region
     W_s = scaled_disturbance(disturbance_set("paper-box", s, d).set, b.s_certified).radius
     assert np.all(b.W.radius >= W_s + fp.residual - 1e-15)
+
+
+def test_fraction_check_flags_an_inconsistent_bracket():
+    import pandas as pd
+
+    from workbench.studies.tube_codesign import check_fraction
+
+    good = {"on": "linear", "f": 0.3, "s_certified": 0.3125, "s_failed": 0.328125, "failure_reason": "infeasible",
+            "evaluations": 4, "max_evals": 8, "tol": 0.02,
+            "evaluated": "1:infeasible; 0.5:infeasible; 0.3125:certified; 0.328125:infeasible"}
+    assert check_fraction(pd.DataFrame([good])) == []
+    bad = [{**good, "s_certified": 0.5},                      # not a certified evaluation
+           {**good, "failure_reason": "diverged"},            # s_failed failed otherwise
+           {**good, "s_failed": 0.5},                         # width 0.1875 > tol with evaluations left
+           {**good, "s_certified": 0.328125, "evaluated": "0.328125:certified; 0.328125:infeasible"}]
+    msgs = check_fraction(pd.DataFrame(bad))
+    assert any("not a certified evaluation" in m for m in msgs)
+    assert any("not an evaluation failing" in m for m in msgs)
+    assert any("bracket width" in m for m in msgs)
+    assert any("not below" in m for m in msgs)

@@ -7,6 +7,13 @@ consumes, whether it fits the scenario's bounds, and — for a certified point �
 Monte Carlo of the tube policy (random and adversarial delays/disturbances inside the model):
 exits from E and assumption violations. ``check``: a point certified for the nonlinear plant must
 show 0 exits, or the study names the assumption that failed and on how many steps.
+
+Further table 'certified fraction' (rows with ``kind = 'fraction'``, kept out of the summary): per
+input fraction f, the largest scale s of the paper's box W (W_s = s·W) at which the co-design
+certifies a tube — on the linear model, and on the nonlinear plant for the smallest nominal region
+of the grid — as the bracket [s_certified, s_failed] of ``guarantee.largest_certified_fraction``
+with every evaluated s. ``check``: each bracket is consistent (certified at s_certified, failed at
+s_failed, s_certified < s_failed, width ≤ tol unless the evaluations ran out).
 """
 
 from __future__ import annotations
@@ -22,10 +29,13 @@ import pandas as pd
 from ..paper.guarantee import (
     F_GRID,
     F_GRID_QUICK,
+    FRACTION_F_GRID,
+    FRACTION_F_GRID_QUICK,
     MODELS,
     REGION_GRID,
     NominalRegion,
     fixed_point,
+    largest_certified_fraction,
     monte_carlo,
     nominal_policy,
 )
@@ -51,6 +61,8 @@ def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
 
 
     region = NominalRegion(**{**REGION, **dict(options.get("region", {}))})
+    if options.get("fraction"):
+        return fraction_job(scenario, options, region)
     lqr = bool(options.get("lqr", False))
     fp = fixed_point(scenario, options["model"], None if lqr else float(options["f"]), region, lqr=lqr,
                      structure=str(options.get("structure", "joint" if lqr else "axis")),
@@ -92,6 +104,20 @@ def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
     return row
 
 
+def fraction_job(scenario: Scenario, options: Mapping[str, Any], region: NominalRegion) -> dict[str, Any]:
+    """One row of the 'certified fraction' table: the bracket for one (model, on, f)."""
+    b, = largest_certified_fraction(scenario, options["model"], (float(options["f"]),), on=str(options["fraction"]),
+                                    tol=float(options["tol"]), max_evals=int(options["max_evals"]), region=region,
+                                    max_iter=int(options.get("max_iter", 8)))
+    row = {"kind": "fraction", **b.row()}
+    if b.on == "linear":  # the region plays no part on the linear model
+        for k in ("region_attitude", "region_rate", "region_force", "region_torque"):
+            row[k] = math.nan
+    row["evaluations_json"] = json.dumps([e.to_json() for e in b.evaluations], default=float)
+    row["cpu_seconds"] = b.cpu_seconds  # measured, not stored (results.TIMING drops it)
+    return row
+
+
 def _region_options(r) -> dict:
     return {"attitude": r.attitude, "rate": r.rate, "force_fraction": r.force_fraction,
             "torque_fraction": r.torque_fraction}
@@ -120,6 +146,20 @@ def spec(quick: bool) -> SweepSpec:
     points += [{"label": f"{MODEL_NAMES['delay-induced']}, f = {f:g}, nominal region {region_words(r)}",
                 "options": {"model": "delay-induced", "f": f, "region": _region_options(r)}}
                for r in grid for f in fr]
+    # the largest certified fraction of the paper box (further table 'certified fraction')
+    # (linear model: every f of the Pareto grid, ~0.6 s CPU each; nonlinear plant: 15-60 s CPU each)
+    ffs = FRACTION_F_GRID_QUICK if quick else FRACTION_F_GRID
+    tol, evals = (0.05, 5) if quick else (0.02, 8)
+    small = REGION_GRID[-1]
+    points += [{"label": f"{MODEL_NAMES['paper-box']} scaled by s: largest certified s on the linear model, "
+                         f"input fraction f = {f:g}",
+                "options": {"model": "paper-box", "f": f, "fraction": "linear", "tol": tol, "max_evals": evals}}
+               for f in fs]
+    points += [{"label": f"{MODEL_NAMES['paper-box']} scaled by s: largest certified s on the nonlinear plant, "
+                         f"input fraction f = {f:g}, nominal region {region_words(small)}",
+                "options": {"model": "paper-box", "f": f, "fraction": "nonlinear", "tol": tol, "max_evals": evals,
+                            "region": _region_options(small), "max_iter": 8}}
+               for f in ffs]
     return SweepSpec(name="tube-codesign-quick" if quick else "tube-codesign", job=f"{__name__}:job",
                      seeds=(0,), points=tuple(points),
                      options={"mc_runs": 25 if quick else 500, "sample_check": 512 if quick else 4096,
@@ -136,17 +176,69 @@ SUMMARY_COLUMNS = ("model", "gain", "structure", "f", "region_attitude", "region
                    "mc_run_steps", "reason")
 
 
+def _points(table: pd.DataFrame) -> pd.DataFrame:
+    """The fixed-point rows (not the certified-fraction rows), with the column types they have alone."""
+    t = ok_rows(table)
+    if "kind" not in t:
+        return t
+    t = t[t["kind"].isna() | (t["kind"] != "fraction")].copy()
+    for c in ("proved_model", "certified_nonlinear", "converged"):  # bool once the fraction rows' NA are gone
+        if c in t and t[c].notna().all():
+            t[c] = t[c].astype(bool)
+    if "iterations" in t and t["iterations"].notna().all():
+        t["iterations"] = t["iterations"].astype("int64")
+    return t
+
+
 def summarise(table: pd.DataFrame) -> pd.DataFrame:
     """The Pareto curve: one row per point (tube size, input authority consumed, proof, exits)."""
-    t = ok_rows(table)
+    t = _points(table)
     cols = [c for c in SUMMARY_COLUMNS if c in t]
     return t[cols].reset_index(drop=True)
+
+
+FRACTION_COLUMNS = ("model", "on", "f", "region_attitude", "region_rate", "region_force", "region_torque",
+                    "s_certified", "s_failed", "failure_reason", "failure_iteration", "tube_size_certified",
+                    "input_consumed_certified", "evaluations", "max_evals", "tol", "evaluated", "failure_detail")
+
+
+def certified_fraction(table: pd.DataFrame) -> pd.DataFrame:
+    """Per (on, f): the bracket [s_certified, s_failed] of the paper box's certified scale, the
+    reason at s_failed and every evaluated s ('s:reason', in evaluation order)."""
+    t = ok_rows(table)
+    if "kind" not in t:
+        return pd.DataFrame(columns=list(FRACTION_COLUMNS))
+    t = t[t["kind"] == "fraction"][[c for c in FRACTION_COLUMNS if c in table]].reset_index(drop=True)
+    for c in ("failure_iteration", "evaluations", "max_evals"):  # counts (float in the mixed table)
+        if c in t:
+            t[c] = t[c].astype("int64")
+    return t
+
+
+def check_fraction(frac: pd.DataFrame) -> list[str]:
+    """A bracket must be what it claims: certified at s_certified, failed at s_failed (both among the
+    evaluated s), s_certified < s_failed, and s_failed − s_certified ≤ tol unless the evaluations ran out."""
+    out = []
+    for r in frac.itertuples():
+        ev = dict(item.rsplit(":", 1) for item in str(r.evaluated).split("; ") if item)
+        name = f"certified fraction ({r.on}, f={r.f:g})"
+        sc, sf = r.s_certified, r.s_failed
+        if pd.notna(sc) and ev.get(f"{sc:g}") != "certified":
+            out.append(f"{name}: s_certified = {sc:g} is not a certified evaluation")
+        if pd.notna(sf) and ev.get(f"{sf:g}") != r.failure_reason:
+            out.append(f"{name}: s_failed = {sf:g} is not an evaluation failing with {r.failure_reason!r}")
+        if pd.notna(sc) and pd.notna(sf) and not sc < sf:
+            out.append(f"{name}: s_certified = {sc:g} is not below s_failed = {sf:g}")
+        lo = sc if pd.notna(sc) else 0.0
+        if pd.notna(sf) and sf - lo > r.tol * (1 + 1e-9) and r.evaluations < r.max_evals:
+            out.append(f"{name}: bracket width {sf - lo:g} > tol {r.tol:g} with evaluations left")
+    return out
 
 
 def check(table: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
     """A set certified for the nonlinear plant with exits fails the study unless an assumption of
     the certificate failed (then the failing assumption and its step count are named)."""
-    out = []
+    out = check_fraction(certified_fraction(table))
     if "mc_exit_steps" not in summary:
         return out
     for r in summary.itertuples():
@@ -183,4 +275,5 @@ def figures(table: pd.DataFrame, summary: pd.DataFrame, where: Path) -> list[Pat
 
 
 STUDY = Study(name="tube-codesign", title="Tube co-design certified for the nonlinear plant",
-              spec=spec, summarise=summarise, figures=figures, check=check)
+              spec=spec, summarise=summarise, figures=figures, check=check,
+              tables={"certified fraction": certified_fraction})
