@@ -37,13 +37,9 @@ from workbench.paper.design import design
 
 
 #: The slow tier is the marker ``slow``, set on each test that runs the 12-state pipeline
-#: (certificates, closed loops, studies, notebooks, reproduce): ``@pytest.mark.slow`` on the
+#: (certificates, closed loops, studies, notebooks, reproduce) with ``@pytest.mark.slow`` on the
 #: test itself, chosen from ``pytest --durations=0`` (>= 1 s on the shared 2-core machine). The
 #: fast tier is ``-m "not slow"``; ``.ci/run`` runs both, each test once.
-#: Modules whose tests are marked here until they carry the marker themselves.
-SLOW: dict[str, tuple[str, ...]] = {
-    "test_guarantee.py": ("test_fixed_point_converges_on_the_reduced_scenario", "test_non_converged_point_is_never_certified", "test_monte_carlo_of_a_certified_set"),
-}
 
 
 def pytest_unconfigure(config):
@@ -114,11 +110,6 @@ def _long_rank(item) -> int:
 
 
 def pytest_collection_modifyitems(config, items):
-    for item in items:
-        path, _, name = item.nodeid.partition("::")
-        module = path.rsplit("/", 1)[-1]
-        if name.split("[")[0] in SLOW.get(module, ()):
-            item.add_marker(pytest.mark.slow)
     items.sort(key=_long_rank)  # stable: the rest keep their order
 
 

@@ -170,3 +170,15 @@ def test_no_import_cycle():
     for n in sorted(graph):
         if n not in state:
             visit(n)
+
+
+def test_the_slow_tier_is_marked_on_the_tests_themselves():
+    """``@pytest.mark.slow`` sits on each slow test; conftest.py adds no marker by name, so a
+    reader sees a test's tier where the test is written."""
+    conftest = Path(__file__).with_name("conftest.py")
+    calls = [n for n in ast.walk(ast.parse(conftest.read_text(encoding="utf-8")))
+             if isinstance(n, ast.Call) and isinstance(n.func, ast.Attribute) and n.func.attr == "add_marker"]
+    assert not calls, f"conftest.py adds markers at lines {[c.lineno for c in calls]}"
+    marked = sum(text.count("@pytest.mark.slow") for text in
+                 (p.read_text(encoding="utf-8") for p in Path(__file__).parent.glob("test_*.py")))
+    assert marked > 0

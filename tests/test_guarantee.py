@@ -56,6 +56,7 @@ def test_product_tube_marked_proved_passes_independent_checks():
     assert np.all(tube.gauge(succ) <= 1.0 + 1e-9)
 
 
+@pytest.mark.slow
 def test_non_converged_point_is_never_certified():
     s = dataclasses.replace(Scenario(), sim_steps=10)
     fp = fixed_point(s, "delay-induced", 0.3, NominalRegion(0.07, 0.006, 0.1, 0.02), max_iter=2)
@@ -77,6 +78,7 @@ def certified(once):
                 lambda: (s, reg, fixed_point(s, "delay-induced", 0.3, reg, max_iter=6)))
 
 
+@pytest.mark.slow
 def test_fixed_point_converges_on_the_reduced_scenario(certified):
     s, reg, fp = certified
     assert fp.converged and fp.certified_nonlinear
@@ -85,6 +87,7 @@ def test_fixed_point_converges_on_the_reduced_scenario(certified):
     assert export(fp, s)["status"] == "certified-nonlinear"
 
 
+@pytest.mark.slow
 def test_monte_carlo_of_a_certified_set(certified):
     s, reg, fp = certified
     mc = monte_carlo(s, fp, reg, runs=50, delays="none")
