@@ -1,5 +1,8 @@
 """CLI plumbing shared by every command: scenario files, --set overrides, clean errors."""
 
+import os
+import subprocess
+import sys
 import tomllib
 
 import pytest
@@ -103,3 +106,22 @@ def test_bench_measures_the_scenario_of_set(monkeypatch, tmp_path):
     assert cli.main(["bench", "--quick", "--set", "N=30", "--set", "delay.max=2",
                      "--out", str(tmp_path / "b")]) == 0
     assert seen["scenario"].N == 30 and seen["scenario"].delay_max == 2
+
+
+def test_commands_run_blas_on_one_thread_unless_the_caller_says_otherwise():
+    """Before numpy loads, the command sets OPENBLAS_NUM_THREADS=1, and a value the caller set
+    is kept (threadpoolctl reads what OpenBLAS actually uses)."""
+    code = (
+        "import os, sys\n"
+        "from workbench import cli\n"
+        "cli._one_blas_thread_by_default()\n"
+        "import numpy, threadpoolctl\n"
+        "n = {i['num_threads'] for i in threadpoolctl.threadpool_info() if i['internal_api'] == 'openblas'}\n"
+        "print(os.environ['OPENBLAS_NUM_THREADS'], sorted(n))\n")
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["1", "[1]"]
+    out = subprocess.run([sys.executable, "-c", code], env={**env, "OPENBLAS_NUM_THREADS": "2"},
+                         capture_output=True, text=True, timeout=120)
+    assert out.stdout.split()[0] == "2"

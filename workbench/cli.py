@@ -12,6 +12,11 @@ Importing this module costs the standard library only (argparse, tomllib, pathli
 pandas (``report``, ``outputs``, the scenario) are imported inside ``main``, so that Ctrl-C at
 any moment of ``workbench ...``, its first second of imports included, is one line and exit 130
 instead of a KeyboardInterrupt traceback from the console script's ``import``.
+
+BLAS runs on one thread unless ``OPENBLAS_NUM_THREADS`` is set (``BLAS_THREADS_ENV``): the
+products here are small, and on two cores OpenBLAS's threads cost CPU and save no time
+(``workbench certificates``: 16.0 s of CPU and 12.4 s of wall time with two threads, 11.3 s and
+11.4 s with one). Set it before numpy loads, it reaches every worker process a command starts.
 """
 
 from __future__ import annotations
@@ -24,6 +29,16 @@ from pathlib import Path
 from . import __version__
 
 _INTERRUPTED = "interrupted; rerun to start again"
+#: The variable the command sets to 1 when the caller has not set it (module docstring).
+BLAS_THREADS_ENV = "OPENBLAS_NUM_THREADS"
+
+
+def _one_blas_thread_by_default() -> None:
+    """``OPENBLAS_NUM_THREADS=1`` unless set, while numpy (and so OpenBLAS) is not loaded yet."""
+    import os
+
+    if BLAS_THREADS_ENV not in os.environ and "numpy" not in sys.modules:
+        os.environ[BLAS_THREADS_ENV] = "1"
 
 
 def render(df, fmt: str = "table") -> str:
@@ -489,6 +504,7 @@ def main(argv: list[str] | None = None) -> int:
     """The ``workbench`` command (the console-script entry): exit 0, 1 (a run failed), 2 (bad
     input, one line) or 130 (Ctrl-C, one line, at any moment: the imports happen in here)."""
     command = "workbench"
+    _one_blas_thread_by_default()
     try:
         from . import report  # in here, not at import: a Ctrl-C during it is caught below
 
