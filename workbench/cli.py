@@ -22,6 +22,7 @@ products here are small, and on two cores OpenBLAS's threads cost CPU and save n
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tomllib
 from pathlib import Path
@@ -35,8 +36,6 @@ BLAS_THREADS_ENV = "OPENBLAS_NUM_THREADS"
 
 def _one_blas_thread_by_default() -> None:
     """``OPENBLAS_NUM_THREADS=1`` unless set, while numpy (and so OpenBLAS) is not loaded yet."""
-    import os
-
     if BLAS_THREADS_ENV not in os.environ and "numpy" not in sys.modules:
         os.environ[BLAS_THREADS_ENV] = "1"
 
