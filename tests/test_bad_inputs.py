@@ -18,12 +18,12 @@ import subprocess
 import sys
 import threading
 import time
-import types
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from light_reproduce import light_reproduce  # tests/light_reproduce.py
 
 from workbench.cli import main
 
@@ -340,35 +340,12 @@ def test_disk_full_in_a_sweep_keeps_the_finished_rows_and_resume_completes(tmp_p
     assert res.skipped == 3 and res.ran == 15 and res.table["key"].is_unique and len(res.table) == 18
 
 
-def _light_reproduce(monkeypatch) -> pd.DataFrame:
-    """Replace the heavy parts of ``reproduce`` by a small table (the output logic stays)."""
-    import workbench.paper.reproduce as reproduce
-
-    df = pd.DataFrame({"metric": ["m"], "value": [1.0]})
-    monkeypatch.setattr(reproduce, "diagnostics_table", lambda s: df)
-    monkeypatch.setattr(reproduce, "t1", lambda s: df)
-    monkeypatch.setattr(reproduce, "select_tube_certificate", lambda s: (None, None, df))
-    monkeypatch.setattr(reproduce, "paper_cases", lambda s, t: [])
-    from workbench.paper.simulate import SimOptions
-
-    # stands in for a SimResult (a cvxpy run: the fast-path cross-check skips it)
-    fake_run = types.SimpleNamespace(metrics={"failed_solves": 0}, options=SimOptions())
-    monkeypatch.setenv("WORKBENCH_REPRODUCE_WORKERS", "0")  # no process pool for the fakes
-    monkeypatch.setattr(reproduce, "run_cases", lambda s, c: {"case": fake_run})
-    for fn in ("table3", "text_claims", "ablation", "relinearization_table"):
-        monkeypatch.setattr(reproduce, fn, lambda *a, **k: df)
-    monkeypatch.setattr(reproduce, "summary_table", lambda *a, **k: pd.DataFrame({"case": ["case"], "value": [1.0]}))
-    monkeypatch.setattr(reproduce, "write_artifacts", lambda *a, **k: [])  # needs real runs
-    return df
-
-
-@pytest.mark.slow
 def test_disk_full_in_reproduce_prints_everything_and_keeps_what_was_written(tmp_path, monkeypatch,
                                                                              capsys):
     """The write function fails for two tables and for the figures (disk full)."""
     import workbench.paper.reproduce as reproduce
 
-    _light_reproduce(monkeypatch)
+    light_reproduce(monkeypatch)
 
     def no_space(*a, **k):
         raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "fig1a.png"))
@@ -402,7 +379,7 @@ def test_a_fast_path_that_disagrees_with_cvxpy_fails_the_run_and_says_where(tmp_
     agree, are not), and the Run table names the deviation and the step."""
     import workbench.paper.reproduce as reproduce
 
-    _light_reproduce(monkeypatch)
+    light_reproduce(monkeypatch)
     monkeypatch.setattr(reproduce, "write_paper_figures", lambda *a, **k: [])
     bad = {"max_rel_dev": 1e-3, "worst": "tube run, step 7 (optimal)", "steps": 4, "runs": 1,
            "failed_reference": 0}
@@ -421,7 +398,7 @@ def test_a_fast_path_that_disagrees_with_cvxpy_fails_the_run_and_says_where(tmp_
 def test_reproduce_records_the_state_box_override(tmp_path, monkeypatch, capsys):
     import workbench.paper.reproduce as reproduce
 
-    _light_reproduce(monkeypatch)
+    light_reproduce(monkeypatch)
     monkeypatch.setattr(reproduce, "write_paper_figures", lambda *a, **k: [])
     assert main(["reproduce", "--set", X0_OUT, "--set", "allow_outside_state_box=true",
                  "--out", str(tmp_path)]) == 0

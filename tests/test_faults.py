@@ -25,11 +25,11 @@ import subprocess
 import sys
 import textwrap
 import time
-import types
 from pathlib import Path
 
 import pandas as pd
 import pytest
+from light_reproduce import light_reproduce  # tests/light_reproduce.py
 
 TESTS = Path(__file__).resolve().parent
 ROOT = TESTS.parent
@@ -255,33 +255,11 @@ def case_bench_on_a_full_disk_names_the_path_and_what_was_kept(tmp, monkeypatch)
     assert set(pd.read_csv(tmp / "bench.csv")["section"]) == {"certificates"}
 
 
-def _light_reproduce(monkeypatch):
-    """The heavy parts of reproduce replaced by small tables (the output logic stays)."""
-    import workbench.paper.reproduce as reproduce
-    from workbench.paper.simulate import SimOptions
-
-    df = pd.DataFrame({"metric": ["m"], "value": [1.0]})
-    monkeypatch.setattr(reproduce, "diagnostics_table", lambda s: df)
-    monkeypatch.setattr(reproduce, "t1", lambda s: df)
-    monkeypatch.setattr(reproduce, "select_tube_certificate", lambda s: (None, None, df))
-    monkeypatch.setattr(reproduce, "paper_cases", lambda s, t: [])
-    fake_run = types.SimpleNamespace(metrics={"failed_solves": 0}, options=SimOptions())
-    monkeypatch.setenv("WORKBENCH_REPRODUCE_WORKERS", "0")
-    monkeypatch.setattr(reproduce, "run_cases", lambda s, c: {"case": fake_run})
-    for fn in ("table3", "text_claims", "ablation", "relinearization_table"):
-        monkeypatch.setattr(reproduce, fn, lambda *a, **k: df)
-    monkeypatch.setattr(reproduce, "summary_table",
-                        lambda *a, **k: pd.DataFrame({"case": ["case"], "value": [1.0]}))
-    monkeypatch.setattr(reproduce, "write_paper_figures", lambda *a, **k: [])
-    monkeypatch.setattr(reproduce, "trajectories_frame", lambda results: df)
-    return reproduce
-
-
 def case_reproduce_on_a_full_disk_lists_only_what_was_written(tmp, monkeypatch, capsys):
     """trajectories.parquet and timings.csv cannot be written (disk full): neither is left as
     an empty file, the Run table does not list trajectories.parquet and its "failed parts" says
     so, and the directory is marked incomplete (no manifest.json)."""
-    reproduce = _light_reproduce(monkeypatch)
+    reproduce, _ = light_reproduce(monkeypatch, artifacts=True)
     fail, matches = _enospc_on({"trajectories.parquet", "timings.csv"})
     real_parquet, real_csv = pd.DataFrame.to_parquet, pd.DataFrame.to_csv
     monkeypatch.setattr(pd.DataFrame, "to_parquet", lambda self, path, *a, **k: fail(path)
@@ -303,7 +281,7 @@ def case_reproduce_on_a_full_disk_lists_only_what_was_written(tmp, monkeypatch, 
 def case_failing_reproduce_parts_are_one_line_each(tmp, monkeypatch, capsys):
     """Three failing parts give three lines (part, exception type, first line of the message)
     and no traceback, unless WORKBENCH_DEBUG=1 asks for it."""
-    reproduce = _light_reproduce(monkeypatch)
+    reproduce, _ = light_reproduce(monkeypatch, artifacts=True)
 
     def bad(kind):
         def fn(*a, **k):
