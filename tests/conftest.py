@@ -76,6 +76,15 @@ def once():
     return computed_once
 
 
+@pytest.fixture
+def cache_dir(tmp_path, monkeypatch):
+    """A private on-disk certificate cache (``WORKBENCH_CACHE``) for one test; its entries dir."""
+    from workbench.certificates import cache
+
+    monkeypatch.setenv(cache.ENV, str(tmp_path))
+    return tmp_path / "certificates"
+
+
 @pytest.fixture(scope="session")
 def session_dir() -> Path:
     """The session's shared scratch directory (see ``SESSION_DIR``)."""

@@ -17,12 +17,6 @@ W = Box.symmetric(np.array([0.1, 0.2]))
 
 
 @pytest.fixture
-def cache_dir(tmp_path, monkeypatch):
-    monkeypatch.setenv(cache.ENV, str(tmp_path))
-    return tmp_path / "certificates"
-
-
-@pytest.fixture
 def constructions(monkeypatch):
     count = {"n": 0}
     real = cache.certify

@@ -1,7 +1,6 @@
 """The on-disk certificate cache: keyed by content, atomic, corrupt entries rebuilt."""
 
 import numpy as np
-import pytest
 
 from workbench.certificates import certify
 from workbench.certificates import cache
@@ -9,12 +8,6 @@ from workbench.sets import Box
 
 A = np.array([[0.5, 0.1], [0.0, 0.4]])
 W = Box.symmetric(np.array([0.1, 0.2]))
-
-
-@pytest.fixture
-def cache_dir(tmp_path, monkeypatch):
-    monkeypatch.setenv(cache.ENV, str(tmp_path))
-    return tmp_path / "certificates"
 
 
 def test_miss_then_hit_returns_the_same_certificate(cache_dir):

@@ -16,10 +16,7 @@ from workbench.sets import Box, HPolytope
 from workbench.simulation import LinearPlant, closed_loop
 from workbench.synthesis.lqr import dlqr
 
-A = np.array([[1.0, 1.0], [0.0, 1.0]])
-B = np.array([[0.5], [1.0]])
-W = Box.symmetric([0.05, 0.1])
-X, U = Box.symmetric([10.0, 2.0]), Box.symmetric([1.0])
+from systems import A, B, U, W, X  # tests/systems.py: the README's double integrator
 
 
 @pytest.fixture(scope="module")
