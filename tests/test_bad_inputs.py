@@ -340,6 +340,7 @@ def test_disk_full_in_a_sweep_keeps_the_finished_rows_and_resume_completes(tmp_p
     assert res.skipped == 3 and res.ran == 15 and res.table["key"].is_unique and len(res.table) == 18
 
 
+@pytest.mark.slow
 def test_disk_full_in_reproduce_prints_everything_and_keeps_what_was_written(tmp_path, monkeypatch,
                                                                              capsys):
     """The write function fails for two tables and for the figures (disk full)."""
