@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from bad_paths import a_file, readonly_itself, readonly_parent  # tests/bad_paths.py
 from light_reproduce import light_reproduce  # tests/light_reproduce.py
 
 from workbench.cli import main
@@ -43,25 +44,6 @@ def _write(tmp: Path, name: str, data: bytes) -> str:
     path = tmp / name
     path.write_bytes(data)
     return str(path)
-
-
-def _readonly(tmp: Path) -> str:
-    d = tmp / "ro"
-    d.mkdir()
-    d.chmod(0o555)
-    return str(d / "out")  # a new directory inside a read-only one
-
-
-def _readonly_itself(tmp: Path) -> str:
-    d = tmp / "ro2"
-    d.mkdir()
-    d.chmod(0o555)
-    return str(d)
-
-
-def _a_file(tmp: Path) -> str:
-    (tmp / "afile").write_text("x")
-    return str(tmp / "afile")
 
 
 SCALAR = 'job = "sweep_jobs:scalar_loop"\nseeds = [0, 1]\n[options]\na = 0.5\n'
@@ -96,21 +78,21 @@ CLI_CASES = [
            '[scenario]\nsim_steps = 3\n[options]\ncontroller = "warp-drive"\n'),
         "--out", str(t / "r")], 1, ["2 of 2 rows ended in an error", "warp-drive"], 20.0, False),
     # --- output lost: the location is checked before computing ---
-    ("out-is-a-file", lambda t: ["reproduce", "--out", _a_file(t)], 2, ["afile", "not a directory"],
+    ("out-is-a-file", lambda t: ["reproduce", "--out", a_file(t)], 2, ["afile", "not a directory"],
      1.0, True),
-    ("out-under-a-file", lambda t: ["reproduce", "--out", _a_file(t) + "/sub/dir"], 2,
+    ("out-under-a-file", lambda t: ["reproduce", "--out", a_file(t) + "/sub/dir"], 2,
      ["afile", "is a file"], 1.0, True),
-    ("out-read-only-parent", lambda t: ["reproduce", "--out", _readonly(t)], 2,
+    ("out-read-only-parent", lambda t: ["reproduce", "--out", readonly_parent(t)], 2,
      ["ro", "cannot write"], 1.0, True),
-    ("out-read-only", lambda t: ["reproduce", "--out", _readonly_itself(t)], 2,
+    ("out-read-only", lambda t: ["reproduce", "--out", readonly_itself(t)], 2,
      ["ro2", "read-only"], 1.0, True),
     ("out-system-dir", lambda t: ["reproduce", "--out", "/proc/workbench-out"], 2,
      ["/proc/workbench-out", "cannot write"], 1.0, True),
     ("out-name-300", lambda t: ["reproduce", "--out", str(t / ("n" * 300))], 2,
      ["--out", "300 bytes", "255"], 1.0, True),
-    ("study-out-is-a-file", lambda t: ["study", "delay-bound", "--quick", "--out", _a_file(t)], 2,
+    ("study-out-is-a-file", lambda t: ["study", "delay-bound", "--quick", "--out", a_file(t)], 2,
      ["afile"], 2.0, True),
-    ("bench-out-is-a-file", lambda t: ["bench", "--quick", "--out", _a_file(t)], 2, ["afile"], 1.0,
+    ("bench-out-is-a-file", lambda t: ["bench", "--quick", "--out", a_file(t)], 2, ["afile"], 1.0,
      True),
     # --- crashes and hangs: sizes refused in under a second ---
     ("N-huge", lambda t: ["reproduce", "--set", "N=100000", "--out", str(t / "o")], 2,
@@ -243,7 +225,7 @@ def _lib_cases():
          "SweepSpec.points"),
         ("run-sweep-import-refused", lambda t: run_sweep({**base, "job": "os:getcwd"}, t, progress=False),
          "allow_import"),
-        ("out-dir-file", lambda t: check_out_dir(_a_file(t)), "afile"),
+        ("out-dir-file", lambda t: check_out_dir(a_file(t)), "afile"),
     ]
 
 

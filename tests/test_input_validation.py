@@ -18,23 +18,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from bad_paths import a_file, readonly_itself  # tests/bad_paths.py
 
 from workbench.cli import main
 
 TESTS = Path(__file__).resolve().parent
 ROOT = TESTS.parent
-
-
-def _readonly_itself(tmp: Path) -> str:
-    d = tmp / "ro2"
-    d.mkdir()
-    d.chmod(0o555)
-    return str(d)
-
-
-def _a_file(tmp: Path) -> str:
-    (tmp / "afile").write_text("x")
-    return str(tmp / "afile")
 
 
 def _J(*diag: float, off: float = 0.0) -> str:
@@ -81,9 +70,9 @@ CLI_CASES = [
     # --- 15: certificates --export ---
     ("certificates-export-with-table1", lambda t: ["certificates", "--table1", "--export",
                                                    str(t / "e")], 2, ["--export", "--table1"], 1.0),
-    ("certificates-export-read-only", lambda t: ["certificates", "--export", _readonly_itself(t)], 2,
+    ("certificates-export-read-only", lambda t: ["certificates", "--export", readonly_itself(t)], 2,
      ["--export", "ro2", "read-only"], 1.0),
-    ("certificates-export-is-a-file", lambda t: ["certificates", "--export", _a_file(t)], 2,
+    ("certificates-export-is-a-file", lambda t: ["certificates", "--export", a_file(t)], 2,
      ["--export", "afile", "not a directory"], 1.0),
 ]
 
