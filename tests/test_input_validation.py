@@ -262,6 +262,26 @@ def test_sigint_at_any_moment_after_start_is_one_line_and_exit_130(tmp_path):
         assert err.count("\n") == 1 and "interrupted" in err, (after, err)
 
 
+@pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
+def test_sigint_after_the_command_finished_does_not_kill_the_exit(tmp_path):
+    """Interpreter shutdown restores SIGINT's default action: a Ctrl-C landing after the output
+    was complete killed ``workbench diagnose`` silently (exit -2, seen on CI). Once the command is
+    over, the entry point ignores it; the signal here comes exactly then, so no timing is involved."""
+    code = ("import os, signal, sys, time\nsys.argv = ['workbench', 'scenario']\n"
+            "from workbench.cli import main\ncode = main()\n"
+            "os.kill(os.getpid(), signal.SIGINT)\ntime.sleep(0.05)\nsys.exit(code)")
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
+                         text=True, env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=120)
+    assert out.returncode == 0, (out.returncode, out.stderr)
+    assert out.stderr == "" and "mass" in out.stdout
+
+
+def test_main_called_with_argv_leaves_the_callers_sigint_handler_alone(capsys):
+    handler = signal.getsignal(signal.SIGINT)
+    assert main(["scenario"]) == 0
+    assert signal.getsignal(signal.SIGINT) is handler
+
+
 # --------------------------------------------------------------------------- 17: dlqr and units
 
 def _rescaled(A, B, Q, R, D, E):

@@ -511,13 +511,30 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
         command = f"workbench {args.command}"
         report.TABLE_WIDTH = None if getattr(args, "wide", False) else 100
-        return _run(args, command)
+        code = _run(args, command)
+        _ignore_ctrl_c_while_exiting(argv)
+        return code
     except KeyboardInterrupt as exc:  # Ctrl-C: one line saying what was kept
+        _ignore_ctrl_c_while_exiting(argv)
         outputs = sys.modules.get(f"{__package__}.outputs")
         kept = getattr(outputs, "Interrupted", None)
         msg = str(exc) if kept is not None and isinstance(exc, kept) else _INTERRUPTED
         print(f"{command}: {msg}", file=sys.stderr)
         return 130
+
+
+def _ignore_ctrl_c_while_exiting(argv: list[str] | None) -> None:
+    """Ignore SIGINT once the command is over, when ``main`` is the process's entry (``argv`` None).
+
+    Python's interpreter shutdown puts SIGINT back to its default action, so a Ctrl-C in the
+    last milliseconds, after the output is complete, killed the process silently with signal 2
+    (exit -2) instead of exit 0 or a one-line 130. Called from a test or a script with its own
+    ``argv``, the caller's handler is left alone."""
+    import signal
+    import threading
+
+    if argv is None and threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _run(args: argparse.Namespace, command: str) -> int:
