@@ -53,6 +53,18 @@ def delay_schedule(kind: str, steps: int, *, d_max: int = 3, d_const: int = 2,
     return np.where(np.arange(n) % 2 == 1, int(d_max), 0).astype(int)
 
 
+def newest_arrived(previous, k, delay):
+    """a_k = max(a_{k−1}, k − d_k): the issue index of the newest sample that has arrived by step
+    k, given the previous one (the module docstring's rule; −1 or less: nothing yet).
+
+    Works elementwise on arrays (a batch of runs, each with its own d_k): the one statement of
+    the rule that every channel, Monte Carlo and lifted run uses.
+    """
+    if isinstance(previous, (int, np.integer)) and isinstance(delay, (int, np.integer)):
+        return max(int(previous), int(k) - int(delay))
+    return np.maximum(previous, np.asarray(k) - np.asarray(delay))
+
+
 def applied_indices(delays: np.ndarray) -> np.ndarray:
     """a_k = max(a_{k−1}, k − d_k): issue index of the command in force at step k (−1: none yet).
 
@@ -94,7 +106,7 @@ class ActuatorChannel:
             raise ValueError(f"ActuatorChannel: the schedule has {self.delays.size} steps; "
                              f"step {k} is past its end")
         self._issued.append(np.array(command, dtype=float).reshape(self.nu))
-        self._applied_index = max(self._applied_index, k - int(self.delays[k]))
+        self._applied_index = newest_arrived(self._applied_index, k, int(self.delays[k]))
         if self._applied_index < 0:
             return np.zeros(self.nu), -1
         return self._issued[self._applied_index].copy(), self._applied_index
@@ -116,7 +128,7 @@ class ActuatorChannel:
         k = len(self._issued)
         a, out = self._applied_index, np.zeros((d_hat, self.nu))
         for i in range(d_hat):
-            a = max(a, k + i - d_hat)
+            a = newest_arrived(a, k + i, d_hat)
             out[i] = self.issued(a)
         return out
 
@@ -141,11 +153,11 @@ class MeasurementChannel:
             raise ValueError(f"MeasurementChannel: the schedule has {self.delays.size} steps; "
                              f"step {k} is past its end")
         self._samples.append(np.array(x, dtype=float))
-        self._index = max(self._index, k - int(self.delays[k]), 0)
+        self._index = max(newest_arrived(self._index, k, int(self.delays[k])), 0)
         return self._samples[self._index].copy(), self._index
 
 
 __all__ = [
     "ActuatorChannel", "CHANNELS", "MeasurementChannel", "SCHEDULES", "applied_indices",
-    "delay_schedule",
+    "delay_schedule", "newest_arrived",
 ]

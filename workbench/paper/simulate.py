@@ -94,6 +94,7 @@ from ..control.tightening import tighten_boxes
 from ..delay.channel import ActuatorChannel, MeasurementChannel, delay_schedule
 from ..sets import Box, Ellipsoid, LinearImage, MinkowskiSum, Zonotope
 from ..simulation.closed_loop import W_TOL, realised_disturbance, w_in_W
+from ..simulation.engine import run_lockstep
 from .controllers import build_controller
 from .design import design
 from .disturbances import disturbance_set
@@ -348,11 +349,12 @@ def _hull_ratios(W: Any, w: np.ndarray) -> np.ndarray:
 
 
 class _ClosedLoop:
-    """One run's state between plant steps, so that many runs can share one batched plant call."""
+    """One run as an ``engine.Run``: its state between plant steps, so that many runs share one
+    batched plant call (``engine.run_lockstep``)."""
 
     def __init__(self, scenario: Scenario, options: SimOptions, plant: Plant) -> None:
         self.scenario, self.options, self.plant = scenario, options, plant
-        self.T = T = int(options.steps or scenario.sim_steps)
+        self.T = self.steps = T = int(options.steps or scenario.sim_steps)
         schedule = options.delay_schedule or scenario.delay_schedule
         self.channel = options.delay_channel or scenario.delay_channel
         if self.channel not in ("actuator", "measurement"):
@@ -582,16 +584,7 @@ def simulate_many(scenario: Scenario, options: Sequence[SimOptions]) -> list[Sim
     """
     plant = Plant.from_scenario(scenario)
     loops = [_ClosedLoop(scenario, o, plant) for o in options]
-    T = max((lp.T for lp in loops), default=0)
-    for k in range(T):
-        live = [lp for lp in loops if k < lp.T and not lp.done]
-        if not live:
-            break
-        U = np.array([lp.command(k) for lp in live])
-        X = np.array([lp.x for lp in live])
-        X_next = plant.step(X, U, scenario.Ts)
-        for lp, xn in zip(live, X_next):
-            lp.advance(k, xn)
+    run_lockstep(_batched(plant), loops, scenario.Ts)
     return [lp.result() for lp in loops]
 
 
@@ -605,12 +598,18 @@ def simulate(scenario: Scenario, options: SimOptions | None = None, **overrides:
         options = options.replace(**overrides)
     plant = Plant.from_scenario(scenario)
     loop = _ClosedLoop(scenario, options, plant)
-    for k in range(loop.T):
-        u = loop.command(k)
-        loop.advance(k, plant.step(loop.x, u, scenario.Ts))
-        if loop.done:
-            break
+    run_lockstep(_batched(plant), [loop], scenario.Ts)
     return loop.result()
+
+
+class _batched:
+    """The spacecraft plant as the engine's batched plant: one ``Plant.step`` on every live run's
+    state stacked (it takes (n, 12) arrays)."""
+
+    batched = True
+
+    def __init__(self, plant: Plant) -> None:
+        self.step = plant.step
 
 
 __all__ = [

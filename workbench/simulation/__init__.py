@@ -1,4 +1,5 @@
-"""The closed-loop engine: any plant with ``step(x, u, Ts)``, any controller with ``command``;
+"""The closed-loop engine (one time loop, ``engine.run_lockstep``): any plant with ``step(x, u, Ts)``,
+any controller with ``command``;
 each step's certificate premises monitored (``PREMISES``), certified only when all held."""
 
 from .closed_loop import (PREMISES, W_TOL, ClosedLoopError, ClosedLoopRun, Controller, FunctionPlant,

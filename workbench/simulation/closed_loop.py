@@ -36,10 +36,11 @@ import numpy as np
 if TYPE_CHECKING:  # the frame's type; pandas itself is imported when a run is recorded
     import pandas as pd
 
-from ..control.qp import OK_STATUSES
 from ..control.tube import TubeDesign
 from ..sets import Box, ConvexSet
 from ..synthesis.linearize import as_discrete, looks_like_statespace
+from .engine import run_lockstep
+from .monitors import Monitor, StepRecord, premise_monitors, realised_disturbance, w_in_W
 
 #: Relative membership tolerance for w_k ∈ W: W inflated about its centre by 1 + W_TOL.
 W_TOL = 1e-9
@@ -49,16 +50,6 @@ X0_TOL = 1e-9
 PREMISES = ("qp_solved", "E_proved", "w_in_W")
 
 
-def realised_disturbance(A: np.ndarray, B: np.ndarray, x: np.ndarray, u: np.ndarray,
-                         x_next: np.ndarray) -> np.ndarray:
-    """w_k = x_{k+1} − A x_k − B u_k: the disturbance of x⁺ = Ax + Bu + w that the step realised
-    (for a nonlinear plant it holds the linearisation residual too)."""
-    return x_next - A @ x - B @ u
-
-
-def w_in_W(W: ConvexSet, w: np.ndarray, tol: float = W_TOL) -> np.ndarray:
-    """The premise w_k ∈ W as 1.0/0.0 per row of ``w`` (W's own test, W inflated by 1 + tol)."""
-    return np.asarray(W.contains(np.atleast_2d(w), tol=tol), dtype=float).reshape(-1)
 _FIXED = ("step", "time", "status", "fallback", "contained", "certified") + PREMISES
 
 
@@ -463,6 +454,23 @@ def _check_x0(x0: Any, n: int, source: str, X: ConvexSet | None, allow_outside: 
     return x.copy()
 
 
+def _check_monitors(monitors: Any) -> tuple:
+    mons = tuple(monitors)
+    for mon in mons:
+        if not (isinstance(getattr(mon, "name", None), str) and callable(getattr(mon, "observe", None))
+                and isinstance(getattr(mon, "premise", None), bool)):
+            raise TypeError(f"closed_loop: monitors must have name (str), premise (bool) and "
+                            f"observe(step) -> float (workbench.simulation.monitors.Monitor), got "
+                            f"{type(mon).__name__}")
+    names = [m.name for m in mons]
+    taken = sorted(set(names) & (set(_FIXED) | {m.name for m in premise_monitors(None, W_TOL)})
+                   | {n for n in names if names.count(n) > 1})
+    if taken:
+        raise ValueError(f"closed_loop: monitor names {taken} repeat a built-in column or each "
+                         f"other; give each monitor its own name")
+    return mons
+
+
 def _check_steps(steps: Any) -> int:
     if isinstance(steps, bool):
         raise TypeError(f"closed_loop: steps must be a positive integer, got {steps!r}")
@@ -499,8 +507,12 @@ def _vector(v: Any, n: int) -> np.ndarray | None:
 def closed_loop(plant: Plant, controller: Controller, x0, steps: int, *, Ts: float | None = None,
                 design: TubeDesign | None = None, state_names: Sequence[str] | None = None,
                 input_names: Sequence[str] | None = None, allow_outside: bool = False,
-                w_tol: float = W_TOL) -> ClosedLoopRun:
-    """Run ``steps`` steps of ``controller`` on ``plant`` from x0; see the module docstring.
+                w_tol: float = W_TOL, monitors: Sequence[Monitor] = ()) -> ClosedLoopRun:
+    """Run ``steps`` steps of ``controller`` on ``plant`` from x0 through the one time loop
+    (``workbench.simulation.engine``); see the module docstring.
+
+    ``monitors`` adds checks (``workbench.simulation.monitors.Monitor``) to the built-in ones, one
+    frame column each; those with ``premise = True`` must hold for a step to be certified.
 
     Everything is checked before step 0 (TypeError/ValueError naming the argument and the fix);
     the controller is reset at x0. Names come from the arguments, else from the design's
@@ -531,6 +543,7 @@ def closed_loop(plant: Plant, controller: Controller, x0, steps: int, *, Ts: flo
         else:
             n, source = np.asarray(x0, float).size, "x0 itself"
         m = None
+    monitors = _check_monitors(monitors)
     x = _check_x0(x0, n, source, getattr(design, "X", None), allow_outside)
     names = _names(state_names, getattr(design, "state_names", None), n, "x", "state_names")
     u_names: tuple[str, ...] | None = None
@@ -540,61 +553,89 @@ def closed_loop(plant: Plant, controller: Controller, x0, steps: int, *, Ts: flo
     _reset_controller(controller, x)
 
     dt = Ts if Ts is not None else 1.0  # the plant's step and the time column without a known Ts
-    proved = float(design is not None and design.verdict == "proved")
-    E = design.E if design is not None else None
-    W = design.W if design is not None else None
-    rows: list[dict[str, Any]] = []
+    run = _CoreRun(plant, controller, x, T, dt, Ts, design, names, u_names, input_names, n, m,
+                   float(w_tol), tuple(monitors))
+    run_lockstep(plant, [run], dt)
+    if run.error is not None:
+        raise run.error
+    return run.finish(run.x)
 
-    def finish(x_last: np.ndarray) -> ClosedLoopRun:
+
+class _CoreRun:
+    """One ``closed_loop`` run as an ``engine.Run``: the controller's command, the checks of what
+    the controller and the plant returned, and the premise monitors of each step."""
+
+    def __init__(self, plant, controller, x0, T, dt, Ts, design, names, u_names, input_names, n, m,
+                 w_tol, extra: tuple) -> None:
+        self.plant, self.controller, self.x, self.steps, self.dt = plant, controller, x0, T, dt
+        self.Ts = Ts
+        self.design, self.names, self.u_names, self.input_names = design, names, u_names, input_names
+        self.n, self.m, self.w_tol, self.done = n, m, w_tol, False
+        self.error: ClosedLoopError | None = None
+        self.monitors: tuple[Monitor, ...] = premise_monitors(design, w_tol) + extra
+        self.rows: list[dict[str, Any]] = []
+        self._st: Any = None
+
+    def finish(self, x_last: np.ndarray) -> ClosedLoopRun:
         import pandas as pd  # local: importing the core (e.g. for a design) needs no pandas
 
-        rows.append({"step": len(rows), "time": len(rows) * dt,
-                     **dict(zip(names, x_last)), "status": "end"})
-        return ClosedLoopRun(frame=pd.DataFrame(rows), design=design, state_names=names,
-                             input_names=u_names or (), Ts=Ts, w_tol=float(w_tol))
+        rows = self.rows + [{"step": len(self.rows), "time": len(self.rows) * self.dt,
+                             **dict(zip(self.names, x_last)), "status": "end"}]
+        return ClosedLoopRun(frame=pd.DataFrame(rows), design=self.design, state_names=self.names,
+                             input_names=self.u_names or (), Ts=self.Ts,
+                             w_tol=self.w_tol)
 
-    def fail(k: int, x_last: np.ndarray, message: str) -> ClosedLoopError:
-        return ClosedLoopError(message, step=k, run=finish(x_last))
+    def _fail(self, k: int, message: str) -> None:
+        self.error = ClosedLoopError(message, step=k, run=self.finish(self.x))
+        self.done = True
 
-    for k in range(T):
-        st = controller.command(x)
+    def command(self, k: int) -> np.ndarray:
+        st = self.controller.command(self.x)
+        n, name = self.n, type(self.controller).__name__
         missing = [a for a in ("u", "u_nom", "x_nom", "status", "fallback") if not hasattr(st, a)]
         if missing:
-            raise fail(k, x, f"closed_loop: controller {type(controller).__name__}.command returned a "
-                             f"{type(st).__name__} without {missing} at step {k}; return a "
-                             f"workbench.control.mpc.ControlStep (u, u_nom, x_nom, status, fallback)")
-        if m is None:
-            m = np.asarray(st.u).size if np.ndim(st.u) == 1 else 0
-        if u_names is None:
-            u_names = _names(input_names, getattr(design, "input_names", None), m, "u", "input_names")
-            _check_columns(names, u_names)
-        u, u_nom, x_nom = _vector(st.u, m), _vector(st.u_nom, m), np.asarray(st.x_nom, float)
+            raise ClosedLoopError(f"closed_loop: controller {name}.command returned a "
+                                  f"{type(st).__name__} without {missing} at step {k}; return a "
+                                  f"workbench.control.mpc.ControlStep (u, u_nom, x_nom, status, fallback)",
+                                  step=k, run=self.finish(self.x))
+        if self.m is None:
+            self.m = np.asarray(st.u).size if np.ndim(st.u) == 1 else 0
+        if self.u_names is None:
+            self.u_names = _names(self.input_names, getattr(self.design, "input_names", None), self.m,
+                                  "u", "input_names")
+            _check_columns(self.names, self.u_names)
+        u, u_nom, x_nom = _vector(st.u, self.m), _vector(st.u_nom, self.m), np.asarray(st.x_nom, float)
         if u is None or u_nom is None or x_nom.shape != (n,):
-            raise fail(k, x, f"closed_loop: controller {type(controller).__name__}.command returned at "
-                             f"step {k} u {_describe(st.u)}, u_nom {_describe(st.u_nom)}, x_nom "
-                             f"{_describe(st.x_nom)}; expected finite u, u_nom of length {m} and x_nom "
-                             f"of length {n}")
-        x_next_raw = plant.step(x, u, dt)
+            raise ClosedLoopError(f"closed_loop: controller {name}.command returned at "
+                                  f"step {k} u {_describe(st.u)}, u_nom {_describe(st.u_nom)}, x_nom "
+                                  f"{_describe(st.x_nom)}; expected finite u, u_nom of length {self.m} "
+                                  f"and x_nom of length {n}", step=k, run=self.finish(self.x))
+        self._st, self._u, self._u_nom, self._x_nom = st, u, u_nom, x_nom
+        return u
+
+    def advance(self, k: int, x_next_raw: np.ndarray) -> None:
+        n, x, u = self.n, self.x, self._u
         x_next = _vector(x_next_raw, n)
         if x_next is None:
-            raise fail(k, x, f"closed_loop: plant {type(plant).__name__}.step returned at step {k} "
-                             f"{_describe(x_next_raw)}; expected a finite vector of length n = {n}")
-        solved = st.fallback == "none" and st.status in OK_STATUSES
-        if design is not None:
-            w = realised_disturbance(A, B, x, u, x_next)
-            w_ok = float(w_in_W(W, w, w_tol)[0])
-            contained = float(bool(E.contains(x - x_nom))) if solved else np.nan
-        else:
-            w, w_ok, contained = np.full(n, np.nan), np.nan, np.nan
-        premises = {"qp_solved": float(solved), "E_proved": proved, "w_in_W": w_ok}
-        rows.append({"step": k, "time": k * dt, **dict(zip(names, x)),
-                     **{s + "_nom": v for s, v in zip(names, x_nom)},
-                     **dict(zip(u_names, u)), **{s + "_nom": v for s, v in zip(u_names, u_nom)},
-                     "status": st.status, "fallback": st.fallback, **premises,
-                     **{"w_" + s: v for s, v in zip(names, w)}, "contained": contained,
-                     "certified": float(all(v == 1.0 for v in premises.values()))})
-        x = x_next
-    return finish(x)
+            self._fail(k, f"closed_loop: plant {type(self.plant).__name__}.step returned at step {k} "
+                          f"{_describe(x_next_raw)}; expected a finite vector of length n = {n}")
+            return
+        step = StepRecord(k=k, x=x, u=u, x_next=x_next, x_nom=self._x_nom, u_nom=self._u_nom,
+                          status=self._st.status, fallback=self._st.fallback)
+        values = {mon.name: mon.observe(step) for mon in self.monitors}
+        w = (realised_disturbance(np.asarray(self.design.A, float), np.asarray(self.design.B, float), x, u,
+                                  x_next) if self.design is not None
+             else np.full(n, np.nan))
+        premises = {mon.name: values[mon.name] for mon in self.monitors if mon.premise}
+        others = {name: v for name, v in values.items() if name not in premises}
+        self.rows.append({"step": k, "time": k * self.dt, **dict(zip(self.names, x)),
+                          **{s + "_nom": v for s, v in zip(self.names, self._x_nom)},
+                          **dict(zip(self.u_names, u)),
+                          **{s + "_nom": v for s, v in zip(self.u_names, self._u_nom)},
+                          "status": self._st.status, "fallback": self._st.fallback, **premises,
+                          **{"w_" + s: v for s, v in zip(self.names, w)}, **others,
+                          "certified": float(all(v == 1.0 for v in premises.values()))})
+        self.x = x_next
 
 
 __all__ = ["ClosedLoopError", "ClosedLoopRun", "closed_loop", "Controller", "FunctionPlant",
