@@ -23,7 +23,9 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
+import threading
 import tomllib
 from pathlib import Path
 
@@ -530,9 +532,6 @@ def _ignore_ctrl_c_while_exiting(argv: list[str] | None) -> None:
     last milliseconds, after the output is complete, killed the process silently with signal 2
     (exit -2) instead of exit 0 or a one-line 130. Called from a test or a script with its own
     ``argv``, the caller's handler is left alone."""
-    import signal
-    import threading
-
     if argv is None and threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 
