@@ -6,7 +6,7 @@ import pytest
 
 from workbench.paper.scenario import Scenario
 from workbench.sets import Box, Ellipsoid, Zonotope
-from workbench.paper.simulate import SimOptions, sample_set, simulate
+from workbench.paper.simulate import SimOptions, simulate
 from workbench.paper.state import INPUT_NAMES, STATE_NAMES
 
 SHORT = 25  # steps: enough for the transient, keeps each run well under a second
@@ -114,10 +114,10 @@ def test_shifted_plan_fallback_after_a_later_failure():
 def test_disturbance_samples_lie_in_the_set(W):
     rng = np.random.default_rng(0)
     for mode in ("uniform", "extreme"):
-        pts = np.array([sample_set(W, rng, mode) for _ in range(200)])
+        pts = W.sample(200, rng, mode)
         assert np.all(W.contains(pts, tol=1e-9))
     if not isinstance(W, Zonotope):  # a zonotope's ±1 generator corners can be interior points
-        boundary = np.array([sample_set(W, rng, "extreme") for _ in range(50)])
+        boundary = W.sample(50, rng, "extreme")
         np.testing.assert_allclose(W.gauge(boundary), 1.0, atol=1e-9)
 
 

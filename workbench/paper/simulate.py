@@ -92,8 +92,9 @@ from ..control.mpc import ancillary_gain
 from ..control.qp import OK_STATUSES
 from ..control.tightening import tighten_boxes
 from ..delay.channel import ActuatorChannel, MeasurementChannel, delay_schedule
-from ..sets import Box, Ellipsoid, LinearImage, MinkowskiSum, Zonotope
-from ..simulation.closed_loop import W_TOL, realised_disturbance, w_in_W
+from ..sets import Box
+from ..simulation.closed_loop import W_TOL
+from ..simulation.monitors import realised_disturbance, w_in_W
 from ..simulation.engine import run_lockstep
 from .controllers import build_controller
 from .design import design
@@ -149,7 +150,7 @@ class SimOptions:
     """Explicit half-widths (12) of a uniform additive disturbance on x_{k+1}."""
     disturbance_scale: float = 1.0
     disturbance_mode: str = "uniform"
-    """'uniform' draws inside W, 'extreme' on its boundary (see ``sample_set``)."""
+    """``ConvexSet.sample``'s mode: 'uniform' (W's parameter uniform) or 'extreme' (its extreme points)."""
     steps: int | None = None
     rate_limit: bool = False
     """Add the rate rows |v_0 − v_{k−1}| ≤ du_max, |v_{i+1} − v_i| ≤ du_max on the nominal inputs
@@ -288,35 +289,6 @@ def tube_setup(scenario: Scenario, options: SimOptions) -> TubeSetup | None:
     return TubeSetup(E=E, bounds=bounds, source=source, verdict=verdict, W=W)
 
 
-def sample_set(W: Any, rng: np.random.Generator, mode: str = "uniform") -> np.ndarray:
-    """One random point of W: 'uniform' in the generator coordinates, 'extreme' on their boundary.
-
-    Box: uniform in the box / a random vertex. Zonotope c + Gξ: ξ ~ U[−1, 1]^m / ξ ∈ {±1}^m.
-    Ellipsoid c + Lz: z uniform in the unit ball / on the unit sphere. Linear images and
-    Minkowski sums sample their parts. Every draw lies in W.
-    """
-
-    if isinstance(W, Box):
-        xi = rng.choice([-1.0, 1.0], W.dim) if mode == "extreme" else rng.uniform(-1.0, 1.0, W.dim)
-        return W.center + W.radius * xi
-    if isinstance(W, Zonotope):
-        m = W.G.shape[1]
-        xi = rng.choice([-1.0, 1.0], m) if mode == "extreme" else rng.uniform(-1.0, 1.0, m)
-        return W.center + W.G @ xi
-    if isinstance(W, Ellipsoid):
-        z = rng.standard_normal(W.dim)
-        z /= max(np.linalg.norm(z), 1e-300)
-        if mode != "extreme":
-            z *= rng.uniform() ** (1.0 / W.dim)
-        return W.center + W.L @ z
-    if isinstance(W, LinearImage):
-        return W.M @ sample_set(W.base, rng, mode)
-    if isinstance(W, MinkowskiSum):
-        return W.offset + sum(sample_set(S, rng, mode) for S in W.sets)
-    raise ValueError(f"disturbance sampling: no sampler for a {type(W).__name__}; use "
-                     "disturbance_box instead")
-
-
 def _disturbance_sampler(scenario: Scenario, options: SimOptions):
     """rng ↦ w_k for the run's additive disturbance, or None for none."""
     s = options.disturbance_scale
@@ -326,7 +298,7 @@ def _disturbance_sampler(scenario: Scenario, options: SimOptions):
         W = disturbance_set(options.disturbance, scenario).set
     else:
         return None
-    return lambda rng: s * sample_set(W, rng, options.disturbance_mode)
+    return lambda rng: s * W.sample(1, rng, options.disturbance_mode)[0]
 
 
 def _assumed_delay(scenario: Scenario, options: SimOptions, schedule: str) -> int:
@@ -613,6 +585,6 @@ class _batched:
 
 
 __all__ = [
-    "LAW_TOL", "PREDICTORS", "PREMISE_FAILURE_TEXT", "SimOptions", "certification_summary", "TUBE_PREMISES", "W_TOL", "SimResult", "TubeSetup", "sample_set",
+    "LAW_TOL", "PREDICTORS", "PREMISE_FAILURE_TEXT", "SimOptions", "certification_summary", "TUBE_PREMISES", "W_TOL", "SimResult", "TubeSetup",
     "simulate", "simulate_many", "tightened_bounds", "tube_certificate", "tube_setup",
 ]

@@ -35,6 +35,26 @@ def _unsqueeze(values: np.ndarray, single: bool):
     return float(values[0]) if single else values
 
 
+#: The modes of ``ConvexSet.sample``: one meaning each, for every set type.
+SAMPLE_MODES = ("uniform", "extreme")
+
+
+def _sampling_args(S: "ConvexSet", n: Any, rng: Any, mode: str) -> tuple[np.random.Generator, int]:
+    """(generator, n) for ``sample``, with the mode and n checked (n ≥ 0 points)."""
+    if mode not in SAMPLE_MODES:
+        raise ValueError(f"{type(S).__name__}.sample: mode {mode!r} is not one of {list(SAMPLE_MODES)}")
+    if isinstance(n, bool) or int(n) != n or int(n) < 0:
+        raise ValueError(f"{type(S).__name__}.sample: n must be a whole number >= 0, got {n!r}")
+    return np.random.default_rng(rng), int(n)
+
+
+def _rows(P: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """M·p for every row p of P; one point as a matrix-vector product (the rounding of M @ p)."""
+    if len(P) == 1:
+        return (M @ P[0])[None, :]
+    return P @ M.T
+
+
 class ConvexSet(ABC):
     """A compact convex set in Rⁿ with a centre ``center`` (a point of the set, its symmetry centre
     when it has one)."""
@@ -160,13 +180,29 @@ class ConvexSet(ABC):
         raise NotImplementedError(f"contains_set: no exact test for {type(other).__name__} inside "
                                   f"{type(self).__name__}")
 
-    def sample(self, n: int, rng: np.random.Generator | int | None = None) -> np.ndarray:
-        """n points of S, (n, dim): uniform for Box and Ellipsoid, otherwise points of S that are
-        not uniformly distributed (random convex combinations of support points)."""
-        rng = np.random.default_rng(rng)
+    def sample(self, n: int, rng: np.random.Generator | int | None = None,
+               mode: str = "uniform") -> np.ndarray:
+        """n points of S, (n, dim), by the one sampling rule of ``SAMPLE_MODES``:
+
+        * 'uniform': the set's parameter drawn uniformly — a box's or zonotope's ξ ~ U[−1, 1]^g
+          in x = c + Gξ, an ellipsoid's z uniform in the unit ball in x = c + Lz; images and sums
+          sample their parts. Uniform over the volume for boxes, ellipsoids and zonotopes with
+          g = dim independent generators, not for other zonotopes (a sum of uniforms peaks in
+          the middle). A set without such a parameter (an H-polytope) gives random convex
+          combinations of support points: inside S, not uniform.
+        * 'extreme': the parameter on its extreme points — ξ ∈ {±1}^g (vertices of a box, vertex
+          candidates of a zonotope), z on the unit sphere; other sets: the support point of a
+          random direction.
+
+        Every draw lies in S. Per point, the draws are taken in one fixed order from ``rng``, so a
+        seed fixes the sample.
+        """
+        rng, n = _sampling_args(self, n, rng, mode)
+        if mode == "extreme":
+            return self._support_point(rng.standard_normal((n, self.dim)))
         k = 2 * self.dim + 2
-        P = self._support_point(rng.standard_normal((int(n) * k, self.dim))).reshape(int(n), k, self.dim)
-        lam = rng.dirichlet(np.ones(k), size=int(n))
+        P = self._support_point(rng.standard_normal((n * k, self.dim))).reshape(n, k, self.dim)
+        lam = rng.dirichlet(np.ones(k), size=n)
         return np.einsum("nk,nkd->nd", lam, P)
 
     def plot(self, ax: Any = None, coords: Sequence[int] = (0, 1), k: int = 256, **kw: Any) -> Any:
@@ -210,6 +246,11 @@ class LinearImage(ConvexSet):
     def linear_map(self, M):
         return LinearImage(self.base, np.asarray(M, float) @ self.M)
 
+    def sample(self, n, rng=None, mode="uniform"):
+        """M·(points of the base set), by the base set's rule (``ConvexSet.sample``)."""
+        rng, n = _sampling_args(self, n, rng, mode)
+        return _rows(self.base.sample(n, rng, mode), self.M)
+
 
 class MinkowskiSum(ConvexSet):
     """offset + S_1 ⊕ … ⊕ S_m, implicit: h(η) = ηᵀoffset + Σ h_{S_i}(η)."""
@@ -246,6 +287,14 @@ class MinkowskiSum(ConvexSet):
 
     def _support_point(self, D):
         return self.offset + sum(s._support_point(D) for s in self.sets)
+
+    def sample(self, n, rng=None, mode="uniform"):
+        """offset + a point of each summand, each by its own rule (``ConvexSet.sample``); for
+        n = 1 the summands are drawn in order, as n single draws would be."""
+        rng, n = _sampling_args(self, n, rng, mode)
+        if n == 1:
+            return (self.offset + sum(S.sample(1, rng, mode)[0] for S in self.sets))[None, :]
+        return self.offset + sum(S.sample(n, rng, mode) for S in self.sets)
 
     def scaled_constraints(self, x, t):
         import cvxpy as cp  # only where a program is built: set arithmetic does not load it

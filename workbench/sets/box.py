@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from .base import ConvexSet, frozen
+from .base import ConvexSet, _sampling_args, frozen
 from .zonotope import Zonotope
 
 
@@ -89,10 +89,13 @@ class Box(ConvexSet):
                              f"set is wider than the box there)")
         return Box(lo=lo, hi=np.maximum(hi, lo))
 
-    def sample(self, n: int, rng=None) -> np.ndarray:
-        """n points uniform in the box."""
-        rng = np.random.default_rng(rng)
-        return self.lo + rng.uniform(size=(int(n), self.dim)) * (self.hi - self.lo)
+    def sample(self, n: int, rng=None, mode: str = "uniform") -> np.ndarray:
+        """n points c + r·ξ: ξ ~ U[−1, 1]^dim ('uniform': uniform in the box), ξ ∈ {±1}^dim
+        ('extreme': a random vertex); ``ConvexSet.sample``'s rule."""
+        rng, n = _sampling_args(self, n, rng, mode)
+        xi = (rng.choice([-1.0, 1.0], (n, self.dim)) if mode == "extreme"
+              else rng.uniform(-1.0, 1.0, (n, self.dim)))
+        return self.center + self.radius * xi
 
     def vertices(self) -> np.ndarray:
         """All 2ⁿ vertices; only for n ≤ 10 (plots and small tests)."""

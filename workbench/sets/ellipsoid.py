@@ -12,7 +12,7 @@ import math
 import numpy as np
 import scipy.special
 
-from .base import ConvexSet, frozen
+from .base import ConvexSet, _sampling_args, frozen
 from .box import Box
 from .trust_region import trust_region_max
 from .zonotope import Zonotope
@@ -123,13 +123,18 @@ class Ellipsoid(ConvexSet):
             return bool(np.all(self.gauge(Z.vertices_of_generators(max_vertices=2**16)) <= 1.0 + tol))
         return super().contains_set(other, tol)
 
-    def sample(self, n: int, rng=None) -> np.ndarray:
-        """n points uniform in the ellipsoid (uniform in the ball, mapped by L)."""
-        rng = np.random.default_rng(rng)
-        z = rng.standard_normal((int(n), self.dim))
-        z /= np.linalg.norm(z, axis=1, keepdims=True)
-        z *= rng.uniform(size=(int(n), 1)) ** (1.0 / self.dim)
-        return self.center + z @ self.L.T
+    def sample(self, n: int, rng=None, mode: str = "uniform") -> np.ndarray:
+        """n points c + L z: z uniform in the unit ball ('uniform': uniform in the ellipsoid) or
+        on the unit sphere ('extreme'); per point a normal draw, then (uniform) its radius."""
+        rng, n = _sampling_args(self, n, rng, mode)
+        out = np.empty((n, self.dim))
+        for i in range(n):  # the draws of each point in turn: a seed gives the same i-th point for any n
+            z = rng.standard_normal(self.dim)
+            z /= max(np.linalg.norm(z), 1e-300)
+            if mode != "extreme":
+                z *= rng.uniform() ** (1.0 / self.dim)
+            out[i] = self.center + self.L @ z
+        return out
 
     def contains_ellipsoid(self, other: "Ellipsoid", tol: float = 1e-9) -> bool:
         """E(c₂, Q₂) ⊆ E(c₁, Q₁), exactly: max_{‖u‖≤1} ‖L₁⁻¹(c₂ − c₁) + L₁⁻¹L₂u‖₂ ≤ 1.

@@ -18,7 +18,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from .base import ConvexSet, PerSet, frozen
+from .base import ConvexSet, PerSet, _rows, _sampling_args, frozen
 
 if TYPE_CHECKING:  # for the annotation only: box.py imports this module
     from .box import Box
@@ -79,6 +79,14 @@ class Zonotope(ConvexSet):
 
     def _support_point(self, D):
         return self.center + np.sign(D @ self.G) @ self.G.T
+
+    def sample(self, n: int, rng=None, mode: str = "uniform") -> np.ndarray:
+        """n points c + Gξ: ξ ~ U[−1, 1]^g ('uniform'; uniform in volume only when g = dim) or
+        ξ ∈ {±1}^g ('extreme': vertex candidates); ``ConvexSet.sample``'s rule."""
+        rng, n = _sampling_args(self, n, rng, mode)
+        g = self.G.shape[1]
+        xi = rng.choice([-1.0, 1.0], (n, g)) if mode == "extreme" else rng.uniform(-1.0, 1.0, (n, g))
+        return self.center + _rows(xi, self.G)
 
     def gauge_bounds(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Bounds lo ≤ γ(x) ≤ hi without an LP, for rows of ``points`` (k, n).

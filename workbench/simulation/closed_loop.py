@@ -38,6 +38,7 @@ if TYPE_CHECKING:  # the frame's type; pandas itself is imported when a run is r
 
 from ..control.tube import TubeDesign
 from ..sets import Box, ConvexSet
+from ..sets.base import SAMPLE_MODES
 from ..synthesis.linearize import as_discrete, looks_like_statespace
 from .engine import run_lockstep
 from .monitors import Monitor, StepRecord, premise_monitors, realised_disturbance, w_in_W
@@ -109,19 +110,17 @@ class LinearPlant:
     def __init__(self, A, B=None, W: ConvexSet | None = None, *, seed: int = 0, mode: str = "uniform"):
         self.A, self.B, self.Ts = _as_AB(A, B, "LinearPlant")
         _check_set("W", W, self.A.shape[0], "LinearPlant")
-        if mode not in ("uniform", "extreme"):
-            raise ValueError(f"LinearPlant: mode {mode!r} is not 'uniform' or 'extreme'")
+        if mode not in SAMPLE_MODES:
+            raise ValueError(f"LinearPlant: mode {mode!r} is not one of {list(SAMPLE_MODES)}")
         self.W, self.mode = W, mode
         self.rng = np.random.default_rng(seed)
         self.last_w: np.ndarray | None = None  # the disturbance of the latest step (for checks)
 
     def disturbance(self) -> np.ndarray:
-        """A point of W: uniform ('uniform'), or a support point in a random direction ('extreme')."""
+        """A point of W by ``W.sample(1, rng, mode)`` (the one sampling rule of ``workbench.sets``)."""
         if self.W is None:
             return np.zeros(self.A.shape[0])
-        if self.mode == "extreme":
-            return self.W.support_point(self.rng.standard_normal(self.W.dim))
-        return self.W.sample(1, self.rng)[0]
+        return self.W.sample(1, self.rng, self.mode)[0]
 
     def step(self, x: np.ndarray, u: np.ndarray, Ts: float = 1.0) -> np.ndarray:
         self.last_w = self.disturbance()
