@@ -17,9 +17,10 @@ import math
 import numpy as np
 import pytest
 
+from workbench.intervals import Interval
 from workbench.paper.linearize import linearize
 from workbench.paper.plant import Plant
-from workbench.paper.residual import (I, proved_residual_bound, rk4_enclosure, residual,
+from workbench.paper.residual import (proved_residual_bound, rk4_enclosure, residual,
     sampled_residual)
 
 
@@ -61,7 +62,7 @@ def test_enclosure_contains_the_float_map_and_a_non_isotropic_plant():
     for _ in range(5):
         x = rng.uniform(-0.3, 0.3, 12)
         u = rng.uniform(-5, 5, 6)
-        enc = rk4_enclosure(plant, [I(v) for v in np.r_[x, u]], 2.0)
+        enc = rk4_enclosure(plant, [Interval(v) for v in np.r_[x, u]], 2.0)
         y = plant.step(x, u, 2.0)
         lo = np.array([float(e.lo) for e in enc])
         hi = np.array([float(e.hi) for e in enc])

@@ -14,10 +14,11 @@ and it vectorises over any number of initial states for Monte Carlo runs.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from .dynamics import ARRAY_OPS, FLOAT_OPS, RigidBody, applied_torque, rhs, rk4
 from .scenario import Scenario
 from .state import NU, NX
 
@@ -64,59 +65,21 @@ class Plant:
     J: np.ndarray
     r_off: np.ndarray
     substeps: int = 20
+    #: m, J, J⁻¹ and r_off as floats, the parameters of ``dynamics.rhs`` (derived, not an argument)
+    body: RigidBody = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "J", np.array(self.J, dtype=float))
         object.__setattr__(self, "r_off", np.array(self.r_off, dtype=float))
         if self.J.shape != (3, 3) or self.r_off.shape != (3,):
             raise ValueError("Plant: J must be 3x3 and r_off a 3-vector")
-        object.__setattr__(self, "_J_inv", np.linalg.inv(self.J))
-        # plain floats for the per-component right-hand side
-        object.__setattr__(self, "_J_rows", tuple(tuple(map(float, r)) for r in self.J))
-        object.__setattr__(self, "_J_inv_rows", tuple(tuple(map(float, r)) for r in self._J_inv))
-        object.__setattr__(self, "_r_off", tuple(map(float, self.r_off)))
+        # plain floats for the per-component right-hand side (workbench.paper.dynamics)
+        object.__setattr__(self, "body", RigidBody.from_arrays(self.mass, self.J, self.r_off))
 
     @classmethod
     def from_scenario(cls, scenario: Scenario) -> "Plant":
         return cls(mass=scenario.mass, J=np.array(scenario.inertia), r_off=np.array(scenario.r_off),
                    substeps=scenario.substeps)
-
-    def _rhs(self, s: list, F: tuple, T_in: tuple) -> list:
-        """f(x, u) on the 12 state components (floats, or arrays for a batch).
-
-        Written out by component so that one formula serves a single state (plain floats,
-        no per-call NumPy overhead) and a batch (each component an array) alike.
-        ``T_in`` is τ + r_off × F, constant over a sample.
-        """
-        _, _, _, vx, vy, vz, ph, th, ps, wx, wy, wz = s
-        if isinstance(ph, float):
-            cf, sf, ct, st, cp, sp = (math.cos(ph), math.sin(ph), math.cos(th), math.sin(th),
-                                      math.cos(ps), math.sin(ps))
-        else:
-            cf, sf, ct, st, cp, sp = np.cos(ph), np.sin(ph), np.cos(th), np.sin(th), np.cos(ps), np.sin(ps)
-        Fx, Fy, Fz = F
-        m = self.mass
-        (j00, j01, j02), (j10, j11, j12), (j20, j21, j22) = self._J_rows
-        (i00, i01, i02), (i10, i11, i12), (i20, i21, i22) = self._J_inv_rows
-        tt = st / ct
-        hx = j00 * wx + j01 * wy + j02 * wz
-        hy = j10 * wx + j11 * wy + j12 * wz
-        hz = j20 * wx + j21 * wy + j22 * wz
-        mx = T_in[0] - (wy * hz - wz * hy)  # − ω × Jω
-        my = T_in[1] - (wz * hx - wx * hz)
-        mz = T_in[2] - (wx * hy - wy * hx)
-        return [
-            vx, vy, vz,
-            ((cp * ct) * Fx + (cp * st * sf - sp * cf) * Fy + (cp * st * cf + sp * sf) * Fz) / m,
-            ((sp * ct) * Fx + (sp * st * sf + cp * cf) * Fy + (sp * st * cf - cp * sf) * Fz) / m,
-            (-st * Fx + (ct * sf) * Fy + (ct * cf) * Fz) / m,
-            wx + sf * tt * wy + cf * tt * wz,
-            cf * wy - sf * wz,
-            (sf * wy + cf * wz) / ct,
-            i00 * mx + i01 * my + i02 * mz,
-            i10 * mx + i11 * my + i12 * mz,
-            i20 * mx + i21 * my + i22 * mz,
-        ]
 
     def _components(self, x: np.ndarray, u: np.ndarray) -> tuple[list, tuple, tuple, tuple]:
         """Split (x, u) into component lists; floats for one state, arrays for a batch."""
@@ -132,16 +95,14 @@ class Plant:
             xb, ub = np.broadcast_to(x, shape + (NX,)), np.broadcast_to(u, shape + (NU,))
             s, uu = [xb[..., i] for i in range(NX)], [ub[..., i] for i in range(NU)]
         F = (uu[0], uu[1], uu[2])
-        rx, ry, rz = self._r_off
-        T_in = (uu[3] + (ry * F[2] - rz * F[1]), uu[4] + (rz * F[0] - rx * F[2]),
-                uu[5] + (rx * F[1] - ry * F[0]))
-        return s, F, T_in, shape
+        return s, F, applied_torque(F, (uu[3], uu[4], uu[5]), self.body), shape
 
     def deriv(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """ẋ = f(x, u) for states of shape (..., 12) and inputs broadcastable to (..., 6)."""
         s, F, T_in, shape = self._components(x, u)
-        return np.stack(np.broadcast_arrays(*self._rhs(s, F, T_in)), axis=-1) if shape \
-            else np.array(self._rhs(s, F, T_in))
+        if not shape:
+            return np.array(rhs(s, F, T_in, self.body, FLOAT_OPS))
+        return np.stack(np.broadcast_arrays(*rhs(s, F, T_in, self.body, ARRAY_OPS)), axis=-1)
 
     #: Batches of fewer states are stepped one state at a time on plain floats (the same bits,
     #: ``test_batched_step_equals_per_state_step``): one array operation costs ~1 µs whatever
@@ -158,24 +119,17 @@ class Plant:
             xb = np.broadcast_to(np.asarray(x, float), shape + (NX,)).reshape(-1, NX)
             ub = np.broadcast_to(np.asarray(u, float), shape + (NU,)).reshape(-1, NU)
             return np.stack([self.step(xi, ui, Ts, n) for xi, ui in zip(xb, ub)]).reshape(shape + (NX,))
-        f = self._rhs
         if not shape:
-            for _ in range(n):
-                k1 = f(s, F, T_in)
-                k2 = f([a + 0.5 * h * b for a, b in zip(s, k1)], F, T_in)
-                k3 = f([a + 0.5 * h * b for a, b in zip(s, k2)], F, T_in)
-                k4 = f([a + h * b for a, b in zip(s, k3)], F, T_in)
-                s = [a + (h / 6.0) * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-                     for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
-            return np.array(s)
+            return np.array(rk4(s, F, T_in, self.body, FLOAT_OPS, h, n))
         # A batch: the 12 components are the rows of one array, so that each RK4 combination is
-        # one NumPy operation instead of twelve. Element by element it is the arithmetic of the
-        # loop above (0.5 * h * b is (0.5 * h) * b there too), so the result is the same bits.
+        # one NumPy operation instead of twelve. Element by element it is the arithmetic of
+        # ``dynamics.rk4`` (the same constants 0.5·h, h, h/6), so the result is the same bits.
         S = np.stack(np.broadcast_arrays(*s))
         half, sixth = 0.5 * h, h / 6.0
+        body = self.body
 
         def g(rows):  # every component has the batch's shape here
-            return np.array(f(rows, F, T_in))
+            return np.array(rhs(rows, F, T_in, body, ARRAY_OPS))
 
         for _ in range(n):
             k1 = g(S)

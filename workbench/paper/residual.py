@@ -24,12 +24,14 @@ r̄ = max over sub-boxes of the magnitude of the enclosure, plus a floating-poin
 Assumptions, stated so they can be checked:
   * What is bounded is the RK4 map with the plant's own floating-point constants (h/6, h/2, 1/m
     applied as a division by m, J⁻¹, r_off) evaluated in exact real arithmetic, i.e. the sampled
-    map the simulation uses — **not the ODE flow** (no RK4 truncation bound is added). The
+    map the simulation uses (the same code: ``dynamics.rk4`` on ``dynamics.rhs``, here with
+    ``INTERVAL_OPS``; only ω × Jω is evaluated as an expanded quadratic form, the same real
+    function with J's entries cancelled before the interval evaluation) — **not the ODE flow** (no RK4 truncation bound is added). The
     simulation evaluates that map in double precision; its rounding error (a few hundred
     operations of relative error 2⁻⁵³ on quantities of at most |z|∞) is covered by the allowance
     ``FLOAT_ALLOWANCE``·(1 + max|z|), added to every component.
-  * Interval arithmetic is outward-rounded: every +, −, ×, ÷ result is widened by one ulp on
-    each side (IEEE-754 round-to-nearest has error ≤ ½ ulp); sin and cos from NumPy/libm are
+  * Interval arithmetic (``workbench.intervals``) is outward-rounded: every +, −, ×, ÷ result
+    is widened by one ulp on each side (IEEE-754 round-to-nearest has error ≤ ½ ulp); sin and cos from NumPy/libm are
     widened by ``TRIG_ULPS`` ulps (glibc's documented error for sin/cos is ≤ 1 ulp) and clipped
     to [−1, 1]; their extrema inside an interval are detected with a conservative margin.
   * A, B, x̄, ū, Φ(x̄, ū) are the nominal model's float values; the residual is defined with
@@ -51,275 +53,23 @@ from typing import Any
 
 import numpy as np
 
+from ..intervals import TRIG_ULPS, Interval, IntervalDual, round_up
+from .dynamics import INTERVAL_OPS, applied_torque, rk4
 from .plant import Plant
 from .state import NU, NX
 
-#: ulps of widening on every sin/cos value (libm error ≤ 1 ulp; 4 is a safety factor).
-TRIG_ULPS = 4
 #: relative allowance for the double-precision evaluation of the map, times (1 + max|z|).
 FLOAT_ALLOWANCE = 1e-12
-_INF = np.inf
-
-
-def _down(x):
-    return np.nextafter(x, -_INF)
-
-
-def _up(x):
-    return np.nextafter(x, _INF)
-
-
-class I:
-    """An array of intervals [lo, hi] with outward rounding (elementwise, NumPy broadcasting)."""
-
-    __slots__ = ("lo", "hi")
-    __array_priority__ = 1000
-
-    def __init__(self, lo, hi=None):
-        self.lo = np.asarray(lo, float)
-        self.hi = self.lo if hi is None else np.asarray(hi, float)
-
-    # arithmetic --------------------------------------------------------------------------
-    def __add__(self, o):
-        if isinstance(o, I):
-            return I(_down(self.lo + o.lo), _up(self.hi + o.hi))
-        return I(_down(self.lo + o), _up(self.hi + o))
-
-    __radd__ = __add__
-
-    def __neg__(self):
-        return I(-self.hi, -self.lo)
-
-    def __sub__(self, o):
-        if isinstance(o, I):
-            return I(_down(self.lo - o.hi), _up(self.hi - o.lo))
-        return I(_down(self.lo - o), _up(self.hi - o))
-
-    def __rsub__(self, o):
-        return (-self) + o
-
-    def __mul__(self, o):
-        if isinstance(o, I):
-            a, b, c, d = self.lo * o.lo, self.lo * o.hi, self.hi * o.lo, self.hi * o.hi
-            lo = np.minimum(np.minimum(a, b), np.minimum(c, d))
-            hi = np.maximum(np.maximum(a, b), np.maximum(c, d))
-            return I(_down(lo), _up(hi))
-        o = np.asarray(o, float)
-        a, b = self.lo * o, self.hi * o
-        return I(_down(np.minimum(a, b)), _up(np.maximum(a, b)))
-
-    __rmul__ = __mul__
-
-    def __truediv__(self, o):
-        if isinstance(o, I):
-            return self * o.recip()
-        o = float(o)
-        if o == 0:
-            raise ZeroDivisionError("interval division by zero")
-        a, b = self.lo / o, self.hi / o
-        return I(_down(np.minimum(a, b)), _up(np.maximum(a, b)))
-
-    def sq(self):
-        a, b = self.lo * self.lo, self.hi * self.hi
-        lo = np.where((self.lo <= 0) & (self.hi >= 0), 0.0, _down(np.minimum(a, b)))
-        return I(lo, _up(np.maximum(a, b)))
-
-    def recip(self):
-        if np.any((self.lo <= 0) & (self.hi >= 0)):
-            raise ValueError("interval reciprocal: the interval contains 0")
-        return I(_down(1.0 / self.hi), _up(1.0 / self.lo))
-
-    def mag(self):
-        return np.maximum(np.abs(self.lo), np.abs(self.hi))
-
-    # elementary functions ----------------------------------------------------------------
-    def _trig(self, f, peak: float):
-        """f = sin or cos on intervals; ``peak`` is where f = +1 (π/2 for sin, 0 for cos)."""
-        lo, hi = self.lo, self.hi
-        flo, fhi = f(lo), f(hi)
-        vlo, vhi = np.minimum(flo, fhi), np.maximum(flo, fhi)
-        for _ in range(TRIG_ULPS):
-            vlo, vhi = _down(vlo), _up(vhi)
-        two_pi = 2.0 * math.pi
-        eps = 1e-9  # conservative margin: an extremum within eps of the interval counts
-        # +1 at peak + 2kπ, −1 at peak + π + 2kπ: is some k inside [lo − eps, hi + eps]?
-        has_max = np.floor((hi + eps - peak) / two_pi) >= np.ceil((lo - eps - peak) / two_pi)
-        has_min = np.floor((hi + eps - peak - math.pi) / two_pi) >= np.ceil((lo - eps - peak - math.pi) / two_pi)
-        wide = (hi - lo) >= two_pi
-        vhi = np.where(has_max | wide, 1.0, np.minimum(vhi, 1.0))
-        vlo = np.where(has_min | wide, -1.0, np.maximum(vlo, -1.0))
-        return I(vlo, vhi)
-
-    def sin(self):
-        return self._trig(np.sin, 0.5 * math.pi)
-
-    def cos(self):
-        return self._trig(np.cos, 0.0)
-
-
-class D:
-    """Interval value with an interval gradient: forward-mode AD in interval arithmetic.
-
-    ``v``: I of shape (n,), ``g``: I of shape (n, nd) (∂/∂z over the nd inputs), or None for a
-    constant. Products use d(ab) = a·db + b·da with the interval values, so the gradient is an
-    enclosure of the exact Jacobian over the value box.
-    """
-
-    __slots__ = ("v", "g")
-
-    def __init__(self, v: I, g: I | None):
-        self.v, self.g = v, g
-
-    @staticmethod
-    def _gadd(a, b):
-        if a is None:
-            return b
-        if b is None:
-            return a
-        return a + b
-
-    def __add__(self, o):
-        if isinstance(o, D):
-            return D(self.v + o.v, self._gadd(self.g, o.g))
-        return D(self.v + o, self.g)
-
-    __radd__ = __add__
-
-    def __neg__(self):
-        return D(-self.v, None if self.g is None else -self.g)
-
-    def __sub__(self, o):
-        if isinstance(o, D):
-            return D(self.v - o.v, self._gadd(self.g, None if o.g is None else -o.g))
-        return D(self.v - o, self.g)
-
-    def __rsub__(self, o):
-        return (-self) + o
-
-    @staticmethod
-    def _col(v: I) -> I:
-        return I(v.lo[..., None], v.hi[..., None])
-
-    def __mul__(self, o):
-        if isinstance(o, D):
-            ga = None if self.g is None else self.g * self._col(o.v)
-            gb = None if o.g is None else o.g * self._col(self.v)
-            return D(self.v * o.v, self._gadd(ga, gb))
-        if isinstance(o, I):
-            return D(self.v * o, None if self.g is None else self.g * self._col(o))
-        return D(self.v * o, None if self.g is None else self.g * o)
-
-    __rmul__ = __mul__
-
-    def __truediv__(self, o):
-        if isinstance(o, D):
-            return self * o.recip()
-        return D(self.v / o, None if self.g is None else self.g / o)
-
-    def sq(self):
-        return D(self.v.sq(), None if self.g is None else self.g * self._col(self.v * 2.0))
-
-    def recip(self):
-        r = self.v.recip()
-        if self.g is None:
-            return D(r, None)
-        return D(r, -(self.g * self._col(r * r)))
-
-    def sin(self):
-        return D(self.v.sin(), None if self.g is None else self.g * self._col(self.v.cos()))
-
-    def cos(self):
-        return D(self.v.cos(), None if self.g is None else -(self.g * self._col(self.v.sin())))
-
-
-def _gyro_coefficients(plant: Plant) -> list[dict[tuple[int, int], I]]:
-    """(ω × Jω)_i = Σ_{a≤b} C^i_ab ω_a ω_b, C as outward-rounded interval constants (zeros dropped).
-
-    (ω × Jω)_x = ω_y (Jω)_z − ω_z (Jω)_y and cyclically; C^i_ab collects J entries with signs.
-    """
-    J = plant._J_rows
-    out = []
-    for i in range(3):
-        j, k = (i + 1) % 3, (i + 2) % 3
-        terms: dict[tuple[int, int], list[tuple[float, float]]] = {}
-        for b in range(3):  # ω_j · J[k][b] ω_b − ω_k · J[j][b] ω_b
-            terms.setdefault(tuple(sorted((j, b))), []).append((+1.0, J[k][b]))
-            terms.setdefault(tuple(sorted((k, b))), []).append((-1.0, J[j][b]))
-        coeffs = {}
-        for key, parts in terms.items():
-            acc = I(0.0)
-            for sign, v in parts:
-                acc = acc + I(sign * v)
-            exact = sum(sg * v for sg, v in parts)
-            if all(v == 0.0 for _, v in parts) or (exact == 0.0 and _exact_zero(parts)):
-                continue
-            coeffs[key] = acc
-        out.append(coeffs)
-    return out
-
-
-def _exact_zero(parts) -> bool:
-    """True when the signed float terms cancel exactly in real arithmetic (pairs v − v)."""
-    pos = sorted(v for s, v in parts if s > 0)
-    neg = sorted(v for s, v in parts if s < 0)
-    return pos == neg
-
-
-def _rhs(plant: Plant, s: list, F: tuple, T_in: tuple) -> list:
-    """``Plant._rhs`` term by term, on I or D objects (the same formula, same constants)."""
-    _, _, _, vx, vy, vz, ph, th, ps, wx, wy, wz = s
-    cf, sf, ct, st, cp, sp = ph.cos(), ph.sin(), th.cos(), th.sin(), ps.cos(), ps.sin()
-    Fx, Fy, Fz = F
-    m = plant.mass
-    (j00, j01, j02), (j10, j11, j12), (j20, j21, j22) = plant._J_rows
-    (i00, i01, i02), (i10, i11, i12), (i20, i21, i22) = plant._J_inv_rows
-    ict = ct.recip()
-    tt = st * ict
-    # ω × Jω as a quadratic form in ω with interval coefficients (the same real function as the
-    # plant's wy·hz − wz·hy, …, expanded so that the terms cancel before the interval evaluation:
-    # for an isotropic J every coefficient is 0 and the rate dynamics are exactly linear)
-    w = (wx, wy, wz)
-    gyro = []
-    for coeffs in _gyro_coefficients(plant):
-        acc = None
-        for (a, b), c in coeffs.items():
-            term = (w[a] * w[b] if a != b else w[a].sq()) * c
-            acc = term if acc is None else acc + term
-        gyro.append(acc)
-    mx = T_in[0] - gyro[0] if gyro[0] is not None else T_in[0]
-    my = T_in[1] - gyro[1] if gyro[1] is not None else T_in[1]
-    mz = T_in[2] - gyro[2] if gyro[2] is not None else T_in[2]
-    return [
-        vx, vy, vz,
-        ((cp * ct) * Fx + (cp * st * sf - sp * cf) * Fy + (cp * st * cf + sp * sf) * Fz) / m,
-        ((sp * ct) * Fx + (sp * st * sf + cp * cf) * Fy + (sp * st * cf - cp * sf) * Fz) / m,
-        (-(st * Fx) + (ct * sf) * Fy + (ct * cf) * Fz) / m,
-        wx + sf * tt * wy + cf * tt * wz,
-        cf * wy - sf * wz,
-        (sf * wy + cf * wz) * ict,
-        i00 * mx + i01 * my + i02 * mz,
-        i10 * mx + i11 * my + i12 * mz,
-        i20 * mx + i21 * my + i22 * mz,
-    ]
 
 
 def rk4_enclosure(plant: Plant, z: list, Ts: float, substeps: int | None = None) -> list:
-    """Φ over ``substeps`` RK4 steps (``Plant.step``'s arithmetic) on 18 I/D inputs (x, u)."""
+    """Φ over ``substeps`` RK4 steps on 18 Interval/IntervalDual inputs (x, u): ``Plant.step``'s
+    map (``dynamics.rk4`` on ``dynamics.rhs``) evaluated in interval arithmetic."""
     n = plant.substeps if substeps is None else int(substeps)
-    h = Ts / n
     s, uu = list(z[:NX]), list(z[NX:])
     F = (uu[0], uu[1], uu[2])
-    rx, ry, rz = plant._r_off
-    T_in = (uu[3] + (ry * F[2] - rz * F[1]), uu[4] + (rz * F[0] - rx * F[2]),
-            uu[5] + (rx * F[1] - ry * F[0]))
-    half, sixth = 0.5 * h, h / 6.0
-    for _ in range(n):
-        k1 = _rhs(plant, s, F, T_in)
-        k2 = _rhs(plant, [a + half * b for a, b in zip(s, k1)], F, T_in)
-        k3 = _rhs(plant, [a + half * b for a, b in zip(s, k2)], F, T_in)
-        k4 = _rhs(plant, [a + h * b for a, b in zip(s, k3)], F, T_in)
-        s = [a + sixth * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
-    return s
+    T_in = applied_torque(F, (uu[3], uu[4], uu[5]), plant.body)
+    return rk4(s, F, T_in, plant.body, INTERVAL_OPS, Ts / n, n)
 
 
 @dataclass(frozen=True)
@@ -383,32 +133,32 @@ def proved_residual_bound(plant: Plant, model, x_lo, x_hi, u_lo, u_hi, *,
     L, H = _sub_boxes(lo, hi, sp)
     nb, nz = L.shape
     C = 0.5 * (L + H)
-    rho = _up(np.maximum(H - C, C - L))  # Z_k − ẑ_k ⊆ [−ρ, ρ]
+    rho = round_up(np.maximum(H - C, C - L))  # Z_k − ẑ_k ⊆ [−ρ, ρ]
     Ts = float(model.Ts)
     # 1) interval value of Φ at the centres (point intervals, rounding enclosed)
-    phi_c = rk4_enclosure(plant, [I(C[:, i]) for i in range(nz)], Ts, substeps)
+    phi_c = rk4_enclosure(plant, [Interval(C[:, i]) for i in range(nz)], Ts, substeps)
     # 2) interval Jacobian over each sub-box
     eye = np.eye(nz)
-    zd = [D(I(L[:, i], H[:, i]), I(np.tile(eye[i], (nb, 1)))) for i in range(nz)]
+    zd = [IntervalDual(Interval(L[:, i], H[:, i]), Interval(np.tile(eye[i], (nb, 1)))) for i in range(nz)]
     phi_box = rk4_enclosure(plant, zd, Ts, substeps)
     AB = np.hstack([np.asarray(model.A, float), np.asarray(model.B, float)])
     z_op = np.r_[np.asarray(model.x_op, float), np.asarray(model.u_op, float)]
-    dz = I(C) - z_op  # (nb, nz) intervals of ẑ − z_op
+    dz = Interval(C) - z_op  # (nb, nz) intervals of ẑ − z_op
     bound = np.zeros(NX)
     for i in range(NX):
         # linear model at the centre, in interval arithmetic
-        lin = I(np.full(nb, float(model.x_next_op[i])))
+        lin = Interval(np.full(nb, float(model.x_next_op[i])))
         for j in range(nz):
             if AB[i, j] != 0.0:
-                lin = lin + I(dz.lo[:, j], dz.hi[:, j]) * AB[i, j]
-        r_c = phi_c[i] - lin if isinstance(phi_c[i], I) else I(np.full(nb, phi_c[i])) - lin
+                lin = lin + Interval(dz.lo[:, j], dz.hi[:, j]) * AB[i, j]
+        r_c = phi_c[i] - lin if isinstance(phi_c[i], Interval) else Interval(np.full(nb, phi_c[i])) - lin
         g = phi_box[i].g
         if g is None:
             Jm = np.abs(AB[i])[None, :] * np.ones((nb, 1))
         else:
             Jm = (g - AB[i][None, :]).mag()
-        slope = _up(_up(Jm * rho).sum(axis=1) * (1.0 + 1e-13))  # rounding of the sum
-        bound[i] = float(np.max(_up(r_c.mag() + slope)))
+        slope = round_up(round_up(Jm * rho).sum(axis=1) * (1.0 + 1e-13))  # rounding of the sum
+        bound[i] = float(np.max(round_up(r_c.mag() + slope)))
     zmax = float(np.max(np.abs(np.r_[lo, hi])))
     bound = bound + FLOAT_ALLOWANCE * (1.0 + zmax)
     return ResidualBound(bound=bound, x_lo=x_lo, x_hi=x_hi, u_lo=u_lo, u_hi=u_hi, boxes=nb,
@@ -438,5 +188,5 @@ def sampled_residual(plant: Plant, model, x_lo, x_hi, u_lo, u_hi, *, samples: in
     return np.abs(residual(plant, model, Z[:, :NX], Z[:, NX:])).max(axis=0)
 
 
-__all__ = ["D", "DEFAULT_SPLITS", "FLOAT_ALLOWANCE", "I", "ResidualBound", "proved_residual_bound",
+__all__ = ["DEFAULT_SPLITS", "FLOAT_ALLOWANCE", "ResidualBound", "proved_residual_bound",
            "residual", "rk4_enclosure", "sampled_residual"]
