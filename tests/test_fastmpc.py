@@ -247,7 +247,7 @@ def test_paper_qp_with_tight_input_bound_agrees_and_is_kkt_optimal(paper):
     d, ref = paper
     u_lo, u_hi = 0.02 * d.u_min, 0.02 * d.u_max
     fast = FastMPC(d)
-    fast.update_bounds(u_min=u_lo, u_max=u_hi)
+    fast.set_bounds(u_min=u_lo, u_max=u_hi)
     ref.set_bounds(d.x_min, d.x_max, u_lo, u_hi)
     try:
         x = np.array(Scenario().x0)
@@ -287,7 +287,7 @@ def test_active_stagewise_state_bound_agrees_with_reference():
     vx_peak = fast.solve(x).x_pred[:, 3].max()
     x_hi = np.tile(np.array(d.x_max), (d.N, 1))
     x_hi[1:, 3] = 0.5 * vx_peak  # from stage 2 on
-    fast.update_bounds(x_max=x_hi)
+    fast.set_bounds(x_max=x_hi)
     ref = CvxpyReference(d)
     ref.set_bounds(d.x_min, x_hi, d.u_min, d.u_max)
     res = fast.solve(x)
@@ -338,14 +338,14 @@ def test_the_kept_active_set_stays_sorted_so_the_shifted_guess_is_the_stage_shif
     assert seen > 5  # the box is tight enough that most steps end on a bound
 
 
-def test_update_bounds_back_to_loose_returns_to_unconstrained_path(paper):
+def test_set_bounds_back_to_loose_returns_to_unconstrained_path(paper):
     d, _ = paper
     fast = FastMPC(d)
     x = np.array(Scenario().x0)
     u_free = fast.solve(x).u
-    fast.update_bounds(u_min=0.02 * d.u_min, u_max=0.02 * d.u_max)
+    fast.set_bounds(u_min=0.02 * d.u_min, u_max=0.02 * d.u_max)
     assert fast.solve(x).info["path"] != "unconstrained"
-    fast.update_bounds(u_min=d.u_min, u_max=d.u_max)
+    fast.set_bounds(u_min=d.u_min, u_max=d.u_max)
     res = fast.solve(x)
     assert res.info["path"] == "unconstrained"
     np.testing.assert_array_equal(res.u, u_free)
@@ -406,27 +406,35 @@ def test_bad_solve_input_and_options_raise_value_error():
     with pytest.raises(ValueError, match="fallback"):
         FastMPC(d, fallback="osqp")
     with pytest.raises(ValueError, match="u_min must have shape"):
-        FastMPC(d).update_bounds(u_min=np.zeros((2, 2)))
+        FastMPC(d).set_bounds(u_min=np.zeros((2, 2)))
 
 
 # ------------------------------------------------------------------ the benchmark's direct paths
 @pytest.mark.slow
 @pytest.mark.parametrize("cls_name", ["DirectOSQP", "DirectClarabel", "DirectDAQP", "cvxpy+CLARABEL"])
 def test_benchmark_direct_solver_paths_solve_the_identical_qp(cls_name):
-    """Every ``workbench.control.solvers.QPSolver`` encodes the same QP: the same first input as the fast path."""
+    """Every ``QPBackend`` the benchmark times encodes the same QP: the same first input as the
+    fast path, also through bench's (u_0, ok) view of it."""
     from workbench.control import solvers
+    from workbench.control.mpc import NominalMPC
 
     d = paper_data(N=10)
     bounds = {"x_min": d.x_min, "x_max": d.x_max, "u_min": 0.05 * d.u_min, "u_max": 0.05 * d.u_max}
     fast = FastMPC(MPCProblemData(**{**d.__dict__, **bounds}))
-    path = (solvers.WorkbenchPath(d, "CLARABEL") if cls_name.startswith("cvxpy")
-            else getattr(solvers, cls_name)(d))
-    path.set_bounds(**bounds)
+    backend = (NominalMPC(d, "CLARABEL") if cls_name.startswith("cvxpy")
+               else getattr(solvers, cls_name)(d))
+    backend.set_bounds(**bounds)
+    path = solvers.BenchPath(backend)
     for x in (np.array(Scenario().x0), 0.3 * np.array(Scenario().x0)):
         ref = fast.solve(x)
         u, ok = path.solve(x)
         assert ok and ref.ok
         assert rel_err(u, ref.u) < 1e-5
+        res = backend.solve(x)  # the whole MPCResult: the same optimum, a consistent plan
+        assert res.ok and res.objective == pytest.approx(ref.objective, rel=1e-6)
+        np.testing.assert_allclose(res.x_pred[0], x, atol=1e-7 * np.abs(x).max())
+        np.testing.assert_allclose(res.x_pred[1:], res.x_pred[:-1] @ d.A.T + res.u_pred @ d.B.T,
+                                   atol=1e-6 * np.abs(res.x_pred).max())
 
 
 def test_condensed_qp_is_shared_between_identical_controllers_only():
@@ -446,7 +454,7 @@ def test_closed_form_objectives_equal_the_evaluated_cost(paper):
     evaluated on the returned trajectory."""
     d, _ = paper
     fast = FastMPC(d)
-    fast.update_bounds(u_min=0.1 * d.u_min, u_max=0.1 * d.u_max)
+    fast.set_bounds(u_min=0.1 * d.u_min, u_max=0.1 * d.u_max)
     x = np.array(Scenario().x0)
     paths = set()
     for _ in range(40):

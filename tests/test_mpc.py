@@ -32,7 +32,7 @@ class _Ball:
 def test_paper_qp_has_822_decision_variables(paper):
     s, _, data = paper
     mpc = NominalMPC(data)
-    assert mpc.n_variables == 822 == data.n_variables == 45 * 6 + 46 * 12 == s.decision_variables
+    assert mpc.backend.n_variables == mpc.n_variables == 822 == data.n_variables == 45 * 6 + 46 * 12 == s.decision_variables
 
 
 @pytest.mark.parametrize("scale", [1.0, 0.3, -0.7])
@@ -41,7 +41,7 @@ def test_unconstrained_first_input_is_the_lqr_law(paper, scale):
     x_ref = np.zeros(12)
     x_ref[:3] = [10.0, 0.0, 0.0]  # the paper's "x at 10 m" reading: an equilibrium of A
     mpc = NominalMPC(data)
-    mpc.x_ref.value = x_ref
+    mpc.backend.x_ref.value = x_ref  # a Parameter of the cvxpy backend
     x = scale * np.array(s.x0)
     res = mpc.solve(x)
     assert res.ok and res.info["max_violation"] < 1e-9
@@ -237,13 +237,13 @@ def test_parameter_updates_never_recompile(paper):
     mpc = NominalMPC(data, parametric_model=True)
     x = np.array(s.x0)
     mpc.solve(x)
-    program = getattr(getattr(mpc.problem, "_cache", None), "param_prog", None)
+    program = getattr(getattr(mpc.backend.problem, "_cache", None), "param_prog", None)
     if program is None:
         pytest.skip("this cvxpy version does not expose its compiled-program cache")
     mpc.set_model(*relinearizer(s)(x, np.zeros(6)))
     mpc.set_bounds(u_min=0.5 * data.u_min, u_max=0.5 * data.u_max)
     assert mpc.solve(0.5 * x).ok
-    assert mpc.problem._cache.param_prog is program
+    assert mpc.backend.problem._cache.param_prog is program
 
 
 @pytest.mark.slow

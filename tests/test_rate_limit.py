@@ -21,7 +21,7 @@ def _linear_tube_loop(scenario, solver: str, steps: int = 30):
     out = []
     for _ in range(steps):
         x_nom = ctrl.x_nom.copy() if ctrl.x_nom is not None else x.copy()
-        u_prev = np.array(ctrl.qp.u_prev.value) if solver != "fast" else np.array(ctrl.qp._fast._u_prev)
+        u_prev = ctrl.qp.previous_input  # the backend's u_prev, whichever it is
         st = ctrl.command(x)
         out.append((x_nom, u_prev, st))
         x = A @ x + B @ st.u
@@ -71,7 +71,7 @@ def test_fast_path_closed_loop_respects_the_rate_limit(scenario):
 
 def test_without_rate_limit_the_increment_is_not_bounded_and_the_qp_is_unchanged(scenario):
     ctrl = build_controller(scenario, kind="tube")
-    assert ctrl.qp.u_prev is None and not ctrl.qp.has_rate_limit
+    assert ctrl.qp.previous_input is None and not ctrl.qp.has_rate_limit
     st = ctrl.command(np.array(scenario.x0))
     assert np.any(np.abs(st.u_nom) > np.asarray(scenario.du_max))  # |v_0| exceeds du_max here
 

@@ -1,5 +1,5 @@
-"""Control on arrays: the MPC QP, its solvers (cvxpy reference, exact fast path, compared
-solvers behind one ``QPSolver`` protocol), constraint tightening (boxes and polytopes) and the
+"""Control on arrays: the MPC QP and its backends behind one ``QPBackend`` protocol (cvxpy
+reference, exact fast path, direct solvers), constraint tightening (boxes and polytopes) and the
 ``TubeDesign`` with its Tube-MPC.
 
 The names are imported on first use (PEP 562 ``__getattr__``), so importing the package
@@ -16,8 +16,7 @@ from ..lazy import exports
 #: Public name -> the submodule that defines it.
 _WHERE = {
     "NominalMPC": "mpc",
-    "MPCProblemData": "qp", "MPCResult": "qp",
-    "QPSolver": "solvers",
+    "MPCProblemData": "qp", "MPCResult": "qp", "QPBackend": "qp",
     "TightenedConstraints": "tightening", "TightenedSets": "tightening",
     "tighten_boxes": "tightening", "tighten_sets": "tightening",
     "InfeasibleStartError": "tube", "InfeasibleStartWarning": "tube", "TubeDesign": "tube",
@@ -25,14 +24,13 @@ _WHERE = {
 }
 
 __all__ = ["design_tube", "InfeasibleStartError", "InfeasibleStartWarning",
-           "MPCProblemData", "MPCResult", "NominalMPC", "QPSolver", "tighten_boxes",
+           "MPCProblemData", "MPCResult", "NominalMPC", "QPBackend", "tighten_boxes",
            "tighten_sets", "TightenedConstraints", "TightenedSets", "tube_mpc",
            "TubeDesign", "TubeMPCController"]
 
 if TYPE_CHECKING:  # static analysers see each name where it is defined
     from .mpc import NominalMPC
-    from .qp import MPCProblemData, MPCResult
-    from .solvers import QPSolver
+    from .qp import MPCProblemData, MPCResult, QPBackend
     from .tightening import TightenedConstraints, TightenedSets, tighten_boxes, tighten_sets
     from .tube import (InfeasibleStartError, InfeasibleStartWarning, TubeDesign, TubeMPCController,
                        design_tube, tube_mpc)

@@ -31,7 +31,7 @@ Stages 0 and 1 drop the state bounds; their optimum is accepted only when it sat
 since the optimum of a relaxation that is feasible for the full problem is its optimum.
 
 Bounds may be one vector per signal or one row per stage (Tube-MPC tightens stage-wise);
-``update_bounds`` changes them without rebuilding anything.
+``set_bounds`` changes them without rebuilding anything. ``FastMPC`` is a ``control.qp.QPBackend``.
 
 Rate limit (``MPCProblemData.rate_limit`` = r): the rows u_prev − r ≤ u_0 ≤ u_prev + r and
 −r ≤ u_{i+1} − u_i ≤ r are general linear inequalities D U ∈ [lo, hi], which the active-set
@@ -53,7 +53,7 @@ import daqp
 import numpy as np
 from scipy.linalg.lapack import dposv
 
-from .qp import MPCProblemData, MPCResult
+from .qp import MPCProblemData, MPCResult, failed_result
 
 #: DAQP treats magnitudes at or above this as infinite.
 _DAQP_INF = 1e30
@@ -201,7 +201,8 @@ def _condensed_qp(key: bytes, A, B, Q, R, P, N: int, c) -> dict:
 
 
 class FastMPC:
-    """Online solver of one ``MPCProblemData`` QP: ``FastMPC(data).solve(x_init) -> MPCResult``.
+    """Online solver of one ``MPCProblemData`` QP: ``FastMPC(data).solve(x_init) -> MPCResult``
+    (the exact backend of ``control.qp.QPBackend``).
 
     Options (keyword-only):
       ``bound_initial_state`` — also require x_min ≤ x_0 ≤ x_max (x_0 = x_init is fixed, so a
@@ -216,8 +217,11 @@ class FastMPC:
       ``offset`` — the affine term c_m of a prediction model x⁺ = A x + B u + c_m (a model
         linearised away from an equilibrium); default 0.
 
-    ``with_model(A, B, offset)`` is the same QP on another prediction model (re-linearisation).
+    ``set_model(A, B, c)`` moves this QP to another prediction model (re-linearisation);
+    ``with_model(A, B, offset)`` is a copy on it, this one unchanged.
     """
+
+    name = "fast"
 
     def __init__(self, data: MPCProblemData, *, bound_initial_state: bool = False,
                  feas_tol: float = 0.0, fallback: str = "daqp",
@@ -264,8 +268,7 @@ class FastMPC:
         if self._rate is not None and (self._rate.shape != (nu,) or not np.all(self._rate >= 0)):
             raise ValueError(f"FastMPC: rate_limit must have {nu} entries >= 0")
         self._u_prev = np.zeros(nu)
-        self.update_bounds(x_min=data.x_min, x_max=data.x_max, u_min=data.u_min,
-                           u_max=data.u_max)
+        self.set_bounds(x_min=data.x_min, x_max=data.x_max, u_min=data.u_min, u_max=data.u_max)
         if prepare_fallback and fallback == "daqp":
             self._prepare_fallback()
 
@@ -301,21 +304,30 @@ class FastMPC:
         self._daqp_buffers: dict = {}
         self._cond = None
 
-    def with_model(self, A: np.ndarray, B: np.ndarray, offset: np.ndarray | None = None) -> "FastMPC":
-        """This QP (weights, horizon, current bounds, options, u_prev) on the prediction model
-        x⁺ = A x + B u + offset. The Riccati map is rebuilt (cheap); the DAQP set-up waits for
-        the first step that needs it. The last active input set carries over as the first
-        guess: a guess is accepted only if its KKT conditions hold for the new model. The
-        statistics stay one count for the controller, across its models."""
+    def set_model(self, A: np.ndarray, B: np.ndarray, c: np.ndarray | None = None) -> None:
+        """Predict with x⁺ = A x + B u + c from now on; weights, horizon, bounds, options and
+        u_prev stay. The Riccati map is rebuilt (cheap); the DAQP set-up waits for the first
+        step that needs it. The last active input set stays the first guess: a guess is
+        accepted only if its KKT conditions hold for the new model."""
         A = _check_matrix("A", A, (self.nx, self.nx))
         B = _check_matrix("B", B, (self.nx, self.nu))
+        self._load_model(A, B, c)
+        self.data = replace(self.data, A=A, B=B)
+
+    def with_model(self, A: np.ndarray, B: np.ndarray, offset: np.ndarray | None = None) -> "FastMPC":
+        """A copy of this QP on the model x⁺ = A x + B u + offset (``set_model``), this one
+        unchanged; the statistics stay one count across the copies."""
         new = copy.copy(self)  # weights, bounds, options, u_prev, last active set, stats
-        new.data = replace(self.data, A=A, B=B)
-        new._load_model(A, B, offset)
+        new.set_model(A, B, offset)
         return new
 
+    def restart(self) -> None:
+        """Nothing to forget: every accepted point is the exact optimum, and the warm start
+        (the last active set, DAQP's working set) only chooses which exact method runs first.
+        Kept as it is, so a controller's reset does not change its solves (``QPBackend``)."""
+
     # ------------------------------------------------------------------ bounds
-    def update_bounds(self, *, x_min=None, x_max=None, u_min=None, u_max=None) -> None:
+    def set_bounds(self, *, x_min=None, x_max=None, u_min=None, u_max=None) -> None:
         """Replace any of the bounds (per signal or per stage; x bounds may have N or N+1 rows).
 
         Cheap: only the bound arrays change; the factorisations are kept. Rows of a stage-wise
@@ -571,8 +583,16 @@ class FastMPC:
 
     # ------------------------------------------------------------------ rate limit
     def set_previous_input(self, u_prev: np.ndarray) -> None:
-        """u_prev of the rate row |u_0 − u_prev| ≤ r (module docstring)."""
-        self._u_prev = np.asarray(u_prev, dtype=float).reshape(self.nu).copy()
+        """u_prev of the rate row |u_0 − u_prev| ≤ r (module docstring); unused without one."""
+        u_prev = np.asarray(u_prev, dtype=float).reshape(self.nu)
+        if not np.all(np.isfinite(u_prev)):
+            raise ValueError("FastMPC.set_previous_input: u_prev must be finite")
+        self._u_prev = u_prev.copy()
+
+    @property
+    def previous_input(self) -> np.ndarray | None:
+        """The u_prev of the next solve (None without a rate limit)."""
+        return None if self._rate is None else self._u_prev.copy()
 
     def _rate_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(D, lo, hi) with D U = [u_0; u_1 − u_0; …; u_{N−1} − u_{N−2}] ∈ [lo, hi]."""
@@ -655,10 +675,8 @@ class FastMPC:
                          solve_time=time.perf_counter() - t0, solver=solver, info=info)
 
     def _failed(self, status: str, t0: float, reason: str) -> MPCResult:
-        nan_u = np.full((self.N, self.nu), np.nan)
-        return MPCResult(u=nan_u[0], x_pred=np.full((self.N + 1, self.nx), np.nan), u_pred=nan_u,
-                         status=status, objective=float("nan"),
-                         solve_time=time.perf_counter() - t0, solver="fast", info={"reason": reason})
+        return failed_result(self.N, self.nx, self.nu, status, "fast", time.perf_counter() - t0,
+                             {"reason": reason})
 
 
 __all__ = ["AffinePolicy", "FastMPC", "condensed_matrices", "riccati_policy"]

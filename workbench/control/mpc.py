@@ -1,4 +1,4 @@
-"""Nominal MPC (eqs. (5)–(7)) and Tube-MPC (Sec. IV) as cvxpy problems compiled once.
+"""Nominal MPC (eqs. (5)–(7)) and Tube-MPC (Sec. IV): the QP on one backend, and its controllers.
 
 Nominal QP, in the notation of ``control.qp``:
 
@@ -7,8 +7,12 @@ Nominal QP, in the notation of ``control.qp``:
          x_min ≤ x_i ≤ x_max (i = 1…N),  u_min ≤ u_i ≤ u_max,  [x_N ∈ X_f],
          [|u_0 − u_prev| ≤ r,  |u_{i+1} − u_i| ≤ r (i = 0…N−2)]      (``rate_limit`` = r)
 
-x_init, x_ref, the bounds and (with ``parametric_model=True``) A, B and the affine term c are
-``cp.Parameter``s, so re-solving, tightening and re-linearising never rebuild the problem.
+``NominalMPC`` holds the QP on one ``control.qp.QPBackend``: ``CvxpyQP`` here (x_init, x_ref,
+the bounds and, with ``parametric_model=True``, A, B and the affine term c are
+``cp.Parameter``s, so re-solving, tightening and re-linearising never rebuild the problem),
+``fastmpc.FastMPC`` (solver='fast'), or a direct solver of ``control.solvers``. The controllers
+(``NominalController``, ``TubeController``) are written once above it: the fallbacks, the tube
+law, the nominal state carried between steps, and reset.
 
 Tube-MPC, with the sign convention of docs/paper_reading.md, item 7 (the paper prints a plus sign):
 
@@ -35,7 +39,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
@@ -43,7 +47,10 @@ from ..sets.base import frozen
 from ..synthesis.lqr import dlqr
 from ..ties import argmin_tied
 from .fastmpc import FastMPC
-from .qp import MPCProblemData, MPCResult
+from .qp import MPCProblemData, MPCResult, QPBackend, failed_result
+
+if TYPE_CHECKING:  # annotations only: importing this module needs no cvxpy
+    import cvxpy as cp
 
 #: Default tolerances per solver; OSQP and SCS are first-order, so they are set tight enough
 #: for the agreement tests and the post-solve verification below.
@@ -62,7 +69,10 @@ SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {
 }
 #: Bound / dynamics violation (relative to 1 + |bound|) above which an "optimal" answer is rejected.
 VERIFY_TOL: dict[str, float] = {"CLARABEL": 1e-6, "OSQP": 1e-4, "SCS": 1e-4}
-SOLVERS = ("CLARABEL", "OSQP", "SCS", "fast")
+#: The solvers ``CvxpyQP`` calls through cvxpy.
+CVXPY_SOLVERS = ("CLARABEL", "OSQP", "SCS")
+#: The names ``NominalMPC(solver=...)`` takes: a cvxpy solver, or the fast path.
+SOLVERS = (*CVXPY_SOLVERS, "fast")
 
 
 def _sqrt_psd(M: np.ndarray) -> np.ndarray:
@@ -155,49 +165,33 @@ def rate_vector(rate_limit: Any, nu: int) -> np.ndarray:
     return r
 
 
-class NominalMPC:
-    """The QP (5)–(7) compiled once around Parameters; ``solve(x_init)`` returns ``MPCResult``.
+class CvxpyQP:
+    """The QP (5)–(7) as a cvxpy problem compiled once around Parameters (a ``QPBackend``).
 
-    ``solver``: 'CLARABEL' (reference), 'OSQP', 'SCS', or 'fast' (``workbench.control.fastmpc.FastMPC``,
-    a pre-factored exact path). ``terminal_set``: X_f in deviation coordinates x_N − x_ref (any
-    set with ``constraints(expr)``, e.g. ``lqr_terminal_set``). ``parametric_model=True`` makes
-    A, B, c Parameters for re-linearised prediction (on the fast path ``set_model`` rebuilds the
-    Riccati map instead). ``initial_set=E`` frees x_0 with x_init − x_0 ∈ E (the MSR tube); then
-    x_0 is also bounded by the (tightened) state box. ``state_set`` / ``input_set``: sets (e.g.
-    a tightened ``HPolytope``) whose own cvxpy constraints (Hx ≤ h) every x_i / u_i must also
-    satisfy, beside the boxes (which may then be their interval hulls); cvxpy path only.
+    ``solver``: 'CLARABEL' (reference), 'OSQP' or 'SCS', called with ``solver_options`` as they
+    are. ``terminal_set``: X_f in deviation coordinates x_N − x_ref (any set with
+    ``constraints(expr)``, e.g. ``lqr_terminal_set``). ``parametric_model=True`` makes A, B, c
+    Parameters (``set_model``). ``initial_set=E`` frees x_0 with x_init − x_0 ∈ E (the MSR
+    tube); x_0 is then also bounded by the state box. ``state_set`` / ``input_set``: sets (e.g.
+    a tightened ``HPolytope``) whose own rows (Hx ≤ h) every x_i / u_i must also satisfy,
+    beside the boxes (which may then be their interval hulls). An "optimal" answer whose
+    dynamics or bounds are violated by more than ``VERIFY_TOL`` is reported as
+    'verification_failed'.
     """
 
     def __init__(self, data: MPCProblemData, solver: str = "CLARABEL",
-                 solver_options: dict[str, Any] | None = None, terminal_set: Any = None,
-                 *, parametric_model: bool = False, initial_set: Any = None,
+                 solver_options: dict[str, Any] | None = None, terminal_set: Any = None, *,
+                 parametric_model: bool = False, initial_set: Any = None,
                  state_set: Any = None, input_set: Any = None) -> None:
-        if solver not in SOLVERS:
-            raise ValueError(f"NominalMPC: solver {solver!r} is not one of {list(SOLVERS)}")
-        if int(data.N) < 1:
-            raise ValueError(f"NominalMPC: horizon N must be >= 1, got {data.N!r}")
-        self.data = data
-        self.solver = solver
-        self.solver_options = {**SOLVER_DEFAULTS.get(solver, {}), **(solver_options or {})}
-        self._fast = None
-        self.parametric_model = parametric_model
-        self.state_set, self.input_set = state_set, input_set
-        if solver == "fast":
-            if initial_set is not None or terminal_set is not None:
-                raise ValueError("NominalMPC: solver='fast' supports the rigid QP only (no "
-                                 "MSR initial set or terminal set)")
-            if state_set is not None or input_set is not None:
-                raise ValueError("NominalMPC: solver='fast' takes box bounds only (no state_set / "
-                                 "input_set); use a cvxpy solver such as 'CLARABEL' for polytopes")
-            self._fast = FastMPC(data, **self.solver_options)
-            return
-        self._build(data, terminal_set, parametric_model, initial_set)
-
-    # ------------------------------------------------------------------ build
-    def _build(self, d: MPCProblemData, terminal_set: Any, parametric_model: bool,
-               initial_set: Any) -> None:
         import cvxpy as cp  # local: the fast path and the import of this module need no cvxpy
 
+        if solver not in CVXPY_SOLVERS:
+            raise ValueError(f"CvxpyQP: solver {solver!r} is not one of {list(CVXPY_SOLVERS)}")
+        self.data, self.solver, self.name = data, solver, f"cvxpy+{solver}"
+        self.solver_options = dict(solver_options or {})
+        self.parametric_model = parametric_model
+        self.state_set, self.input_set, self.initial_set = state_set, input_set, initial_set
+        d = data
         nx, nu, N = d.nx, d.nu, int(d.N)
         self.X = cp.Variable((nx, N + 1), name="x")
         self.U = cp.Variable((nu, N), name="u")
@@ -241,58 +235,44 @@ class NominalMPC:
                 dU = self.U[:, 1:] - self.U[:, :-1]
                 cons += [dU <= r[:, None], dU >= -r[:, None]]
         self.problem = cp.Problem(cp.Minimize(cost), cons)
-        self.initial_set = initial_set
         if not self.problem.is_dcp(dpp=True):  # a rebuild per solve would follow silently
-            raise ValueError("NominalMPC: the problem is not DPP; it would be recompiled every solve")
+            raise ValueError("CvxpyQP: the problem is not DPP; it would be recompiled every solve")
 
-    # ------------------------------------------------------------------ API
     @property
     def n_variables(self) -> int:
-        """Scalar decision variables of the QP (x_0 … x_N and u_0 … u_{N−1})."""
-        if self._fast is not None:
-            return self.data.n_variables
+        """Scalar decision variables of the compiled problem (x_0 … x_N and u_0 … u_{N−1})."""
         return int(sum(v.size for v in self.problem.variables()))
 
-    def set_bounds(self, x_min=None, x_max=None, u_min=None, u_max=None) -> None:
-        """Replace (tightened) bounds without recompiling; each must stay below its upper bound."""
-        if self._fast is not None:
-            self._fast.update_bounds(x_min=x_min, x_max=x_max, u_min=u_min, u_max=u_max)
-            return
+    def set_bounds(self, *, x_min=None, x_max=None, u_min=None, u_max=None) -> None:
+        """New Parameter values (no recompilation); each must stay below its upper bound."""
         for lo_p, hi_p, lo, hi, name in ((self.x_lo, self.x_hi, x_min, x_max, "x"),
                                          (self.u_lo, self.u_hi, u_min, u_max, "u")):
             lo = lo_p.value if lo is None else np.asarray(lo, float)
             hi = hi_p.value if hi is None else np.asarray(hi, float)
             if np.any(lo > hi):
                 i = int(np.argmax(lo > hi))
-                raise ValueError(f"NominalMPC.set_bounds: {name}_min[{i}] = {lo[i]:g} exceeds "
+                raise ValueError(f"CvxpyQP.set_bounds: {name}_min[{i}] = {lo[i]:g} exceeds "
                                  f"{name}_max[{i}] = {hi[i]:g}; the (tightened) set is empty")
             lo_p.value, hi_p.value = lo, hi
 
-    @property
-    def has_rate_limit(self) -> bool:
-        return self.data.rate_limit is not None
-
     def set_previous_input(self, u_prev: np.ndarray) -> None:
-        """u_prev of the rate row |u_0 − u_prev| ≤ r (no recompilation); ignored without a rate limit."""
-        if self.data.rate_limit is None:
+        """The u_prev Parameter (no recompilation); ignored without a rate limit."""
+        if self.u_prev is None:
             return
         u_prev = np.asarray(u_prev, float).reshape(self.data.nu)
         if not np.all(np.isfinite(u_prev)):
-            raise ValueError("NominalMPC.set_previous_input: u_prev must be finite")
-        if self._fast is not None:
-            self._fast.set_previous_input(u_prev)
-        else:
-            self.u_prev.value = u_prev
+            raise ValueError("CvxpyQP.set_previous_input: u_prev must be finite")
+        self.u_prev.value = u_prev
+
+    @property
+    def previous_input(self) -> np.ndarray | None:
+        return None if self.u_prev is None else np.array(self.u_prev.value)
 
     def set_model(self, A: np.ndarray, B: np.ndarray, c: np.ndarray | None = None) -> None:
-        """New prediction model x⁺ = A x + B u + c (needs ``parametric_model=True``); on the
-        fast path a new ``FastMPC.with_model``, otherwise new Parameter values (no recompile)."""
+        """New values of the A, B, c Parameters (needs ``parametric_model=True``; no recompile)."""
         if not self.parametric_model:
-            raise ValueError("NominalMPC.set_model: build with parametric_model=True to "
+            raise ValueError("CvxpyQP.set_model: build with parametric_model=True to "
                              "re-linearise the prediction model")
-        if self._fast is not None:
-            self._fast = self._fast.with_model(A, B, c)
-            return
         self.A.value, self.B.value = np.asarray(A, float), np.asarray(B, float)
         self.c.value = np.zeros(self.data.nx) if c is None else np.asarray(c, float)
 
@@ -301,18 +281,13 @@ class NominalMPC:
         first one was: cvxpy keeps the Clarabel instance of the first solve and updates its data
         on later ones, which rounds differently (~1e-16), so a reused controller's rerun would
         not repeat its first run bit for bit. (cvxpy has no public call for this.)"""
-        if self._fast is None:
-            getattr(self.problem, "_solver_cache", {}).clear()
+        getattr(self.problem, "_solver_cache", {}).clear()
 
     def solve(self, x_init: np.ndarray) -> MPCResult:
         """Solve from x_init; never raises on solver failure (status says what happened)."""
-        x_init = np.asarray(x_init, dtype=float).reshape(self.data.nx)
-        if not np.all(np.isfinite(x_init)):
-            raise ValueError("NominalMPC.solve: x_init must be finite")
-        if self._fast is not None:
-            return self._fast.solve(x_init)
-        import cvxpy as cp  # local (cached after _build): the fast path needs no cvxpy
+        import cvxpy as cp  # local (cached after __init__): the fast path needs no cvxpy
 
+        x_init = np.asarray(x_init, dtype=float).reshape(self.data.nx)
         self.x_init.value = x_init
         try:
             with warnings.catch_warnings():  # "may be inaccurate" is reported in the status
@@ -323,7 +298,6 @@ class NominalMPC:
             status = f"solver_error: {str(exc).splitlines()[0][:120]}"
         stats = self.problem.solver_stats
         solve_time = float(getattr(stats, "solve_time", None) or 0.0) if stats else 0.0
-        N, nx, nu = int(self.data.N), self.data.nx, self.data.nu
         if status in ("optimal", "optimal_inaccurate") and self.U.value is not None:
             info = self._verify(x_init)
             if info["max_violation"] > VERIFY_TOL.get(self.solver, 1e-4):
@@ -332,9 +306,8 @@ class NominalMPC:
                              u_pred=np.array(self.U.value.T), status=status,
                              objective=float(self.problem.value), solve_time=solve_time,
                              solver=self.solver, info=info)
-        return MPCResult(u=np.full(nu, np.nan), x_pred=np.full((N + 1, nx), np.nan),
-                         u_pred=np.full((N, nu), np.nan), status=status, objective=float("nan"),
-                         solve_time=solve_time, solver=self.solver, info={})
+        return failed_result(int(self.data.N), self.data.nx, self.data.nu, status, self.solver,
+                             solve_time)
 
     def _verify(self, x_init: np.ndarray) -> dict[str, float]:
         """Largest relative violation of the dynamics, the bounds and x_0 = x_init (if fixed)."""
@@ -362,6 +335,92 @@ class NominalMPC:
             info["rate_violation"] = float(max(0.0, np.max(np.abs(dU) - r[:, None]))) / us
         info["max_violation"] = max(info.values())
         return info
+
+
+class NominalMPC:
+    """The online QP (5)–(7) on one ``QPBackend``: ``solve(x_init)`` returns ``MPCResult``.
+
+    ``solver`` picks the backend: 'CLARABEL' (reference), 'OSQP' or 'SCS' build a ``CvxpyQP``
+    (with ``SOLVER_DEFAULTS`` under ``solver_options``), 'fast' a ``FastMPC`` (pre-factored,
+    exact; box bounds only: no terminal, initial, state or input set). ``backend=`` takes one
+    already built instead (e.g. a direct solver of ``workbench.control.solvers``).
+    ``parametric_model=True`` allows ``set_model`` (re-linearised prediction). The checks every
+    backend shares (finite x_init, a model change only when asked for) are made here once.
+    """
+
+    def __init__(self, data: MPCProblemData, solver: str = "CLARABEL",
+                 solver_options: dict[str, Any] | None = None, terminal_set: Any = None,
+                 *, parametric_model: bool = False, initial_set: Any = None,
+                 state_set: Any = None, input_set: Any = None,
+                 backend: QPBackend | None = None) -> None:
+        if int(data.N) < 1:
+            raise ValueError(f"NominalMPC: horizon N must be >= 1, got {data.N!r}")
+        self.data = data
+        self.parametric_model = parametric_model
+        if backend is not None:
+            if not isinstance(backend, QPBackend):
+                raise TypeError(f"NominalMPC: backend {type(backend).__name__} is not a QPBackend")
+            self.solver, self.solver_options, self.backend = backend.name, {}, backend
+            return
+        if solver not in SOLVERS:
+            raise ValueError(f"NominalMPC: solver {solver!r} is not one of {list(SOLVERS)}")
+        self.solver = solver
+        self.solver_options = {**SOLVER_DEFAULTS.get(solver, {}), **(solver_options or {})}
+        if solver != "fast":
+            self.backend = CvxpyQP(data, solver, self.solver_options, terminal_set,
+                                   parametric_model=parametric_model, initial_set=initial_set,
+                                   state_set=state_set, input_set=input_set)
+            return
+        if initial_set is not None or terminal_set is not None:
+            raise ValueError("NominalMPC: solver='fast' supports the rigid QP only (no "
+                             "MSR initial set or terminal set)")
+        if state_set is not None or input_set is not None:
+            raise ValueError("NominalMPC: solver='fast' takes box bounds only (no state_set / "
+                             "input_set); use a cvxpy solver such as 'CLARABEL' for polytopes")
+        self.backend = FastMPC(data, **self.solver_options)
+
+    @property
+    def name(self) -> str:
+        return self.backend.name
+
+    @property
+    def n_variables(self) -> int:
+        """Scalar decision variables of the QP (x_0 … x_N and u_0 … u_{N−1})."""
+        return self.data.n_variables
+
+    @property
+    def has_rate_limit(self) -> bool:
+        return self.data.rate_limit is not None
+
+    def set_bounds(self, x_min=None, x_max=None, u_min=None, u_max=None) -> None:
+        """Replace (tightened) bounds without rebuilding; each must stay below its upper bound."""
+        self.backend.set_bounds(x_min=x_min, x_max=x_max, u_min=u_min, u_max=u_max)
+
+    def set_previous_input(self, u_prev: np.ndarray) -> None:
+        """u_prev of the rate row |u_0 − u_prev| ≤ r; ignored without a rate limit."""
+        self.backend.set_previous_input(u_prev)
+
+    @property
+    def previous_input(self) -> np.ndarray | None:
+        return self.backend.previous_input
+
+    def set_model(self, A: np.ndarray, B: np.ndarray, c: np.ndarray | None = None) -> None:
+        """New prediction model x⁺ = A x + B u + c (needs ``parametric_model=True``)."""
+        if not self.parametric_model:
+            raise ValueError("NominalMPC.set_model: build with parametric_model=True to "
+                             "re-linearise the prediction model")
+        self.backend.set_model(A, B, c)
+
+    def restart(self) -> None:
+        """The backend's ``restart``: the next solve as if it were the first."""
+        self.backend.restart()
+
+    def solve(self, x_init: np.ndarray) -> MPCResult:
+        """Solve from x_init; never raises on solver failure (status says what happened)."""
+        x_init = np.asarray(x_init, dtype=float).reshape(self.data.nx)
+        if not np.all(np.isfinite(x_init)):
+            raise ValueError("NominalMPC.solve: x_init must be finite")
+        return self.backend.solve(x_init)
 
 
 # ---------------------------------------------------------------------- controllers
@@ -513,5 +572,6 @@ class TubeController(_PlanFollower):
                            fallback=fb, info=res.info)
 
 
-__all__ = ["ancillary_gain", "ControlStep", "EllipsoidalTerminalSet", "lqr_level_set", "lqr_terminal_set",
-           "NominalController", "NominalMPC", "rate_vector", "SOLVERS", "TubeController"]
+__all__ = ["ancillary_gain", "ControlStep", "CvxpyQP", "CVXPY_SOLVERS", "EllipsoidalTerminalSet",
+           "lqr_level_set", "lqr_terminal_set", "NominalController", "NominalMPC", "rate_vector",
+           "SOLVERS", "TubeController"]

@@ -6,13 +6,16 @@ The QP (eqs. (5)–(7) of the paper) in deviation from the reference x_ref:
     s.t. x_0 = x_init,  x_{i+1} = A x_i + B u_i,  x_min ≤ x_i ≤ x_max,  u_min ≤ u_i ≤ u_max,
          [ |u_0 − u_prev| ≤ r,  |u_{i+1} − u_i| ≤ r ]   (optional rate rows, ``rate_limit`` = r).
 
-Every solver path (cvxpy reference, direct QP solvers, the pre-factored fast path) takes an
-``MPCProblemData`` and returns an ``MPCResult`` of the same shape.
+Every backend of the online QP (``QPBackend``: the cvxpy reference ``mpc.CvxpyQP``, the
+pre-factored exact ``fastmpc.FastMPC``, the direct solver APIs of ``solvers``) takes an
+``MPCProblemData``, keeps the QP set up between solves and returns an ``MPCResult`` of the
+same shape; ``mpc.NominalMPC`` holds one of them under the controllers.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -74,3 +77,51 @@ class MPCResult:
     @property
     def ok(self) -> bool:
         return self.status in OK_STATUSES
+
+
+@runtime_checkable
+class QPBackend(Protocol):
+    """One MPC QP (``MPCProblemData``), set up once and re-solved from each x_init.
+
+    Between solves only data moves: the (tightened) bounds, the prediction model
+    x⁺ = A x + B u + c, and u_prev of the rate row |u_0 − u_prev| ≤ r. ``solve`` never raises
+    on a solver failure: the ``MPCResult`` status says what the solver reported (``ok`` only
+    for an optimum), with NaN inputs and predictions.
+    """
+
+    name: str
+
+    def set_bounds(self, *, x_min: np.ndarray | None = None, x_max: np.ndarray | None = None,
+                   u_min: np.ndarray | None = None, u_max: np.ndarray | None = None) -> None:
+        """Replace any of the bounds (None keeps one); lo > hi anywhere raises ValueError."""
+        ...
+
+    def set_model(self, A: np.ndarray, B: np.ndarray, c: np.ndarray | None = None) -> None:
+        """Predict with x⁺ = A x + B u + c (c = 0 when None) from the next solve on."""
+        ...
+
+    def set_previous_input(self, u_prev: np.ndarray) -> None:
+        """u_prev of the rate row |u_0 − u_prev| ≤ r; ignored without ``rate_limit``."""
+        ...
+
+    @property
+    def previous_input(self) -> np.ndarray | None:
+        """The u_prev the next solve uses (None without ``rate_limit``)."""
+        ...
+
+    def restart(self) -> None:
+        """Forget what the solver kept from earlier solves that would change the next one."""
+        ...
+
+    def solve(self, x_init: np.ndarray) -> MPCResult:
+        """The QP from x_0 = x_init."""
+        ...
+
+
+def failed_result(N: int, nx: int, nu: int, status: str, solver: str, solve_time: float,
+                  info: dict | None = None) -> MPCResult:
+    """The ``MPCResult`` of a solve without a usable point: NaN inputs and predictions."""
+    nan_u = np.full((N, nu), np.nan)
+    return MPCResult(u=nan_u[0], x_pred=np.full((N + 1, nx), np.nan), u_pred=nan_u,
+                     status=status, objective=float("nan"), solve_time=solve_time,
+                     solver=solver, info={} if info is None else info)
