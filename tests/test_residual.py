@@ -100,3 +100,40 @@ def test_bound_refuses_a_pitch_interval_through_the_singularity():
     xh[7] = 1.6
     with pytest.raises(ValueError, match="pitch"):
         proved_residual_bound(plant, model, -xh, xh, ul, uh)
+
+
+#: proved_residual_bound's r̄ (float.hex) for the two regions of ``test_bound_numbers_are_frozen``,
+#: computed with the code before the interval arithmetic moved to ``workbench.intervals`` and the
+#: right-hand side to ``workbench.paper.dynamics`` (commit 658235b): the move changed no bit.
+#: (Bits of np.sin/np.cos enter through the endpoints: on another libm they may differ by an ulp.)
+_FROZEN_NON_ISOTROPIC = [
+    "0x1.532c38ac0f448p-8", "0x1.4eb878dc12310p-8", "0x1.433ef36db9adbp-8", "0x1.8242322470c14p-8",
+    "0x1.7d8f5a04b0e2cp-8", "0x1.705a4ea96866ap-8", "0x1.03f30f52485eap-8", "0x1.0551ca46f9ca7p-8",
+    "0x1.1722762770d69p-8", "0x1.44f9aa8fa61b7p-12", "0x1.fa3e0c89258b1p-12", "0x1.09086d6a99ab9p-12"]
+_FROZEN_ISOTROPIC = [
+    "0x1.6adfa1b03cf59p-4", "0x1.559838f1e2dd1p-4", "0x1.238daaaf8110fp-4", "0x1.84ade35025156p-4",
+    "0x1.6e0feed362060p-4", "0x1.3645340cf9afap-4", "0x1.bc93f746a1183p-6", "0x1.77ba487c1fab8p-6",
+    "0x1.c0188199c21a9p-6", "0x1.716fcb5b538f9p-36", "0x1.716fcb5b538f9p-36", "0x1.716fcb5b538f9p-36"]
+
+
+def test_bound_numbers_are_frozen():
+    """r̄ bit for bit as before the refactor, on a non-isotropic J with offset (8 boxes, the
+    attitude cut) and an isotropic J (8 boxes, the rate cut; asymmetric region)."""
+    plant = Plant(mass=400.0, J=np.array([[90.0, 1.0, 0.5], [1.0, 110.0, -2.0], [0.5, -2.0, 130.0]]),
+                  r_off=np.array([0.01, -0.02, 0.03]), substeps=4)
+    model = linearize(plant, np.zeros(12), np.zeros(6), 2.0)
+    xh = np.r_[[1.0] * 3, [0.1] * 3, [0.05] * 3, [0.01] * 3]
+    uh = np.r_[[5.0] * 3, [0.5] * 3]
+    rb = proved_residual_bound(plant, model, -xh, xh, -uh, uh, splits={"attitude": 2, "force": 1})
+    assert rb.boxes == 8 and [v.hex() for v in rb.bound] == _FROZEN_NON_ISOTROPIC
+
+    plant = Plant(mass=500.0, J=100.0 * np.eye(3), r_off=np.zeros(3), substeps=3)
+    model = linearize(plant, np.zeros(12), np.zeros(6), 2.0)
+    xh = np.r_[[10.0] * 3, [0.5] * 3, [0.2] * 3, [0.02] * 3]
+    uh = np.r_[[20.0] * 3, [1.0] * 3]
+    rb = proved_residual_bound(plant, model, -xh, 0.5 * xh, -uh, uh, splits={"attitude": 1, "rate": 2})
+    assert rb.boxes == 8 and [v.hex() for v in rb.bound] == _FROZEN_ISOTROPIC
+    # isotropic J: the rate dynamics are linear (the gyroscopic coefficients cancel exactly), so
+    # the rate bound is the float allowance plus rounding only
+    allowance = rb.params["float_allowance"]
+    assert np.all(rb.bound[9:] >= allowance) and np.all(rb.bound[9:] - allowance < 1e-15)
