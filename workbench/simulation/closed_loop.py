@@ -41,10 +41,8 @@ from ..sets import Box, ConvexSet
 from ..sets.base import SAMPLE_MODES
 from ..synthesis.linearize import as_discrete, looks_like_statespace
 from .engine import run_lockstep
-from .monitors import Monitor, StepRecord, premise_monitors, realised_disturbance, w_in_W
+from .monitors import W_TOL, Monitor, StepRecord, premise_monitors, realised_disturbance, w_in_W
 
-#: Relative membership tolerance for w_k ∈ W: W inflated about its centre by 1 + W_TOL.
-W_TOL = 1e-9
 #: Relative tolerance for x0 ∈ X (the same convention, X's own ``contains``).
 X0_TOL = 1e-9
 #: The per-step premises of the tube certificate, one frame column each; certified = all held.

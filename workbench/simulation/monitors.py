@@ -25,6 +25,10 @@ import numpy as np
 from ..control.qp import OK_STATUSES
 from ..sets import ConvexSet
 
+#: Relative membership tolerance for w_k ∈ W: W inflated about its centre by 1 + W_TOL. It covers
+#: the round-off of recomputing w_k, ≈ 1e-15·(|x_{k+1}| + |A x_k| + |B u_k|).
+W_TOL = 1e-9
+
 
 @dataclass(frozen=True)
 class StepRecord:
@@ -62,7 +66,7 @@ def realised_disturbance(A: np.ndarray, B: np.ndarray, x: np.ndarray, u: np.ndar
     return x_next - A @ x - B @ u
 
 
-def w_in_W(W: ConvexSet, w: np.ndarray, tol: float) -> np.ndarray:
+def w_in_W(W: ConvexSet, w: np.ndarray, tol: float = W_TOL) -> np.ndarray:
     """The premise w_k ∈ W as 1.0/0.0 per row of ``w`` (W's own test, W inflated by 1 + tol)."""
     return np.asarray(W.contains(np.atleast_2d(w), tol=tol), dtype=float).reshape(-1)
 
@@ -93,7 +97,7 @@ class WInW:
     """w_k ∈ W for the design's (A, B, W); nan without a design."""
 
     design: Any = None
-    tol: float = 1e-9
+    tol: float = W_TOL
     name: str = "w_in_W"
     premise: bool = True
 
@@ -125,5 +129,5 @@ def premise_monitors(design: Any, tol: float) -> tuple[Monitor, ...]:
     return (QPSolved(), EProved(design), WInW(design, tol), Contained(design))
 
 
-__all__ = ["Contained", "EProved", "Monitor", "QPSolved", "StepRecord", "WInW", "premise_monitors",
+__all__ = ["W_TOL", "Contained", "EProved", "Monitor", "QPSolved", "StepRecord", "WInW", "premise_monitors",
            "realised_disturbance", "w_in_W"]
