@@ -7,7 +7,8 @@ import pytest
 
 from workbench.delay.channel import ActuatorChannel, applied_indices, delay_schedule
 from workbench.delay.lifted import (admissible, admissible_successors, applied_ages, error_state,
-    lifted_error_modes, lifted_open_loop, simulate_lifted, tube_run_through_channel)
+    lifted_error_modes, lifted_open_loop, simulate_lifted)
+from workbench.simulation.linear import tube_run_through_channel
 
 
 def _system(rng, n=4, m=2):

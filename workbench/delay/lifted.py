@@ -22,6 +22,8 @@ with x_{k+1} = A x_k + B c_{k−σ_k} (σ_k = 0: the fresh command; σ_k = j ≥
 and the buffer shifted by one (c_k enters slot 1, slot d̄ is dropped). This is exact for the
 linear plant x⁺ = Ax + Bu: ``lifted_open_loop`` and ``simulate_lifted`` reproduce the channel
 simulation to rounding (``tests/test_delay_lifted.py``, out-of-order arrivals included).
+The closed-loop run through the real channel, with η_k read off its buffer, is a time loop and so
+lives in the simulation layer: ``workbench.simulation.linear.tube_run_through_channel``.
 
 **Error lift under the tube law.** Rigid Tube-MPC issues c_k = v_k − K(x_k − z_k) with the
 nominal state z_{k+1} = A z_k + B v_k propagated without delay (``workbench.control.mpc.TubeController``).
@@ -45,11 +47,11 @@ systems, e.g. Hetel, Daafouz & Iung, IEEE TAC 51(10), 2006; Donkers et al., IEEE
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import Mapping, Sequence
 
 import numpy as np
 
-from .channel import ActuatorChannel, applied_indices
+from .channel import applied_indices
 
 
 def applied_ages(delays: np.ndarray) -> np.ndarray:
@@ -141,9 +143,13 @@ def simulate_lifted(A: np.ndarray, B: np.ndarray, x0: np.ndarray, commands: np.n
     return np.array(out)
 
 
-def error_state(e: np.ndarray, issued: list[np.ndarray] | np.ndarray, k: int, v_k: np.ndarray,
-                d_max: int) -> np.ndarray:
-    """η_k = [e_k; c_{k−1} − v_k; …; c_{k−d̄} − v_k] from the issued commands (c_j = 0, j < 0)."""
+def error_state(e: np.ndarray, issued: Sequence[np.ndarray] | Mapping[int, np.ndarray] | np.ndarray, k: int,
+                v_k: np.ndarray, d_max: int) -> np.ndarray:
+    """η_k = [e_k; c_{k−1} − v_k; …; c_{k−d̄} − v_k] from the issued commands (c_j = 0, j < 0).
+
+    ``issued[j]`` = c_j is read for max(k − d̄, 0) ≤ j < k only: a list or array of every command,
+    or a mapping of those d̄ (what a channel's buffer holds).
+    """
     m = np.size(v_k)
     parts = [np.asarray(e, float)]
     for j in range(1, int(d_max) + 1):
@@ -152,44 +158,5 @@ def error_state(e: np.ndarray, issued: list[np.ndarray] | np.ndarray, k: int, v_
     return np.concatenate(parts)
 
 
-@dataclass(frozen=True)
-class LiftedTubeRun:
-    """A tube-law run on the linear plant through the real channel, in lifted error coordinates."""
-
-    x: np.ndarray        # (T+1, n) plant states
-    z: np.ndarray        # (T+1, n) nominal states
-    eta: np.ndarray      # (T+1, N) lifted error states η_k (the channel's buffer, measured)
-    sigma: np.ndarray    # (T,) applied ages σ_k from the channel
-    applied: np.ndarray  # (T, m) inputs the plant received
-
-
-def tube_run_through_channel(A, B, K, v: np.ndarray, delays: np.ndarray, d_max: int,
-                             x0=None, w: np.ndarray | None = None) -> LiftedTubeRun:
-    """Linear plant x⁺ = Ax + Bu + w under c_k = v_k − K(x_k − z_k), z⁺ = Az + Bv, through
-    ``delay.ActuatorChannel``; η_k read off the channel's own buffer (``error_state``)."""
-
-    A, B, K = np.asarray(A, float), np.asarray(B, float), np.asarray(K, float)
-    n, m = B.shape
-    v = np.asarray(v, float)
-    T = len(v)
-    ch = ActuatorChannel(np.asarray(delays, int)[:T], nu=m)
-    x = np.zeros(n) if x0 is None else np.asarray(x0, float).copy()
-    z = x.copy()
-    X, Z, H, S, U = [x.copy()], [z.copy()], [], [], []
-    for k in range(T):
-        H.append(error_state(x - z, [ch.issued(j) for j in range(k)], k, v[k], d_max))
-        c = v[k] - K @ (x - z)
-        u, a = ch.push(c)
-        S.append(k - a)
-        U.append(u)
-        x = A @ x + B @ u + (0.0 if w is None else w[k])
-        z = A @ z + B @ v[k]
-        X.append(x.copy())
-        Z.append(z.copy())
-    # η_T needs v_T; with v_T := v_{T−1} (Δv_T = 0) it is the successor of η_{T−1}
-    H.append(error_state(x - z, [ch.issued(j) for j in range(T)], T, v[-1], d_max))
-    return LiftedTubeRun(np.array(X), np.array(Z), np.array(H), np.array(S), np.array(U))
-
-
-__all__ = ["LiftedTubeRun", "admissible", "admissible_successors", "applied_ages", "error_state",
-           "lifted_error_modes", "lifted_open_loop", "simulate_lifted", "tube_run_through_channel"]
+__all__ = ["admissible", "admissible_successors", "applied_ages", "error_state", "lifted_error_modes",
+           "lifted_open_loop", "simulate_lifted"]
