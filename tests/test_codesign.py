@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from workbench.certificates.codesign import add_box, codesign, exact_check, reduce_generators
+from workbench.certificates.codesign import add_box, codesign, reduce_generators
+from workbench.certificates.exact import check_rpi
 from workbench.sets import Box, Ellipsoid, Zonotope
 
 
@@ -68,13 +69,13 @@ def test_every_codesign_point_marked_proved_passes_the_independent_exact_check(f
                    K_ref=np.array([[0.4, 1.0, 0, 0], [0, 0, 0.4, 1.0]]))
     E = Ellipsoid(Q=res.X)
     A_cl = A - B @ res.K
-    mine = exact_check(E, A_cl, W)
+    mine = check_rpi(E, A_cl, W)
     up, low = independent_growth(E, A_cl, W)
     assert low <= up + 1e-9
     if mine.proved:
         assert up <= 1.0 + 1e-7
     # the two checks agree on the growth
-    assert mine.growth_upper == pytest.approx(up, rel=1e-5, abs=1e-7)
+    assert mine.growth == pytest.approx(up, rel=1e-5, abs=1e-7)
     # the input bound holds on E: max_e |K_j e| = √(K_j X K_jᵀ) ≤ f u_max
     assert np.all(np.sqrt(np.einsum("ij,jk,ik->i", res.K, res.X, res.K)) <= f * (1 + 1e-6))
 
@@ -88,7 +89,7 @@ def test_a_shrunk_ellipsoid_is_refuted_by_both_checks():
     A_cl = A - B @ res.K
     up, low = independent_growth(E, A_cl, W)
     assert low > 1.0
-    assert not exact_check(E, A_cl, W).proved
+    assert check_rpi(E, A_cl, W).refuted
 
 
 def test_generator_reduction_contains_the_original_and_add_box():

@@ -65,7 +65,8 @@ def test_every_proved_switched_certificate_passes_an_independent_exact_check_per
         up, lo = _independent_growth(cert.set.Q, A, V)
         assert up <= 1 + 1e-7, f"mode {i}: growth {up}"
         assert lo <= up + 1e-9
-        assert cert.checks[i].growth_upper == pytest.approx(up, abs=1e-6)
+        assert cert.proof.parts[i].growth == pytest.approx(up, abs=1e-6)
+        assert cert.api_proof.parts[i].proved
     # tight: shrinking the set by 2 % breaks it in some mode (the radius is minimal for the shape)
     worst = max(_independent_growth(0.98 ** 2 * cert.set.Q, A, V)[1] for A in modes)
     assert worst > 1.0

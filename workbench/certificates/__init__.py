@@ -6,6 +6,11 @@ CERTIFICATE_NAMES for a named disturbance model (``workbench.paper.disturbances`
 left undecided by an exact check (``exact``; the mRPI theorem for ``mrpi-eps``), an LMI
 ellipsoid that falls short by round-off is repaired by the smallest inflation that passes, and a
 sampled falsification pass runs on top (``verify``). Only ``proved`` sets count as verified.
+
+One proof type: every check in the package returns an ``exact.Proof`` with one of ``VERDICTS``
+(proved, refuted, undecided); a proof of several inclusions at once (the modes of a switched
+system, the blocks of a product tube) is their ``conjunction``, the parts kept in ``Proof.parts``.
+One repair: ``smallest_inflation``.
 """
 
 from __future__ import annotations
@@ -20,7 +25,14 @@ from ..sets import ConvexSet, Ellipsoid, Zonotope
 from ..synthesis.lqr import spectral_radius
 from .base import Certificate, Verification
 from .box_iteration import box_iteration
-from .exact import PROOF_MARGIN, Proof, check_rpi, smallest_inflation
+from .exact import (
+    PROOF_MARGIN,
+    VERDICTS,
+    Proof,
+    check_rpi,
+    conjunction,
+    smallest_inflation,
+)
 from .lmi import lmi_certificate, rpi_ellipsoid_lmi
 from .lyapunov import lyapunov_ellipsoid, lyapunov_matrix
 from .mrpi import mrpi_certificate, mrpi_outer, mrpi_proof, truncated_sum
@@ -115,6 +127,6 @@ def certify(name: str, A_cl, W: ConvexSet, *, disturbance: str = "", verify: boo
 
 
 __all__ = ["box_iteration", "build", "Certificate", "CERTIFICATE_NAMES", "certify", "check_rpi",
-           "lmi_certificate", "lyapunov_ellipsoid", "lyapunov_matrix", "mrpi_certificate",
+           "conjunction", "lmi_certificate", "lyapunov_ellipsoid", "lyapunov_matrix", "mrpi_certificate",
            "mrpi_outer", "mrpi_proof", "Proof", "PROOF_MARGIN", "prove", "rpi_ellipsoid_lmi",
-           "smallest_inflation", "truncated_sum", "tube_radius", "Verification", "verify_rpi"]
+           "smallest_inflation", "truncated_sum", "tube_radius", "VERDICTS", "Verification", "verify_rpi"]

@@ -11,16 +11,21 @@ linear in (X, Y, μ) for fixed λ:
 and the input tightening |K_j e| ≤ f·u_max,j for all e ∈ E (so U ⊖ KE keeps a (1 − f) share
 of every channel) is, by a Schur complement of Y_j X⁻¹ Y_jᵀ ≤ (f u_max,j)²,
 
-    [[f² u_max,j², Y_j], [Y_jᵀ, X]] ⪰ 0,   j = 1 … 6.
+    [[f² u_max,j², Y_j], [Y_jᵀ, X]] ⪰ 0,   j = 1 … m (the inputs).
 
 Objective: min trace(diag(1/s²) X) = Σ_i (extent_i / s_i)² with s the state-bound half-widths
 (the tube measured as a fraction of the state box). λ is line-searched (grid + golden section,
 as in ``lmi.py``); coordinates are scaled (states by the covariance-form error size of the LQR
 loop, inputs by u_max) before the solve; the solver is CLARABEL and its status is checked.
-Every result is checked exactly (``exact_check``: trust-region subproblem per vertex of W, or
-``certificates.exact.check_rpi`` when present) and, when the check fails by a small amount,
-repaired by the smallest scaling of E that passes; otherwise it is rejected. A fixed K (the
-LQR marker on the Pareto curve) gives the same program with Y = K X.
+Every result is proved by ``certificates.exact.check_rpi`` (trust-region subproblem per vertex
+of W; a ``Proof``) and, when the check fails by a small amount, repaired by the smallest
+inflation of E that passes (``exact.smallest_inflation``, the one repair); otherwise it is
+rejected. A fixed K (the LQR marker on the Pareto curve) gives the same program with Y = K X.
+
+Product tubes (``ProductTube``): E = E_1 × … × E_p over a partition of the states and inputs
+into blocks, passed as an argument (``joint_blocks(n, m)`` is the single block, the ordinary
+ellipsoidal tube); each block is co-designed by its own program and proved per block
+(``check_product``).
 
 Precondition: (A, B) stabilisable (checked). With K free there is no ρ² lower limit on λ;
 with K fixed, λ must exceed ρ(A − BK)².
@@ -41,7 +46,7 @@ from ..sets import Box, ConvexSet, Ellipsoid, Zonotope
 from ..synthesis.lqr import is_stabilizable, spectral_radius
 from ..ties import argmin_tied, order_tied
 from .base import centred_generators, error_scale
-from .exact import check_rpi
+from .exact import PROOF_MARGIN, Proof, check_rpi, conjunction, smallest_inflation
 from .lmi import _golden
 
 #: Largest number of generators for which the exact check enumerates the 2^m vertices of W.
@@ -49,70 +54,14 @@ MAX_EXACT_GENERATORS = 16
 LAMBDA_GRID = (0.3, 0.55, 0.75, 0.9, 0.97)
 
 
-# ------------------------------------------------------------------------------ exact check
+# ------------------------------------------------------------------------------ repair
 
-@dataclass(frozen=True)
-class ExactCheck:
-    """γ = min{t : A_cl E ⊕ W ⊆ c + t(E − c)} bracketed by [growth_lower, growth_upper]."""
-
-    verdict: str  # 'proved' | 'refuted' | 'undecided'
-    growth_upper: float
-    growth_lower: float
-    method: str
-    vertices: int
-    reason: str = ""
-
-    @property
-    def proved(self) -> bool:
-        return self.verdict == "proved"
-
-    @property
-    def growth(self) -> float:
-        return self.growth_upper
-
-    def to_json(self) -> dict[str, Any]:
-        return {"verdict": self.verdict, "growth": self.growth_upper, "growth_upper": self.growth_upper,
-                "growth_lower": self.growth_lower, "method": self.method, "vertices": self.vertices,
-                "reason": self.reason}
-
-
-def exact_check(E: Ellipsoid, A_cl: np.ndarray, W: ConvexSet, *, margin: float = 1e-9) -> ExactCheck:
-    """Exact RPI test of an ellipsoid for a box/zonotope W with ≤ MAX_EXACT_GENERATORS generators.
-
-    γ² = max over vertices w of W of max_{‖z‖≤1} ‖L⁻¹(A_cl(c + Lz) + w − c)‖² (convex in w, so
-    the maximum over W is at a vertex; each inner problem is a trust-region subproblem,
-    ``workbench.certificates.exact.check_rpi``): its three-valued verdict with the margin.
-    """
-    p = check_rpi(E, A_cl, W, margin=margin)
-    return ExactCheck(verdict=p.verdict, growth_upper=float(p.growth), growth_lower=float(p.growth_lower),
-                      method=f"certificates.exact ({p.method})", vertices=int(p.details.get("vertices", -1)),
-                      reason=str(p.reason))
-
-
-def repair(E: Ellipsoid, A_cl: np.ndarray, W: ConvexSet, *, max_scale: float = 1.2,
-           iters: int = 12) -> tuple[Ellipsoid | None, ExactCheck, float]:
-    """Smallest scaling s ∈ [1, max_scale] (bisection) with s·(E − c) + c passing ``exact_check``.
-
-    Scaling E by s divides the disturbance term of the successor gauge by s, so γ(s) decreases
-    in s; (None, last check, s) when even ``max_scale`` fails.
-    """
-    chk = exact_check(E, A_cl, W)
-    if chk.proved:
-        return E, chk, 1.0
-    big = Ellipsoid(c=E.center, Q=E.Q * max_scale ** 2)
-    cb = exact_check(big, A_cl, W)
-    if not cb.proved:
-        return None, cb, max_scale
-    lo, hi, best = 1.0, max_scale, (big, cb)
-    for _ in range(iters):
-        mid = 0.5 * (lo + hi)
-        Em = Ellipsoid(c=E.center, Q=E.Q * mid ** 2)
-        cm = exact_check(Em, A_cl, W)
-        if cm.proved:
-            hi, best = mid, (Em, cm)
-        else:
-            lo = mid
-    return best[0], best[1], hi
+#: The repair of a co-designed ellipsoid inflates it by at most this factor (a larger shortfall
+#: is a failed design, not round-off).
+REPAIR_MAX_SCALE = 1.2
+#: Relative resolution of the repair's inflation: on the bracket [1, 1.2] the bisection of
+#: ``exact.smallest_inflation`` halves 12 times (width 0.2·2⁻¹² ≈ 4.9e-5 ≤ 2⁻¹⁴·t).
+REPAIR_REL_TOL = 2.0 ** -14
 
 
 # ------------------------------------------------------------------------------ the LMI
@@ -266,84 +215,142 @@ def add_box(W: ConvexSet, r: np.ndarray) -> ConvexSet:
     return Zonotope(c=c, G=np.hstack([G, np.diag(r)[:, keep]]))
 
 
-__all__ = ["CodesignResult", "ExactCheck", "MAX_EXACT_GENERATORS", "add_box", "codesign",
-           "exact_check", "reduce_generators", "repair"]
+__all__ = ["CodesignResult", "MAX_EXACT_GENERATORS", "REPAIR_MAX_SCALE", "REPAIR_REL_TOL", "add_box",
+           "codesign", "reduce_generators"]
 
 
 # ------------------------------------------------------------------------------ product tubes
 
-#: Per-axis blocks of the 6-DOF error state at the rest linearisation: (states, inputs) with
-#: translation axis i = (p_i, v_i; F_i) and rotation axis i = (Θ_i, ω_i; τ_i). A is block-diagonal
-#: in this partition (checked by ``block_coupling``); B couples only through the thruster
-#: offset (F → τ), which the proof bounds exactly (below).
-AXIS_BLOCKS: tuple[tuple[tuple[int, ...], tuple[int, ...]], ...] = tuple(
-    [((i, 3 + i), (i,)) for i in range(3)] + [((6 + i, 9 + i), (3 + i,)) for i in range(3)])
-JOINT_BLOCKS = ((tuple(range(12)), tuple(range(6))),)
+#: A partition of the states and inputs into blocks: ((states of block 1, inputs of block 1), …).
+Blocks = tuple[tuple[tuple[int, ...], tuple[int, ...]], ...]
 
 
-@dataclass
-class ProductTube:
+def joint_blocks(n: int, m: int) -> Blocks:
+    """The single block of all n states and m inputs: the product tube is one ellipsoid."""
+    return ((tuple(range(int(n))), tuple(range(int(m)))),)
+
+
+def _blocks(blocks) -> Blocks:
+    return tuple((tuple(int(i) for i in sx), tuple(int(j) for j in su)) for sx, su in blocks)
+
+
+def _consumption(blocks: Blocks, Qs, K: np.ndarray) -> np.ndarray:
+    """max_{e∈E} |K_j e| = Σ_b √(K_jb Q_b K_jbᵀ) over the given blocks (exact for a product)."""
+    out = np.zeros(K.shape[0])
+    for (sx, _), Q in zip(blocks, Qs):
+        Kb = K[:, list(sx)]
+        out += np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", Kb, Q, Kb), 0.0))
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class ProductTube(ConvexSet):
     """E = E_1 × … × E_p, E_b = {e_b : e_bᵀ Q_b⁻¹ e_b ≤ 1} on the state blocks, K block-diagonal.
 
-    One block (``JOINT_BLOCKS``) is the ordinary ellipsoidal tube. The gauge of e is
-    max_b √(e_bᵀQ_b⁻¹e_b) (e ∈ E ⇔ gauge ≤ 1); the interval hull is exact per block; the input
-    consumed, max_{e∈E} |K_j e| = Σ_b √(K_jb Q_b K_jbᵀ), is exact for a product.
+    ``blocks`` partitions the n = K.shape[1] states (and some of the inputs) into blocks; one
+    block (``joint_blocks``) is the ordinary ellipsoidal tube. A convex set centred at 0: the
+    support is h(η) = Σ_b √(η_bᵀQ_bη_b), the gauge max_b √(e_bᵀQ_b⁻¹e_b) (e ∈ E ⇔ gauge ≤ 1), the
+    interval hull is exact per block, and the input consumed, max_{e∈E} |K_j e| =
+    Σ_b √(K_jb Q_b K_jbᵀ), is exact for a product. ``exact.check_rpi`` proves it through
+    ``rpi_proof`` (``exact_check_product``).
     """
 
-    blocks: tuple
-    Qs: list
+    blocks: Blocks
+    Qs: tuple[np.ndarray, ...]
     K: np.ndarray
-    n: int = 12
+
+    def __post_init__(self) -> None:
+        blocks = _blocks(self.blocks)
+        K = np.atleast_2d(np.asarray(self.K, float))
+        n = K.shape[1]
+        states = sorted(i for sx, _ in blocks for i in sx)
+        if states != list(range(n)):
+            raise ValueError(f"ProductTube: the blocks' states must partition range({n}), got {blocks}")
+        inputs = [j for _, su in blocks for j in su]
+        if len(set(inputs)) != len(inputs) or not all(0 <= j < K.shape[0] for j in inputs):
+            raise ValueError(f"ProductTube: the blocks' inputs must be distinct inputs of K, got {blocks}")
+        Qs = tuple(np.asarray(Q, float) for Q in self.Qs)
+        if len(Qs) != len(blocks) or any(Q.shape != (len(sx), len(sx)) for (sx, _), Q in zip(blocks, Qs)):
+            raise ValueError("ProductTube: one shape matrix per block, of the block's size")
+        object.__setattr__(self, "blocks", blocks)
+        object.__setattr__(self, "Qs", Qs)
+        object.__setattr__(self, "K", K)
+
+    @property
+    def dim(self) -> int:  # type: ignore[override]
+        return int(self.K.shape[1])
+
+    @property
+    def center(self) -> np.ndarray:  # type: ignore[override]
+        return np.zeros(self.dim)
+
+    def _support(self, D: np.ndarray) -> np.ndarray:
+        out = np.zeros(len(D))
+        for (sx, _), Q in zip(self.blocks, self.Qs):
+            Db = D[:, list(sx)]
+            out += np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", Db, Q, Db), 0.0))
+        return out
+
+    def _support_point(self, D: np.ndarray) -> np.ndarray:
+        P = np.zeros_like(D, dtype=float)
+        for (sx, _), Q in zip(self.blocks, self.Qs):
+            QD = D[:, list(sx)] @ Q
+            h = np.sqrt(np.maximum(np.einsum("ij,ij->i", QD, D[:, list(sx)]), 0.0))
+            P[:, list(sx)] = QD / np.where(h > 0, h, 1.0)[:, None]  # η_b = 0: any point, the centre
+        return P
+
+    def _gauge(self, X: np.ndarray) -> np.ndarray:
+        g = np.zeros(len(X))
+        for (sx, _), Q in zip(self.blocks, self.Qs):
+            eb = X[:, list(sx)]
+            g = np.maximum(g, np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", eb, np.linalg.inv(Q), eb), 0.0)))
+        return g
+
+    def scaled_constraints(self, x, t) -> list:
+        """‖L_b⁻¹ x_b‖₂ ≤ t per block (Q_b = L_bL_bᵀ): x ∈ tE, jointly convex in (x, t)."""
+        cons = []
+        for (sx, _), Q in zip(self.blocks, self.Qs):
+            Li = np.linalg.inv(np.linalg.cholesky(Q))
+            cons.append(cp.norm(Li @ x[list(sx)], 2) <= t)
+        return cons
 
     def extents(self) -> np.ndarray:
-        out = np.zeros(self.n)
+        out = np.zeros(self.dim)
         for (sx, _), Q in zip(self.blocks, self.Qs):
             out[list(sx)] = np.sqrt(np.diag(Q))
         return out
 
-    def gauge(self, e: np.ndarray) -> np.ndarray:
-        e = np.atleast_2d(e)
-        g = np.zeros(len(e))
+    def log_volume(self) -> float:
+        """Σ_b log vol(E_b) = Σ_b (½ log det Q_b + log vol of the unit n_b-ball)."""
+        total = 0.0
         for (sx, _), Q in zip(self.blocks, self.Qs):
-            eb = e[:, list(sx)]
-            g = np.maximum(g, np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", eb, np.linalg.inv(Q), eb), 0.0)))
-        return g
+            k = len(sx)
+            sign, logdet = np.linalg.slogdet(Q)
+            if sign <= 0:
+                return -math.inf
+            total += 0.5 * logdet + 0.5 * k * math.log(math.pi) - math.lgamma(0.5 * k + 1.0)
+        return total
 
     def consumption(self) -> np.ndarray:
         """max_{e∈E} |K_j e| = Σ_b √(K_jb Q_b K_jbᵀ) per input channel (absolute units; exact for
         a product, the support of K_j over each factor adds)."""
-        out = np.zeros(self.K.shape[0])
-        for (sx, _), Q in zip(self.blocks, self.Qs):
-            Kb = self.K[:, list(sx)]
-            out += np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", Kb, Q, Kb), 0.0))
-        return out
+        return _consumption(self.blocks, self.Qs, self.K)
 
-    def scaled(self, s: np.ndarray) -> "ProductTube":
-        return ProductTube(self.blocks, [Q * float(sb) ** 2 for Q, sb in zip(self.Qs, s)], self.K, self.n)
+    def scaled(self, s) -> "ProductTube":
+        """E_b scaled by s_b about 0 (a number: every block, i.e. the set scaled by s)."""
+        s = np.broadcast_to(np.asarray(s, float), (len(self.blocks),))
+        if not np.all(s >= 0):
+            raise ValueError(f"scaled: factors must be >= 0, got {s!r}")
+        return ProductTube(self.blocks, [Q * float(sb) ** 2 for Q, sb in zip(self.Qs, s)], self.K)
+
+    def rpi_proof(self, A_cl: np.ndarray, W: ConvexSet, *, margin: float = PROOF_MARGIN) -> Proof:
+        """The exact check of A_cl E ⊕ W ⊆ E (``exact_check_product``), for ``exact.check_rpi``."""
+        return exact_check_product(self, A_cl, W, margin=margin)
 
     def to_json(self) -> dict[str, Any]:
-        return {"type": "product of ellipsoids", "center": [0.0] * self.n,
+        return {"type": "product of ellipsoids", "center": [0.0] * self.dim,
                 "blocks": [{"states": list(sx), "inputs": list(su), "shape": np.asarray(Q).tolist()}
                            for (sx, su), Q in zip(self.blocks, self.Qs)]}
-
-
-@dataclass(frozen=True)
-class ProductCheck:
-    """Per-block exact checks of A_cl E ⊕ W ⊆ E for a product tube (all must be 'proved')."""
-
-    checks: tuple
-    verdict: str
-    growth_upper: float
-    growth_lower: float
-
-    @property
-    def proved(self) -> bool:
-        return self.verdict == "proved"
-
-    def to_json(self) -> dict[str, Any]:
-        return {"verdict": self.verdict, "growth_upper": self.growth_upper, "growth_lower": self.growth_lower,
-                "method": "per-block exact check: A_bb E_b ⊕ hull(Σ_c≠b A_bc E_c) ⊕ proj_b W ⊆ E_b",
-                "blocks": [c.to_json() for c in self.checks]}
 
 
 def _merge_parallel(G: np.ndarray, tol: float = 1e-12) -> np.ndarray:
@@ -384,61 +391,108 @@ def block_disturbance(tube: ProductTube, A_cl: np.ndarray, W: ConvexSet, b: int)
     return Zonotope(c=c[sx], G=_merge_parallel(Gb))
 
 
-def exact_check_product(tube: ProductTube, A_cl: np.ndarray, W: ConvexSet) -> ProductCheck:
+def product_witness(tube: ProductTube, A_cl: np.ndarray, W: ConvexSet, b: int, block_witness: dict) -> dict:
+    """A candidate witness for the product from block b's: (e ∈ E, w ∈ W, the gauge of A_cl e + w).
+
+    With y₀ = A_bb e_b + w_b the block's witness successor (w_b a point of its disturbance, hull
+    included) and a = Q_b⁻¹y₀ the normal of E_b's level set there, e keeps e_b and takes on each
+    other block c the point of E_c maximising aᵀA_bc e_c, and w is the point of W maximising
+    a·w_b; the gauge is convex, so without coupling (one block) the successor's gauge is at least
+    the block witness's. It is a refutation only if its ``value`` exceeds 1 + margin, which the
+    caller checks (evaluated here at the point, not bounded).
+    """
+    A = np.asarray(A_cl, float)
+    n = tube.dim
+    sb = list(tube.blocks[b][0])
+    eb = np.asarray(block_witness["e"], float)
+    y0 = A[np.ix_(sb, sb)] @ eb + np.asarray(block_witness["w"], float)
+    a = np.linalg.solve(tube.Qs[b], y0)
+    e = np.zeros(n)
+    e[sb] = eb
+    for c, ((sc, _), Q) in enumerate(zip(tube.blocks, tube.Qs)):
+        if c == b:
+            continue
+        d = A[np.ix_(sb, list(sc))].T @ a
+        h = math.sqrt(max(float(d @ Q @ d), 0.0))
+        if h > 0:
+            e[list(sc)] = Q @ d / h
+    ge = float(tube.gauge(e))
+    if ge > 1.0:  # e_b from the block's float witness may sit outside E_b by round-off
+        e = e / ge
+    eta = np.zeros(n)
+    eta[sb] = a
+    w = np.asarray(W.support_point(eta), float).reshape(n)
+    return {"e": e, "w": w, "value": float(tube.gauge(A @ e + w)), "part": int(b)}
+
+
+def exact_check_product(tube: ProductTube, A_cl: np.ndarray, W: ConvexSet, *,
+                        margin: float = PROOF_MARGIN) -> Proof:
     """E = ΠE_b is RPI for e⁺ = A_cl e + w iff every block's successor stays in E_b; block b's
-    successor is A_bb e_b + Σ_c A_bc e_c + w_b ∈ A_bb E_b ⊕ hull(Σ A_bc E_c) ⊕ proj_b W, and the
-    exact ellipsoid check (``exact_check``) of that (sufficient) inclusion is run per block."""
-    checks = []
+    successor is A_bb e_b + Σ_c A_bc e_c + w_b ∈ A_bb E_b ⊕ hull(Σ A_bc E_c) ⊕ proj_b W, and
+    ``exact.check_rpi`` of that (sufficient) inclusion is run per block (``Proof.parts``).
+
+    ``proved`` iff every block is proved. A refuted block refutes the product only through a
+    witness of the product (``product_witness``: a point e ∈ E and w ∈ W whose successor leaves E
+    by more than the margin); otherwise the verdict is ``undecided``. ``growth`` is the largest
+    block growth.
+    """
+    A = np.asarray(A_cl, float)
+    parts = []
     for b, ((sx, _), Q) in enumerate(zip(tube.blocks, tube.Qs)):
-        Wb = block_disturbance(tube, A_cl, W, b)
-        Abb = np.asarray(A_cl)[np.ix_(list(sx), list(sx))]
-        checks.append(exact_check(Ellipsoid(Q=Q), Abb, Wb))
-    verdicts = {c.verdict for c in checks}
-    if verdicts == {"proved"}:
-        v = "proved"
-    elif len(checks) == 1:  # one block: the check is the exact one
-        v = checks[0].verdict
-    else:  # a block inclusion is sufficient, not necessary, for the product: no refutation
-        v = "not proved"
-    return ProductCheck(tuple(checks), v, max(c.growth_upper for c in checks), max(c.growth_lower for c in checks))
+        Wb = block_disturbance(tube, A, W, b)
+        parts.append(check_rpi(Ellipsoid(Q=Q), A[np.ix_(list(sx), list(sx))], Wb, margin=margin))
+    witness = None
+    for b, p in enumerate(parts):
+        if p.refuted and p.witness is not None:
+            cand = product_witness(tube, A, W, b, p.witness)
+            if cand["value"] > 1.0 + p.margin:
+                witness = cand
+                break
+    return conjunction(parts, "product of ellipsoids: per-block exact check A_bb E_b ⊕ "
+                              "hull(Σ_c≠b A_bc E_c) ⊕ proj_b W ⊆ E_b", necessary=False, witness=witness,
+                       reference="per-block trust-region check (certificates.exact.check_rpi)",
+                       details={"blocks": [list(sx) for sx, _ in tube.blocks]})
 
 
-def repair_product(tube: ProductTube, A_cl: np.ndarray, W: ConvexSet, *, max_scale: float = 1.2,
-                   rounds: int = 3) -> tuple[ProductTube | None, ProductCheck, np.ndarray]:
-    """Per-block smallest inflation (``repair``) against the block's disturbance, repeated because
-    inflating E_c enlarges the coupling seen by the others; (None, check, scales) if it fails."""
+def repair_product(tube: ProductTube, A_cl: np.ndarray, W: ConvexSet, *, max_scale: float = REPAIR_MAX_SCALE,
+                   rounds: int = 3) -> tuple[ProductTube | None, Proof, np.ndarray]:
+    """Per-block smallest inflation t_b ≤ ``max_scale`` (``exact.smallest_inflation``) against the
+    block's disturbance, repeated because inflating E_c enlarges the coupling seen by the others;
+    (None, proof, scales) if it fails."""
     s = np.ones(len(tube.blocks))
     cur = tube
+    A = np.asarray(A_cl, float)
     for _ in range(rounds):
-        chk = exact_check_product(cur, A_cl, W)
+        chk = exact_check_product(cur, A, W)
         if chk.proved:
             return cur, chk, s
         for b, ((sx, _), Q) in enumerate(zip(cur.blocks, cur.Qs)):
-            if chk.checks[b].proved:
+            if chk.parts[b].proved:
                 continue
-            Abb = np.asarray(A_cl)[np.ix_(list(sx), list(sx))]
-            Eb, _, sb = repair(Ellipsoid(Q=Q), Abb, block_disturbance(cur, A_cl, W, b), max_scale=max_scale)
-            if Eb is None:
+            fixed = smallest_inflation(Ellipsoid(Q=Q), A[np.ix_(list(sx), list(sx))],
+                                       block_disturbance(cur, A, W, b), t_max=max_scale, rel_tol=REPAIR_REL_TOL)
+            if fixed is None:
                 return None, chk, s
-            s[b] *= sb * (1 + 1e-6)
+            s[b] *= fixed[0] * (1 + 1e-6)
         cur = tube.scaled(s)
-    chk = exact_check_product(cur, A_cl, W)
+    chk = exact_check_product(cur, A, W)
     return (cur if chk.proved else None), chk, s
 
 
 def codesign_product(A: np.ndarray, B: np.ndarray, W: ConvexSet, f, u_max: np.ndarray, x_scale: np.ndarray, *,
-                     blocks=AXIS_BLOCKS, K_fixed: np.ndarray | None = None, K_ref: np.ndarray | None = None,
+                     blocks: Blocks, K_fixed: np.ndarray | None = None, K_ref: np.ndarray | None = None,
                      **kw) -> tuple[ProductTube, list[CodesignResult]]:
     """``codesign`` per block (A_bb, B_b, proj_b W ⊕ hull of the coupling at the bound f), K block-diagonal.
 
-    The coupling A_bc − B_b K_c (c ≠ b; here only F → τ through the thruster offset) is bounded in
-    the design by |K_c e_c| ≤ f u_max (the input bound), i.e. the box Σ_c |B_b,c| f u_max,c added to
-    block b's W — or, for inputs of blocks already designed (translation comes first in
-    ``AXIS_BLOCKS``), the exact Σ_c |B_b,c| max_E|K_c e|; the proof (``exact_check_product``)
-    uses the exact hull of the closed-loop coupling. Identical blocks
-    (same A_bb, B_b, W_b, f) are solved once.
+    ``blocks``: the partition of the states and inputs (``joint_blocks(n, m)``: one block). The
+    coupling A_bc − B_b K_c (c ≠ b; through B alone when A is block-diagonal in the partition)
+    is bounded in the design by |K_c e_c| ≤ f u_max (the input bound), i.e. the box
+    Σ_c |B_b,c| f u_max,c added to block b's W — or, for inputs of blocks designed earlier in
+    ``blocks``, the exact Σ_c |B_b,c| max_E|K_c e|; the proof (``exact_check_product``) uses the
+    exact hull of the closed-loop coupling. Identical blocks (same A_bb, B_b, W_b, f) are solved once.
     """
     A, B = np.asarray(A, float), np.asarray(B, float)
+    blocks = _blocks(blocks)
     nu = B.shape[1]
     fv = None if f is None else np.broadcast_to(np.asarray(f, float), (nu,))
     c, G, norm = centred_generators(W)
@@ -455,8 +509,7 @@ def codesign_product(A: np.ndarray, B: np.ndarray, W: ConvexSet, f, u_max: np.nd
             todo = [j for j in other if j not in done]
             cpl = np.abs(B[np.ix_(sx, todo)]) @ (fv[todo] * np.asarray(u_max, float)[todo]) if todo else 0.0
             if done:
-                part = ProductTube(tuple((tuple(a), tuple(b)) for a, b in blocks[:len(Qs)]), Qs, Kfull, A.shape[0])
-                cons = part.consumption()
+                cons = _consumption(blocks[:len(Qs)], Qs, Kfull)
                 cpl = cpl + np.abs(B[np.ix_(sx, done)]) @ cons[done]
             if np.any(np.asarray(cpl) > 0):
                 Gb = np.hstack([Gb, np.diag(np.broadcast_to(cpl, (len(sx),)))])
@@ -474,8 +527,14 @@ def codesign_product(A: np.ndarray, B: np.ndarray, W: ConvexSet, f, u_max: np.nd
         results.append(res)
         Qs.append(res.X)
         Kfull[np.ix_(su, sx)] = res.K
-    return ProductTube(tuple((tuple(a), tuple(b)) for a, b in blocks), Qs, Kfull, A.shape[0]), results
+    return ProductTube(blocks, Qs, Kfull), results
 
 
-__all__ += ["AXIS_BLOCKS", "JOINT_BLOCKS", "ProductCheck", "ProductTube", "block_disturbance",
-            "codesign_product", "exact_check_product", "repair_product"]
+# TEMPORARY (issue 22): the spacecraft's partitions now live in ``workbench.paper.partition``;
+# these copies keep ``workbench.paper.guarantee`` importing until it imports them from there,
+# and go then (the core does not name the spacecraft).
+AXIS_BLOCKS: Blocks = tuple([((i, 3 + i), (i,)) for i in range(3)] + [((6 + i, 9 + i), (3 + i,)) for i in range(3)])
+JOINT_BLOCKS: Blocks = joint_blocks(12, 6)
+
+__all__ += ["Blocks", "ProductTube", "block_disturbance", "codesign_product", "exact_check_product",
+            "joint_blocks", "product_witness", "repair_product"]

@@ -87,7 +87,7 @@ import itertools
 import math
 from dataclasses import dataclass, field, replace
 from fractions import Fraction
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 import scipy.linalg
@@ -98,7 +98,8 @@ from ..sets import Box, ConvexSet, Ellipsoid, HPolytope, Zonotope
 from ..sets.trust_region import trust_region_max
 from ..ties import argmax_tied, exceeds
 
-VERDICTS = ("proved", "refuted", "undecided", "none")
+#: The three verdicts of every proof in the package (``Proof.verdict``).
+VERDICTS = ("proved", "refuted", "undecided")
 #: γ must be at most 1 − PROOF_MARGIN for ``proved`` (and above 1 + PROOF_MARGIN for ``refuted``).
 PROOF_MARGIN = 1e-9
 #: Largest number of sign vectors enumerated for a zonotope or box W (2¹⁶).
@@ -115,6 +116,8 @@ class Proof:
     ``growth`` is the computed γ (for ``proved``: a sound upper bound up to ``roundoff``),
     ``growth_lower`` a value attained by the witness (≤ γ). ``witness`` (refuted only) holds
     ``e`` (a point of E), ``w`` (a point of W) and ``value``, the gauge of A_cl e + w in E.
+    ``parts``: for a proof of several inclusions at once (every mode of a switched system, every
+    block of a product set; ``conjunction``), the proof of each, in order; empty otherwise.
     """
 
     verdict: str
@@ -130,6 +133,7 @@ class Proof:
     #: The S-procedure multipliers a proved ellipsoid rests on and their ball-arithmetic check
     #: (module docstring, Self-validating ellipsoid proofs); None for other methods.
     multipliers: dict | None = None
+    parts: tuple["Proof", ...] = ()
 
     def __post_init__(self) -> None:
         if self.verdict not in VERDICTS:
@@ -151,7 +155,8 @@ class Proof:
                 "witness": None if self.witness is None else {k: _jsonable(v) for k, v in self.witness.items()},
                 "details": {k: _jsonable(v) for k, v in self.details.items()},
                 "multipliers": None if self.multipliers is None else
-                {k: _jsonable(v) for k, v in self.multipliers.items()}}
+                {k: _jsonable(v) for k, v in self.multipliers.items()},
+                "parts": [p.to_json() for p in self.parts]}
 
 
 def _num(x: float) -> float | None:
@@ -192,6 +197,48 @@ def decide(growth_upper: float, growth_lower: float, *, method: str, margin: flo
 
 def undecided(method: str, reason: str, margin: float = PROOF_MARGIN) -> Proof:
     return Proof("undecided", method, math.inf, 0.0, margin, math.nan, reason)
+
+
+def conjunction(parts: Sequence[Proof], method: str, *, necessary: bool, witness: dict | None = None,
+                reference: str = "", details: dict | None = None) -> Proof:
+    """The proof of "every part holds" from the parts' proofs (kept in ``Proof.parts``).
+
+    ``proved`` iff every part is proved (the parts are sufficient together). ``necessary``: each
+    part is also necessary for the whole (E RPI for every mode of a switched system), so a
+    refuted part refutes the whole with its own witness, and the parts' lower bounds bound the
+    whole's γ from below. Otherwise (a block of a product checked against a bound of its
+    coupling) a refuted part refutes nothing: the whole is ``refuted`` only with ``witness``, a
+    witness the caller has checked for the whole (its ``value`` the gauge there), else
+    ``undecided``. γ is bounded by the largest part's growth.
+    """
+    parts = tuple(parts)
+    if not parts:
+        raise ValueError("conjunction: needs at least one part")
+    verdicts = [p.verdict for p in parts]
+    growth = max(p.growth for p in parts)
+    margin = max(p.margin for p in parts)
+    roundoff = max((p.roundoff for p in parts if math.isfinite(p.roundoff)), default=math.nan)
+    worst = argmax_tied([p.growth for p in parts])
+    details = {"parts": len(parts), **(details or {})}
+    common = dict(reference=reference, details=details, parts=parts)
+    if all(v == "proved" for v in verdicts):
+        return Proof("proved", method, growth, max(p.growth_lower for p in parts), margin, roundoff,
+                     f"all {len(parts)} parts proved; the largest growth {growth:.12g} (part {worst})", **common)
+    if necessary and "refuted" in verdicts:
+        i = verdicts.index("refuted")
+        p = parts[i]
+        return Proof("refuted", method, growth, max(q.growth_lower for q in parts), margin, roundoff,
+                     f"part {i}: {p.reason}", p.witness, **common)
+    if witness is not None:
+        return Proof("refuted", method, growth, float(witness["value"]), margin, roundoff,
+                     f"part {witness.get('part', '?')}: the witness successor has gauge {witness['value']:.12g} "
+                     f"> 1 + {margin:.1e} in the whole set", witness, **common)
+    i = next(k for k, v in enumerate(verdicts) if v != "proved")
+    lower = max(q.growth_lower for q in parts) if necessary else 0.0
+    return Proof("undecided", method, growth, lower, margin, roundoff,
+                 f"part {i} is {verdicts[i]}: {parts[i].reason}"
+                 + ("" if necessary or verdicts[i] != "refuted" else
+                    " (a part's refutation is not one of the whole)"), **common)
 
 
 # ----------------------------------------------------------------------------------------- #
@@ -899,7 +946,6 @@ def facet_growth(E: ConvexSet, A_cl: np.ndarray, W: ConvexSet, *, margin: float 
         absolute = rho_err  # ‖N‖ rows are unit: |aᵀ(ρ − fl ρ)| ≤ ‖ρ − fl ρ‖₂
     else:
         c = E.center
-        w_c = np.zeros(E.dim)
         hE = np.asarray(E.support(N))
         num = np.asarray(E.support(N @ A)) + np.asarray(W.support(N)) - N @ c
         den = hE - N @ c
@@ -931,7 +977,10 @@ def facet_growth(E: ConvexSet, A_cl: np.ndarray, W: ConvexSet, *, margin: float 
 
 # ----------------------------------------------------------------------------------------- #
 def check_rpi(E: ConvexSet, A_cl: np.ndarray, W: ConvexSet, *, margin: float = PROOF_MARGIN) -> Proof:
-    """The exact verdict on A_cl E ⊕ W ⊆ E for the set types above (module docstring)."""
+    """The exact verdict on A_cl E ⊕ W ⊆ E for the set types above (module docstring).
+
+    A set type defined above this module that carries its own exact check offers it as
+    ``E.rpi_proof(A_cl, W, margin=...)`` (a product of ellipsoids, ``codesign.ProductTube``)."""
     A = np.asarray(A_cl, float)
     if A.ndim != 2 or A.shape[0] != A.shape[1] or A.shape[0] != E.dim or W.dim != E.dim:
         raise ValueError(f"check_rpi: A_cl {A.shape}, E (dim {E.dim}) and W (dim {W.dim}) must agree")
@@ -941,6 +990,9 @@ def check_rpi(E: ConvexSet, A_cl: np.ndarray, W: ConvexSet, *, margin: float = P
         return ellipsoid_growth(E, A, W, margin=margin)
     if isinstance(E, (Box, HPolytope, Zonotope)):
         return facet_growth(E, A, W, margin=margin)
+    own = getattr(E, "rpi_proof", None)
+    if callable(own):
+        return own(A, W, margin=margin)
     return undecided("none", f"no exact check for E of type {type(E).__name__}", margin)
 
 
@@ -949,23 +1001,24 @@ def smallest_inflation(E: Ellipsoid, A_cl: np.ndarray, W: ConvexSet, *, margin: 
     """The smallest t ≥ 1 (to ``rel_tol``) with c + t(E − c) proved RPI, and its proof; None if none ≤ t_max.
 
     γ(t) decreases in t towards ‖L⁻¹A_cl L‖₂ (the disturbance term shrinks as 1/t), so bisection
-    on t is exact; no t helps when that contraction norm is ≥ 1 − margin. The bisection runs on
-    the float pass; the t returned is proved with its multipliers checked in ball arithmetic
-    (raised by ``rel_tol`` steps, at most four, where the ball check needs it).
+    on t is exact; no t helps when that contraction norm is ≥ 1 − margin. The bracket doubles
+    from [1, 2] (its upper end capped at ``t_max``), then bisection halves it until its width is
+    at most ``rel_tol``·t. The bisection runs on the float pass; the t returned is proved with its
+    multipliers checked in ball arithmetic (raised by ``rel_tol`` steps, at most four, where the
+    ball check needs it). This is the package's one repair of an ellipsoid that falls short.
     """
     p = ellipsoid_growth(E, A_cl, W, margin=margin)
     if p.proved:
         return 1.0, p
     if p.details.get("contraction_norm", 0.0) >= 1.0 - 2 * margin:
         return None
-    hi = 1.0
+    lo = hi = 1.0
     ph = p
     while not ph.proved:
-        hi *= 2.0
-        if hi > t_max:
+        if hi >= t_max:
             return None
+        lo, hi = hi, min(2.0 * hi, t_max)
         ph = ellipsoid_growth(E, A_cl, W, margin=margin, scale=hi, ball_check=False)
-    lo = hi / 2.0
     while hi - lo > rel_tol * hi:
         mid = 0.5 * (lo + hi)
         pm = ellipsoid_growth(E, A_cl, W, margin=margin, scale=mid, ball_check=False)

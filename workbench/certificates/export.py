@@ -15,7 +15,9 @@ positive widths or a zonotope's non-zero generators), or ``tau`` and ``mu`` for 
 (or relaxed) W — with the result of their ball-arithmetic check (``exact.ball_check_vertices``).
 With them anyone can re-check the certificate without this package
 (``scripts/recheck_certificates.py``: numpy, json and python-flint only). Version-1 files (no
-multipliers) are read as before.
+multipliers) are read as before. A proof of several inclusions (every mode of a switched model)
+carries the proof of each under ``proof.parts`` (a switched record: under ``proof.modes`` and
+``proof.check_rpi``); older files without it load the same way, since no stored proof is read.
 
 Loading trusts nothing in the file: the shapes, the finiteness, the size (``MAX_DIM``,
 ``MAX_FILE_BYTES``, ``MAX_SET_DEPTH``) and the stored status are validated, and the verdict is
@@ -39,7 +41,7 @@ import numpy as np
 
 from ..sets import Box, ConvexSet, Ellipsoid, MinkowskiSum, Zonotope
 from .base import Certificate
-from .exact import Proof, check_rpi
+from .exact import Proof, check_rpi, conjunction
 from .mrpi import S_CAP, mrpi_proof
 
 #: 2: proofs carry their S-procedure multipliers (module docstring); 1 is still read.
@@ -212,14 +214,8 @@ def _recheck(name: str, E: ConvexSet | None, A: np.ndarray, W: ConvexSet | None,
     if W is None:
         return Proof("undecided", "none", math.nan, math.nan, 0.0, math.nan, "the file has no W: nothing to check")
     if A.ndim == 3:  # switched: E must be RPI for every mode (arbitrary switching)
-        proofs = [check_rpi(E, M, W) for M in A]
-        verdicts = [p.verdict for p in proofs]
-        worst = max(range(len(proofs)), key=lambda i: (verdicts[i] == "refuted", verdicts[i] != "proved"))
-        p = proofs[worst]
-        verdict = "proved" if all(v == "proved" for v in verdicts) else ("refuted" if "refuted" in verdicts else "undecided")
-        return Proof(verdict, f"check_rpi per mode ({len(proofs)} modes)", p.growth, p.growth_lower, p.margin,
-                     p.roundoff, f"mode {worst}: {p.reason}", p.witness, p.reference, {"modes": verdicts},
-                     multipliers={"modes": [q.multipliers for q in proofs]} if verdict == "proved" else None)
+        return conjunction([check_rpi(E, M, W) for M in A], f"check_rpi per mode ({len(A)} modes)",
+                           necessary=True)
     proof = check_rpi(E, A, W)
     if name == "mrpi-eps" and proof.verdict == "undecided":
         rec = dict(doc.get("params") or {}) if isinstance(doc.get("params"), dict) else {}

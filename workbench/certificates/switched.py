@@ -1,8 +1,8 @@
 """Certificates for the lifted delay model under every admissible delay sequence, and JSR bounds.
 
 Model (``workbench.delay.lifted``): η⁺ = A_σ η + F Δv, σ ∈ {0, …, d̄}, Δv ∈ V = box(Δv_max),
-so the exogenous set is the zonotope W = F·V (6 generators, N = 12 + 6 d̄ lifted coordinates:
-m, m/s, rad, rad/s, then N and N·m). The channel admits only σ_k ≤ σ_{k−1} + 1; a common
+so the exogenous set is the zonotope W = F·V (m generators, N = n + m d̄ lifted coordinates for
+n states and m inputs: the state, then the last d̄ inputs). The channel admits only σ_k ≤ σ_{k−1} + 1; a common
 quadratic Lyapunov function (CQLF) certifies **arbitrary** switching among the modes, a superset
 of the channel's sequences, so what it proves holds for every delay sequence d_k ∈ [0, d̄].
 
@@ -24,7 +24,8 @@ of the channel's sequences, so what it proves holds for every delay sequence d_k
    worst w at a vertex. The smallest r with growth ≤ 1 is found by bisection on these exact values.
 4. Proof mode by mode: the growth γ_σ = max_{η∈E, w∈W} gauge_E(A_σ η + w) is bracketed by the dual
    (upper) and a primal point (lower); ``proved`` iff every γ_σ upper bound ≤ 1 − margin, and
-   ``workbench.certificates.exact.check_rpi`` per mode must agree. That check proves each mode
+   ``workbench.certificates.exact.check_rpi`` per mode must agree. Both are a ``Proof`` whose
+   ``parts`` are the modes' proofs (``exact_mode_checks``, ``api_mode_checks``). That check proves each mode
    from S-procedure multipliers, a τ per mode and vertex, checked in ball arithmetic (the
    module docstring of ``exact``); they are exported per mode under ``proof.check_rpi``.
 
@@ -48,15 +49,17 @@ import cvxpy as cp
 import numpy as np
 
 from ..sets import Box, Ellipsoid, Zonotope
-from ..sets.trust_region import ball_max_sq_norm
+from ..sets.trust_region import ball_max_sq_norm, trust_region_max
 from ..synthesis.lqr import spectral_radius
 from ..ties import argmax_tied
-from .exact import check_rpi
+from .exact import Proof, check_rpi, conjunction
 
 SOLVER = "CLARABEL"
 #: λ grid for the CQLF, as fractions t of (ρ̂², 1): λ = ρ̂² + t(1 − ρ̂²), smallest first.
 LAMBDA_FRACTIONS = (0.08, 0.3, 0.7)
 BENCH_TARGET_S = 5.0
+MODE_METHOD = "exact trust-region check per mode and vertex of W"
+MODE_REFERENCE = "Moré & Sorensen (1983), trust-region subproblem per mode and vertex of W"
 
 
 # ----------------------------------------------------------------------------- JSR bounds
@@ -111,19 +114,6 @@ def _trs_max(M: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return ball_max_sq_norm(M, B)
 
 
-@dataclass(frozen=True)
-class ModeProof:
-    mode: int
-    growth_upper: float
-    growth_lower: float
-    worst_vertex: int
-    verdict: str
-
-    def to_json(self) -> dict[str, Any]:
-        return {"mode": self.mode, "growth_upper": self.growth_upper, "growth_lower": self.growth_lower,
-                "worst_vertex": self.worst_vertex, "verdict": self.verdict}
-
-
 def zonotope_vertices(W: Zonotope) -> np.ndarray:
     """Every vertex candidate c + G s, s ∈ {±1}^m (m ≤ 16), one per row."""
     m = W.G.shape[1]
@@ -136,26 +126,46 @@ def zonotope_vertices(W: Zonotope) -> np.ndarray:
 
 
 def exact_mode_checks(E: Ellipsoid, modes: Sequence[np.ndarray], W: Zonotope, *,
-                      margin: float = 1e-9) -> list[ModeProof]:
-    """γ_σ = max_{η∈E, w∈W} gauge_E(A_σ η + w) per mode, bracketed exactly (``_trs_max``)."""
+                      margin: float = 1e-9) -> Proof:
+    """γ_σ = max_{η∈E, w∈W} gauge_E(A_σ η + w) per mode, bracketed exactly (trust-region dual and
+    primal point per vertex of W): one ``Proof`` per mode in ``parts`` (``details``: ``mode``,
+    ``worst_vertex``, the row of ``zonotope_vertices`` with the largest upper bound), and their
+    conjunction (E must be RPI for every mode, so a refuted mode refutes the certificate).
+
+    Per mode: ``proved`` iff every upper bound is ≤ 1 − margin; ``refuted`` iff a primal point
+    exceeds 1 + margin (its e ∈ E and vertex w are the witness); ``undecided`` otherwise.
+    """
     c, L = np.asarray(E.center, float), np.asarray(E.L, float)
     Vw = zonotope_vertices(W)
-    out = []
+    parts = []
     for i, A in enumerate(modes):
         A = np.asarray(A, float)
         M = np.linalg.solve(L, A @ L)
         Bv = np.linalg.solve(L, (A @ c)[:, None] + Vw.T - c[:, None])
-        up, lo = _trs_max(M, Bv)
+        up, _, Z = trust_region_max(M.T @ M, M.T @ Bv, (Bv * Bv).sum(axis=0))
+        lo = ((M @ Z + Bv) ** 2).sum(axis=0)
         gu, gl = np.sqrt(np.maximum(up, 0)), np.sqrt(np.maximum(lo, 0))
         j = argmax_tied(gu)  # w and −w of a symmetric W tie: the first vertex, not round-off's
-        verdict = "proved" if gu.max() <= 1 - margin else ("refuted" if gl.max() > 1 + margin else "undecided")
-        out.append(ModeProof(i, float(gu.max()), float(gl.max()), j, verdict))
-    return out
+        jl = argmax_tied(gl)
+        g_up, g_lo = float(gu.max()), float(gl.max())
+        witness = None
+        if g_up <= 1 - margin:
+            verdict, why = "proved", f"mode {i}: growth {g_up:.12g} <= 1 - {margin:.1e}"
+        elif g_lo > 1 + margin:
+            verdict, why = "refuted", f"mode {i}: the witness successor has gauge {g_lo:.12g} > 1 + {margin:.1e}"
+            witness = {"e": c + L @ Z[:, jl], "w": Vw[jl], "value": g_lo, "z": Z[:, jl]}
+        else:
+            verdict, why = "undecided", f"mode {i}: growth in [{g_lo:.12g}, {g_up:.12g}] is not below 1 - {margin:.1e}"
+        parts.append(Proof(verdict, MODE_METHOD, g_up, g_lo, margin, math.nan, why, witness, MODE_REFERENCE,
+                           {"mode": i, "worst_vertex": int(j), "vertices": int(len(Vw))}))
+    return conjunction(parts, f"{MODE_METHOD}, every mode", necessary=True, reference=MODE_REFERENCE)
 
 
-def api_mode_checks(E: Ellipsoid, modes: Sequence[np.ndarray], W: Zonotope) -> list[Any]:
-    """``workbench.certificates.exact.check_rpi(E, A_σ, W)`` per mode (the shared exact check)."""
-    return [check_rpi(E, np.asarray(A, float), W) for A in modes]
+def api_mode_checks(E: Ellipsoid, modes: Sequence[np.ndarray], W: Zonotope) -> Proof:
+    """``workbench.certificates.exact.check_rpi(E, A_σ, W)`` per mode (the shared exact check, with
+    its multipliers checked in ball arithmetic), in ``parts``, and their conjunction."""
+    return conjunction([check_rpi(E, np.asarray(A, float), W) for A in modes], "check_rpi per mode",
+                       necessary=True)
 
 
 # ----------------------------------------------------------------------------- the certificate
@@ -176,7 +186,7 @@ def _scaling(modes: Sequence[np.ndarray], G: np.ndarray, iters: int = 3000) -> n
 
 def _solve_clarabel(prob) -> None:
     """Solve with Clarabel's supernodal LDL (faer, one thread) where the build has it, else with
-    its default: the KKT systems of the CQLF LMI have dense 465 × 465 cone blocks (d̄ = 3), on
+    its default: the KKT systems of the CQLF LMI have dense N(N + 1)/2-square cone blocks (465 for N = 30), on
     which the default scalar QDLDL is about 2× slower (measured, ``bench_switched_lmi``)."""
 
     with warnings.catch_warnings():
@@ -267,8 +277,10 @@ class SwitchedCertificate:
     jsr_lower: JSRBound
     jsr_lower_constrained: JSRBound
     jsr_upper: float
-    checks: tuple[ModeProof, ...] = ()
-    api_checks: tuple[Any, ...] | None = None
+    #: ``exact_mode_checks``: the trust-region check per mode (``proof.parts``, one per mode).
+    proof: Proof | None = None
+    #: ``api_mode_checks``: ``check_rpi`` per mode, with the multipliers of each mode's proof.
+    api_proof: Proof | None = None
     params: dict[str, Any] = field(default_factory=dict)
     compute_time: float = 0.0
     disturbance: str = "nominal-increment"
@@ -295,11 +307,10 @@ class SwitchedCertificate:
             "set": None if E is None else {"type": "ellipsoid", "center": E.center.tolist(),
                                            "shape": np.asarray(E.Q).tolist()},
             "proof": {"verdict": st, "status_detail": self.status, "reason": self.reason,
-                      "method": "exact trust-region check per mode and vertex of W",
-                      "modes": [c.to_json() for c in self.checks],
-                      "growth": max((c.growth_upper for c in self.checks), default=None),
-                      "check_rpi": None if self.api_checks is None else
-                      [p.to_json() if hasattr(p, "to_json") else str(p) for p in self.api_checks]},
+                      "method": MODE_METHOD,
+                      "modes": [] if self.proof is None else [p.to_json() for p in self.proof.parts],
+                      "growth": None if self.proof is None else self.proof.growth,
+                      "check_rpi": None if self.api_proof is None else [p.to_json() for p in self.api_proof.parts]},
             "d_max": self.d_max, "lifted_dimension": self.lifted_dimension,
             "switching": self.switching,
             "jsr": {"lower_arbitrary": self.jsr_lower.value, "lower_arbitrary_sequence": list(self.jsr_lower.sequence),
@@ -392,20 +403,17 @@ def switched_rpi_ellipsoid(modes: Sequence[np.ndarray], W: Zonotope, *, d_max: i
         return SwitchedCertificate(set=None, status="proved", reason="W = {0}: the origin is invariant",
                                    jsr_upper=normP, params=params,
                                    compute_time=time.perf_counter() - t0, **base)
-    checks = tuple(exact_mode_checks(E, modes, W, margin=margin))
+    proof = exact_mode_checks(E, modes, W, margin=margin)
     api = api_mode_checks(E, modes, W)
-    verdicts = {c.verdict for c in checks}
-    status = "proved" if verdicts == {"proved"} else ("refuted" if "refuted" in verdicts else "undecided")
-    reason = f"exact check per mode: worst growth {max(c.growth_upper for c in checks):.9f}"
-    if api is not None:
-        api_v = [getattr(p, "verdict", "undecided") for p in api]
-        reason += f"; check_rpi per mode: {api_v}"
-        if status == "proved" and any(v != "proved" for v in api_v):
-            status = "undecided"
-            reason += " (check_rpi does not confirm every mode)"
-    return SwitchedCertificate(set=E, status=status, reason=reason, jsr_upper=normP, checks=checks,
-                               api_checks=None if api is None else tuple(api), params=params,
-                               compute_time=time.perf_counter() - t0, **base)
+    status = proof.verdict
+    reason = f"exact check per mode: worst growth {proof.growth:.9f}"
+    api_v = [p.verdict for p in api.parts]
+    reason += f"; check_rpi per mode: {api_v}"
+    if status == "proved" and not api.proved:
+        status = "undecided"
+        reason += " (check_rpi does not confirm every mode)"
+    return SwitchedCertificate(set=E, status=status, reason=reason, jsr_upper=normP, proof=proof,
+                               api_proof=api, params=params, compute_time=time.perf_counter() - t0, **base)
 
 
 @dataclass(frozen=True)
@@ -442,5 +450,5 @@ def switched_box_bound(modes: Sequence[np.ndarray], W) -> SwitchedBox:
                        "; ".join(p.reason for p in proofs if not p.proved))
 
 
-__all__ = ["api_mode_checks", "exact_mode_checks", "jsr_lower_bound", "JSRBound", "ModeProof",
+__all__ = ["api_mode_checks", "exact_mode_checks", "jsr_lower_bound", "JSRBound", "MODE_METHOD",
            "switched_rpi_ellipsoid", "SwitchedCertificate", "zonotope_vertices"]
