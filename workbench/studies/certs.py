@@ -9,8 +9,10 @@ solve per worker. Its effect on the QP is the support-function tightening of the
     X ⊖ E:   x_max,i − h_E(e_i),   x_min,i + h_E(−e_i)
     U ⊖ KE:  u_max,j − h_E(Kᵀe_j), u_min,j + h_E(−Kᵀe_j)
 
-applied as the symmetric margins m = max of the two sides (``SimOptions.x_tighten/u_tighten``),
-which equals both for the centrally symmetric sets of every named disturbance model.
+reported as the symmetric margins m = max of the two sides (``Tightening``), which equals both
+for the centrally symmetric sets of every named disturbance model. A study's closed loop takes
+the certificate itself (``SimOptions.certificate``), so its frame has the per-step premises and
+the real ``certified`` and ``contained`` columns.
 """
 
 from __future__ import annotations
@@ -103,15 +105,24 @@ def tightening(scenario: Scenario, E) -> Tightening:
                       feasible=True, reason="")
 
 
-def tube_tightening(scenario: Scenario, candidates: tuple[str, ...] | None = None
-                    ) -> tuple[str, "Tightening | str"]:
-    """(name, Tightening) of the tube ``workbench.paper.tube_policy.choose_tube`` picks (the policy of
-    reproduce and bench); ``candidates`` restricts it to those certificates for the scenario's own
-    disturbance model. ('none', reasons) when none qualifies: the caller runs untightened."""
+def tube_choice(scenario: Scenario, candidates: tuple[str, ...] | None = None):
+    """The ``TubeChoice`` of ``workbench.paper.tube_policy.choose_tube`` (the policy of reproduce
+    and bench); ``candidates`` restricts it to those certificates for the scenario's own
+    disturbance model."""
 
     policy = TUBE_POLICY if candidates is None else TubePolicy(
         candidates=tuple((name, None) for name in candidates))
-    choice = choose_tube(scenario, policy)
+    return choose_tube(scenario, policy)
+
+
+def tube_tightening(scenario: Scenario, candidates: tuple[str, ...] | None = None
+                    ) -> tuple[str, "Tightening | str"]:
+    """(name, Tightening) of the tube ``tube_choice`` picks; ('none', reasons) when none qualifies:
+    the caller runs untightened. A study's run takes the tube itself (``tube_choice(...).
+    sim_options()``: the certificate, so the loop monitors w_k ∈ W and e_k ∈ E on each step);
+    the Tightening reports what the tube consumes."""
+
+    choice = tube_choice(scenario, candidates)
     if choice.design is None:
         return "none", choice.reason
     return choice.certificate, tightening(scenario, choice.design.E)
@@ -157,5 +168,5 @@ def certificate_columns(cert, scenario: Scenario) -> dict[str, Any]:
     return row
 
 
-__all__ = ["CERTIFICATES", "EXPENSIVE_MEMBERSHIP", "TUBE_CANDIDATES", "Tightening", "tube_tightening", "certificate", "certificate_columns", "disturbance",
+__all__ = ["CERTIFICATES", "EXPENSIVE_MEMBERSHIP", "TUBE_CANDIDATES", "Tightening", "tube_choice", "tube_tightening", "certificate", "certificate_columns", "disturbance",
            "position_radius", "tightening"]

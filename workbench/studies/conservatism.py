@@ -70,7 +70,7 @@ def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
                    tightened=bool(t.feasible), tightening_note=t.reason)
         if not t.feasible:
             return row
-        sim.update(x_tighten=tuple(t.x_margin), u_tighten=tuple(t.u_margin))
+        sim.update(certificate=name)  # the set itself: per-step premises and containment
     else:
         row.update(tightened=False, tightening_note="baseline (untightened)")
     if not options.get("closed_loop", True):

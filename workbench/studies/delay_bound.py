@@ -4,7 +4,7 @@ Grid: d̄ × schedule {constant d = d̄, random d_k ~ U{0…d̄}} × controller 
 predictor {none, linear} × seeds, on the actuator channel of the nonlinear plant, with the
 'delay-induced' disturbance model W = B·{|Δ| ≤ min(d̄ Δu_max, u_max − u_min)}, so the certified
 tube grows with d̄. The Tube-MPC is tightened by the tube the shared policy picks for that d̄
-(``certs.tube_tightening`` → ``workbench.paper.tube_policy.choose_tube``: the first proved certificate
+(``certs.tube_choice`` → ``workbench.paper.tube_policy.choose_tube``: the first proved certificate
 that fits), or runs untightened when none fits (d̄ = 0 gives W = {0}); column
 ``tube_certificate`` says which. Summary per cell: mean and
 worst of the Table III attitude errors, effort, constraint violations, failed solves.
@@ -21,7 +21,7 @@ import pandas as pd
 from ..paper.scenario import Scenario
 from ..sweep import SweepSpec
 from .base import Study
-from .certs import tube_tightening
+from .certs import tube_choice
 from .common import closed_loop, new_figure, ok_rows, save
 
 SCHEDULES = ("constant", "random")
@@ -33,9 +33,9 @@ def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
     name = "-"
     if opts.get("controller") == "tube" and opts.pop("tighten", True):
         cands = opts.pop("tube_candidates", None)
-        name, t = tube_tightening(scenario, None if cands is None else tuple(cands))
-        if name != "none":
-            opts.update(x_tighten=tuple(t.x_margin), u_tighten=tuple(t.u_margin))
+        choice = tube_choice(scenario, None if cands is None else tuple(cands))
+        name = choice.certificate if choice.design is not None else "none"
+        opts.update(choice.sim_options())  # the tube itself: per-step premises and containment
     row = closed_loop(scenario, opts)
     row["tube_certificate"] = name
     return row

@@ -8,7 +8,7 @@ Each run (one seed) draws, from its own seeded streams:
     the model, since W is that box (Table I w̄ as printed).
 Settings (points): 'paper-box' with additive disturbances, and 'delay-induced' (the delay itself
 is the modelled disturbance, w = B(u_{k−d} − u_k)); the Tube-MPC is tightened by the
-proved certificate the shared tube policy picks (``certs.tube_tightening``, ``workbench.paper.tube_policy``),
+proved certificate the shared tube policy picks (``certs.tube_choice``, ``workbench.paper.tube_policy``),
 otherwise run untightened; the row says which.
 
 Containment, per certificate E (columns ``<what>[<certificate>]``):
@@ -43,7 +43,7 @@ from .certs import (
     EXPENSIVE_MEMBERSHIP,
     certificate,
     disturbance,
-    tube_tightening,
+    tube_choice,
 )
 from .common import (
     TABLE3,
@@ -78,10 +78,10 @@ def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
     rng = np.random.default_rng([scenario.seed, 20])
     x0 = np.array(scenario.x0) + rng.uniform(-1.0, 1.0, len(X0_SPREAD)) * np.array(X0_SPREAD)
     W = disturbance(scenario).set
-    tube_name, t = tube_tightening(scenario)
-    sim: dict[str, Any] = {"controller": "tube", "delay_schedule": "random"}
-    if tube_name != "none":
-        sim.update(x_tighten=tuple(t.x_margin), u_tighten=tuple(t.u_margin))
+    choice = tube_choice(scenario)
+    tube_name = choice.certificate if choice.design is not None else "none"
+    # the tube itself, not its margins: the loop then monitors w_k ∈ W and e_k ∈ E per step
+    sim: dict[str, Any] = {"controller": "tube", "delay_schedule": "random", **choice.sim_options()}
     if options.get("additive"):
         sim["disturbance_box"] = tuple(np.asarray(W.extents(), float))
     res = simulate(scenario.replace(x0=tuple(x0)), sim_options(sim))
@@ -89,7 +89,7 @@ def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
     row["rms_attitude"] = float(np.sqrt(sum(row[f"rms_{a}"] ** 2 for a in ("roll", "pitch", "yaw"))))
     row["max_attitude"] = max(row[f"max_{a}"] for a in ("roll", "pitch", "yaw"))
     row["tube_certificate"] = tube_name
-    row["tube_note"] = "" if tube_name != "none" else str(t)
+    row["tube_note"] = choice.reason
     f = res.frame
     U = f[["u_" + n for n in INPUT_NAMES]].to_numpy()[:-1]
     dU = np.abs(np.diff(np.vstack([np.zeros(U.shape[1]), U]), axis=0))
