@@ -31,6 +31,7 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
+from ..delay.channel import newest_arrived
 from ..delay.lifted import lifted_error_modes
 from ..paper.delay_certificates import (
     constant_delay_spectral,
@@ -40,6 +41,8 @@ from ..paper.delay_certificates import (
 )
 from ..paper.design import design
 from ..paper.scenario import Scenario
+from ..simulation.engine import run_lockstep
+from ..simulation.linear import BatchedLinearPlant
 from ..sweep import SweepSpec
 from ..ties import argmax_tied, exceeds
 from .base import Study
@@ -58,112 +61,148 @@ def _vertices(m: int) -> np.ndarray:
 
 def lifted_monte_carlo(scenario: Scenario, d_max: int, *, runs: int, steps: int, schedule: str,
                        increments: str, seed: int) -> dict[str, Any]:
-    """Runs of the linear plant through the delay channel under the tube law (module docstring)."""
+    """Runs of the linear plant through the delay channel under the tube law (module docstring):
+    one batched ``engine.Run`` of R runs stepped by ``engine.run_lockstep``."""
 
     cert = switched_certificate(scenario, d_max)
     di = delay_induced_certificate(scenario, d_max)
     d = design(scenario)
-    A, B, K = np.asarray(d.A), np.asarray(d.B), np.asarray(d.K)
-    n, m = B.shape
-    modes, F = lifted_error_modes(A, B, K, d_max)
-    dv_max = np.asarray(scenario.du_max, float)
-    u_lo, u_hi = np.asarray(scenario.u_min), np.asarray(scenario.u_max)
-    rng = np.random.default_rng([seed, 31])
-    R, T = int(runs), int(steps)
-    scale = 1.5 if increments == "exceeding" else 1.0
-    Pinv = None if cert.set is None else np.linalg.inv(cert.set.Q)
-    C = None if Pinv is None else np.linalg.cholesky(Pinv).T
-    Pdi = None if di.set is None else np.linalg.inv(di.set.Q)
-    x = rng.uniform(-1, 1, (R, n)) * 0.0
-    z = x.copy()
-    v = np.zeros((R, m))                     # v_{−1} = 0
-    issued = np.zeros((T + d_max + 1, R, m))  # issued[k + d_max] = c_k; c_j = 0 for j < 0
-    a = np.full(R, -1)
-    sigma_prev = np.zeros(R, int)
-    Vx = _vertices(m) * dv_max * scale       # candidate increments (adversary)
-    c_prev = np.zeros((R, m))
-    cert_ok = np.ones(R, bool)               # no violation so far (switched premise)
-    di_ok = np.ones(R, bool)
-    out = dict(dv_violations=0, delay_violations=0, saturation_violations=0, di_violations=0,
-               exits_certified=0, exits_uncertified=0, certified_steps=0, worst_gauge=0.0,
-               di_exits_certified=0, di_certified_steps=0, di_worst_gauge=0.0, out_of_order=0)
-    delays_random = rng.integers(0, d_max + 1, (T, R))
-    if C is not None:
-        # the adversary's ηᵀPη of A_σ η + F Δv_j as ‖b + f_j‖² = ‖b‖² + 2 b·f_j + ‖f_j‖², with
-        # b = C A_σ η and f_j = C F Δv_j: one (R × 30)(30 × 64) product per mode instead of an
-        # (R × 64 × 30) tensor (the same maximiser; ‖f_j‖² = ‖f_−j‖² stays an exact tie)
-        MC = [modes[s_].T @ C.T for s_ in range(d_max + 1)]
-        FC = Vx @ F.T @ C.T
-        FC2 = np.sum(FC ** 2, axis=1)
-    for k in range(T):
+    plant = BatchedLinearPlant(d.A, d.B)
+    batch = _LiftedRuns(scenario, plant, np.asarray(d.K), cert, di, d_max, runs=runs, steps=steps,
+                        schedule=schedule, increments=increments, seed=seed)
+    run_lockstep(plant, [batch], float(scenario.Ts))
+    out = batch.out
+    out.update(runs=batch.R, steps=batch.steps, proved=bool(cert.proved), di_proved=bool(di.proved),
+               lifted_dimension=cert.lifted_dimension)
+    return out
+
+
+class _LiftedRuns:
+    """R runs of ``lifted_monte_carlo`` as one batched ``engine.Run`` (x of shape (R, n)).
+
+    ``command(k)`` chooses Δv_k and d_k (schedule, adversary), issues c_k = v_k − K(x_k − z_k),
+    applies the newest arrived command (a_k = max(a_{k−1}, k − d_k), ``delay.channel.newest_arrived``)
+    and counts the premises and the membership of η_k; ``advance`` takes x_{k+1} from the plant
+    and moves the nominal z_{k+1} = A z_k + B v_k.
+    """
+
+    done = False
+
+    def __init__(self, scenario: Scenario, plant: BatchedLinearPlant, K: np.ndarray, cert: Any, di: Any,
+                 d_max: int, *, runs: int, steps: int, schedule: str, increments: str, seed: int) -> None:
+        A = plant.A
+        n, m = plant.B.shape
+        self.plant, self.K, self.d_max, self.schedule, self.m = plant, K, d_max, schedule, m
+        modes, F = lifted_error_modes(A, plant.B, K, d_max)
+        self.dv_max = np.asarray(scenario.du_max, float)
+        self.u_lo, self.u_hi = np.asarray(scenario.u_min), np.asarray(scenario.u_max)
+        self.rng = rng = np.random.default_rng([seed, 31])
+        self.R, self.steps = R, T = int(runs), int(steps)
+        self.scale = scale = 1.5 if increments == "exceeding" else 1.0
+        self.Pinv = None if cert.set is None else np.linalg.inv(cert.set.Q)
+        C = None if self.Pinv is None else np.linalg.cholesky(self.Pinv).T
+        self.Pdi = None if di.set is None else np.linalg.inv(di.set.Q)
+        self.x = rng.uniform(-1, 1, (R, n)) * 0.0
+        self.z = self.x.copy()
+        self.v = np.zeros((R, m))                     # v_{−1} = 0
+        self.issued = np.zeros((T + d_max + 1, R, m))  # issued[k + d_max] = c_k; c_j = 0 for j < 0
+        self.a = np.full(R, -1)
+        self.sigma_prev = np.zeros(R, int)
+        self.sigma = self.sigma_prev
+        self.Vx = _vertices(m) * self.dv_max * scale  # candidate increments (adversary)
+        self.c_prev = np.zeros((R, m))
+        self.cert_ok = np.ones(R, bool)               # no violation so far (switched premise)
+        self.di_ok = np.ones(R, bool)
+        self.out: dict[str, Any] = dict(
+            dv_violations=0, delay_violations=0, saturation_violations=0, di_violations=0,
+            exits_certified=0, exits_uncertified=0, certified_steps=0, worst_gauge=0.0,
+            di_exits_certified=0, di_certified_steps=0, di_worst_gauge=0.0, out_of_order=0)
+        self.delays_random = rng.integers(0, d_max + 1, (T, R))
+        if C is not None:
+            # the adversary's ηᵀPη of A_σ η + F Δv_j as ‖b + f_j‖² = ‖b‖² + 2 b·f_j + ‖f_j‖², with
+            # b = C A_σ η and f_j = C F Δv_j: one (R × 30)(30 × 64) product per mode instead of an
+            # (R × 64 × 30) tensor (the same maximiser; ‖f_j‖² = ‖f_−j‖² stays an exact tie)
+            self.MC = [modes[s_].T @ C.T for s_ in range(d_max + 1)]
+            self.FC = self.Vx @ F.T @ C.T
+            self.FC2 = np.sum(self.FC ** 2, axis=1)
+
+    def _adversary(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """(Δv_k, d_k) maximising ηᵀPη of the successor A_σ η + F Δv over the admissible σ and the
+        vertices Δv; d_k = σ_k realises the age (a_k = k − σ_k ≥ a_{k−1})."""
+        R, m = self.R, self.m
+        eta = _eta(self.x - self.z, self.issued, k, self.v, self.d_max)   # b relative to v_{k−1}
+        best = np.full(R, -np.inf)
+        best_s, best_dv = np.zeros(R, int), np.zeros((R, m))
+        for s_ in range(self.d_max + 1):
+            allowed = s_ <= self.sigma_prev + 1
+            b = eta @ self.MC[s_]                      # ηᵀPη = ‖Cη‖², CᵀC = P
+            val = np.sum(b ** 2, axis=1)[:, None] + 2.0 * (b @ self.FC.T) + self.FC2[None, :]
+            j = argmax_tied(val, axis=1)  # v and −v tie at η = 0: the first vertex
+            vmax = val[np.arange(R), j]
+            better = allowed & exceeds(vmax, best)  # a tie keeps the smaller σ
+            best[better], best_s[better], best_dv[better] = vmax[better], s_, self.Vx[j[better]]
+        return best_dv, best_s
+
+    def command(self, k: int) -> np.ndarray:
+        """The input the plant applies at step k (the newest arrived command), premises counted."""
+        R, d_max, dv_max, out = self.R, self.d_max, self.dv_max, self.out
+        x, z, K = self.x, self.z, self.K
         # nominal increment Δv_k = v_k − v_{k−1} (chosen now, before the step's command)
-        if schedule == "adversarial" and Pinv is not None and k > 0:
-            eta = _eta(x - z, issued, k, v, d_max)   # η with the current v (b relative to v_{k−1})
-            # successor for each admissible σ and each vertex: A_σ η + F Δv; pick the max of ηᵀPη
-            best = np.full(R, -np.inf)
-            best_s, best_dv = np.zeros(R, int), np.zeros((R, m))
-            for s_ in range(d_max + 1):
-                allowed = s_ <= sigma_prev + 1
-                b = eta @ MC[s_]                      # ηᵀPη = ‖Cη‖², CᵀC = P
-                val = np.sum(b ** 2, axis=1)[:, None] + 2.0 * (b @ FC.T) + FC2[None, :]
-                j = argmax_tied(val, axis=1)  # v and −v tie at η = 0: the first vertex
-                vmax = val[np.arange(R), j]
-                better = allowed & exceeds(vmax, best)  # a tie keeps the smaller σ
-                best[better], best_s[better], best_dv[better] = vmax[better], s_, Vx[j[better]]
-            dv = best_dv
-            delays = best_s            # realises σ_k = d_k (a_k = k − σ_k ≥ a_{k−1})
+        if self.schedule == "adversarial" and self.Pinv is not None and k > 0:
+            dv, delays = self._adversary(k)
         else:
-            dv = rng.uniform(-1, 1, (R, m)) * dv_max * scale if k > 0 else \
-                rng.uniform(-1, 1, (R, m)) * dv_max * min(scale, 1.0)
-            if schedule == "adversarial":
-                delays = np.minimum(sigma_prev + 1, d_max)
+            dv = self.rng.uniform(-1, 1, (R, self.m)) * dv_max * self.scale if k > 0 else \
+                self.rng.uniform(-1, 1, (R, self.m)) * dv_max * min(self.scale, 1.0)
+            if self.schedule == "adversarial":
+                delays = np.minimum(self.sigma_prev + 1, d_max)
             else:
-                delays = delays_random[k]
-        v_new = np.clip(v + dv, 0.5 * u_lo, 0.5 * u_hi)   # |Δv| only shrinks by the clip
-        dv = v_new - v
-        v = v_new
+                delays = self.delays_random[k]
+        v_new = np.clip(self.v + dv, 0.5 * self.u_lo, 0.5 * self.u_hi)   # |Δv| only shrinks by the clip
+        dv = v_new - self.v
+        self.v = v = v_new
         bad_dv = np.any(np.abs(dv) > dv_max * (1 + 1e-12), axis=1)
         bad_delay = (delays > d_max) | (delays < 0)
         c = v - (x - z) @ K.T
-        issued[k + d_max] = c
-        a_new = np.maximum(a, k - delays)
-        out["out_of_order"] += int(np.sum(k - delays < a))
-        a = a_new
-        sig = k - a
-        applied = issued[a + d_max, np.arange(R)]
+        self.issued[k + d_max] = c
+        out["out_of_order"] += int(np.sum(k - delays < self.a))
+        self.a = a = newest_arrived(self.a, k, delays)
+        self.sigma = k - a
+        applied = self.issued[a + d_max, np.arange(R)]
         applied = np.where((a >= 0)[:, None], applied, 0.0)
-        bad_sat = np.any((applied < u_lo - 1e-9) | (applied > u_hi + 1e-9), axis=1)
-        bad_di = np.any(np.abs(c - c_prev) > dv_max * (1 + 1e-12), axis=1)
-        c_prev = c
+        bad_sat = np.any((applied < self.u_lo - 1e-9) | (applied > self.u_hi + 1e-9), axis=1)
+        bad_di = np.any(np.abs(c - self.c_prev) > dv_max * (1 + 1e-12), axis=1)
+        self.c_prev = c
         for key, bad in (("dv_violations", bad_dv), ("delay_violations", bad_delay),
                          ("saturation_violations", bad_sat), ("di_violations", bad_di)):
             out[key] += int(bad.sum())
+        cert_ok, di_ok = self.cert_ok, self.di_ok
         cert_ok &= ~(bad_dv | bad_delay)
         di_ok &= ~(bad_di | bad_delay)
         # membership of η_k (b_{k,j} = c_{k−j} − v_k) before the plant step
-        eta = _eta(x - z, issued, k, v, d_max)
-        if Pinv is not None:
-            g = np.sqrt(np.maximum(np.einsum("ri,ij,rj->r", eta, Pinv, eta), 0))
+        eta = _eta(x - z, self.issued, k, v, d_max)
+        if self.Pinv is not None:
+            g = np.sqrt(np.maximum(np.einsum("ri,ij,rj->r", eta, self.Pinv, eta), 0))
             out_now = g > 1 + 1e-9
             out["exits_certified"] += int(np.sum(out_now & cert_ok))
             out["exits_uncertified"] += int(np.sum(out_now & ~cert_ok))
             out["certified_steps"] += int(cert_ok.sum())
             if cert_ok.any():
                 out["worst_gauge"] = max(out["worst_gauge"], float(g[cert_ok].max()))
-        if Pdi is not None:
+        if self.Pdi is not None:
             e = x - z
-            gd = np.sqrt(np.maximum(np.einsum("ri,ij,rj->r", e, Pdi, e), 0))
+            gd = np.sqrt(np.maximum(np.einsum("ri,ij,rj->r", e, self.Pdi, e), 0))
             out["di_exits_certified"] += int(np.sum((gd > 1 + 1e-9) & di_ok))
             out["di_certified_steps"] += int(di_ok.sum())
             if di_ok.any():
                 out["di_worst_gauge"] = max(out["di_worst_gauge"], float(gd[di_ok].max()))
         cert_ok &= ~bad_sat
-        x = x @ A.T + applied @ B.T
-        z = z @ A.T + v @ B.T
-        sigma_prev = sig
-    out.update(runs=R, steps=T, proved=bool(cert.proved), di_proved=bool(di.proved),
-               lifted_dimension=cert.lifted_dimension)
-    return out
+        return applied
+
+    def advance(self, k: int, x_next: np.ndarray) -> None:
+        """x_{k+1} from the plant; z_{k+1} = A z_k + B v_k by the same plant map (no disturbance)."""
+        self.x = x_next
+        self.z = self.plant.step(self.z, self.v)
+        self.sigma_prev = self.sigma
 
 
 def _eta(e: np.ndarray, issued: np.ndarray, k: int, v: np.ndarray, d_max: int) -> np.ndarray:
