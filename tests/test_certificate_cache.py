@@ -43,3 +43,20 @@ def test_off_disables_the_cache(monkeypatch, tmp_path):
     monkeypatch.setenv(cache.ENV, "off")
     assert cache.cache_dir() is None
     assert cache.cached_certify("box-iteration", A, W).params["cache"] == "off"
+
+
+def test_an_entry_written_by_other_code_is_never_read(cache_dir, monkeypatch):
+    """The key hashes the source of ``workbench.certificates`` and ``workbench.sets``: after a code
+    change (here: the proof type's) an old entry lies under another name and is not opened, and
+    one copied under the new name is refused (it names another key) and rebuilt."""
+    cache.cached_certify("lyapunov-covariance", A, W, disturbance="w")
+    (old,) = cache_dir.glob("*.json")
+    monkeypatch.setattr(cache, "code_hash", lambda: "0" * 64)
+    new_key = cache.cache_key("lyapunov-covariance", A, W, "w", {})
+    assert new_key not in old.name
+    first = cache.cached_certify("lyapunov-covariance", A, W, disturbance="w")
+    assert first.params["cache"] == "miss"
+    (new,) = [p for p in cache_dir.glob("*.json") if p != old]
+    new.write_bytes(old.read_bytes())  # the old entry under the new name: its key is the old one
+    again = cache.cached_certify("lyapunov-covariance", A, W, disturbance="w")
+    assert again.params["cache"] == "refused" and again.verdict == first.verdict
