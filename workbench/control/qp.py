@@ -93,7 +93,8 @@ class QPBackend(Protocol):
 
     def set_bounds(self, *, x_min: np.ndarray | None = None, x_max: np.ndarray | None = None,
                    u_min: np.ndarray | None = None, u_max: np.ndarray | None = None) -> None:
-        """Replace any of the bounds (None keeps one); lo > hi anywhere raises ValueError."""
+        """Replace any of the bounds (None keeps one), each one vector per signal (``FastMPC``
+        and the direct backends also take one row per stage); lo > hi raises ValueError."""
         ...
 
     def set_model(self, A: np.ndarray, B: np.ndarray, c: np.ndarray | None = None) -> None:
