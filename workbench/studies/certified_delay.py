@@ -8,10 +8,11 @@ Rows of the sweep:
   the JSR bounds of each d̄.
 * ``mc`` (one row per seed = a batch of runs): the linear plant x⁺ = Ax + Bu driven through the
   delay channel's own rule a_k = max(a_{k−1}, k − d_k) by the tube law c_k = v_k − K(x_k − z_k),
-  z⁺ = Az + Bv. Delay schedules: 'random' (d_k ~ U{0…d̄}, out-of-order arrivals included) and
-  'adversarial' (at each step the admissible age σ_k ≤ σ_{k−1}+1, realised by d_k = σ_k, and the
-  vertex Δv of the increment box that maximise ηᵀPη of the successor). Nominal increments Δv are
-  drawn inside the bound ('inside') or, to show the monitor at work, from a box 1.5× too large
+  z⁺ = Az + Bv; the R runs of a row are one batched run of the time loop
+  (``workbench.simulation.engine.run_lockstep`` on ``workbench.simulation.linear.BatchedLinearPlant``).
+  Delay schedules: 'random' (d_k ~ U{0…d̄}, out-of-order arrivals included) and 'adversarial' (at
+  each step the admissible age σ_k ≤ σ_{k−1}+1, realised by d_k = σ_k, and the vertex Δv of the
+  increment box that maximise ηᵀPη of the successor). Nominal increments Δv are drawn inside the bound ('inside') or, to show the monitor at work, from a box 1.5× too large
   ('exceeding').
 
 Assumptions the certificate rests on, each **monitored on every step**: |Δv_k| ≤ Δv_max
