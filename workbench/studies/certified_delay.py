@@ -12,8 +12,8 @@ Rows of the sweep:
   (``workbench.simulation.engine.run_lockstep`` on ``workbench.simulation.linear.BatchedLinearPlant``).
   Delay schedules: 'random' (d_k ~ U{0…d̄}, out-of-order arrivals included) and 'adversarial' (at
   each step the admissible age σ_k ≤ σ_{k−1}+1, realised by d_k = σ_k, and the vertex Δv of the
-  increment box that maximise ηᵀPη of the successor). Nominal increments Δv are drawn inside the bound ('inside') or, to show the monitor at work, from a box 1.5× too large
-  ('exceeding').
+  increment box that maximise ηᵀPη of the successor). Nominal increments Δv are drawn inside
+  the bound ('inside') or, to show the monitor at work, from a box 1.5× too large ('exceeding').
 
 Assumptions the certificate rests on, each **monitored on every step**: |Δv_k| ≤ Δv_max
 (``dv_violations``), d_k ≤ d̄ (``delay_violations``), the applied input inside U so the plant
