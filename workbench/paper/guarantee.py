@@ -64,7 +64,9 @@ from ..certificates.codesign import (
     reduce_generators,
     repair_product,
 )
+from ..delay.channel import newest_arrived
 from ..sets import Box, Zonotope
+from ..simulation.engine import run_lockstep, step_rows
 from ..ties import argmax_tied, exceeds
 from .controllers import build_controller
 from .design import design
@@ -73,6 +75,7 @@ from .linearize import nominal_model
 from .plant import Plant
 from .residual import proved_residual_bound, sampled_residual
 from .scenario import Scenario
+from .simulate import _batched
 from .state import ATT, GROUPS, NU, NX, RATE
 
 #: Disturbance models the co-design is run for (``workbench.paper.disturbances`` names).
@@ -590,6 +593,38 @@ def _initial_state(scenario: Scenario, region: NominalRegion) -> tuple[np.ndarra
     return x0, s
 
 
+class _NominalModel:
+    """x⁺ = A x + B u on one state: the nominal linear model as the engine's plant (not batched,
+    so the engine calls it row by row and each step is the matrix–vector product A x + B u)."""
+
+    def __init__(self, A: np.ndarray, B: np.ndarray) -> None:
+        self.A, self.B = np.asarray(A), np.asarray(B)
+
+    def step(self, x: np.ndarray, u: np.ndarray, Ts: float) -> np.ndarray:
+        return self.A @ x + self.B @ u
+
+
+class _NominalRun:
+    """The nominal MPC on its own model as one ``engine.Run``: e = 0, so the tube law's command is
+    u_nom and the state follows the nominal trajectory exactly; records x_nom, u_nom, fallbacks."""
+
+    def __init__(self, ctrl: Any, x0: np.ndarray, steps: int) -> None:
+        self.ctrl, self.steps, self.done = ctrl, int(steps), False
+        self.x = x0
+        self.xs, self.us, self.status = np.zeros((steps + 1, NX)), np.zeros((steps, NU)), []
+        self.xs[0] = x0
+
+    def command(self, k: int) -> np.ndarray:
+        step = self.ctrl.command(self.x)
+        self.us[k] = step.u_nom
+        self.status.append(step.fallback)
+        return step.u_nom
+
+    def advance(self, k: int, x_next: np.ndarray) -> None:
+        self.x = x_next
+        self.xs[k + 1] = x_next
+
+
 def nominal_policy(scenario: Scenario, fp: FixedPoint, region: NominalRegion):
     """(x_nom (T+1, 12), u_nom (T, 6), bounds, status, x0 scale): the rigid Tube-MPC nominal trajectory.
 
@@ -606,22 +641,119 @@ def nominal_policy(scenario: Scenario, fp: FixedPoint, region: NominalRegion):
     u_hi = region.input_fraction() * np.array(scenario.u_max)
     bounds = {"x_min": -x_hi, "x_max": x_hi, "u_min": -u_hi, "u_max": u_hi}
     ctrl = build_controller(scenario, kind="tube", solver="CLARABEL", K=fp.K, bounds=bounds)
-    T = scenario.sim_steps
     lin = nominal_model(scenario)
-    xs, us, st = np.zeros((T + 1, NX)), np.zeros((T, NU)), []
-    x, scale = _initial_state(scenario, region)
-    xs[0] = x
-    for k in range(T):
-        step = ctrl.command(x)  # e = 0: x follows the nominal exactly
-        us[k] = step.u_nom
-        st.append(step.fallback)
-        x = np.asarray(lin.A) @ x + np.asarray(lin.B) @ step.u_nom
-        xs[k + 1] = x
-    return xs, us, bounds, st, scale
+    x0, scale = _initial_state(scenario, region)
+    run = _NominalRun(ctrl, x0, scenario.sim_steps)
+    run_lockstep(_NominalModel(lin.A, lin.B), [run], scenario.Ts)
+    return run.xs, run.us, bounds, run.status, scale
+
+
+class _TubeBatch:
+    """R nonlinear closed loops of the tube policy as one batched ``engine.Run`` (x: (R, 12)).
+
+    command(k): c_k = u_nom,k − K e_k; the applied index a_k = max(a_{k−1}, k − d_k)
+    (``newest_arrived``; adversarial: the admissible a_k with the largest next gauge); the input
+    held u_k = c_{a_k} (0 while a_k < 0); the premise counters on (x_k, u_k).
+    advance(k, Φ(x_k, u_k)): x_{k+1} = Φ + w_k (paper-box model), e_{k+1}, its gauge, exits.
+    """
+
+    def __init__(self, *, plant: Any, tube: ProductTube, K: np.ndarray, x_nom: np.ndarray, u_nom: np.ndarray,
+                 runs: int, rng: np.random.Generator, W_model: Any, additive: bool, dbar: int, delays: str,
+                 disturbance: str, du_max: np.ndarray, u_max: np.ndarray, boxes: tuple, Ts: float,
+                 record: bool) -> None:
+        self.plant, self.tube, self.K, self.x_nom, self.u_nom = plant, tube, K, x_nom, u_nom
+        self.rng, self.W_model, self.additive, self.dbar = rng, W_model, additive, dbar
+        self.delays, self.disturbance, self.du_max, self.u_max, self.Ts = delays, disturbance, du_max, u_max, Ts
+        self.x_lo, self.x_hi, self.u_lo, self.u_hi = boxes
+        self.steps = T = len(u_nom)
+        self.done = False
+        self.e = np.zeros((runs, NX))
+        self.x = x_nom[0][None, :] + self.e
+        self.cmds = np.zeros((runs, T, NU))
+        self.applied_idx = np.full(runs, -1)
+        self.exits = np.zeros(runs, int)
+        self.worst = 0.0
+        self.du_viol = self.input_viol = self.region_viol = 0
+        # the command in force before k = 0: the channel applies the zero input until the first
+        # command arrives (u = 0 while a_k < 0), so |c_0 - 0| is checked, not assumed away
+        self.prev_u = np.zeros((runs, NU))
+        self.rows = np.arange(runs)
+        self.Qinv = [np.linalg.inv(Q) for Q in tube.Qs]
+        self.trace: dict[str, list] | None = (
+            {"x": [self.x], "u_applied": [], "applied_index": [], "gauge": []} if record else None)
+
+    def _held(self, idx: np.ndarray) -> np.ndarray:
+        """u = c_idx per run (idx (..., R)), the zero input where nothing has arrived (idx < 0)."""
+        return np.where(idx[..., None] >= 0, self.cmds[self.rows, np.maximum(idx, 0)], 0.0)
+
+    def _applied_index(self, k: int) -> np.ndarray:
+        if self.delays == "none" or self.dbar == 0:
+            return newest_arrived(self.applied_idx, k, 0)
+        if self.delays == "random":
+            return newest_arrived(self.applied_idx, k, self.rng.integers(0, self.dbar + 1, len(self.rows)))
+        # adversarial: every admissible index (d = 0 … d̄), all successors in one plant call
+        cands = newest_arrived(self.applied_idx[None, :], k, np.arange(self.dbar + 1)[:, None])  # (d̄+1, R)
+        X = np.broadcast_to(self.x, cands.shape + (NX,)).reshape(-1, NX)
+        succ = step_rows(self.plant, X, self._held(cands).reshape(-1, NU), self.Ts).reshape(cands.shape + (NX,))
+        best, bestg = cands[0], np.full(len(self.rows), -np.inf)
+        for cnd, xn in zip(cands, succ):
+            g = self.tube.gauge(xn - self.x_nom[k + 1])
+            better = exceeds(g, bestg)  # a tie keeps the earlier (least delayed) index
+            best, bestg = np.where(better, cnd, best), np.where(better, g, bestg)
+        return best
+
+    def command(self, k: int) -> np.ndarray:
+        c = self.u_nom[k][None, :] - self.e @ self.K.T
+        self.cmds[:, k] = c
+        idx = self.applied_idx = self._applied_index(k)
+        ua = self._held(idx)
+        if self.dbar > 0:
+            self.du_viol += int(np.sum(np.any(np.abs(c - self.prev_u) > self.du_max + 1e-12, axis=1)))
+        self.prev_u = c
+        self.input_viol += int(np.sum(np.any(np.abs(ua) > self.u_max + 1e-9, axis=1)))
+        out_x = np.any((self.x < self.x_lo - 1e-12) | (self.x > self.x_hi + 1e-12), axis=1)
+        out_u = np.any((ua < self.u_lo - 1e-12) | (ua > self.u_hi + 1e-12), axis=1)
+        self.region_viol += int(np.sum(out_x | out_u))
+        if self.trace is not None:
+            self.trace["u_applied"].append(ua)
+            self.trace["applied_index"].append(idx)
+        return ua
+
+    def _additive(self, k: int, xn: np.ndarray) -> np.ndarray:
+        """w_k ∈ W_model: uniform, or the vertex along the outward normal of the block of E with the
+        largest gauge at the successor (a random direction where that normal vanishes)."""
+        W, rng = self.W_model, self.rng
+        if self.disturbance != "adversarial":
+            return W.center + W.radius * rng.uniform(-1, 1, (len(self.rows), NX))
+        y = xn - self.x_nom[k + 1]
+        dirs = np.zeros_like(y)
+        blocks = list(zip(self.tube.blocks, self.Qinv))
+        gb = np.stack([np.einsum("ij,jk,ik->i", y[:, list(sx)], Qi, y[:, list(sx)]) for (sx, _), Qi in blocks],
+                      axis=1)
+        worst_b = argmax_tied(gb, axis=1)  # tied blocks: the first, not round-off's
+        for b, ((sx, _), Qi) in enumerate(blocks):
+            sel = worst_b == b
+            dirs[np.ix_(sel, list(sx))] = y[np.ix_(sel, list(sx))] @ Qi
+        small = np.linalg.norm(dirs, axis=1) < 1e-14
+        dirs[small] = rng.standard_normal((int(small.sum()), NX))
+        return np.atleast_2d(W.support_point(dirs))
+
+    def advance(self, k: int, x_next: np.ndarray) -> None:
+        if self.additive:
+            x_next = x_next + self._additive(k, x_next)
+        self.x = x_next
+        self.e = x_next - self.x_nom[k + 1]
+        g = self.tube.gauge(self.e)
+        self.exits += g > 1.0 + 1e-9
+        self.worst = max(self.worst, float(g.max()))
+        if self.trace is not None:
+            self.trace["x"].append(x_next)
+            self.trace["gauge"].append(g)
 
 
 def monte_carlo(scenario: Scenario, fp: FixedPoint, region: NominalRegion, *, runs: int = 500, seed: int = 0,
-                delays: str = "random", disturbance: str = "random", x_nom=None, u_nom=None) -> dict[str, Any]:
+                delays: str = "random", disturbance: str = "random", x_nom=None, u_nom=None,
+                record: bool = False) -> dict[str, Any]:
     """``runs`` nonlinear closed loops of the tube policy u = u_nom − K e in one batch.
 
     Plant: ``Plant.step`` (RK4) on all runs at once; e₀ = 0. Delays (actuator, newest-arrived
@@ -634,93 +766,42 @@ def monte_carlo(scenario: Scenario, fp: FixedPoint, region: NominalRegion, *, ru
     the zero input the channel applies before the first command arrives),
     nominal: x_nom in X_nom and u_nom in σ·U, input: |u_applied| ≤ u_max, region: (x, u_applied)
     inside the box R(E) the residual was proved on.
+
+    The runs are one batched ``engine.Run`` stepped by ``run_lockstep``. ``record``: the result
+    also holds the trajectories — 'x' (T+1, R, 12), 'u_applied' (T, R, 6), 'commands' c (R, T, 6),
+    'applied_index' a_k (T, R) and 'gauge' of e_{k+1} (T, R).
     """
 
     d = design(scenario)
-    plant = Plant.from_scenario(scenario)
-    K, tube = np.asarray(fp.K), fp.tube
+    plant = _batched(Plant.from_scenario(scenario))
     if x_nom is None:
         x_nom, u_nom, _, _, _ = nominal_policy(scenario, fp, region)
-    T = len(u_nom)
-    rng = np.random.default_rng([seed, 7])
-    W_model = disturbance_set(fp.model, scenario, d).set
     additive = fp.model == "paper-box"
     dbar = scenario.delay_max if fp.model != "paper-box" else 0
-    du_max = np.array(scenario.du_max)
     u_max = np.array(scenario.u_max)
     if fp.region_box is not None:
-        x_lo, x_hi, u_lo, u_hi = fp.region_box
+        boxes = fp.region_box
     else:
-        x_lo, x_hi, u_lo, u_hi = region_boxes(scenario, region, tube.extents(), tube.consumption() / u_max)
-    e = np.zeros((runs, NX))
-    x = x_nom[0][None, :] + e
-    cmds = np.zeros((runs, T, NU))
-    applied_idx = np.full(runs, -1)
-    exits = np.zeros(runs, int)
-    worst = 0.0
-    du_viol = input_viol = region_viol = 0
-    # the command in force before k = 0: the channel applies the zero input until the first
-    # command arrives (ua = 0 below while idx < 0), so |c_0 - 0| is checked, not assumed away
-    prev_u = np.zeros((runs, NU))
-    rows = np.arange(runs)
-    Qinv = [np.linalg.inv(Q) for Q in tube.Qs]
-    for k in range(T):
-        c = u_nom[k][None, :] - e @ K.T
-        cmds[:, k] = c
-        if delays == "none" or dbar == 0:
-            idx = np.full(runs, k)
-        elif delays == "random":
-            dk = rng.integers(0, dbar + 1, runs)
-            idx = np.maximum(applied_idx, k - dk)
-        else:  # adversarial: try every admissible index, keep the worst next gauge
-            cands = [np.maximum(applied_idx, k - j) for j in range(dbar + 1)]
-            best, bestg = cands[0], np.full(runs, -np.inf)
-            for cnd in cands:
-                ua = np.where(cnd[:, None] >= 0, cmds[rows, np.maximum(cnd, 0)], 0.0)
-                g = tube.gauge(plant.step(x, ua, scenario.Ts) - x_nom[k + 1])
-                better = exceeds(g, bestg)  # a tie keeps the earlier (least delayed) index
-                best, bestg = np.where(better, cnd, best), np.where(better, g, bestg)
-            idx = best
-        applied_idx = idx
-        ua = np.where(idx[:, None] >= 0, cmds[rows, np.maximum(idx, 0)], 0.0)
-        if dbar > 0:
-            du_viol += int(np.sum(np.any(np.abs(c - prev_u) > du_max + 1e-12, axis=1)))
-        prev_u = c
-        input_viol += int(np.sum(np.any(np.abs(ua) > u_max + 1e-9, axis=1)))
-        out_x = np.any((x < x_lo - 1e-12) | (x > x_hi + 1e-12), axis=1)
-        out_u = np.any((ua < u_lo - 1e-12) | (ua > u_hi + 1e-12), axis=1)
-        region_viol += int(np.sum(out_x | out_u))
-        xn = plant.step(x, ua, scenario.Ts)
-        if additive:
-            if disturbance == "adversarial":
-                y = xn - x_nom[k + 1]
-                dirs = np.zeros_like(y)
-                gb = np.stack([np.einsum("ij,jk,ik->i", y[:, list(sx)], Qi, y[:, list(sx)])
-                               for (sx, _), Qi in zip(tube.blocks, Qinv)], axis=1)
-                worst_b = argmax_tied(gb, axis=1)  # tied blocks: the first, not round-off's
-                for b, ((sx, _), Qi) in enumerate(zip(tube.blocks, Qinv)):
-                    sel = worst_b == b
-                    dirs[np.ix_(sel, list(sx))] = y[np.ix_(sel, list(sx))] @ Qi
-                small = np.linalg.norm(dirs, axis=1) < 1e-14
-                dirs[small] = rng.standard_normal((int(small.sum()), NX))
-                w = np.atleast_2d(W_model.support_point(dirs))
-            else:
-                w = W_model.center + W_model.radius * rng.uniform(-1, 1, (runs, NX))
-            xn = xn + w
-        x = xn
-        e = x - x_nom[k + 1]
-        g = tube.gauge(e)
-        exits += g > 1.0 + 1e-9
-        worst = max(worst, float(g.max()))
+        boxes = region_boxes(scenario, region, fp.tube.extents(), fp.tube.consumption() / u_max)
+    batch = _TubeBatch(plant=plant, tube=fp.tube, K=np.asarray(fp.K), x_nom=x_nom, u_nom=u_nom, runs=runs,
+                       rng=np.random.default_rng([seed, 7]), W_model=disturbance_set(fp.model, scenario, d).set,
+                       additive=additive, dbar=dbar, delays=delays, disturbance=disturbance,
+                       du_max=np.array(scenario.du_max), u_max=u_max, boxes=boxes, Ts=scenario.Ts,
+                       record=record)
+    run_lockstep(plant, [batch], scenario.Ts)
+    T = batch.steps
     nom_x = int(np.sum(np.any(np.abs(x_nom[1:, ATT]) > region.attitude + 1e-9, axis=1)
                        | np.any(np.abs(x_nom[1:, RATE]) > region.rate + 1e-9, axis=1)))
     nom_u = int(np.sum(np.any(np.abs(u_nom) > region.input_fraction() * u_max + 1e-9, axis=1)))
-    return {"runs": runs, "steps": T, "delays": delays if dbar else "none (not in the model)",
-            "disturbance": disturbance if additive else "none (not in the model)",
-            "exit_steps": int(exits.sum()), "runs_with_exit": int((exits > 0).sum()),
-            "worst_gauge": worst, "du_violations": du_viol, "input_violations": input_viol,
-            "region_violations": region_viol, "nominal_violations": nom_x + nom_u,
-            "run_steps": runs * T}
+    out = {"runs": runs, "steps": T, "delays": delays if dbar else "none (not in the model)",
+           "disturbance": disturbance if additive else "none (not in the model)",
+           "exit_steps": int(batch.exits.sum()), "runs_with_exit": int((batch.exits > 0).sum()),
+           "worst_gauge": batch.worst, "du_violations": batch.du_viol, "input_violations": batch.input_viol,
+           "region_violations": batch.region_viol, "nominal_violations": nom_x + nom_u,
+           "run_steps": runs * T}
+    if batch.trace is not None:
+        out.update({key: np.array(v) for key, v in batch.trace.items()}, commands=batch.cmds)
+    return out
 
 
 # ------------------------------------------------------------------------------ benchmark
