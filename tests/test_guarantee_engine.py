@@ -16,7 +16,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from workbench.certificates.codesign import codesign_product, repair_product
+from workbench.certificates.codesign import AXIS_BLOCKS, codesign_product, repair_product
 from workbench.delay.channel import applied_indices
 from workbench.paper.design import design
 from workbench.paper.disturbances import disturbance_set
@@ -47,7 +47,8 @@ def _tube(s: Scenario, model: str, f: float, w_scale: float) -> FixedPoint:
     """A proved per-axis tube for W_model (scaled): what ``monte_carlo`` reads of a fixed point."""
     d = design(s)
     W = scaled_disturbance(disturbance_set(model, s, d).set, w_scale)
-    tube0, _ = codesign_product(d.A, d.B, W, f, np.array(s.u_max), np.array(s.x_max), K_ref=np.array(d.K))
+    tube0, _ = codesign_product(d.A, d.B, W, f, np.array(s.u_max), np.array(s.x_max), blocks=AXIS_BLOCKS,
+                                K_ref=np.array(d.K))
     tube, chk, _ = repair_product(tube0, np.asarray(d.A) - np.asarray(d.B) @ tube0.K, W)
     assert tube is not None and chk.proved
     return FixedPoint(model=model, f=f, gain="codesign", structure="axis", converged=False, reason="",

@@ -594,8 +594,12 @@ def _initial_state(scenario: Scenario, region: NominalRegion) -> tuple[np.ndarra
 
 
 class _NominalModel:
-    """x⁺ = A x + B u on one state: the nominal linear model as the engine's plant (not batched,
-    so the engine calls it row by row and each step is the matrix–vector product A x + B u)."""
+    """x⁺ = A x + B u on one state: the nominal linear model as the engine's plant.
+
+    Not batched: the engine calls it row by row, so each step is the matrix–vector product it
+    always was (a stacked X Aᵀ is a matrix product, whose rows need not carry the same bits).
+    Not ``simulation.closed_loop.LinearPlant``: its ``+ w`` with w = 0 turns −0.0 into +0.0.
+    """
 
     def __init__(self, A: np.ndarray, B: np.ndarray) -> None:
         self.A, self.B = np.asarray(A), np.asarray(B)
