@@ -4,6 +4,8 @@
 
 with R(Θ) = Rz(ψ) Ry(θ) Rx(φ) (ZYX, body to LVLH) and T(Θ) the matching Euler-rate map.
 The LVLH frame is treated as inertial (no Clohessy–Wiltshire terms), as in the paper.
+f is ``workbench.paper.dynamics.rhs``, the one formula that ``workbench.paper.residual`` also
+evaluates in interval arithmetic for the proved residual bound.
 
 Integration: fixed-step RK4 with ``substeps`` steps per sample and the input held (ZOH).
 A fixed step makes the sampled map a smooth, deterministic function of (x, u), which the
