@@ -22,7 +22,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "workbench"
 
 #: Rank of each top-level part of the package; an import must not go to a higher rank.
 RANK = {
-    "report": 0, "outputs": 0, "precision": 0, "ties": 0, "lazy": 0,
+    "report": 0, "outputs": 0, "precision": 0, "ties": 0, "lazy": 0, "intervals": 0,
     "synthesis": 1, "sets": 1,
     "delay": 2,
     "certificates": 3,
@@ -89,7 +89,7 @@ def test_imports_point_down_the_pipeline(name, path):
 def test_the_core_never_imports_the_paper_layer():
     for name, path in _modules():
         if _part(name) in CORE:
-            bad = [(line, t) for line, t, _ in _imports(name, path) if _part(t) not in CORE + ("report", "outputs", "precision", "ties", "lazy")]
+            bad = [(line, t) for line, t, _ in _imports(name, path) if _part(t) not in CORE + ("report", "outputs", "precision", "ties", "lazy", "intervals")]
             assert not bad, f"{name} imports {bad}"
 
 
@@ -182,3 +182,69 @@ def test_the_slow_tier_is_marked_on_the_tests_themselves():
     marked = sum(text.count("@pytest.mark.slow") for text in
                  (p.read_text(encoding="utf-8") for p in Path(__file__).parent.glob("test_*.py")))
     assert marked > 0
+
+
+# --------------------------------------------------------------------------- one time loop
+
+#: The module that owns the time loop (``engine.run_lockstep``).
+ENGINE = "workbench.simulation.engine"
+#: Calls that make a loop over the time index a closed loop: a plant's step, a controller's
+#: command, a delay channel's push.
+STEPPING_CALLS = {"step", "command", "push"}
+#: The functions that held the seven time loops before the engine: none may loop over time.
+FORMER_LOOPS = {
+    "workbench.simulation.closed_loop": ["closed_loop"],
+    "workbench.paper.simulate": ["simulate", "simulate_many"],
+    "workbench.paper.guarantee": ["nominal_policy", "monte_carlo"],
+    "workbench.studies.certified_delay": ["lifted_monte_carlo"],
+    "workbench.simulation.linear": ["tube_run_through_channel"],
+}
+
+
+def _own_body(node: ast.AST):
+    """The nodes of a loop's body, not descending into nested functions or classes."""
+    stack = list(getattr(node, "body", [])) + list(getattr(node, "orelse", []))
+    while stack:
+        n = stack.pop()
+        yield n
+        if not isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda, ast.ClassDef)):
+            stack.extend(ast.iter_child_nodes(n))
+
+
+def _is_range_loop(node: ast.AST) -> bool:
+    """``while`` or ``for k in range(...)``; ``for _ in range(...)`` repeats (a benchmark's
+    repetitions) and has no time index."""
+    if isinstance(node, ast.While):
+        return True
+    return (isinstance(node, ast.For) and isinstance(node.iter, ast.Call)
+            and isinstance(node.iter.func, ast.Name) and node.iter.func.id == "range"
+            and not (isinstance(node.target, ast.Name) and node.target.id == "_"))
+
+
+def test_the_time_loop_lives_in_the_engine_only():
+    """A loop over the time index (``for k in range(...)``/``while``) that steps a plant, asks a
+    controller or pushes into a delay channel exists in ``simulation/engine.py`` only: every closed
+    loop, Monte Carlo and lifted run steps through ``run_lockstep``."""
+    found = []
+    for name, path in _modules():
+        if name == ENGINE:
+            continue
+        for node in ast.walk(_tree(path)):
+            if not _is_range_loop(node):
+                continue
+            calls = {c.func.attr for c in _own_body(node)
+                     if isinstance(c, ast.Call) and isinstance(c.func, ast.Attribute)}
+            if calls & STEPPING_CALLS:
+                found.append(f"{path.relative_to(PACKAGE.parent)}:{node.lineno} calls "
+                             f"{sorted(calls & STEPPING_CALLS)} in a time loop")
+    assert not found, "time loops outside the engine (make them an engine.Run):\n" + "\n".join(found)
+
+
+@pytest.mark.parametrize("module", sorted(FORMER_LOOPS))
+def test_the_former_time_loops_have_no_loop_over_time(module):
+    path = PACKAGE.parent / (module.replace(".", "/") + ".py")
+    funcs = {f.name: f for f in ast.walk(_tree(path)) if isinstance(f, ast.FunctionDef)}
+    for fname in FORMER_LOOPS[module]:
+        assert fname in funcs, f"{module}.{fname} is gone: update FORMER_LOOPS"
+        loops = [n.lineno for n in ast.walk(funcs[fname]) if isinstance(n, ast.For) and _is_range_loop(n)]
+        assert not loops, f"{module}.{fname} still loops over range() at lines {loops}: use the engine"
