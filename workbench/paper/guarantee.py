@@ -75,7 +75,6 @@ from .linearize import nominal_model
 from .plant import Plant
 from .residual import proved_residual_bound, sampled_residual
 from .scenario import Scenario
-from .simulate import _batched
 from .state import ATT, GROUPS, NU, NX, RATE
 
 #: Disturbance models the co-design is run for (``workbench.paper.disturbances`` names).
@@ -777,7 +776,7 @@ def monte_carlo(scenario: Scenario, fp: FixedPoint, region: NominalRegion, *, ru
     """
 
     d = design(scenario)
-    plant = _batched(Plant.from_scenario(scenario))
+    plant = Plant.from_scenario(scenario)
     if x_nom is None:
         x_nom, u_nom, _, _, _ = nominal_policy(scenario, fp, region)
     additive = fp.model == "paper-box"

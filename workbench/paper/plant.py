@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
@@ -69,6 +70,9 @@ class Plant:
     substeps: int = 20
     #: m, J, J⁻¹ and r_off as floats, the parameters of ``dynamics.rhs`` (derived, not an argument)
     body: RigidBody = field(init=False, repr=False, compare=False)
+    #: ``step`` takes a stack of states (R, 12): the engine (``workbench.simulation.engine``) steps
+    #: every live run in one call
+    batched: ClassVar[bool] = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "J", np.array(self.J, dtype=float))

@@ -556,7 +556,7 @@ def simulate_many(scenario: Scenario, options: Sequence[SimOptions]) -> list[Sim
     """
     plant = Plant.from_scenario(scenario)
     loops = [_ClosedLoop(scenario, o, plant) for o in options]
-    run_lockstep(_batched(plant), loops, scenario.Ts)
+    run_lockstep(plant, loops, scenario.Ts)
     return [lp.result() for lp in loops]
 
 
@@ -570,18 +570,8 @@ def simulate(scenario: Scenario, options: SimOptions | None = None, **overrides:
         options = options.replace(**overrides)
     plant = Plant.from_scenario(scenario)
     loop = _ClosedLoop(scenario, options, plant)
-    run_lockstep(_batched(plant), [loop], scenario.Ts)
+    run_lockstep(plant, [loop], scenario.Ts)
     return loop.result()
-
-
-class _batched:
-    """The spacecraft plant as the engine's batched plant: one ``Plant.step`` on every live run's
-    state stacked (it takes (n, 12) arrays)."""
-
-    batched = True
-
-    def __init__(self, plant: Plant) -> None:
-        self.step = plant.step
 
 
 __all__ = [
