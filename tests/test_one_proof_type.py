@@ -238,3 +238,23 @@ def test_an_old_switched_export_still_loads_and_reproves(tmp_path):
     assert [p.verdict for p in loaded.exact.parts] == ["proved"] * len(modes)
     for p, M in zip(loaded.exact.parts, modes):
         assert p.growth == pytest.approx(check_rpi(cert.set, M, cert.W).growth, rel=1e-12)
+
+
+def test_no_class_but_proof_carries_a_verdict():
+    """The one proof type, checked on the source (ast): ``exact.Proof`` is the only class in the
+    package with a ``verdict`` field, and no module of the certificates spells a fourth verdict."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "workbench"
+    owners = []
+    for path in sorted(root.rglob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for cls in (n for n in ast.walk(tree) if isinstance(n, ast.ClassDef)):
+            for st in cls.body:
+                if isinstance(st, ast.AnnAssign) and isinstance(st.target, ast.Name) and st.target.id == "verdict":
+                    owners.append(f"{path.relative_to(root.parent)}:{cls.name}")
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Constant) and node.value == "not proved" and path.parent.name == "certificates":
+                owners.append(f"{path.relative_to(root.parent)}:{node.lineno}: 'not proved'")
+    assert owners == ["workbench/certificates/exact.py:Proof"], owners
