@@ -530,7 +530,7 @@ def codesign_product(A: np.ndarray, B: np.ndarray, W: ConvexSet, f, u_max: np.nd
     return ProductTube(blocks, Qs, Kfull), results
 
 
-# TEMPORARY (issue 22): the spacecraft's partitions now live in ``workbench.paper.partition``;
+# TEMPORARY: the spacecraft's partitions now live in ``workbench.paper.partition``;
 # these copies keep ``workbench.paper.guarantee`` importing until it imports them from there,
 # and go then (the core does not name the spacecraft).
 AXIS_BLOCKS: Blocks = tuple([((i, 3 + i), (i,)) for i in range(3)] + [((6 + i, 9 + i), (3 + i,)) for i in range(3)])

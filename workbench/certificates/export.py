@@ -214,8 +214,9 @@ def _recheck(name: str, E: ConvexSet | None, A: np.ndarray, W: ConvexSet | None,
     if W is None:
         return Proof("undecided", "none", math.nan, math.nan, 0.0, math.nan, "the file has no W: nothing to check")
     if A.ndim == 3:  # switched: E must be RPI for every mode (arbitrary switching)
-        return conjunction([check_rpi(E, M, W) for M in A], f"check_rpi per mode ({len(A)} modes)",
-                           necessary=True)
+        proofs = [check_rpi(E, M, W) for M in A]
+        return conjunction(proofs, f"check_rpi per mode ({len(A)} modes)", necessary=True,
+                           details={"modes": [p.verdict for p in proofs]})
     proof = check_rpi(E, A, W)
     if name == "mrpi-eps" and proof.verdict == "undecided":
         rec = dict(doc.get("params") or {}) if isinstance(doc.get("params"), dict) else {}
