@@ -442,10 +442,11 @@ def exact_check_product(tube: ProductTube, A_cl: np.ndarray, W: ConvexSet, *,
         Wb = block_disturbance(tube, A, W, b)
         parts.append(check_rpi(Ellipsoid(Q=Q), A[np.ix_(list(sx), list(sx))], Wb, margin=margin))
     witness = None
+    margin_used = max(p.margin for p in parts)  # the conjunction's margin
     for b, p in enumerate(parts):
         if p.refuted and p.witness is not None:
             cand = product_witness(tube, A, W, b, p.witness)
-            if cand["value"] > 1.0 + p.margin:
+            if cand["value"] > 1.0 + margin_used:
                 witness = cand
                 break
     return conjunction(parts, "product of ellipsoids: per-block exact check A_bb E_b ⊕ "

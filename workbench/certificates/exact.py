@@ -221,20 +221,21 @@ def conjunction(parts: Sequence[Proof], method: str, *, necessary: bool, witness
     worst = argmax_tied([p.growth for p in parts])
     details = {"parts": len(parts), **(details or {})}
     common = dict(reference=reference, details=details, parts=parts)
+    # a part's lower bound bounds the whole's γ only where the part is necessary
+    lower = max(q.growth_lower for q in parts) if necessary else 0.0
     if all(v == "proved" for v in verdicts):
-        return Proof("proved", method, growth, max(p.growth_lower for p in parts), margin, roundoff,
+        return Proof("proved", method, growth, lower, margin, roundoff,
                      f"all {len(parts)} parts proved; the largest growth {growth:.12g} (part {worst})", **common)
     if necessary and "refuted" in verdicts:
         i = verdicts.index("refuted")
         p = parts[i]
-        return Proof("refuted", method, growth, max(q.growth_lower for q in parts), margin, roundoff,
-                     f"part {i}: {p.reason}", p.witness, **common)
+        return Proof("refuted", method, growth, lower, margin, roundoff, f"part {i}: {p.reason}", p.witness,
+                     **common)
     if witness is not None:
         return Proof("refuted", method, growth, float(witness["value"]), margin, roundoff,
                      f"part {witness.get('part', '?')}: the witness successor has gauge {witness['value']:.12g} "
                      f"> 1 + {margin:.1e} in the whole set", witness, **common)
     i = next(k for k, v in enumerate(verdicts) if v != "proved")
-    lower = max(q.growth_lower for q in parts) if necessary else 0.0
     return Proof("undecided", method, growth, lower, margin, roundoff,
                  f"part {i} is {verdicts[i]}: {parts[i].reason}"
                  + ("" if necessary or verdicts[i] != "refuted" else

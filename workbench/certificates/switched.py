@@ -2,9 +2,10 @@
 
 Model (``workbench.delay.lifted``): η⁺ = A_σ η + F Δv, σ ∈ {0, …, d̄}, Δv ∈ V = box(Δv_max),
 so the exogenous set is the zonotope W = F·V (m generators, N = n + m d̄ lifted coordinates for
-n states and m inputs: the state, then the last d̄ inputs). The channel admits only σ_k ≤ σ_{k−1} + 1; a common
-quadratic Lyapunov function (CQLF) certifies **arbitrary** switching among the modes, a superset
-of the channel's sequences, so what it proves holds for every delay sequence d_k ∈ [0, d̄].
+n states and m inputs: the state, then the last d̄ inputs). The channel admits only
+σ_k ≤ σ_{k−1} + 1; a common quadratic Lyapunov function (CQLF) certifies **arbitrary** switching
+among the modes, a superset of the channel's sequences, so what it proves holds for every delay
+sequence d_k ∈ [0, d̄].
 
 **Common-quadratic RPI ellipsoid** E_r = {η : ηᵀPη ≤ r²}:
 
@@ -25,9 +26,10 @@ of the channel's sequences, so what it proves holds for every delay sequence d_k
 4. Proof mode by mode: the growth γ_σ = max_{η∈E, w∈W} gauge_E(A_σ η + w) is bracketed by the dual
    (upper) and a primal point (lower); ``proved`` iff every γ_σ upper bound ≤ 1 − margin, and
    ``workbench.certificates.exact.check_rpi`` per mode must agree. Both are a ``Proof`` whose
-   ``parts`` are the modes' proofs (``exact_mode_checks``, ``api_mode_checks``). That check proves each mode
-   from S-procedure multipliers, a τ per mode and vertex, checked in ball arithmetic (the
-   module docstring of ``exact``); they are exported per mode under ``proof.check_rpi``.
+   ``parts`` are the modes' proofs (``exact_mode_checks``, ``api_mode_checks``). ``check_rpi``
+   proves each mode from S-procedure multipliers, a τ per mode and vertex, checked in ball
+   arithmetic (the module docstring of ``exact``); they are exported per mode under
+   ``proof.check_rpi``.
 
 **JSR bounds.** Lower: max over products Π of length k ≤ L of ρ(Π)^{1/k} (every product for
 arbitrary switching; periodic admissible sequences, wrap-around included, for the channel's
@@ -186,8 +188,9 @@ def _scaling(modes: Sequence[np.ndarray], G: np.ndarray, iters: int = 3000) -> n
 
 def _solve_clarabel(prob) -> None:
     """Solve with Clarabel's supernodal LDL (faer, one thread) where the build has it, else with
-    its default: the KKT systems of the CQLF LMI have dense N(N + 1)/2-square cone blocks (465 for N = 30), on
-    which the default scalar QDLDL is about 2× slower (measured, ``bench_switched_lmi``)."""
+    its default: the KKT systems of the CQLF LMI have dense N(N + 1)/2-square cone blocks (465
+    for N = 30), on which the default scalar QDLDL is about 2× slower (measured,
+    ``bench_switched_lmi``)."""
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
