@@ -53,7 +53,7 @@ import daqp
 import numpy as np
 from scipy.linalg.lapack import dposv
 
-from .qp import MPCProblemData, MPCResult, failed_result
+from .qp import OK_STATUSES, MPCProblemData, MPCResult, failed_result
 
 #: DAQP treats magnitudes at or above this as infinite.
 _DAQP_INF = 1e30
@@ -198,6 +198,61 @@ def _condensed_qp(key: bytes, A, B, Q, R, P, N: int, c) -> dict:
     while len(_CONDENSED_CACHE) > _CONDENSED_CACHE_SIZE:
         _CONDENSED_CACHE.popitem(last=False)
     return cond
+
+
+def _shift_stage(idx: np.ndarray, nu: int, nU: int) -> np.ndarray:
+    """An active set of the stacked inputs moved one stage earlier, as the horizon recedes:
+    stage i+1 -> i, and the new last stage repeats the old last stage."""
+    # idx is sorted (flatnonzero, union1d, setdiff1d and this shift keep it so), so
+    # "idx >= nu" and "idx >= nU - nu" are suffixes: two binary searches, no masks
+    return np.concatenate((idx[idx.searchsorted(nu):] - nu, idx[idx.searchsorted(nU - nu):]))
+
+
+@dataclass(frozen=True)
+class BatchSolve:
+    """R solves of one QP (``FastMPC.solve_many``): row r is what ``solve`` returns from X0[r]
+    after the same earlier solves of run r (warm start ``active``).
+
+    Paths (``path``): 'unconstrained' (one matrix product for all rows), 'active-set-<guess>'
+    (the verified guesses of stage 0, rows with the same guessed set solved together), 'qp-inputs'
+    / 'qp' (DAQP, row by row), or the failure's status.
+    """
+
+    u: np.ndarray
+    """First inputs (R, n_u); NaN on a failed row."""
+    u_pred: np.ndarray
+    """Predicted inputs (R, N, n_u)."""
+    x_pred: np.ndarray
+    """Predicted states (R, N+1, n_x); row 0 is x_init up to round-off."""
+    status: np.ndarray
+    """``MPCResult.status`` per row (object array of str)."""
+    objective: np.ndarray
+    path: np.ndarray
+    active_upper: np.ndarray
+    """(R, N·n_u) masks of the inputs at their upper bound that the next solve of each run
+    guesses first (``solve``'s last active set, all False for none): pass this result back as
+    ``solve_many(..., warm=...)``."""
+    active_lower: np.ndarray
+    """The same for the lower bounds."""
+    solve_time: float
+    """Wall-clock seconds of the whole batch."""
+
+    @property
+    def ok(self) -> np.ndarray:
+        """Rows with a usable optimum (status in ``OK_STATUSES``)."""
+        return np.isin(self.status, list(OK_STATUSES))
+
+    def __len__(self) -> int:
+        return len(self.status)
+
+    def row(self, r: int) -> MPCResult:
+        """Row r as the ``MPCResult`` of one solve (solve_time: the batch's share)."""
+        solver = ("fast-unconstrained" if self.path[r] == "unconstrained"
+                  else "fast-qp" if self.ok[r] else "fast")
+        return MPCResult(u=self.u[r].copy(), x_pred=self.x_pred[r].copy(),
+                         u_pred=self.u_pred[r].copy(), status=str(self.status[r]),
+                         objective=float(self.objective[r]), solve_time=self.solve_time / len(self),
+                         solver=solver, info={"path": str(self.path[r])})
 
 
 class FastMPC:
@@ -395,6 +450,180 @@ class FastMPC:
                                 objective=self._unconstrained_objective(dx0))
         return self._solve_qp(dx0, t0, z)
 
+    def solve_many(self, X0: np.ndarray, warm: "BatchSolve | None" = None) -> BatchSolve:
+        """``solve`` for every row of X0 (R, n_x): R runs of this one QP, each with its own warm
+        start, the active sets of ``warm`` (the same runs' previous ``BatchSolve``; None: fresh
+        runs, as a newly built QP).
+
+        Row r equals ``solve(X0[r])`` on a copy of this QP whose last active set is warm's row r
+        (to round-off: matrix products over rows instead of one vector). Rows whose unconstrained
+        optimum z = M [dx_0; 1] meets every bound are done by one product Z = DX_0 Mᵀ for all.
+        The others go through the guesses of stage 0 in ``solve``'s order (shifted, previous,
+        violated, then up to ``_PDAS_ITERS`` primal-dual steps), one stage at a time over all of
+        them, the active sets held as boolean masks; rows that guess the same set A share one
+        Cholesky factor of (H⁻¹)_AA (a multi-right-hand-side solve) and the KKT test is row-wise.
+        Only rows no guess settles go on alone to DAQP (its workspace is shared by the rows:
+        its warm start picks the order of exact steps, not the optimum). ``solve``'s own warm
+        start is left as it was. QPs with rate rows are solved run by run (``solve``).
+        """
+        t0 = time.perf_counter()
+        X0 = np.asarray(X0, dtype=float)
+        if X0.ndim != 2 or X0.shape[1] != self.nx:
+            raise ValueError(f"FastMPC.solve_many: X0 must have shape (R, {self.nx}), got {X0.shape}")
+        if not np.isfinite(X0).all():
+            raise ValueError("FastMPC.solve_many: X0 has NaN or inf entries")
+        if self._rate is not None:
+            raise ValueError("FastMPC.solve_many: a QP with rate rows is solved run by run (solve)")
+        R, N, nx, nu, nU = X0.shape[0], self.N, self.nx, self.nu, self._nU
+        if warm is not None and len(warm) != R:
+            raise ValueError(f"FastMPC.solve_many: warm has {len(warm)} rows for {R}")
+        warm_up = np.zeros((R, nU), bool) if warm is None else warm.active_upper
+        warm_lo = np.zeros((R, nU), bool) if warm is None else warm.active_lower
+        self.stats["solves"] += R
+        DX0 = X0 - self._x_ref
+        Z = DX0 @ self._Mx.T + self._m0  # every row's unconstrained optimum [U; dx_0; dx_1…dx_N]
+        obj = np.einsum("ij,ij->i", DX0, DX0 @ self._Jxx.T + self._jx2) + self._j0
+        status = np.full(R, "unconstrained-optimal", dtype=object)
+        path = np.full(R, "unconstrained", dtype=object)
+        up, lo = np.zeros((R, nU), bool), np.zeros((R, nU), bool)
+        todo = np.ones(R, bool)
+        if self._bound_x0:
+            bad = np.any((X0 < self._x_lo[0]) | (X0 > self._x_hi[0]), axis=1)
+            status[bad], path[bad] = "infeasible", "infeasible"
+            Z[bad], obj[bad] = np.nan, np.nan
+            up[bad], lo[bad] = warm_up[bad], warm_lo[bad]  # solve keeps its warm start there
+            todo &= ~bad
+        free = todo & ((Z >= self._z_lo) & (Z <= self._z_hi)).all(axis=1)
+        self.stats["unconstrained"] += int(free.sum())
+        rest = np.flatnonzero(todo & ~free)
+        if rest.size:
+            self._solve_bounded_rows(rest, Z, DX0, obj, status, path, up, lo, warm_up, warm_lo)
+        U = Z[:, :nU].reshape(R, N, nu)
+        X = Z[:, nU:].reshape(R, N + 1, nx) + self._x_ref
+        return BatchSolve(u=U[:, 0].copy(), u_pred=U, x_pred=X, status=status, objective=obj,
+                          path=path, active_upper=up, active_lower=lo,
+                          solve_time=time.perf_counter() - t0)
+
+    def _try_guess_rows(self, Z: np.ndarray, idx: np.ndarray, GU: np.ndarray,
+                        GL: np.ndarray) -> tuple[np.ndarray, ...]:
+        """``_try_active_set`` for rows ``idx`` of Z with guessed masks GU, GL (upper, lower),
+        rows with equal masks together. Returns per row: accepted (KKT holds), states within
+        their bounds, the point U (clipped to b on A), its Γ-moved predictions DXs, J − J_unc,
+        and for the primal-dual step the unclipped point and μ scattered onto the inputs."""
+        cd = self._cond
+        nU, nx = self._nU, self.nx
+        n = idx.size
+        ok, states = np.zeros(n, bool), np.zeros(n, bool)
+        U_new = Z[idx, :nU].copy()
+        raw = U_new.copy()
+        mu_full = np.zeros((n, nU))
+        dJ = np.zeros(n)
+        DXs = Z[idx, nU + nx:].copy()
+        if n == 0:
+            return ok, states, U_new, DXs, dJ, raw, mu_full
+        groups: dict[bytes, list[int]] = {}
+        for j, key in enumerate(np.packbits(np.hstack([GU, GL]), axis=1)):
+            groups.setdefault(key.tobytes(), []).append(j)
+        for members in groups.values():
+            mem = np.array(members)
+            up, lo = np.flatnonzero(GU[members[0]]), np.flatnonzero(GL[members[0]])
+            A = np.concatenate((up, lo))
+            if A.size == 0:
+                continue  # an empty guess is no guess (``_try_active_set``)
+            rows_A = cd["Hinv"].take(A, axis=0)
+            b = np.concatenate((self._U_hi.take(up), self._U_lo.take(lo)))
+            S = rows_A.take(A, axis=1)
+            Uu = U_new[mem]
+            _, mu, info = dposv(S, np.asfortranarray((Uu.take(A, axis=1) - b).T))
+            if info != 0:
+                continue
+            mu = mu.T  # (rows, |A|)
+            Ug = Uu - mu @ rows_A
+            raw[mem] = Ug
+            Ug[:, A] = b
+            nup = up.size
+            good = ((mu[:, :nup].min(axis=1, initial=0.0) >= 0.0)
+                    & (mu[:, nup:].max(axis=1, initial=0.0) <= 0.0)
+                    & (Ug >= self._U_lo).all(axis=1) & (Ug <= self._U_hi).all(axis=1))
+            mu_full[np.ix_(mem, A)] = mu
+            if not good.any():
+                continue
+            acc = mem[good]
+            ok[acc] = True
+            U_new[acc] = Ug[good]
+            DXs[acc] -= mu[good] @ cd["HinvGt"].take(A, axis=0)
+            dJ[acc] = 0.5 * np.einsum("ij,ij->i", mu[good] @ S, mu[good])
+        if self._has_state_bounds:
+            states[ok] = ((DXs[ok] >= self._dx_lo).all(axis=1) & (DXs[ok] <= self._dx_hi).all(axis=1))
+        else:
+            states[ok] = True
+        return ok, states, U_new, DXs, dJ, raw, mu_full
+
+    def _solve_bounded_rows(self, rows: np.ndarray, Z: np.ndarray, DX0: np.ndarray,
+                            obj: np.ndarray, status: np.ndarray, path: np.ndarray,
+                            up: np.ndarray, lo: np.ndarray, warm_up: np.ndarray,
+                            warm_lo: np.ndarray) -> None:
+        """The rows of ``solve_many`` whose unconstrained optimum breaks a bound, in place."""
+        self._condense()
+        nU, nx, nu = self._nU, self.nx, self.nu
+        to_daqp: list[np.ndarray] = []
+
+        def settle(idx, GU, GL, how):
+            """Try the guesses; take the accepted rows; return (rows left, their try)."""
+            res = self._try_guess_rows(Z, idx, GU, GL)
+            ok, states, U_new, DXs, dJ = res[:5]
+            take = ok & states
+            r = idx[take]
+            Z[r, :nU], Z[r, nU + nx:] = U_new[take], DXs[take]
+            obj[r] += dJ[take]
+            status[r] = "optimal"
+            path[r] = f"active-set-{how}"
+            up[r], lo[r] = GU[take], GL[take]
+            self.stats["guess"] += int(take.sum())
+            to_daqp.append(idx[ok & ~states])  # as solve: a KKT point breaking a state bound
+            return ~ok, res
+
+        def shift(M):  # ``_shift_stage`` on masks: stage i+1 -> i, the last stage kept
+            S = np.empty_like(M)
+            S[:, :nU - nu], S[:, nU - nu:] = M[:, nu:], M[:, nU - nu:]
+            return S
+
+        has = warm_up[rows].any(axis=1) | warm_lo[rows].any(axis=1)
+        idx = rows[has]
+        left, _ = settle(idx, shift(warm_up[idx]), shift(warm_lo[idx]), "shifted")
+        idx = idx[left]
+        left, _ = settle(idx, warm_up[idx], warm_lo[idx], "previous")
+        idx = np.union1d(rows[~has], idx[left])
+        U_unc = Z[idx, :nU]
+        GU, GL = U_unc > self._U_hi, U_unc < self._U_lo
+        left, res = settle(idx, GU, GL, "violated")
+        for it in range(_PDAS_ITERS):  # primal-dual active-set steps from the last guess
+            raw, mu = res[5][left], res[6][left]
+            idx, GU, GL = idx[left], GU[left], GL[left]
+            NU = (GU & (mu > 0.0)) | (raw > self._U_hi)
+            NL = ((GL & (mu < 0.0)) | (raw < self._U_lo)) & ~NU
+            moved = (NU != GU).any(axis=1) | (NL != GL).any(axis=1)
+            to_daqp.append(idx[~moved])
+            idx, GU, GL = idx[moved], NU[moved], NL[moved]
+            if not idx.size:
+                break
+            left, res = settle(idx, GU, GL, f"pdas-{it + 1}")
+        else:
+            to_daqp.append(idx[left])
+        keep = self._active
+        for r in np.sort(np.concatenate(to_daqp)):
+            self._active = (np.flatnonzero(warm_up[r]), np.flatnonzero(warm_lo[r]))
+            res1 = self._solve_daqp(DX0[r], time.perf_counter())
+            a = self._active
+            up[r], lo[r] = False, False
+            if a is not None:
+                up[r, a[0]], lo[r, a[1]] = True, True
+            Z[r, :nU] = res1.u_pred.reshape(-1)
+            Z[r, nU:] = (res1.x_pred - self._x_ref).reshape(-1)
+            obj[r], status[r] = res1.objective, res1.status
+            path[r] = res1.info.get("path", res1.status)
+        self._active = keep
+
     def _condense(self) -> dict:
         """Condensed H, H⁻¹, Γ, Φ, C and the linear-term maps (computed once per QP data)."""
         if self._cond is None:
@@ -480,10 +709,8 @@ class FastMPC:
         """
         nu, nU = self.nu, self._nU
 
-        def shift(idx):  # stage i+1 -> i; the new last stage repeats the old last stage
-            # idx is sorted (flatnonzero, union1d, setdiff1d and this shift keep it so), so
-            # "idx >= nu" and "idx >= nU - nu" are suffixes: two binary searches, no masks
-            return np.concatenate((idx[idx.searchsorted(nu):] - nu, idx[idx.searchsorted(nU - nu):]))
+        def shift(idx):
+            return _shift_stage(idx, nu, nU)
 
         def guesses():  # lazily: the first one usually holds
             if self._active is not None:
@@ -496,6 +723,13 @@ class FastMPC:
             U, raw, mu, dJ, A = self._try_active_set(U_unc, up, lo)
             if U is not None:
                 return U, name, (up, lo), mu, dJ, A
+        return self._pdas(U_unc, up, lo, mu, raw)
+
+    def _pdas(self, U_unc: np.ndarray, up: np.ndarray, lo: np.ndarray, mu: np.ndarray,
+              raw: np.ndarray) -> tuple[np.ndarray | None, str, tuple | None, np.ndarray, float,
+                                        np.ndarray]:
+        """Up to ``_PDAS_ITERS`` primal-dual active-set steps from a rejected guess (up, lo) with
+        multipliers μ and unclipped point ``raw``; returns as ``_guess_active_set``."""
         for it in range(_PDAS_ITERS):  # primal-dual active-set steps from the last guess
             keep_up = up[mu[: up.size] > 0.0]
             keep_lo = lo[mu[up.size:] < 0.0]
@@ -547,6 +781,17 @@ class FastMPC:
                 return self._result(U.reshape(self.N, self.nu), DX, "optimal", "fast-qp", t0,
                                     {"path": f"active-set-{how}", "active_bounds": int(A.size)},
                                     objective=self._unconstrained_objective(dx0) + dJ)
+        return self._solve_daqp(dx0, t0)
+
+    def _solve_daqp(self, dx0: np.ndarray, t0: float) -> MPCResult:
+        """Stages 1 and 2 of ``_solve_qp`` (DAQP on the input-box QP, then on the full QP), for
+        a step that the active-set guesses of stage 0 did not settle."""
+        cd = self._condense()
+
+        def states_ok(DXs):
+            return not self._has_state_bounds or bool((DXs >= self._dx_lo).all()
+                                                      and (DXs <= self._dx_hi).all())
+
         if self._fallback == "none":
             return self._failed("bound_active", t0, "no verified active-set guess and "
                                                     "fallback='none'")
@@ -679,4 +924,4 @@ class FastMPC:
                              {"reason": reason})
 
 
-__all__ = ["AffinePolicy", "FastMPC", "condensed_matrices", "riccati_policy"]
+__all__ = ["AffinePolicy", "BatchSolve", "FastMPC", "condensed_matrices", "riccati_policy"]
