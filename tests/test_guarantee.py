@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from workbench.certificates.codesign import block_disturbance, codesign_product, exact_check_product
+from workbench.paper.partition import AXIS_BLOCKS
 from workbench.paper.disturbances import disturbance_set
 from workbench.paper.guarantee import NominalRegion, export, fixed_point, monte_carlo
 from workbench.paper.scenario import Scenario
@@ -32,7 +33,8 @@ def test_product_tube_marked_proved_passes_independent_checks():
     s = Scenario()
     d = design(s)
     W = disturbance_set("delay-induced", s, d).set
-    tube, _ = codesign_product(d.A, d.B, W, 0.3, np.array(s.u_max), np.array(s.x_max), K_ref=np.array(d.K))
+    tube, _ = codesign_product(d.A, d.B, W, 0.3, np.array(s.u_max), np.array(s.x_max), blocks=AXIS_BLOCKS,
+                               K_ref=np.array(d.K))
     A_cl = np.asarray(d.A) - np.asarray(d.B) @ tube.K
     chk = exact_check_product(tube, A_cl, W)
     assert chk.proved

@@ -16,7 +16,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from workbench.certificates.codesign import AXIS_BLOCKS, codesign_product, repair_product
+from workbench.certificates.codesign import codesign_product, repair_product
 from workbench.delay.channel import applied_indices
 from workbench.paper.design import design
 from workbench.paper.disturbances import disturbance_set
@@ -29,6 +29,7 @@ from workbench.paper.guarantee import (
     scaled_disturbance,
 )
 from workbench.paper.linearize import nominal_model
+from workbench.paper.partition import AXIS_BLOCKS
 from workbench.paper.plant import Plant
 from workbench.paper.scenario import Scenario
 from workbench.paper.state import ATT, RATE

@@ -189,7 +189,7 @@ def test_the_refuting_witness_and_the_worst_vertex_are_the_same_under_perturbati
     assert base.verdict == "refuted"
     assert base.growth_lower == pytest.approx(0.9 + 0.2 * np.sqrt(2), rel=1e-9)
     w0 = np.asarray(base.witness["w"])
-    vertex0 = exact_mode_checks(Ellipsoid(Q=Q), [A], Zonotope(G=G)).pop().worst_vertex
+    vertex0 = exact_mode_checks(Ellipsoid(Q=Q), [A], Zonotope(G=G)).parts[-1].details["worst_vertex"]
     assert vertex0 == 0
     for seed in SEEDS:
         rng = np.random.default_rng(seed)
@@ -198,6 +198,7 @@ def test_the_refuting_witness_and_the_worst_vertex_are_the_same_under_perturbati
         assert p.verdict == "refuted"
         assert np.allclose(p.witness["w"], w0, rtol=0, atol=1e-11)  # the same vertex (to 1e-12 · 0.2)
         Wp = Zonotope(G=_perturbed_dense(G, rng))
-        m = exact_mode_checks(Ellipsoid(Q=0.5 * (Qp + Qp.T)), [_perturbed_dense(A, rng)], Wp).pop()
-        assert m.worst_vertex == vertex0
-        assert np.allclose(zonotope_vertices(Wp)[m.worst_vertex], zonotope_vertices(Zonotope(G=G))[vertex0], atol=1e-11)
+        m = exact_mode_checks(Ellipsoid(Q=0.5 * (Qp + Qp.T)), [_perturbed_dense(A, rng)], Wp).parts[-1]
+        assert m.details["worst_vertex"] == vertex0
+        assert np.allclose(zonotope_vertices(Wp)[m.details["worst_vertex"]], zonotope_vertices(Zonotope(G=G))[vertex0],
+                           atol=1e-11)

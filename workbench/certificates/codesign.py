@@ -531,11 +531,5 @@ def codesign_product(A: np.ndarray, B: np.ndarray, W: ConvexSet, f, u_max: np.nd
     return ProductTube(blocks, Qs, Kfull), results
 
 
-# TEMPORARY: the spacecraft's partitions now live in ``workbench.paper.partition``;
-# these copies keep ``workbench.paper.guarantee`` importing until it imports them from there,
-# and go then (the core does not name the spacecraft).
-AXIS_BLOCKS: Blocks = tuple([((i, 3 + i), (i,)) for i in range(3)] + [((6 + i, 9 + i), (3 + i,)) for i in range(3)])
-JOINT_BLOCKS: Blocks = joint_blocks(12, 6)
-
 __all__ += ["Blocks", "ProductTube", "block_disturbance", "codesign_product", "exact_check_product",
             "joint_blocks", "product_witness", "repair_product"]

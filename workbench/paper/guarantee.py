@@ -55,8 +55,6 @@ from typing import Any
 import numpy as np
 
 from ..certificates.codesign import (
-    AXIS_BLOCKS,
-    JOINT_BLOCKS,
     ProductTube,
     add_box,
     codesign_product,
@@ -72,6 +70,7 @@ from .controllers import build_controller
 from .design import design
 from .disturbances import disturbance_set
 from .linearize import nominal_model
+from .partition import AXIS_BLOCKS, JOINT_BLOCKS
 from .plant import Plant
 from .residual import proved_residual_bound, sampled_residual
 from .scenario import Scenario
@@ -180,7 +179,7 @@ class FixedPoint:
         fits_x = bool(np.all(ext < room))
         fits_u = bool(np.all(region.input_fraction() + cons <= 1.0))
         out["fits"] = fits_x and fits_u
-        out["growth_upper"] = float(self.proof.growth_upper) if self.proof is not None else math.nan
+        out["growth_upper"] = float(self.proof.growth) if self.proof is not None else math.nan
         if self.r_in is not None:
             for g, sl in GROUPS.items():
                 out[f"r_in_{g}"] = float(np.max(self.r_in[sl]))
@@ -213,7 +212,7 @@ def fixed_point(scenario: Scenario, model: str, f: float | None, region: Nominal
     """The residual–tube fixed point of the module docstring for one disturbance model and f.
 
     ``structure``: 'axis' — E a product of 2-D ellipsoids, one per axis and subsystem
-    (``certificates.codesign.AXIS_BLOCKS``; proved per block with the exact cross-coupling hull);
+    (``workbench.paper.partition.AXIS_BLOCKS``; proved per block with the exact cross-coupling hull);
     'joint' — one 12-D ellipsoid. ``lqr``: keep the design's LQR gain (the Pareto marker; f is
     then not imposed). Each iterate is proved by the exact check (repaired by the smallest
     inflation, else rejected). ``w_scale`` s > 0: W_model replaced by c + s(W_model − c), c its
@@ -249,10 +248,10 @@ def fixed_point(scenario: Scenario, model: str, f: float | None, region: Nominal
         tube, chk, scale = repair_product(tube0, A_cl, W)
         it = {"iteration": k, "r_in": r_in.tolist(), "lmi_status": ",".join(sorted({x.status for x in results})),
               "lambda": [x.lam for x in results], "solves": int(sum(x.solves for x in results)),
-              "check": chk.verdict, "growth_upper": chk.growth_upper, "repair_scale": np.asarray(scale).tolist()}
+              "check": chk.verdict, "growth_upper": chk.growth, "repair_scale": np.asarray(scale).tolist()}
         if tube is None:
             fp.iterations.append(it)
-            fp.reason = f"iteration {k}: the LMI tube fails the exact check (growth {chk.growth_upper:.6f})"
+            fp.reason = f"iteration {k}: the LMI tube fails the exact check (growth {chk.growth:.6f})"
             break
         ext = tube.extents()
         cons = tube.consumption() / u_max
@@ -479,7 +478,7 @@ def evaluate_fraction(scenario: Scenario, model: str, f: float, s: float, *, on:
         if fp.certified_nonlinear:
             reason, detail, size, share = _tube_checks(scenario, fp.tube, fv)
             ev = FractionEvaluation(s, reason == "certified", reason, detail or fp.reason, k, size, share,
-                                    float(fp.proof.growth_upper))
+                                    float(fp.proof.growth))
             return ev, ((fp.tube, fp.K, fp.W) if ev.certified else None)
         last = fp.iterations[-1] if fp.iterations else {}
         if last.get("lmi_status") == "infeasible":
@@ -496,7 +495,7 @@ def evaluate_fraction(scenario: Scenario, model: str, f: float, s: float, *, on:
         return FractionEvaluation(s, False, reason, fp.reason, k, size,
                                   math.nan if fp.tube is None else
                                   float(np.max(fp.tube.consumption() / np.array(scenario.u_max))),
-                                  math.nan if fp.proof is None else float(fp.proof.growth_upper)), None
+                                  math.nan if fp.proof is None else float(fp.proof.growth)), None
     d = design(scenario)
     W = scaled_disturbance(disturbance_set(model, scenario, d).set, s)
     try:
@@ -509,9 +508,9 @@ def evaluate_fraction(scenario: Scenario, model: str, f: float, s: float, *, on:
     if tube is None:
         return FractionEvaluation(s, False, "exact-check",
                                   f"iteration 0: the LMI tube fails the exact check ({chk.verdict}, growth "
-                                  f"{chk.growth_upper:.6f})", 0, growth_upper=float(chk.growth_upper)), None
+                                  f"{chk.growth:.6f})", 0, growth_upper=float(chk.growth)), None
     reason, detail, size, share = _tube_checks(scenario, tube, fv)
-    ev = FractionEvaluation(s, reason == "certified", reason, detail, 0, size, share, float(chk.growth_upper))
+    ev = FractionEvaluation(s, reason == "certified", reason, detail, 0, size, share, float(chk.growth))
     return ev, ((tube, tube.K, W) if ev.certified else None)
 
 
@@ -819,7 +818,8 @@ def bench_pareto_point(scenario: Scenario | None = None) -> dict[str, Any]:
     W = add_box(disturbance_set("delay-induced", s, d).set,
                 np.r_[[2.5e-3] * 3, [3e-3] * 3, [4.5e-3] * 3, [1e-9] * 3])
     t0 = time.perf_counter()
-    tube, res = codesign_product(d.A, d.B, W, 0.3, np.array(s.u_max), np.array(s.x_max), K_ref=np.array(d.K))
+    tube, res = codesign_product(d.A, d.B, W, 0.3, np.array(s.u_max), np.array(s.x_max), blocks=AXIS_BLOCKS,
+                                 K_ref=np.array(d.K))
     chk = exact_check_product(tube, np.asarray(d.A) - np.asarray(d.B) @ tube.K, W)
     dt = time.perf_counter() - t0
     solves = sum(r.solves for r in {id(r): r for r in res}.values())
