@@ -73,7 +73,7 @@ def test_table1_paper_column_is_numeric_with_the_printed_text_beside_it(t1):
 
 def test_certificates_table_reads_the_cache_it_fills(scenario, paper_design, monkeypatch, tmp_path):
     """A second table is read from the cache (each set proved again on read): same rows, same
-    verdicts and the same falsification record; the entries are the ones tube_certificate uses."""
+    verdicts and the same falsification record; the entries are the ones tube_policy.tube_certificate uses."""
     from workbench.certificates import cache
 
     monkeypatch.setenv(cache.ENV, str(tmp_path))

@@ -23,11 +23,18 @@ from workbench.paper.simulate import (
     simulate,
 )
 from workbench.paper.state import GROUPS, INPUT_NAMES, STATE_NAMES
+from workbench.paper.tube_policy import tube_for
 from workbench.simulation.closed_loop import W_TOL as ENGINE_W_TOL
 
 SHORT = Scenario(sim_steps=20)
-CHEAP = dict(controller="tube", solver="fast", certificate="lmi-trace", certificate_disturbance="ellipsoidal")
-PAPER = dict(controller="tube", solver="fast", certificate="mrpi-eps", certificate_disturbance="paper-box")
+def CHEAP() -> dict:
+    """A Tube-MPC on the LMI-trace tube for the ellipsoidal W (the tube object, ``tube_for``)."""
+    return dict(controller="tube", solver="fast", tube=tube_for(SHORT, "lmi-trace", "ellipsoidal"))
+
+
+def PAPER() -> dict:
+    """A Tube-MPC on the mRPI tube for the paper's box W."""
+    return dict(controller="tube", solver="fast", tube=tube_for(SHORT, "mrpi-eps", "paper-box"))
 
 
 def _wk(f: pd.DataFrame) -> np.ndarray:
@@ -43,7 +50,7 @@ def test_the_tolerance_is_the_generic_engines():
 
 
 def test_every_premise_has_a_column_and_certified_is_their_conjunction():
-    r = simulate(SHORT, SimOptions(delay_schedule="random", **CHEAP))
+    r = simulate(SHORT, SimOptions(delay_schedule="random", **CHEAP()))
     f = r.frame.iloc[:-1]
     for col in TUBE_PREMISES + ("certified", "tube_law_gap", "w_hull_ratio"):
         assert col in f and f[col].notna().all(), col
@@ -58,7 +65,7 @@ def test_a_step_whose_realised_w_leaves_W_is_uncertified_and_the_count_says_why(
     """Under the random actuator delay the delay's effect B(u_k − c_k) is part of w_k: at steps 0
     and 1 (nothing has arrived, the plant applies 0) it leaves W. The state stays in E (the set
     has slack), but those steps are not certified."""
-    r = simulate(SHORT, SimOptions(delay_schedule="random", **CHEAP))
+    r = simulate(SHORT, SimOptions(delay_schedule="random", **CHEAP()))
     f = r.frame.iloc[:-1]
     W = r.tube.W
     inside = np.asarray(W.contains(_wk(f), tol=W_TOL), dtype=float)
@@ -78,7 +85,7 @@ def test_a_step_whose_realised_w_leaves_W_is_uncertified_and_the_count_says_why(
 
 
 def test_a_run_in_which_every_premise_holds_is_fully_certified():
-    r = simulate(SHORT, SimOptions(delay_schedule="none", **CHEAP))
+    r = simulate(SHORT, SimOptions(delay_schedule="none", **CHEAP()))
     f = r.frame.iloc[:-1]
     for p in TUBE_PREMISES:
         assert (f[p] == 1).all(), p
@@ -90,7 +97,7 @@ def test_a_run_in_which_every_premise_holds_is_fully_certified():
 def test_the_realised_w_is_the_error_models_disturbance():
     """w_k = x_{k+1} − A x_k − B c_k equals e_{k+1} − A_cl e_k (e = x − x_nom) to 1e-12 on the
     fast path (the nominal successor is A z + B v to round-off there)."""
-    r = simulate(SHORT, SimOptions(delay_schedule="random", **CHEAP))
+    r = simulate(SHORT, SimOptions(delay_schedule="random", **CHEAP()))
     f = r.frame
     d = design(SHORT)
     A, B, K = (np.asarray(M) for M in (d.A, d.B, d.K))
@@ -106,7 +113,7 @@ def test_the_realised_w_is_the_error_models_disturbance():
 def test_the_tube_law_premise_fails_when_the_law_is_applied_to_an_estimate():
     """A predictor feeds x̂_k ≠ x_k to the tube law: e_{k+1} = A_cl e_k + w_k no longer holds with
     w_k from the command, so no such step is certified, whatever w_k does."""
-    r = simulate(SHORT, SimOptions(delay_schedule="random", predictor="linear", predictor_delay=2, **CHEAP))
+    r = simulate(SHORT, SimOptions(delay_schedule="random", predictor="linear", predictor_delay=2, **CHEAP()))
     f = r.frame.iloc[:-1]
     broken = f["tube_law_ok"] == 0
     assert broken.sum() > 0 and (f.loc[broken, "certified"] == 0).all()
@@ -139,7 +146,7 @@ def test_one_step_ablation_gives_a_nan_effort_ratio_with_a_note_not_a_traceback(
 def test_the_paper_tube_is_not_certified_where_w_leaves_the_paper_box():
     """The run ``reproduce`` makes (mrpi-eps for the paper-box W, random d_k ∈ [0, 3]): w_k leaves W
     on steps 0 and 1 (rate 1.34 w̄, attitude 1.19 w̄), so 148 of 150 steps are certified."""
-    r = simulate(Scenario(), SimOptions(delay_schedule="random", **PAPER))
+    r = simulate(Scenario(), SimOptions(delay_schedule="random", **PAPER()))
     f = r.frame.iloc[:-1]
     assert f.index[f["w_in_W"] == 0].tolist() == [0, 1]
     assert r.metrics["certified_steps"] == 148 and r.metrics["w_violations"] == 2
@@ -149,7 +156,7 @@ def test_the_paper_tube_is_not_certified_where_w_leaves_the_paper_box():
     assert np.max(q[:, GROUPS["attitude"]]) == pytest.approx(1.193, abs=1e-3)
     assert certification_summary(r) == ("148 of 150 steps certified; 2 steps uncertified; w_k outside W "
                                         "on steps 0, 1 (attitude 1.19 w̄, rate 1.34 w̄)")
-    full = simulate(SHORT, SimOptions(delay_schedule="none", **PAPER))
+    full = simulate(SHORT, SimOptions(delay_schedule="none", **PAPER()))
     assert full.metrics["certified_steps"] == 20
 
 

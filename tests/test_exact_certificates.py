@@ -353,10 +353,11 @@ def _fail_every_seventh_solve(monkeypatch):
 @pytest.mark.slow
 def test_failed_solves_are_uncertified_never_contained(monkeypatch, scenario):
     from workbench.paper.simulate import simulate
+    from workbench.paper.tube_policy import tube_for
 
     _fail_every_seventh_solve(monkeypatch)
     sc = scenario.replace(sim_steps=40)
-    res = simulate(sc, controller="tube", certificate="lmi-logdet", certificate_disturbance="delay-induced")
+    res = simulate(sc, controller="tube", tube=tube_for(sc, "lmi-logdet", "delay-induced"))
     f = res.frame.iloc[:-1]
     failed = f["fallback"] != "none"
     assert failed.sum() == len(range(3, len(f), 7))

@@ -38,13 +38,13 @@ def _runs() -> dict[str, SimResult]:
         p = np.linalg.norm(f[["px", "py", "pz"]].to_numpy(), axis=1)
         outside = np.flatnonzero(p >= 3.0668)
         entry = float(f["time"].iloc[outside[-1] + 1]) if outside.size and outside[-1] + 1 < len(f) else 0.0
-        tube = None
+        tube = bounds = None
         if case == "tube_random":
             lo, hi = np.array(scenario.u_min), np.array(scenario.u_max)
-            tube = SimpleNamespace(E=Box.symmetric(E_HALF),
-                                   bounds={"u_min": 0.5 * lo, "u_max": 0.5 * hi})
+            tube = SimpleNamespace(E=Box.symmetric(E_HALF))
+            bounds = {"u_min": 0.5 * lo, "u_max": 0.5 * hi}
         runs[case] = SimResult(frame=f, metrics={"entry_time": entry}, scenario=scenario,
-                               options=SimOptions(), tube=tube)
+                               options=SimOptions(), tube=tube, qp_bounds=bounds)
     return runs
 
 

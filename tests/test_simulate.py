@@ -148,28 +148,38 @@ def test_lockstep_runs_equal_single_runs():
         np.testing.assert_allclose(many.states(), single.states(), rtol=0, atol=1e-12)
 
 
-def test_tightened_bounds_closed_form_for_a_box():
-    from workbench.paper.simulate import tightened_bounds
+def _tightened(s, E, K) -> dict:
+    """X ⊖ E, U ⊖ (−K)E of the scenario's boxes: what a tube run's QP bounds are."""
+    from workbench.control.tightening import tighten_boxes
 
+    t = tighten_boxes(s.x_min, s.x_max, s.u_min, s.u_max, K, E)
+    return {k: np.array(getattr(t, k)) for k in ("x_min", "x_max", "u_min", "u_max")}
+
+
+def test_tightened_bounds_closed_form_for_a_box():
     s = Scenario()
     r = np.linspace(0.01, 0.12, 12)
     K = np.random.default_rng(1).standard_normal((6, 12))
-    b = tightened_bounds(s, Box.symmetric(r), K)
+    b = _tightened(s, Box.symmetric(r), K)
     np.testing.assert_allclose(b["x_max"], np.array(s.x_max) - r)
     np.testing.assert_allclose(b["x_min"], np.array(s.x_min) + r)
     # h_E(K^T e_j) for a box of radius r is Σ_i |K_ji| r_i
     np.testing.assert_allclose(b["u_max"], np.array(s.u_max) - np.abs(K) @ r)
     np.testing.assert_allclose(b["u_min"], np.array(s.u_min) + np.abs(K) @ r)
     with pytest.raises(ValueError, match="empty after tightening"):
-        tightened_bounds(s, Box.symmetric(np.full(12, 100.0)), K)
+        _tightened(s, Box.symmetric(np.full(12, 100.0)), K)
 
 
 @pytest.mark.slow
 def test_certificate_tube_records_containment():
-    r = simulate(Scenario(), controller="tube", certificate="lyapunov-covariance",
-                 certificate_disturbance="delay-induced", delay_schedule="random", steps=10)
+    from workbench.paper.tube_policy import tube_for
+
+    tube = tube_for(Scenario(), "lyapunov-covariance", "delay-induced", require_proved=False)
+    r = simulate(Scenario(), controller="tube", tube=tube, delay_schedule="random", steps=10)
     c = r.frame["contained"].to_numpy()[:-1]
     assert np.all(np.isin(c, [0.0, 1.0])) and r.metrics["contained_fraction"] == c.mean()
     assert "lyapunov-covariance" in r.notes[0] and "delay-induced" in r.notes[0]
     with pytest.raises(ValueError, match="certificate"):
-        simulate(Scenario(), controller="tube", certificate="hope", steps=2)
+        tube_for(Scenario(), "hope")
+    with pytest.raises(TypeError, match="SimOptions.tube must be a workbench.control.TubeDesign"):
+        SimOptions(controller="tube", tube="mrpi-eps")  # a name is not a tube

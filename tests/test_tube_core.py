@@ -71,8 +71,10 @@ def test_reproduce_studies_and_bench_share_one_tube_design(scenario):
     choice = choose_tube(scenario, TUBE_POLICY)
     assert choice.design is not None and choice.design.verdict == "proved"
     assert choose_tube(scenario.replace(seed=7), TUBE_POLICY) is choice  # the seed is not part of it
-    opts, E, table = select_tube_certificate(scenario)
-    assert opts == choice.sim_options() and E is choice.design.E
+    chosen, E, table = select_tube_certificate(scenario)
+    assert chosen["tube"] is choice.design and E is choice.design.E
+    assert choice.sim_options() == {"tube": choice.design}  # the design itself, never its name
+    assert (chosen["certificate"], chosen["certificate_disturbance"]) == (choice.certificate, choice.disturbance)
     name, t = tube_tightening(scenario)
     assert name == choice.certificate
     assert np.allclose(t.x_margin, np.maximum(choice.design.tightened.x_consumed_lo,

@@ -15,7 +15,7 @@ import pandas as pd
 from ..control.qp import MPCProblemData
 from ..control.solvers import DIRECT_PATHS, WorkbenchPath
 from ..paper.controllers import problem_data
-from ..paper.simulate import SimOptions, simulate, tube_setup
+from ..paper.simulate import SimOptions, simulate, tube_bounds
 from ..paper.state import STATE_NAMES
 from ..paper.tube_policy import TUBE_POLICY, choose_tube
 from .common import BenchConfig, _quiet, _stats_ms
@@ -60,7 +60,7 @@ def _tube_options(scenario) -> tuple[Any, str]:
     if choice.design is not None:
         opts = SimOptions(controller="tube", solver="fast", **choice.sim_options())
         with _quiet():
-            return opts, tube_setup(scenario, opts).source
+            return opts, tube_bounds(scenario, opts)[2]
     return (SimOptions(controller="tube", solver="fast", u_tighten=ACTIVE_BOX_MARGINS),
             f"no proved certificate gives a non-empty tightening ({choice.reason}); the active "
             "input box instead")
@@ -91,7 +91,7 @@ def closed_loop_sequences(scenario, steps: int | None) -> list[QPSequence]:
         opts = opts.replace(steps=steps)
         with _quiet():
             tube = simulate(scenario, opts)
-            bounds = tube_setup(scenario, opts).bounds
+            bounds = tube_bounds(scenario, opts)[1]
         Xn = tube.frame[["nom_" + n for n in STATE_NAMES]].to_numpy()[:-1]
         active = (tube.frame.status == "optimal").to_numpy()[:-1]
         out.append(QPSequence(case, replace(data, **bounds), dict(bounds), Xn,

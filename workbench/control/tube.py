@@ -64,7 +64,7 @@ class InfeasibleStartError(ValueError):
     """The first nominal QP of a Tube-MPC run has no solution and ``on_infeasible='raise'``."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class TubeDesign:
     """The tube a Tube-MPC runs on: K, W, the certificate with its verdict, E, X ⊖ E, U ⊖ (−K)E.
 
@@ -114,6 +114,43 @@ class TubeDesign:
     def boxes(self) -> bool:
         """X and U are boxes (the tightened bounds are boxes; the fast QP path applies)."""
         return isinstance(self.tightened, TightenedConstraints)
+
+    @property
+    def margins(self) -> dict:
+        """Explicit margins added to the tightening by ``with_margins`` ({} for none)."""
+        return dict(self.policy.get("margins", {}))
+
+    def with_margins(self, *, x=None, u=None) -> "TubeDesign":
+        """The same tube with the nominal bounds tightened further by explicit margins (boxes):
+        x ∈ [x_min + m_x, x_max − m_x], u ∈ [u_min + m_u, u_max − m_u] on top of X ⊖ E, U ⊖ (−K)E.
+
+        The certificate and its premises are unchanged (a smaller nominal box keeps x = z + e
+        inside X); the margins are named in ``policy['margins']``. Margins are ≥ 0, one per
+        state (x) or input (u); an empty bound raises a ValueError naming it.
+        """
+        if not self.boxes:
+            raise TypeError("TubeDesign.with_margins: explicit margins need box X and U (the "
+                            "tightened sets here are polytopes); tighten the polytope rows instead")
+        t = self.tightened
+        kw = {}
+        added = self.margins
+        for name, m, lo, hi, names in (("x", x, t.x_min, t.x_max, self.state_names),
+                                       ("u", u, t.u_min, t.u_max, self.input_names)):
+            if m is None:
+                continue
+            m = np.asarray(m, float).reshape(-1)
+            if m.shape != np.shape(lo) or not np.all(np.isfinite(m)) or m.min() < 0:
+                raise ValueError(f"TubeDesign.with_margins: {name} needs {np.size(lo)} finite "
+                                 f"margins >= 0, got {m.tolist()}")
+            new_lo, new_hi = np.asarray(lo) + m, np.asarray(hi) - m
+            empty = np.flatnonzero(new_lo > new_hi)
+            if empty.size:
+                i = int(empty[0])
+                raise ValueError(f"TubeDesign.with_margins: margin {m[i]:g} on {names[i]} empties "
+                                 f"its tightened bound [{lo[i]:g}, {hi[i]:g}]")
+            kw[f"{name}_min"], kw[f"{name}_max"] = frozen(new_lo), frozen(new_hi)
+            added[name] = tuple(float(v) for v in np.asarray(added.get(name, np.zeros_like(m))) + m)
+        return replace(self, tightened=replace(t, **kw), policy={**self.policy, "margins": added})
 
     # ------------------------------------------------------------------ save / load
     def to_json(self) -> dict:

@@ -55,7 +55,7 @@ def paper_cases(scenario: Scenario, tube: SimOptions | None = None) -> tuple[Ben
                       SimOptions(delay_schedule="constant")),
         BenchmarkCase("tube_random", f"Tube-MPC, random d_k in [0, {dbar}]", t),
         BenchmarkCase("nominal_random", f"nominal MPC, same random d_k in [0, {dbar}]",
-                      t.replace(controller="nominal", certificate=None, x_tighten=None,
+                      t.replace(controller="nominal", tube=None, x_tighten=None,
                                 u_tighten=None, ancillary_q_scale=1.0, ancillary_r_scale=1.0)),
     )
 
@@ -107,12 +107,12 @@ def _tube_reason(tr: SimResult, nr: SimResult) -> str:
                 f"{shown}): LQR ancillary gain, DARE terminal cost and no active bound give "
                 f"u = -Kx for both (docs/paper_reading.md, item 6); the gap to the d = "
                 f"{tr.scenario.delay_constant} column is the delay schedule")
-    b = tr.tube.bounds if tr.tube else None
+    b = tr.qp_bounds
     box = (f"; the tightened QP box is |F| <= {np.min(b['u_max'][:3]):.3g} N, "
            f"|tau| <= {np.min(b['u_max'][3:]):.3g} N m against an unconstrained LQR peak of "
            f"{nr.metrics['peak_force']:.3g} N") if b is not None else ""
     return (f"tube and nominal MPC differ under the same delays (max |du| = {gap:.3g}) because "
-            f"the tube's tightening is active ({tr.tube.source if tr.tube else 'explicit'}){box}")
+            f"the tube's tightening is active ({tr.tube_source or 'explicit'}){box}")
 
 
 def _row_note(key: str, pi: float, recomputed: float, results: dict[str, SimResult]) -> list[str]:
@@ -164,7 +164,7 @@ def table3(results: dict[str, SimResult]) -> pd.DataFrame:
     peak_notes = {
         "peak_force": (f"max_k max_i |F_i,k|; nominal MPC's peak is its first input -K x0 "
                        f"({first:.3g} N): it scales with the unstated mass and weights"
-                       + ("; the tube's is capped by its tightened box" if tr.tube and
+                       + ("; the tube's is capped by its tightened box" if tr.qp_bounds is not None and
                           tr.metrics["peak_force"] < nr.metrics["peak_force"] - 1e-6 else "")),
         "peak_torque": ("max_k max_i |tau_i,k|; set by r_off x F and the attitude transient, "
                         "with r_off unstated (1 cm per axis here)"),
@@ -267,7 +267,8 @@ def ablation_variants(scenario: Scenario, certified: dict | None = None
 
     Each pair changes one thing the paper does not state. Input margins below are explicit,
     named numbers (not a certificate): they shrink the QP's input box until it is active.
-    ``certified`` (SimOptions fields naming a certificate) adds the certified-tube pair.
+    ``certified`` (``reproduce.select_tube_certificate``'s choice: the certificate's and the
+    disturbance model's names and the ``tube`` itself) adds the certified-tube pair.
     """
     base = SimOptions(delay_schedule="random")
     tube = base.replace(controller="tube")
@@ -277,9 +278,9 @@ def ablation_variants(scenario: Scenario, certified: dict | None = None
     if certified:
         label = (f"certified tube: {certified.get('certificate')} for W = "
                  f"{certified.get('certificate_disturbance') or scenario.disturbance_model}")
-        extra = ((label, base, tube.replace(**certified)),
+        extra = ((label, base, tube.replace(tube=certified["tube"])),
                  (label + f", with additive '{w}' disturbance", base.replace(disturbance=w),
-                  tube.replace(disturbance=w, **certified)))
+                  tube.replace(disturbance=w, tube=certified["tube"])))
     return extra + (
         ("as stated: LQR ancillary gain, no active constraint", base, tube),
         ("ancillary gain from 10 Q (stiffer error feedback)", base,

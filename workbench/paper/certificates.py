@@ -78,7 +78,7 @@ def certificates_table(scenario: Scenario, certificates=CERTIFICATE_NAMES, distu
             row: dict = {"certificate": cname, "disturbance": dname}
             try:
                 # verify=True is certify's default: left out, so that the entry is the one
-                # simulate.tube_certificate stores for the same (A_cl, W)
+                # tube_policy.tube_certificate stores for the same (A_cl, W)
                 cert = cached_certify(cname, design.A_cl, model.set, disturbance=dname,
                                       **({} if verify else {"verify": False}))
             except (ValueError, RuntimeError) as exc:

@@ -107,7 +107,7 @@ def crosscheck(scenario, results: Iterable[Any], per_run: int = 4) -> dict[str, 
         runs += 1
         devs, n_failed = [], 0
         f = r.frame
-        b = r.tube.bounds if r.tube is not None else {
+        b = r.qp_bounds if r.qp_bounds is not None else {
             k: np.asarray(getattr(base, k)) for k in ("x_min", "x_max", "u_min", "u_max")}
         relinearized = bool(o.relinearize_every)
         if relinearized not in refs:

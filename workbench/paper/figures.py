@@ -363,7 +363,7 @@ def fig_inputs(r: SimResult) -> plt.Figure:
     U = r.frame[["u_" + n for n in INPUT_NAMES]].to_numpy()[:-1]
     U = np.vstack([U, U[-1:]])  # the hold of the last step to the end of the run
     lo, hi = np.asarray(r.scenario.u_min), np.asarray(r.scenario.u_max)
-    b = r.tube.bounds if r.tube is not None else None
+    b = r.qp_bounds
     drawn: dict[str, Line2D] = {}
     with paper_style():
         fig, axes = plt.subplots(1, 2, figsize=(DOUBLE, 2.6), layout="constrained")

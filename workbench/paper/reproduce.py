@@ -85,8 +85,8 @@ from .crosscheck import TOLERANCE, combine, covers, crosscheck, passed, summary
 from .diagnostics import diagnostics_table
 from .figures import FIGURES, write_figure, write_paper_figures
 from .scenario import Scenario
-from .simulate import SimOptions, tube_certificate
-from .tube_policy import TUBE_POLICY, choose_tube
+from .simulate import SimOptions
+from .tube_policy import TUBE_POLICY, choose_tube, tube_certificate
 
 #: Closed loops on the fast path (each cross-checked against cvxpy on CROSSCHECK_STEPS steps).
 SOLVER = "fast"
@@ -211,12 +211,16 @@ def _unavailable(what: str, exc: BaseException) -> pd.DataFrame:
 def select_tube_certificate(scenario: Scenario) -> tuple[dict[str, Any] | None, Any, pd.DataFrame]:
     """The Tube-MPC case's tube: ``workbench.paper.tube_policy.choose_tube`` with the shared policy.
 
-    Returns (SimOptions fields for it or None, its set E or None, a table of every candidate
+    Returns (the choice or None: {"certificate", "certificate_disturbance" (names, for labels),
+    "tube" (the ``TubeDesign`` the run takes)}, its set E or None, a table of every candidate
     with the reason it was taken or rejected).
     """
     choice = choose_tube(scenario, TUBE_POLICY)
-    return (choice.sim_options() or None, None if choice.design is None else choice.design.E,
-            choice.candidates)
+    if choice.design is None:
+        return None, None, choice.candidates
+    chosen = {"certificate": choice.certificate, "certificate_disturbance": choice.disturbance,
+              "tube": choice.design}
+    return chosen, choice.design.E, choice.candidates
 
 
 #: Columns of the per-case metrics that are wall-clock measurements (written to timings.csv).
@@ -453,7 +457,7 @@ def _reproduce(scenario: Scenario, out_dir: Path, fmt: str, *, ablate: bool, str
 
 
 
-        tube_opts = SimOptions(controller="tube", **(chosen or {}))
+        tube_opts = SimOptions(controller="tube", tube=(chosen or {}).get("tube"))
         cases = tuple(_replace(c, options=_on_fast_path(c.options)) for c in paper_cases(scenario, tube_opts))
         results = part("benchmark cases", lambda: run_cases(scenario, cases))
         known: dict = {}  # every closed loop run so far (SimOptions -> SimResult), reused, not rerun

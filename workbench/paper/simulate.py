@@ -79,18 +79,15 @@ for every delay sequence under them). Columns, for k < T:
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
-from functools import lru_cache
+import dataclasses
+from dataclasses import dataclass, field, fields
 from typing import Any, Sequence
 
 import numpy as np
 import pandas as pd
 
-from ..certificates import CERTIFICATE_NAMES
-from ..certificates.cache import cached_certify
 from ..control.mpc import ancillary_gain
 from ..control.qp import OK_STATUSES
-from ..control.tightening import tighten_boxes
 from ..delay.channel import ActuatorChannel, MeasurementChannel, delay_schedule
 from ..sets import Box
 from ..simulation.closed_loop import W_TOL
@@ -128,17 +125,20 @@ class SimOptions:
     """'none'; 'linear' or 'nonlinear': propagate through the nominal linear model or the plant."""
     predictor_delay: int | None = None
     """Assumed actuator delay d̂ of the predictor; None: d for 'constant', else ⌈d̄/2⌉."""
-    certificate: str | None = None
-    """A ``workbench.certificates.CERTIFICATE_NAMES`` entry: E tightens the QP, measures containment."""
-    certificate_disturbance: str | None = None
-    """Disturbance model the certificate is built for (None: ``scenario.disturbance_model``)."""
+    tube: Any = None
+    """The tube, a ``workbench.control.TubeDesign`` (``tube_policy.choose_tube`` or ``tube_for``),
+    taken as it is: its E tightens the QP (its ``tightened`` bounds) and is the set of the
+    containment test, its K is the ancillary gain, its W and verdict are the certificate's
+    premises. None: an untightened Tube-MPC with the ancillary gain of the scales below."""
     x_tighten: tuple[float, ...] | None = None
-    """Explicit state-bound margins (12): the QP uses [x_min + m, x_max − m]."""
+    """Explicit state-bound margins (12): the QP uses [x_min + m, x_max − m] (on top of the
+    tube's tightening: ``TubeDesign.with_margins``)."""
     u_tighten: tuple[float, ...] | None = None
-    """Explicit input-bound margins (6): the QP uses [u_min + m, u_max − m]."""
+    """Explicit input-bound margins (6): the QP uses [u_min + m, u_max − m] (as ``x_tighten``)."""
     ancillary_q_scale: float = 1.0
     ancillary_r_scale: float = 1.0
-    """Ancillary gain: LQR of (A, B, q·Q, r·R); (1, 1) is the design's K."""
+    """Ancillary gain of a run without a tube: LQR of (A, B, q·Q, r·R); (1, 1) is the design's K.
+    With a tube its own K is the gain (build the tube for another K: ``tube_for``)."""
     relinearize_every: int = 0
     """Re-linearise the prediction model about the current state every k steps (0: never)."""
     relinearize_input: str = "zero"
@@ -182,26 +182,23 @@ class SimOptions:
             raise ValueError("SimOptions.disturbance_scale must be >= 0")
         if self.steps is not None and int(self.steps) < 1:
             raise ValueError("SimOptions.steps must be >= 1")
+        if self.tube is not None:
+            if not all(hasattr(self.tube, a) for a in ("E", "W", "K", "verdict", "tightened")):
+                raise TypeError(f"SimOptions.tube must be a workbench.control.TubeDesign (from "
+                                f"tube_policy.choose_tube or tube_for), got {type(self.tube).__name__}")
+            if self.controller != "tube":
+                raise ValueError("SimOptions.tube is given but controller is 'nominal'; set "
+                                 "controller='tube' or drop the tube")
+            if (self.ancillary_q_scale, self.ancillary_r_scale) != (1.0, 1.0):
+                raise ValueError("SimOptions: the ancillary gain scales apply to a run without a "
+                                 "tube; a tube brings its own K (build it with tube_for(..., "
+                                 "q_scale=..., r_scale=...))")
 
     def replace(self, **kw: Any) -> "SimOptions":
-        unknown = set(kw) - set(asdict(self))
+        unknown = set(kw) - {f.name for f in fields(self)}
         if unknown:
             raise ValueError(f"SimOptions has no field(s) {sorted(unknown)}")
-        return SimOptions(**{**asdict(self), **kw})
-
-
-@dataclass(frozen=True)
-class TubeSetup:
-    """The tube a Tube-MPC run uses: E (or None), QP bounds, and where they came from."""
-
-    E: Any
-    bounds: dict[str, np.ndarray]
-    source: str
-    verdict: str = "none"
-    """The certificate's exact verdict ('proved' | 'refuted' | 'undecided' | 'none')."""
-    W: Any = None
-    """The disturbance set the certificate was proved for (None without a certificate): the
-    realised w_k must lie in it on a certified step."""
+        return dataclasses.replace(self, **kw)  # not asdict: it would copy the tube's arrays
 
 
 @dataclass(frozen=True)
@@ -212,7 +209,12 @@ class SimResult:
     metrics: dict[str, float]
     scenario: Scenario
     options: SimOptions
-    tube: TubeSetup | None = None
+    tube: Any = None
+    """The ``TubeDesign`` the run used (``options.tube`` with its explicit margins), or None."""
+    qp_bounds: dict[str, np.ndarray] | None = None
+    """The nominal QP's bounds x_min … u_max of a Tube-MPC run (None for nominal MPC)."""
+    tube_source: str = ""
+    """Where the QP bounds came from, e.g. "certificate 'mrpi-eps' for W = 'paper-box' (proved)"."""
     notes: tuple[str, ...] = field(default_factory=tuple)
 
     def states(self, prefix: str = "") -> np.ndarray:
@@ -220,73 +222,33 @@ class SimResult:
         return self.frame[[prefix + n for n in STATE_NAMES]].to_numpy()
 
 
-@lru_cache(maxsize=64)
-def tube_certificate(scenario: Scenario, name: str, disturbance: str | None = None,
-                     q_scale: float = 1.0, r_scale: float = 1.0) -> Any:
-    """The named, independently verified certificate (``workbench.certificates.certify``) for
-    e⁺ = (A − BK)e + w, w ∈ W, with K the *ancillary* gain in use (the design's K by default).
-
-    W is the disturbance model ``disturbance`` (default: the scenario's). Cached per process:
-    it depends on the design and W only, so the seed is dropped from the key; and on disk by
-    content (``workbench.certificates.cache``), so a new process reuses it.
-    """
-    if scenario.seed != 0:
-        return tube_certificate(scenario.replace(seed=0), name, disturbance, q_scale, r_scale)
-
-    if name not in CERTIFICATE_NAMES:
-        raise ValueError(f"SimOptions.certificate: {name!r} is not one of {list(CERTIFICATE_NAMES)}")
-    d = design(scenario)
-    A_cl = np.asarray(d.A) - np.asarray(d.B) @ ancillary_gain(d, q_scale, r_scale)
-    model = disturbance_set(disturbance or scenario.disturbance_model, scenario, d)
-
-    return cached_certify(name, A_cl, model.set, disturbance=model.name)
-
-
-def tightened_bounds(scenario: Scenario, E: Any, K: np.ndarray) -> dict[str, np.ndarray]:
-    """X ⊖ E and U ⊖ (−K)E for the scenario's boxes (``workbench.paper.design.tighten``, support
-    functions: x_max,i − h_E(e_i), x_min,i + h_E(−e_i), u_max,j − h_E(−Kᵀe_j), u_min,j + h_E(Kᵀe_j)).
-
-    ``K`` is the ancillary gain actually applied. Raises a ``ValueError`` (``TighteningError``)
-    naming the first constraint the tube empties.
-    """
-
-    t = tighten_boxes(scenario.x_min, scenario.x_max, scenario.u_min, scenario.u_max, K, E,
-                      state_names=STATE_NAMES, input_names=INPUT_NAMES)
-    return {"x_min": np.array(t.x_min), "x_max": np.array(t.x_max),
-            "u_min": np.array(t.u_min), "u_max": np.array(t.u_max)}
-
-
-def tube_setup(scenario: Scenario, options: SimOptions) -> TubeSetup | None:
-    """Tightened QP bounds for Tube-MPC: from a certificate (X ⊖ E, U ⊖ KE) and/or explicit margins."""
+def tube_bounds(scenario: Scenario, options: SimOptions) -> tuple[Any, dict[str, np.ndarray], str] | None:
+    """(tube, QP bounds, source) of a Tube-MPC run, None for nominal MPC: the tube's own tightened
+    bounds X ⊖ E, U ⊖ (−K)E (``options.tube``, with its explicit margins by
+    ``TubeDesign.with_margins``), or the scenario's boxes with the explicit margins only."""
     if options.controller != "tube":
         return None
-    bounds = {"x_min": np.array(scenario.x_min), "x_max": np.array(scenario.x_max),
-              "u_min": np.array(scenario.u_min), "u_max": np.array(scenario.u_max)}
-    E, source, verdict, W = None, "none (untightened)", "none", None
-    if options.certificate is not None:
-        cert = tube_certificate(scenario, options.certificate, options.certificate_disturbance,
-                                options.ancillary_q_scale, options.ancillary_r_scale)
-        if cert.set is None:
-            raise ValueError(f"SimOptions.certificate: {options.certificate!r} produced no set "
-                             f"({cert.status})")
-        E, verdict, W = cert.set, cert.verdict, cert.W
-        if W is None:  # the set the certificate was built for (certificate_disturbance's model)
-            W = disturbance_set(options.certificate_disturbance or scenario.disturbance_model,
-                                scenario, design(scenario)).set
-        K = ancillary_gain(design(scenario), options.ancillary_q_scale, options.ancillary_r_scale)
-        bounds = tightened_bounds(scenario, E, K)
-        model = options.certificate_disturbance or scenario.disturbance_model
-        source = (f"certificate {options.certificate!r} for W = {model!r} "
-                  f"({cert.verdict})")
+    tube = options.tube
+    if tube is not None:
+        if options.x_tighten is not None or options.u_tighten is not None:
+            tube = tube.with_margins(x=options.x_tighten, u=options.u_tighten)
+        t = tube.tightened
+        bounds = {"x_min": np.array(t.x_min), "x_max": np.array(t.x_max),
+                  "u_min": np.array(t.u_min), "u_max": np.array(t.u_max)}
+        source = (f"certificate {tube.policy.get('certificate')!r} for W = "
+                  f"{tube.policy.get('disturbance') or scenario.disturbance_model!r} ({tube.verdict})")
+    else:
+        bounds = {"x_min": np.array(scenario.x_min), "x_max": np.array(scenario.x_max),
+                  "u_min": np.array(scenario.u_min), "u_max": np.array(scenario.u_max)}
+        source = "none (untightened)"
+        for v, lo, hi in ((options.x_tighten, "x_min", "x_max"), (options.u_tighten, "u_min", "u_max")):
+            if v is not None:
+                bounds[lo], bounds[hi] = bounds[lo] + np.array(v), bounds[hi] - np.array(v)
     if options.x_tighten is not None:
-        m = np.array(options.x_tighten)
-        bounds["x_min"], bounds["x_max"] = bounds["x_min"] + m, bounds["x_max"] - m
         source += " + explicit x margins"
     if options.u_tighten is not None:
-        m = np.array(options.u_tighten)
-        bounds["u_min"], bounds["u_max"] = bounds["u_min"] + m, bounds["u_max"] - m
         source += " + explicit u margins"
-    return TubeSetup(E=E, bounds=bounds, source=source, verdict=verdict, W=W)
+    return tube, bounds, source
 
 
 def _disturbance_sampler(scenario: Scenario, options: SimOptions):
@@ -335,12 +297,15 @@ class _ClosedLoop:
         self.delays = delay_schedule(schedule, T, d_max=scenario.delay_max,
                                      d_const=scenario.delay_constant, seed=scenario.seed)
         d = design(scenario)
-        self.tube = tube_setup(scenario, options)
-        K = ancillary_gain(d, options.ancillary_q_scale, options.ancillary_r_scale)
+        qp = tube_bounds(scenario, options)
+        self.is_tube = qp is not None
+        self.tube, self.qp_bounds, self.tube_source = qp if qp is not None else (None, None, "")
         tube = self.tube
+        K = tube.K if tube is not None else ancillary_gain(d, options.ancillary_q_scale,
+                                                           options.ancillary_r_scale)
         self.ctrl = build_controller(scenario, kind=options.controller, variant=options.tube_variant,
-                                     solver=options.solver, K=K, bounds=tube.bounds if tube else None,
-                                     tube_set=tube.E if tube else None,
+                                     solver=options.solver, K=K, bounds=self.qp_bounds,
+                                     tube_set=tube.E if tube is not None else None,
                                      relinearize_every=options.relinearize_every,
                                      relinearize_input=options.relinearize_input,
                                      terminal_set=options.terminal_set,
@@ -350,7 +315,7 @@ class _ClosedLoop:
         # design's (A, B) and the ancillary gain K in use
         self.A_nom, self.B_nom, self.K = np.asarray(d.A, float), np.asarray(d.B, float), np.asarray(K, float)
         self.fixed_model = int(options.relinearize_every) == 0
-        self.has_set = tube is not None and tube.E is not None
+        self.has_set = tube is not None
         self.qp_solved, self.E_proved, self.tube_law_ok = (np.full(T + 1, np.nan) for _ in range(3))
         self.law_gap = np.full(T + 1, np.nan)
         self.Wreal = np.full((T + 1, NX), np.nan)
@@ -409,7 +374,7 @@ class _ClosedLoop:
         solved = step.fallback == "none" and step.status in OK_STATUSES
         self.qp_solved[k] = float(solved)
         v = np.asarray(step.u_nom, float)
-        if self.tube is not None:
+        if self.is_tube:
             # the tube law at the true state: c_k = v_k − K(x_k − z_k) with the fixed prediction
             # model; then w_k = x_{k+1} − A x_k − B c_k is exactly e_{k+1} − A_cl e_k
             c = np.asarray(step.u, float)
@@ -498,9 +463,10 @@ class _ClosedLoop:
                      "assumption_ok": ok,
                      "delay_certified": running if self.lifted_applies else np.full(T + 1, np.nan)})
         frame = pd.DataFrame(cols).iloc[:last + 1].reset_index(drop=True)
-        notes = [f"tube: {self.tube.source}"] if self.tube else []
+        notes = [f"tube: {self.tube_source}"] if self.is_tube else []
         return SimResult(frame=frame, metrics=compute_metrics(frame, self.scenario),
                          scenario=self.scenario, options=self.options, tube=self.tube,
+                         qp_bounds=self.qp_bounds, tube_source=self.tube_source,
                          notes=tuple(notes))
 
 
@@ -575,6 +541,6 @@ def simulate(scenario: Scenario, options: SimOptions | None = None, **overrides:
 
 
 __all__ = [
-    "LAW_TOL", "PREDICTORS", "PREMISE_FAILURE_TEXT", "SimOptions", "certification_summary", "TUBE_PREMISES", "W_TOL", "SimResult", "TubeSetup",
-    "simulate", "simulate_many", "tightened_bounds", "tube_certificate", "tube_setup",
+    "LAW_TOL", "PREDICTORS", "PREMISE_FAILURE_TEXT", "SimOptions", "certification_summary", "TUBE_PREMISES", "W_TOL", "SimResult", "tube_bounds",
+    "simulate", "simulate_many",
 ]

@@ -23,7 +23,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ..certificates import truncated_sum
+from ..certificates import CERTIFICATE_NAMES, truncated_sum
+from ..certificates.cache import cached_certify
+from ..control.mpc import ancillary_gain
 from ..control.tightening import TighteningError
 from ..control.tube import TubeDesign, design_tube
 from ..sets import Box
@@ -31,7 +33,6 @@ from ..ties import argmin_tied
 from .design import design, tighten
 from .disturbances import disturbance_set
 from .scenario import Scenario
-from .simulate import tube_certificate
 
 #: (certificate, disturbance model) in order; None is the scenario's own model. The mRPI outer
 #: approximation first (the least conservative proved set, so the least tightening), then the LMI
@@ -71,10 +72,11 @@ class TubeChoice:
     candidates: pd.DataFrame
 
     def sim_options(self) -> dict[str, Any]:
-        """SimOptions fields that make ``workbench.paper.simulate`` use this tube (empty: untightened)."""
+        """SimOptions fields that make ``workbench.paper.simulate`` run on this tube, the design
+        itself (empty: untightened)."""
         if self.design is None:
             return {}
-        return {"certificate": self.certificate, "certificate_disturbance": self.disturbance}
+        return {"tube": self.design}
 
     @property
     def reason(self) -> str:
@@ -84,12 +86,58 @@ class TubeChoice:
         return "; ".join(f"{r.certificate} ({r.disturbance}): {r.outcome}" for r in self.candidates.itertuples())
 
 
-def _spacecraft_design(scenario: Scenario, cert: Any) -> TubeDesign:
+@lru_cache(maxsize=64)
+def tube_certificate(scenario: Scenario, name: str, disturbance: str | None = None,
+                     q_scale: float = 1.0, r_scale: float = 1.0) -> Any:
+    """The named, independently verified certificate (``workbench.certificates.certify``) for
+    e⁺ = (A − BK)e + w, w ∈ W, with K the ancillary gain LQR(A, B, q·Q, r·R) (the design's K for
+    (1, 1)) and W the disturbance model ``disturbance`` (default: the scenario's).
+
+    Cached per process (the seed does not enter: it is dropped from the key) and on disk by
+    content (``workbench.certificates.cache``), so a new process reuses it.
+    """
+    if scenario.seed != 0:
+        return tube_certificate(scenario.replace(seed=0), name, disturbance, q_scale, r_scale)
+    if name not in CERTIFICATE_NAMES:
+        raise ValueError(f"certificate: {name!r} is not one of {list(CERTIFICATE_NAMES)}")
+    d = design(scenario)
+    A_cl = np.asarray(d.A) - np.asarray(d.B) @ ancillary_gain(d, q_scale, r_scale)
+    model = disturbance_set(disturbance or scenario.disturbance_model, scenario, d)
+    return cached_certify(name, A_cl, model.set, disturbance=model.name)
+
+
+def _spacecraft_design(scenario: Scenario, cert: Any, K: np.ndarray | None = None,
+                       require_proved: bool = True) -> TubeDesign:
     d = design(scenario)
     X = Box(lo=np.array(scenario.x_min), hi=np.array(scenario.x_max))
     U = Box(lo=np.array(scenario.u_min), hi=np.array(scenario.u_max))
-    return design_tube(d.A, d.B, cert.W, X, U, Q=d.Q, R=d.R, K=d.K, certificate=cert,
-                       disturbance=cert.disturbance)
+    W = cert.W if cert.W is not None else disturbance_set(cert.disturbance, scenario, d).set
+    return design_tube(d.A, d.B, W, X, U, Q=d.Q, R=d.R, K=d.K if K is None else K, certificate=cert,
+                       disturbance=cert.disturbance, require_proved=require_proved)
+
+
+@lru_cache(maxsize=64)
+def _tube_for(scenario: Scenario, name: str, disturbance: str | None, q_scale: float,
+              r_scale: float, require_proved: bool) -> TubeDesign:
+    cert = tube_certificate(scenario, name, disturbance, q_scale, r_scale)
+    if cert.set is None:
+        raise ValueError(f"tube_for: certificate {name!r} produced no set ({cert.status})")
+    K = ancillary_gain(design(scenario), q_scale, r_scale)
+    return _spacecraft_design(scenario, cert, K, require_proved)
+
+
+def tube_for(scenario: Scenario, name: str, disturbance: str | None = None, *, q_scale: float = 1.0,
+             r_scale: float = 1.0, require_proved: bool = True) -> TubeDesign:
+    """The spacecraft's tube on the named certificate for the disturbance model ``disturbance``
+    (None: the scenario's) and the ancillary gain LQR(A, B, q·Q, r·R), as a ``TubeDesign``
+    (``workbench.control.design_tube``: E, K, W, the verdict, X ⊖ E and U ⊖ (−K)E).
+
+    ``require_proved=False`` accepts a set that is not proved RPI (a heuristic certificate, as
+    the conservatism study compares): the run's ``E_proved`` premise then fails on every step.
+    Cached per process; the seed does not enter.
+    """
+    base = scenario if scenario.seed == 0 else scenario.replace(seed=0)
+    return _tube_for(base, name, disturbance, float(q_scale), float(r_scale), bool(require_proved))
 
 
 def _minimal_rpi_does_not_fit(scenario: Scenario, model: str, terms: int) -> str:
@@ -172,4 +220,5 @@ def choose_tube(scenario: Scenario, policy: TubePolicy = TUBE_POLICY) -> TubeCho
     return _choose(scenario if scenario.seed == 0 else scenario.replace(seed=0), policy)
 
 
-__all__ = ["DEFAULT_CANDIDATES", "TUBE_POLICY", "TubeChoice", "TubePolicy", "choose_tube"]
+__all__ = ["DEFAULT_CANDIDATES", "TUBE_POLICY", "TubeChoice", "TubePolicy", "choose_tube", "tube_certificate",
+           "tube_for"]

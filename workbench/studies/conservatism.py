@@ -26,6 +26,7 @@ from ..paper.design import design
 from ..paper.scenario import Scenario
 from ..paper.simulate import simulate
 from ..paper.state import STATE_NAMES
+from ..paper.tube_policy import tube_for
 from ..sweep import SweepSpec
 from .base import Study
 from .certs import (
@@ -70,7 +71,8 @@ def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
                    tightened=bool(t.feasible), tightening_note=t.reason)
         if not t.feasible:
             return row
-        sim.update(certificate=name)  # the set itself: per-step premises and containment
+        # the set itself, proved or not: per-step premises (E_proved fails for a heuristic set)
+        sim.update(tube=tube_for(scenario, name, require_proved=False))
     else:
         row.update(tightened=False, tightening_note="baseline (untightened)")
     if not options.get("closed_loop", True):
