@@ -107,5 +107,6 @@ nav:
       - Synthesis: api/synthesis.md
       - Sweeps and studies: api/sweep.md
       - Utilities: api/utilities.md
+      - Spacecraft layer: api/spacecraft.md
       - Paper layer: api/paper.md
   - About these docs: about.md

@@ -1,7 +1,8 @@
 """The package layout is the pipeline: each layer imports only from the layers below it.
 
 core (arrays only)   synthesis, sets → delay → certificates → control → simulation
-paper layer          paper (the spacecraft scenario, plant, tables, figures, reproduce)
+spacecraft layer     spacecraft (the 6-DOF model, its linearisation, the proved residual)
+paper layer          paper (the paper's scenario, design, tables, figures, reproduce)
 tools                sweep → studies → bench → cli
 leaf utilities       report, outputs, precision, ties (import only each other; usable by any layer)
 
@@ -28,11 +29,12 @@ RANK = {
     "certificates": 3,
     "control": 4,
     "simulation": 5,
-    "paper": 6,
-    "sweep": 7,
-    "studies": 8,
-    "bench": 9,
-    "cli": 10, "__main__": 10,
+    "spacecraft": 6,
+    "paper": 7,
+    "sweep": 8,
+    "studies": 9,
+    "bench": 10,
+    "cli": 11, "__main__": 11,
 }
 CORE = ("synthesis", "sets", "delay", "certificates", "control", "simulation")
 
@@ -91,6 +93,30 @@ def test_the_core_never_imports_the_paper_layer():
         if _part(name) in CORE:
             bad = [(line, t) for line, t, _ in _imports(name, path) if _part(t) not in CORE + ("report", "outputs", "precision", "ties", "lazy", "intervals")]
             assert not bad, f"{name} imports {bad}"
+
+
+def test_the_spacecraft_layer_reads_no_scenario():
+    """``workbench.spacecraft`` is the model on arrays: it imports the core and the utilities only,
+    never the paper layer (its scenario, design or tables)."""
+    for name, path in _modules():
+        if _part(name) == "spacecraft":
+            bad = [(line, t) for line, t, _ in _imports(name, path)
+                   if _part(t) not in CORE + ("spacecraft", "report", "outputs", "precision", "ties",
+                                              "lazy", "intervals")]
+            assert not bad, f"{name} imports {bad}"
+
+
+def test_the_core_never_names_the_spacecraft():
+    """The core's code and docs are about any (A, B, W, X, U): block partitions, dimensions and
+    names are arguments. The spacecraft and its paper live in their own layers."""
+    words = ("spacecraft", "chaser", "thruster", "rendezvous")
+    found = []
+    for name, path in _modules():
+        if _part(name) in CORE:
+            for i, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+                if any(w in line.lower() for w in words):
+                    found.append(f"{path.relative_to(PACKAGE.parent)}:{i}: {line.strip()}")
+    assert not found, "the core names the spacecraft:\n" + "\n".join(found)
 
 
 def test_imports_inside_functions_say_why():

@@ -22,7 +22,7 @@ from workbench.paper.simulate import (
     certification_summary,
     simulate,
 )
-from workbench.paper.state import GROUPS, INPUT_NAMES, STATE_NAMES
+from workbench.spacecraft.state import GROUPS, INPUT_NAMES, STATE_NAMES
 from workbench.paper.tube_policy import tube_for
 from workbench.simulation.closed_loop import W_TOL as ENGINE_W_TOL
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from workbench.paper.disturbances import DISTURBANCE_MODELS, disturbance_set, paper_wbar
-from workbench.paper.plant import Plant
+from workbench.spacecraft.plant import Plant
 from workbench.sets import Box, Ellipsoid, Zonotope
 
 

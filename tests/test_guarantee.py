@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from workbench.certificates.codesign import block_disturbance, codesign_product, exact_check_product
-from workbench.paper.partition import AXIS_BLOCKS
+from workbench.spacecraft.partition import AXIS_BLOCKS
 from workbench.paper.disturbances import disturbance_set
 from workbench.paper.guarantee import NominalRegion, export, fixed_point, monte_carlo
 from workbench.paper.scenario import Scenario

@@ -28,11 +28,11 @@ from workbench.paper.guarantee import (
     region_boxes,
     scaled_disturbance,
 )
-from workbench.paper.linearize import nominal_model
-from workbench.paper.partition import AXIS_BLOCKS
-from workbench.paper.plant import Plant
+from workbench.paper.nominal import nominal_model
+from workbench.spacecraft.partition import AXIS_BLOCKS
+from workbench.spacecraft.plant import Plant
 from workbench.paper.scenario import Scenario
-from workbench.paper.state import ATT, RATE
+from workbench.spacecraft.state import ATT, RATE
 
 RUNS = 4
 REGION = NominalRegion(0.02, 0.002, 0.05, 0.01)

@@ -5,8 +5,9 @@ import pytest
 
 from workbench.synthesis import linearize as core_linearize
 from workbench.synthesis.model import controllability_rank
-from workbench.paper.linearize import linearize, nominal_model
-from workbench.paper.plant import Plant
+from workbench.spacecraft.linearize import linearize
+from workbench.paper.nominal import nominal_model
+from workbench.spacecraft.plant import Plant
 
 
 def skew(w):

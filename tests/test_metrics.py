@@ -6,7 +6,7 @@ import pytest
 
 from workbench.paper.metrics import compute_metrics, entry_time, improvement
 from workbench.paper.scenario import Scenario
-from workbench.paper.state import INPUT_NAMES, STATE_NAMES
+from workbench.spacecraft.state import INPUT_NAMES, STATE_NAMES
 
 
 def _frame(X, U, contained=None, status="optimal"):

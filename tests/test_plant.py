@@ -1,5 +1,5 @@
 """Physical laws of the nonlinear 6-DOF plant, the order of its integrator, and its right-hand side
-(``workbench.paper.dynamics``): bit-identical to the formula before the move, enclosed by its
+(``workbench.spacecraft.dynamics``): bit-identical to the formula before the move, enclosed by its
 interval evaluation."""
 
 import math
@@ -11,8 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from workbench.intervals import Interval
-from workbench.paper.dynamics import INTERVAL_OPS, applied_torque, gyroscopic_quadratic, rhs
-from workbench.paper.plant import Plant, euler_rate_matrix, rotation_matrix
+from workbench.spacecraft.dynamics import INTERVAL_OPS, applied_torque, gyroscopic_quadratic, rhs
+from workbench.spacecraft.plant import Plant, euler_rate_matrix, rotation_matrix
 
 angles = st.tuples(st.floats(-3.1, 3.1), st.floats(-1.4, 1.4), st.floats(-3.1, 3.1))
 J_ASYM = np.array([[120.0, 3.0, -2.0], [3.0, 90.0, 1.5], [-2.0, 1.5, 70.0]])
@@ -146,7 +146,7 @@ def test_componentwise_rhs_equals_the_matrix_form_of_eqs_1_to_4():
 
 
 def _reference_rhs(plant, s, F, T_in):
-    """``Plant._rhs`` as it was before the right-hand side moved to ``workbench.paper.dynamics``
+    """``Plant._rhs`` as it was before the right-hand side moved to ``workbench.spacecraft.dynamics``
     (commit 658235b), verbatim: the committed outputs of ``reproduce`` were computed with it."""
     _, _, _, vx, vy, vz, ph, th, ps, wx, wy, wz = s
     if isinstance(ph, float):

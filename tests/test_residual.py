@@ -18,9 +18,9 @@ import numpy as np
 import pytest
 
 from workbench.intervals import Interval
-from workbench.paper.linearize import linearize
-from workbench.paper.plant import Plant
-from workbench.paper.residual import (proved_residual_bound, rk4_enclosure, residual,
+from workbench.spacecraft.linearize import linearize
+from workbench.spacecraft.plant import Plant
+from workbench.spacecraft.residual import (proved_residual_bound, rk4_enclosure, residual,
     sampled_residual)
 
 
@@ -77,7 +77,7 @@ def test_enclosure_contains_the_float_map_and_a_non_isotropic_plant():
 
 @pytest.mark.slow
 def test_spacecraft_bound_is_sound_and_reports_its_looseness():
-    from workbench.paper.linearize import nominal_model
+    from workbench.paper.nominal import nominal_model
     from workbench.paper.scenario import Scenario
 
     s = Scenario()
@@ -104,7 +104,7 @@ def test_bound_refuses_a_pitch_interval_through_the_singularity():
 
 #: proved_residual_bound's r̄ (float.hex) for the two regions of ``test_bound_numbers_are_frozen``,
 #: computed with the code before the interval arithmetic moved to ``workbench.intervals`` and the
-#: right-hand side to ``workbench.paper.dynamics`` (commit 658235b): the move changed no bit.
+#: right-hand side to ``workbench.spacecraft.dynamics`` (commit 658235b): the move changed no bit.
 #: (Bits of np.sin/np.cos enter through the endpoints: on another libm they may differ by an ulp.)
 _FROZEN_NON_ISOTROPIC = [
     "0x1.532c38ac0f448p-8", "0x1.4eb878dc12310p-8", "0x1.433ef36db9adbp-8", "0x1.8242322470c14p-8",

@@ -112,7 +112,7 @@ def test_part_names_flat_names_and_whole_parts_are_one_replace():
 
 def test_caches_key_on_the_part_that_determines_them():
     from workbench.paper.design import design, design_key
-    from workbench.paper.linearize import model_key, nominal_model
+    from workbench.paper.nominal import model_key, nominal_model
 
     s = Scenario()
     other = s.replace(seed=7, delay_max=4, x_max=tuple(2 * v for v in s.x_max), sim_steps=3)

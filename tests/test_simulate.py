@@ -7,7 +7,7 @@ import pytest
 from workbench.paper.scenario import Scenario
 from workbench.sets import Box, Ellipsoid, Zonotope
 from workbench.paper.simulate import SimOptions, simulate
-from workbench.paper.state import INPUT_NAMES, STATE_NAMES
+from workbench.spacecraft.state import INPUT_NAMES, STATE_NAMES
 
 SHORT = 25  # steps: enough for the transient, keeps each run well under a second
 

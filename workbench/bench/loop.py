@@ -13,8 +13,8 @@ import numpy as np
 import pandas as pd
 
 from ..control import mpc
-from ..paper import plant
-from ..paper.plant import Plant
+from ..spacecraft import plant
+from ..spacecraft.plant import Plant
 from ..paper.simulate import SimOptions, simulate, simulate_many
 from ..sets import base as sets_base
 from ..sets.zonotope import Zonotope

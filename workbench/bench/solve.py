@@ -16,7 +16,7 @@ from ..control.qp import MPCProblemData
 from ..control.solvers import DIRECT_PATHS, WorkbenchPath
 from ..paper.controllers import problem_data
 from ..paper.simulate import SimOptions, simulate, tube_bounds
-from ..paper.state import STATE_NAMES
+from ..spacecraft.state import STATE_NAMES
 from ..paper.tube_policy import TUBE_POLICY, choose_tube
 from .common import BenchConfig, _quiet, _stats_ms
 

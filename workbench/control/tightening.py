@@ -1,6 +1,6 @@
 """Support-function constraint tightening for Tube MPC: X ⊖ E and U ⊖ (−K)E.
 
-Boxes (``tighten_boxes``, the spacecraft's and the fast path's form):
+Boxes (``tighten_boxes``, the form the fast path takes):
 
 With the law u = u_nom − K(x − x_nom) and e = x − x_nom ∈ E, the nominal bounds are
 

@@ -17,7 +17,7 @@ tightened sets (``tube_mpc``); ``workbench.simulation.closed_loop`` runs it on a
 E is proved, and the realised w_k = x_{k+1} − A x_k − B u_k lies in W (up to the relative
 ``W_TOL``; ``workbench.simulation.closed_loop.PREMISES``). A design is saved and loaded as one
 JSON document (``TubeDesign.save`` / ``TubeDesign.load``), and loading re-proves E. Nothing here
-knows the spacecraft.
+knows a particular system: A, B, W, X and U are arguments.
 """
 
 from __future__ import annotations

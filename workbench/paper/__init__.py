@@ -1,2 +1,3 @@
-"""The paper layer: the spacecraft scenario, plant and linearisation, the paper's design, tables,
-figures, diagnostics, studies' building blocks and ``reproduce``, on top of the array core."""
+"""The paper layer: the paper's scenario, nominal model and design, tables, figures, diagnostics,
+studies' building blocks and ``reproduce``, on top of the spacecraft layer (``workbench.spacecraft``)
+and the array core."""

@@ -26,7 +26,7 @@ from . import paper_values
 from .metrics import ATTITUDE_AXES, improvement
 from .scenario import Scenario
 from .simulate import SimOptions, SimResult, certification_summary, simulate_many
-from .state import INPUT_NAMES
+from ..spacecraft.state import INPUT_NAMES
 
 #: Table III, the control-effort table and the Sec. VII peaks as printed (``paper_values``).
 PAPER_TABLE3, PAPER_EFFORT, PAPER_PEAKS = paper_values.TABLE3, paper_values.EFFORT, paper_values.PEAKS

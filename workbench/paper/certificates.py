@@ -35,7 +35,7 @@ from .disturbances import (
     paper_wbar,
 )
 from .scenario import Scenario
-from .state import GROUP_DISPLAY_SCALE, GROUP_UNITS, GROUPS, INPUT_NAMES
+from ..spacecraft.state import GROUP_DISPLAY_SCALE, GROUP_UNITS, GROUPS, INPUT_NAMES
 
 GROUP_COLUMNS = {"position": "position_m", "velocity": "velocity_m_s", "attitude": "attitude_deg",
                  "rate": "rate_deg_s"}

@@ -22,8 +22,8 @@ from ..control.mpc import (
 from ..control.qp import MPCProblemData
 from ..synthesis.lqr import spectral_radius
 from .design import design as _design
-from .linearize import linearize
-from .plant import Plant
+from ..spacecraft.linearize import linearize
+from ..spacecraft.plant import Plant
 from .scenario import Scenario
 
 

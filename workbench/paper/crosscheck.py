@@ -33,7 +33,7 @@ from ..control.mpc import NominalMPC
 from ..precision import REPORT_FLOOR, below
 from .controllers import problem_data, relinearizer
 from .design import design
-from .state import INPUT_NAMES, STATE_NAMES
+from ..spacecraft.state import INPUT_NAMES, STATE_NAMES
 
 #: Clarabel at tight tolerances: at its defaults the first input of a QP with an active bound
 #: is off by up to ~1e-2 relative (a flat objective direction; benchmarks/README.md).

@@ -27,9 +27,9 @@ from ..synthesis.lqr import (
     state_weight,
 )
 from ..synthesis.model import LinearModel
-from .linearize import model_key, nominal_model
+from .nominal import model_key, nominal_model
 from .scenario import Scenario
-from .state import INPUT_NAMES, STATE_NAMES
+from ..spacecraft.state import INPUT_NAMES, STATE_NAMES
 
 
 def _target_poles(scenario: Scenario) -> np.ndarray:

@@ -19,7 +19,8 @@ from ..synthesis.lqr import controllability_gramian, spectral_radius
 from ..synthesis.model import controllability_rank
 from . import paper_values as PV
 from .design import Design, design
-from .linearize import block, largest_coupling, nominal_model
+from ..spacecraft.linearize import block, largest_coupling
+from .nominal import nominal_model
 from .scenario import Scenario
 
 

@@ -25,10 +25,10 @@ import numpy as np
 
 from ..sets import Box, ConvexSet, Ellipsoid, Zonotope
 from . import paper_values
-from .linearize import nominal_model
-from .plant import Plant
+from .nominal import nominal_model
+from ..spacecraft.plant import Plant
 from .scenario import Scenario
-from .state import ATT, NU, NX, POS, RATE, VEL
+from ..spacecraft.state import ATT, NU, NX, POS, RATE, VEL
 
 DISTURBANCE_MODELS: tuple[str, ...] = ("paper-box", "delay-induced", "linearization-residual",
                                        "ellipsoidal")

@@ -59,7 +59,7 @@ from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: 
 from ..outputs import atomic_write  # noqa: E402
 from . import paper_values  # noqa: E402
 from .simulate import SimResult  # noqa: E402
-from .state import ATT, INPUT_NAMES, POS, RATE, VEL  # noqa: E402
+from ..spacecraft.state import ATT, INPUT_NAMES, POS, RATE, VEL  # noqa: E402
 
 DEG = 180.0 / np.pi
 #: IEEE column widths (in): one column and the full text width of two.

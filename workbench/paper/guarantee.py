@@ -6,7 +6,7 @@ x⁺ = Φ(x, u_applied) + w,
 
     e⁺ = (A − BK) e + [B(u_applied − u) + w] + r(x, u_applied),
 
-r the linearisation residual (``workbench.paper.residual``). So E is certified for the nonlinear plant
+r the linearisation residual (``workbench.spacecraft.residual``). So E is certified for the nonlinear plant
 when it is RPI for W = W_model ⊕ Box(r̄) with r̄ a *proved* bound of r over the region the
 closed loop can occupy:
 
@@ -69,12 +69,12 @@ from ..ties import argmax_tied, exceeds
 from .controllers import build_controller
 from .design import design
 from .disturbances import disturbance_set
-from .linearize import nominal_model
-from .partition import AXIS_BLOCKS, JOINT_BLOCKS
-from .plant import Plant
-from .residual import proved_residual_bound, sampled_residual
+from .nominal import nominal_model
+from ..spacecraft.partition import AXIS_BLOCKS, JOINT_BLOCKS
+from ..spacecraft.plant import Plant
+from ..spacecraft.residual import proved_residual_bound, sampled_residual
 from .scenario import Scenario
-from .state import ATT, GROUPS, NU, NX, RATE
+from ..spacecraft.state import ATT, GROUPS, NU, NX, RATE
 
 #: Disturbance models the co-design is run for (``workbench.paper.disturbances`` names).
 MODELS = ("paper-box", "delay-induced")
@@ -212,7 +212,7 @@ def fixed_point(scenario: Scenario, model: str, f: float | None, region: Nominal
     """The residual–tube fixed point of the module docstring for one disturbance model and f.
 
     ``structure``: 'axis' — E a product of 2-D ellipsoids, one per axis and subsystem
-    (``workbench.paper.partition.AXIS_BLOCKS``; proved per block with the exact cross-coupling hull);
+    (``workbench.spacecraft.partition.AXIS_BLOCKS``; proved per block with the exact cross-coupling hull);
     'joint' — one 12-D ellipsoid. ``lqr``: keep the design's LQR gain (the Pareto marker; f is
     then not imposed). Each iterate is proved by the exact check (repaired by the smallest
     inflation, else rejected). ``w_scale`` s > 0: W_model replaced by c + s(W_model − c), c its

@@ -47,7 +47,7 @@ from ..control.qp import OK_STATUSES
 from ..precision import relative_change
 from . import paper_values
 from .scenario import Scenario
-from .state import ATT, INPUT_NAMES, POS, STATE_NAMES
+from ..spacecraft.state import ATT, INPUT_NAMES, POS, STATE_NAMES
 
 ATTITUDE_AXES = ("roll", "pitch", "yaw")
 

@@ -26,7 +26,7 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 
 from . import paper_values
-from .state import NU, NX, STATE_NAMES
+from ..spacecraft.state import NU, NX, STATE_NAMES
 
 #: The paper's literal initial state (Section III-B), SI units and rad.
 PAPER_X0: tuple[float, ...] = paper_values.X0

@@ -96,11 +96,11 @@ from ..simulation.engine import run_lockstep
 from .controllers import build_controller
 from .design import design
 from .disturbances import disturbance_set
-from .linearize import nominal_model
+from .nominal import nominal_model
 from .metrics import compute_metrics
-from .plant import Plant
+from ..spacecraft.plant import Plant
 from .scenario import Scenario
-from .state import GROUPS, INPUT_NAMES, NU, NX, STATE_NAMES
+from ..spacecraft.state import GROUPS, INPUT_NAMES, NU, NX, STATE_NAMES
 
 PREDICTORS = ("none", "linear", "nonlinear")
 #: Relative tolerance of the tube-law check |c_k − (v_k − K(x_k − z_k))|_∞ ≤ LAW_TOL·(1 + |c_k|_∞).

@@ -29,7 +29,7 @@ from ..control.tightening import TighteningError
 from ..paper.design import design, input_consumption, tighten
 from ..paper.disturbances import disturbance_set
 from ..paper.scenario import Scenario
-from ..paper.state import GROUP_DISPLAY_SCALE, GROUPS, NX
+from ..spacecraft.state import GROUP_DISPLAY_SCALE, GROUPS, NX
 from ..paper.tube_policy import TUBE_POLICY, TubePolicy, choose_tube
 
 #: Certificate names the studies compare, heuristic ones included (``CERTIFICATE_NAMES``).

@@ -25,7 +25,7 @@ from ..paper import paper_values
 from ..paper.design import design
 from ..paper.scenario import Scenario
 from ..paper.simulate import simulate
-from ..paper.state import STATE_NAMES
+from ..spacecraft.state import STATE_NAMES
 from ..paper.tube_policy import tube_for
 from ..sweep import SweepSpec
 from .base import Study

@@ -35,7 +35,7 @@ import pandas as pd
 from ..paper.design import design
 from ..paper.scenario import Scenario
 from ..paper.simulate import simulate
-from ..paper.state import INPUT_NAMES, STATE_NAMES
+from ..spacecraft.state import INPUT_NAMES, STATE_NAMES
 from ..sweep import SweepSpec
 from .base import Study
 from .certs import (

@@ -40,7 +40,7 @@ from ..paper.guarantee import (
     nominal_policy,
 )
 from ..paper.scenario import Scenario
-from ..paper.state import GROUPS
+from ..spacecraft.state import GROUPS
 from ..sweep import SweepSpec
 from ..ties import order_tied
 from .base import Study

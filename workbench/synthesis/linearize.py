@@ -102,7 +102,8 @@ def linearize(f: Callable, x0, u0, *, rel_step: float = 1e-6, batched: bool = Fa
     N = n + m
     h = rel_step * np.maximum(1.0, np.abs(z))
     D = np.diag(h)
-    # the step-h points in the order the spacecraft plant has always been called with
+    # the step-h points in one fixed order (+h block, −h block, centre): callers' committed
+    # numbers depend on it
     Z1 = np.concatenate([z + D, z - D, z[None, :]], axis=0)
     names1 = ([_point_name(j, n, "+", "") for j in range(N)] + [_point_name(j, n, "−", "") for j in range(N)]
               + ["(x0, u0) itself"])
@@ -125,7 +126,7 @@ def linearize(f: Callable, x0, u0, *, rel_step: float = 1e-6, batched: bool = Fa
     noise = np.maximum((R * h).max(axis=1), ulp)
     # z ± h_i are rounded, so the quotient's true denominator is (z + h_i) − (z − h_i), not 2h_i:
     # a relative error up to ε|z_i|/h_i, known exactly here and kept in the estimate (dividing
-    # by it instead would change the spacecraft's committed numbers)
+    # by it instead would change committed numbers)
     spread = np.abs(np.diag(Z1[:N] - Z1[N:2 * N]) - 2.0 * h) / (2.0 * h)
     err = R + 2.0 * noise[:, None] / h + np.abs(J) * spread
     return Linearization(A=J[:, :n], B=J[:, n:], x0=x0, u0=u0, f0=f0, h=h,

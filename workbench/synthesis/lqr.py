@@ -75,8 +75,8 @@ def _pow2(x: np.ndarray) -> np.ndarray:
 
 
 #: A problem whose balancing factors all lie within 2^±BALANCE_SPREAD (about 1e±3) is solved
-#: as given, bit for bit the unscaled DARE (the paper's spacecraft: factors 2^-8 … 1); beyond,
-#: in balanced coordinates. The balanced solve moves the spacecraft's K and P by ~4e-14 only,
+#: as given, bit for bit the unscaled DARE (a well-scaled 12-state model: factors 2^-8 … 1); beyond,
+#: in balanced coordinates. The balanced solve moves such a model's K and P by ~4e-14 only,
 #: but the re-linearised closed loop (a new K every step) amplifies that to the 4th digit of
 #: its committed table, so well-scaled problems keep the unscaled path.
 BALANCE_SPREAD = 10

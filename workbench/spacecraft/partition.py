@@ -1,7 +1,7 @@
 """The spacecraft's block partitions of the error state and the input, for product tubes.
 
 State x ∈ R¹² = [px, py, pz, vx, vy, vz, roll, pitch, yaw, wx, wy, wz] and input
-u ∈ R⁶ = [Fx, Fy, Fz, tx, ty, tz] (``workbench.paper.state``). A partition is
+u ∈ R⁶ = [Fx, Fy, Fz, tx, ty, tz] (``workbench.spacecraft.state``). A partition is
 ((states of block 1, inputs of block 1), …) as ``certificates.codesign.codesign_product`` takes it.
 
 ``AXIS_BLOCKS``, one block per axis and subsystem at the rest linearisation:

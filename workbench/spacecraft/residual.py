@@ -1,7 +1,7 @@
 """A proved bound on the one-step linearisation residual of the sampled (RK4) plant map.
 
 With Φ(x, u) the map the simulation applies over one sample (``Plant.step``: ``substeps`` fixed
-RK4 steps of eqs. (1)–(4), input held) and the nominal model of ``workbench.paper.linearize``,
+RK4 steps of eqs. (1)–(4), input held) and the nominal model of ``workbench.paper.nominal``,
 
     r(x, u) = Φ(x, u) − [A (x − x̄) + B (u − ū) + Φ(x̄, ū)]        (state units: m, m/s, rad, rad/s)
 

@@ -4,7 +4,7 @@
 
 with R(Θ) = Rz(ψ) Ry(θ) Rx(φ) (ZYX, body to LVLH) and T(Θ) the matching Euler-rate map.
 The LVLH frame is treated as inertial (no Clohessy–Wiltshire terms), as in the paper.
-f is ``workbench.paper.dynamics.rhs``, the one formula that ``workbench.paper.residual`` also
+f is ``workbench.spacecraft.dynamics.rhs``, the one formula that ``workbench.spacecraft.residual`` also
 evaluates in interval arithmetic for the proved residual bound.
 
 Integration: fixed-step RK4 with ``substeps`` steps per sample and the input held (ZOH).
@@ -17,12 +17,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
 from .dynamics import ARRAY_OPS, FLOAT_OPS, RigidBody, applied_torque, rhs, rk4
-from .scenario import Scenario
 from .state import NU, NX
 
 
@@ -79,11 +78,13 @@ class Plant:
         object.__setattr__(self, "r_off", np.array(self.r_off, dtype=float))
         if self.J.shape != (3, 3) or self.r_off.shape != (3,):
             raise ValueError("Plant: J must be 3x3 and r_off a 3-vector")
-        # plain floats for the per-component right-hand side (workbench.paper.dynamics)
+        # plain floats for the per-component right-hand side (workbench.spacecraft.dynamics)
         object.__setattr__(self, "body", RigidBody.from_arrays(self.mass, self.J, self.r_off))
 
     @classmethod
-    def from_scenario(cls, scenario: Scenario) -> "Plant":
+    def from_scenario(cls, scenario: Any) -> "Plant":
+        """The plant of anything with ``mass``, ``inertia``, ``r_off`` and ``substeps`` (the paper's
+        ``Scenario``: this layer does not import it)."""
         return cls(mass=scenario.mass, J=np.array(scenario.inertia), r_off=np.array(scenario.r_off),
                    substeps=scenario.substeps)
 

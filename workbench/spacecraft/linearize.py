@@ -1,23 +1,21 @@
-"""Finite-difference linearisation of the sampled nonlinear map (Sec. III-B).
+"""Finite-difference linearisation of the spacecraft's sampled nonlinear map (Sec. III-B).
 
-With Φ(x, u) the RK4 map over one sample Ts, the nominal model is
+With Φ(x, u) the RK4 map over one sample Ts, the linear model at (x̄, ū) is
 
     x_{k+1} ≈ A (x_k − x̄) + B (u_k − ū) + Φ(x̄, ū),   A = ∂Φ/∂x,  B = ∂Φ/∂u at (x̄, ū),
 
 with central differences of step h_i = δ·max(1, |z_i|) (truncation error O(h²)), computed by
-the core's ``workbench.synthesis.linearize`` on the batched plant.
+the core's ``workbench.synthesis.linearize`` on the batched plant. The paper's nominal model
+(which operating point, cached per scenario) is ``workbench.paper.nominal``.
 """
 
 from __future__ import annotations
-
-from functools import lru_cache
 
 import numpy as np
 
 from ..synthesis.linearize import linearize as core_linearize
 from ..synthesis.model import LinearModel
 from .plant import Plant
-from .scenario import Scenario
 from .state import ATT, NU, NX, POS, RATE, VEL
 
 
@@ -32,31 +30,6 @@ def linearize(plant: Plant, x_op: np.ndarray, u_op: np.ndarray, Ts: float,
     lin = core_linearize(lambda X, U: plant.step(X, U, Ts, substeps), x_op, u_op,
                          rel_step=rel_step, batched=True, estimate_error=False)
     return LinearModel(A=lin.A, B=lin.B, x_op=x_op, u_op=u_op, x_next_op=lin.f0, Ts=Ts)
-
-
-def operating_point(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    """(x̄, ū) selected by ``scenario.linearization``: the target at rest or the paper's x0."""
-    x_op = np.zeros(NX) if scenario.linearization == "target" else np.array(scenario.x0)
-    return x_op, np.zeros(NU)
-
-
-def model_key(scenario: Scenario) -> Scenario:
-    """The part of the scenario that determines the nominal model, as a scenario: its ``plant``
-    (and x0 when linearising there) on defaults, so seeds, delays and bounds share one cache entry."""
-    if scenario.linearization == "x0":  # the default state box need not hold the scenario's x0
-        return Scenario(plant=scenario.plant, x0=scenario.x0, allow_outside_state_box=True)
-    return Scenario(plant=scenario.plant)
-
-
-def nominal_model(scenario: Scenario) -> LinearModel:
-    """The fixed nominal pair (A_nom, B_nom) of the scenario (cached on its ``plant`` part)."""
-    return _nominal_model(model_key(scenario))
-
-
-@lru_cache(maxsize=64)
-def _nominal_model(scenario: Scenario) -> LinearModel:
-    x_op, u_op = operating_point(scenario)
-    return linearize(Plant.from_scenario(scenario), x_op, u_op, scenario.Ts, scenario.fd_step)
 
 
 BLOCKS = {"p": POS, "v": VEL, "Θ": ATT, "ω": RATE}
