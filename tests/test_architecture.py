@@ -4,7 +4,7 @@ core (arrays only)   synthesis, sets → delay → certificates → control → 
 spacecraft layer     spacecraft (the 6-DOF model, its linearisation, the proved residual)
 paper layer          paper (the paper's scenario, design, tables, figures, reproduce)
 tools                sweep → studies → bench → cli
-leaf utilities       report, outputs, precision, ties (import only each other; usable by any layer)
+leaf utilities       report, outputs, precision, ties, jsonio (import only each other; usable by any layer)
 
 Checked on the source (ast), so an import hidden in a function counts too, and every import in
 a function body must say why it is local (a comment on its line: an optional dependency, or
@@ -23,7 +23,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "workbench"
 
 #: Rank of each top-level part of the package; an import must not go to a higher rank.
 RANK = {
-    "report": 0, "outputs": 0, "precision": 0, "ties": 0, "lazy": 0, "intervals": 0,
+    "report": 0, "outputs": 0, "precision": 0, "ties": 0, "lazy": 0, "intervals": 0, "jsonio": 0,
     "synthesis": 1, "sets": 1,
     "delay": 2,
     "certificates": 3,
@@ -91,7 +91,7 @@ def test_imports_point_down_the_pipeline(name, path):
 def test_the_core_never_imports_the_paper_layer():
     for name, path in _modules():
         if _part(name) in CORE:
-            bad = [(line, t) for line, t, _ in _imports(name, path) if _part(t) not in CORE + ("report", "outputs", "precision", "ties", "lazy", "intervals")]
+            bad = [(line, t) for line, t, _ in _imports(name, path) if _part(t) not in CORE + ("report", "outputs", "precision", "ties", "lazy", "intervals", "jsonio")]
             assert not bad, f"{name} imports {bad}"
 
 
@@ -102,7 +102,7 @@ def test_the_spacecraft_layer_reads_no_scenario():
         if _part(name) == "spacecraft":
             bad = [(line, t) for line, t, _ in _imports(name, path)
                    if _part(t) not in CORE + ("spacecraft", "report", "outputs", "precision", "ties",
-                                              "lazy", "intervals")]
+                                              "lazy", "intervals", "jsonio")]
             assert not bad, f"{name} imports {bad}"
 
 
