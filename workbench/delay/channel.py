@@ -133,6 +133,54 @@ class ActuatorChannel:
         return out
 
 
+class BatchedActuatorChannel:
+    """R actuator channels in lockstep, each with its own delays (the rule of the module
+    docstring, ``newest_arrived``, elementwise): push the commands c_k of all runs, get the inputs
+    the plants apply and the issue indices a_k. Equals R ``ActuatorChannel``s bit for bit.
+
+    ``steps`` bounds the pushes; ``history`` (≥ 0) is how far back ``issued(j)`` reads zeros
+    for j < 0 (a lifted error state needs c_{k−1} … c_{k−d̄}: history = d̄).
+    """
+
+    def __init__(self, runs: int, nu: int, steps: int, history: int = 0) -> None:
+        if int(runs) < 1 or int(nu) < 1 or int(steps) < 0 or int(history) < 0:
+            raise ValueError("BatchedActuatorChannel: runs and nu must be >= 1, steps and history >= 0")
+        self.runs, self.nu, self.steps, self.history = int(runs), int(nu), int(steps), int(history)
+        # row j + history holds c_j; rows below history are the zero input in force before any arrival
+        self._issued = np.zeros((self.steps + self.history + 1, self.runs, self.nu))
+        self.applied_index = np.full(self.runs, -1)
+        self.out_of_order = 0
+        """Pushes whose own command arrived after a newer one (k − d_k < a_{k−1}), summed over runs."""
+        self._k = 0
+        self._rows = np.arange(self.runs)
+
+    @property
+    def k(self) -> int:
+        """The step of the next push."""
+        return self._k
+
+    def issued(self, j: int) -> np.ndarray:
+        """c_j of every run, (R, nu); zero for −history ≤ j < 0."""
+        if not -self.history <= j < self._k:
+            raise ValueError(f"BatchedActuatorChannel.issued: step {j} is outside "
+                             f"[-{self.history}, {self._k - 1}]")
+        return self._issued[j + self.history]
+
+    def push(self, commands: np.ndarray, delays: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Issue c_k (R, nu) with delays d_k (R,); returns (u_k (R, nu), a_k (R,)): the newest
+        arrived command of each run, zero while nothing has arrived (a_k < 0)."""
+        k = self._k
+        if k >= self.steps:
+            raise ValueError(f"BatchedActuatorChannel: {self.steps} steps; step {k} is past the end")
+        self._issued[k + self.history] = commands
+        self.out_of_order += int(np.sum(k - delays < self.applied_index))
+        a = newest_arrived(self.applied_index, k, delays)
+        self.applied_index = a
+        self._k = k + 1
+        applied = self._issued[a + self.history, self._rows]
+        return np.where((a >= 0)[:, None], applied, 0.0), a
+
+
 @dataclass
 class MeasurementChannel:
     """Sensor-side delay: feed x_k, get the newest arrived sample x_{m_k} and its index m_k."""
@@ -158,6 +206,6 @@ class MeasurementChannel:
 
 
 __all__ = [
-    "ActuatorChannel", "CHANNELS", "MeasurementChannel", "SCHEDULES", "applied_indices",
+    "ActuatorChannel", "BatchedActuatorChannel", "CHANNELS", "MeasurementChannel", "SCHEDULES", "applied_indices",
     "delay_schedule", "newest_arrived",
 ]

@@ -32,7 +32,7 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
-from ..delay.channel import newest_arrived
+from ..delay.channel import BatchedActuatorChannel
 from ..delay.lifted import lifted_error_modes
 from ..paper.delay_certificates import (
     constant_delay_spectral,
@@ -82,7 +82,7 @@ class _LiftedRuns:
     """R runs of ``lifted_monte_carlo`` as one batched ``engine.Run`` (x of shape (R, n)).
 
     ``command(k)`` chooses Δv_k and d_k (schedule, adversary), issues c_k = v_k − K(x_k − z_k),
-    applies the newest arrived command (a_k = max(a_{k−1}, k − d_k), ``delay.channel.newest_arrived``)
+    applies the newest arrived command (a_k = max(a_{k−1}, k − d_k), ``delay.channel.BatchedActuatorChannel``)
     and counts the premises and the membership of η_k; ``advance`` takes x_{k+1} from the plant
     and moves the nominal z_{k+1} = A z_k + B v_k.
     """
@@ -106,8 +106,7 @@ class _LiftedRuns:
         self.x = rng.uniform(-1, 1, (R, n)) * 0.0
         self.z = self.x.copy()
         self.v = np.zeros((R, m))                     # v_{−1} = 0
-        self.issued = np.zeros((T + d_max + 1, R, m))  # issued[k + d_max] = c_k; c_j = 0 for j < 0
-        self.a = np.full(R, -1)
+        self.channel = BatchedActuatorChannel(R, m, T, history=d_max)  # c_j = 0 for j < 0
         self.sigma_prev = np.zeros(R, int)
         self.sigma = self.sigma_prev
         self.Vx = _vertices(m) * self.dv_max * scale  # candidate increments (adversary)
@@ -131,7 +130,7 @@ class _LiftedRuns:
         """(Δv_k, d_k) maximising ηᵀPη of the successor A_σ η + F Δv over the admissible σ and the
         vertices Δv; d_k = σ_k realises the age (a_k = k − σ_k ≥ a_{k−1})."""
         R, m = self.R, self.m
-        eta = _eta(self.x - self.z, self.issued, k, self.v, self.d_max)   # b relative to v_{k−1}
+        eta = _eta(self.x - self.z, self.channel, k, self.v, self.d_max)   # b relative to v_{k−1}
         best = np.full(R, -np.inf)
         best_s, best_dv = np.zeros(R, int), np.zeros((R, m))
         for s_ in range(self.d_max + 1):
@@ -164,12 +163,9 @@ class _LiftedRuns:
         bad_dv = np.any(np.abs(dv) > dv_max * (1 + 1e-12), axis=1)
         bad_delay = (delays > d_max) | (delays < 0)
         c = v - (x - z) @ K.T
-        self.issued[k + d_max] = c
-        out["out_of_order"] += int(np.sum(k - delays < self.a))
-        self.a = a = newest_arrived(self.a, k, delays)
+        applied, a = self.channel.push(c, delays)
+        out["out_of_order"] = self.channel.out_of_order
         self.sigma = k - a
-        applied = self.issued[a + d_max, np.arange(R)]
-        applied = np.where((a >= 0)[:, None], applied, 0.0)
         bad_sat = np.any((applied < self.u_lo - 1e-9) | (applied > self.u_hi + 1e-9), axis=1)
         bad_di = np.any(np.abs(c - self.c_prev) > dv_max * (1 + 1e-12), axis=1)
         self.c_prev = c
@@ -180,7 +176,7 @@ class _LiftedRuns:
         cert_ok &= ~(bad_dv | bad_delay)
         di_ok &= ~(bad_di | bad_delay)
         # membership of η_k (b_{k,j} = c_{k−j} − v_k) before the plant step
-        eta = _eta(x - z, self.issued, k, v, d_max)
+        eta = _eta(x - z, self.channel, k, v, d_max)
         if self.Pinv is not None:
             g = np.sqrt(np.maximum(np.einsum("ri,ij,rj->r", eta, self.Pinv, eta), 0))
             out_now = g > 1 + 1e-9
@@ -206,9 +202,10 @@ class _LiftedRuns:
         self.sigma_prev = self.sigma
 
 
-def _eta(e: np.ndarray, issued: np.ndarray, k: int, v: np.ndarray, d_max: int) -> np.ndarray:
-    """η_k = [e; c_{k−1} − v; …; c_{k−d̄} − v] for all runs (issued[j + d̄] = c_j, zero for j < 0)."""
-    parts = [e] + [issued[k - j + d_max] - v for j in range(1, d_max + 1)]
+def _eta(e: np.ndarray, channel: BatchedActuatorChannel, k: int, v: np.ndarray, d_max: int) -> np.ndarray:
+    """η_k = [e; c_{k−1} − v; …; c_{k−d̄} − v] for all runs (the channel's issued commands, zero
+    for j < 0)."""
+    parts = [e] + [channel.issued(k - j) - v for j in range(1, d_max + 1)]
     return np.concatenate(parts, axis=1)
 
 
