@@ -455,8 +455,10 @@ class FastMPC:
         start, the active sets of ``warm`` (the same runs' previous ``BatchSolve``; None: fresh
         runs, as a newly built QP).
 
-        Row r equals ``solve(X0[r])`` on a copy of this QP whose last active set is warm's row r
-        (to round-off: matrix products over rows instead of one vector). Rows whose unconstrained
+        Row r equals ``solve(X0[r])`` on a copy of this QP whose last active set is warm's row r,
+        to round-off (matrix products over rows instead of one vector), except on rows that go to
+        DAQP: they share one workspace, whose warm start changes DAQP's iterates, so they agree to
+        DAQP's accuracy (~1e-11 relative). Rows whose unconstrained
         optimum z = M [dx_0; 1] meets every bound are done by one product Z = DX_0 Mᵀ for all.
         The others go through the guesses of stage 0 in ``solve``'s order (shifted, previous,
         violated, then up to ``_PDAS_ITERS`` primal-dual steps), one stage at a time over all of
