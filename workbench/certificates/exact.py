@@ -94,6 +94,7 @@ import scipy.linalg
 import scipy.optimize
 from flint import arb, arb_mat, ctx
 
+from ..jsonio import to_jsonable
 from ..sets import Box, ConvexSet, Ellipsoid, HPolytope, Zonotope
 from ..sets.trust_region import trust_region_max
 from ..ties import argmax_tied, exceeds
@@ -148,31 +149,13 @@ class Proof:
         return self.verdict == "refuted"
 
     def to_json(self) -> dict:
-        """Plain JSON-ready dict (lists for arrays, None for non-finite numbers)."""
-        return {"verdict": self.verdict, "method": self.method, "growth": _num(self.growth),
-                "growth_lower": _num(self.growth_lower), "margin": self.margin,
-                "roundoff": _num(self.roundoff), "reason": self.reason, "reference": self.reference,
-                "witness": None if self.witness is None else {k: _jsonable(v) for k, v in self.witness.items()},
-                "details": {k: _jsonable(v) for k, v in self.details.items()},
-                "multipliers": None if self.multipliers is None else
-                {k: _jsonable(v) for k, v in self.multipliers.items()},
-                "parts": [p.to_json() for p in self.parts]}
-
-
-def _num(x: float) -> float | None:
-    return float(x) if x is not None and math.isfinite(x) else None
-
-
-def _jsonable(v):
-    if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    if isinstance(v, np.ndarray):
-        return [_jsonable(x) for x in v.tolist()] if v.dtype.kind == "f" else v.tolist()
-    if isinstance(v, (np.floating, np.integer)):
-        return v.item()
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return v
+        """Plain JSON-ready dict (lists for arrays, None for non-finite numbers: ``jsonio``'s rule)."""
+        return to_jsonable({"verdict": self.verdict, "method": self.method, "growth": self.growth,
+                            "growth_lower": self.growth_lower, "margin": self.margin,
+                            "roundoff": self.roundoff, "reason": self.reason, "reference": self.reference,
+                            "witness": self.witness, "details": self.details,
+                            "multipliers": self.multipliers,
+                            "parts": [p.to_json() for p in self.parts]})
 
 
 def decide(growth_upper: float, growth_lower: float, *, method: str, margin: float, roundoff: float,

@@ -39,6 +39,8 @@ from typing import Any
 
 import numpy as np
 
+from .. import jsonio
+from ..jsonio import to_jsonable
 from ..sets import Box, ConvexSet, Ellipsoid, MinkowskiSum, Zonotope
 from .base import Certificate
 from .exact import Proof, check_rpi, conjunction
@@ -131,22 +133,6 @@ def set_from_json(d: dict, dim: int | None = None, *, where: str = "set", _depth
     raise ValueError(f"certificate {where}: unknown type {d.get('type')!r} (box, zonotope, ellipsoid, minkowski_sum)")
 
 
-def _plain(v: Any) -> Any:
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, (np.floating, np.integer, np.bool_)):
-        return v.item()
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, dict):
-        return {str(k): _plain(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_plain(x) for x in v]
-    if isinstance(v, (str, int, bool)) or v is None:
-        return v
-    return str(v)
-
-
 def certificate_to_json(cert: Certificate) -> dict:
     """The export dict of a certificate built by ``certify`` (which records A_cl and W)."""
     if cert.A_cl is None or cert.W is None:
@@ -166,7 +152,8 @@ def certificate_to_json(cert: Certificate) -> dict:
         proof["s"], proof["alpha"] = cert.params.get("s"), cert.params.get("alpha")
     doc["proof"] = proof
     doc["construction_status"] = str(cert.status)
-    doc["params"] = _plain({k: v for k, v in cert.params.items() if k not in ("semi_axes_sorted",)})
+    doc["params"] = to_jsonable({k: v for k, v in cert.params.items() if k not in ("semi_axes_sorted",)},
+                                default=str)
     return doc
 
 
@@ -179,10 +166,7 @@ def export_certificate(cert: Certificate, out_dir: Path) -> Path:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / f"{_slug(cert.name)}__{_slug(cert.disturbance or 'custom')}.json"
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(certificate_to_json(cert), indent=1) + "\n")
-    tmp.replace(path)
-    return path
+    return jsonio.write(path, certificate_to_json(cert), indent=1)
 
 
 @dataclass(frozen=True)

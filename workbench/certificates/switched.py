@@ -40,7 +40,6 @@ Ando & Shih, SIAM J. Matrix Anal. Appl. 19(2), 1998 (CQLF bound).
 
 from __future__ import annotations
 
-import json
 import math
 import time
 import warnings
@@ -50,6 +49,7 @@ from typing import Any, Sequence
 import cvxpy as cp
 import numpy as np
 
+from ..jsonio import to_jsonable
 from ..sets import Box, Ellipsoid, Zonotope
 from ..sets.trust_region import ball_max_sq_norm, trust_region_max
 from ..synthesis.lqr import spectral_radius
@@ -321,7 +321,7 @@ class SwitchedCertificate:
                     "lower_constrained": self.jsr_lower_constrained.value,
                     "lower_constrained_sequence": list(self.jsr_lower_constrained.sequence),
                     "upper": self.jsr_upper if math.isfinite(self.jsr_upper) else None},
-            "params": json.loads(json.dumps(self.params, default=float)),
+            "params": to_jsonable(self.params, default=float),
             "compute_time": self.compute_time,
         }
 

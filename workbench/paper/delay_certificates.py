@@ -7,7 +7,6 @@ and d̄, the disturbance the nominal-increment bound Δv_max = ``du_max``.
 
 from __future__ import annotations
 
-import json
 import time
 from functools import lru_cache
 from pathlib import Path
@@ -22,6 +21,7 @@ from ..certificates.switched import (
     switched_box_bound,
     switched_rpi_ellipsoid,
 )
+from .. import jsonio
 from ..delay.lifted import lifted_error_modes
 from ..sets import Zonotope
 from ..synthesis.lqr import spectral_radius
@@ -154,10 +154,7 @@ def export_switched(scenario, out_dir, d_values: Sequence[int] | None = None) ->
     paths = []
     for rec in switched_certificates_json(scenario, d_values):
         path = out / f"{rec['certificate']}__{rec['disturbance']}.json"
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text(json.dumps(rec, indent=1, allow_nan=False, default=str).replace("Infinity", "null") + "\n")
-        tmp.replace(path)
-        paths.append(path)
+        paths.append(jsonio.write(path, rec, indent=1, default=str))
     return paths
 
 
