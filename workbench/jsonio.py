@@ -8,11 +8,12 @@ refuse. The rule here:
 * **a non-finite float is written as null** (``to_jsonable(float("inf")) is None``);
 * **where the distinction matters** (a growth of +inf meaning "no bound", a metric that is inf,
   a value that must come back exactly) the caller asks for the tagged form, ``tag=True``:
-  ``{"__float__": "inf"}``, ``"-inf"`` or ``"nan"``, which ``untag`` turns back into the float.
-  A tag is an object, never a bare string, so it cannot be mistaken for a string value.
+  ``{"__float__": "inf"}``, ``"-inf"`` or ``"nan"``, which ``loads`` (or ``untag``, on a parsed
+  tree) turns back into the float. A tag is an object, never a bare string, so it cannot be
+  mistaken for a string value.
 
-Reading stays lenient: ``json.loads`` still parses the NaN/Infinity literals of files written
-before this rule, so those keep loading.
+Reading stays lenient: ``loads``, like ``json.loads``, still parses the NaN/Infinity literals of
+files written before this rule, so those keep loading.
 
 ``to_jsonable`` also makes the plain tree JSON needs: numpy scalars → Python scalars, arrays and
 tuples → lists, mapping keys → strings, dataclass instances → their field dicts.
@@ -81,19 +82,30 @@ def to_jsonable(obj: Any, *, tag: bool = False, default: Callable[[Any], Any] | 
     raise TypeError(f"jsonio: no JSON form for an object of type {type(obj).__name__}")
 
 
+def _untag_object(d: dict) -> Any:
+    if len(d) == 1 and FLOAT_TAG in d:
+        name = d[FLOAT_TAG]
+        if name not in _VALUES:
+            raise ValueError(f"jsonio: {FLOAT_TAG} must be one of {sorted(_VALUES)}, got {name!r}")
+        return _VALUES[name]
+    return d
+
+
 def untag(obj: Any) -> Any:
-    """Inverse of the tagged form: every ``{"__float__": name}`` in the tree becomes the float
-    (ValueError for an unknown name); everything else is returned as it is."""
+    """Inverse of the tagged form on a parsed tree: every ``{"__float__": name}`` becomes the
+    float (ValueError for an unknown name); everything else is returned as it is."""
     if isinstance(obj, list):
         return [untag(v) for v in obj]
     if isinstance(obj, dict):
-        if FLOAT_TAG in obj and len(obj) == 1:
-            name = obj[FLOAT_TAG]
-            if name not in _VALUES:
-                raise ValueError(f"jsonio: {FLOAT_TAG} must be one of {sorted(_VALUES)}, got {name!r}")
-            return _VALUES[name]
-        return {k: untag(v) for k, v in obj.items()}
+        return _untag_object({k: untag(v) for k, v in obj.items()})
     return obj
+
+
+def loads(text: str | bytes) -> Any:
+    """``json.loads`` with the tagged floats turned back (``untag``, done by the parser's
+    ``object_hook``, so long lists are not walked again). Lenient like ``json.loads``: the
+    NaN/Infinity literals of files written before this rule still parse."""
+    return json.loads(text, object_hook=_untag_object)
 
 
 def dumps(obj: Any, *, tag: bool = False, default: Callable[[Any], Any] | None = None, **kw: Any) -> str:

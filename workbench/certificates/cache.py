@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import json
 import os
 import pickle
 import tempfile
@@ -48,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import jsonio
 from . import certify
 from .base import Certificate, Verification
 from .exact import Proof, check_rpi
@@ -87,7 +87,7 @@ def code_hash() -> str:
 def _set_form(W: Any) -> str | None:
     """W's canonical JSON form, or None for a set type the certificate format does not cover."""
     try:
-        return json.dumps(set_to_json(W), sort_keys=True)
+        return jsonio.dumps(set_to_json(W), sort_keys=True, tag=True)
     except (ValueError, TypeError, AttributeError):
         return None
 
@@ -108,7 +108,8 @@ def cache_key(name: str, A_cl: Any, W: Any, disturbance: str = "", options: dict
 # ------------------------------------------------------------------ params as tagged JSON
 def _enc(v: Any) -> Any:
     """JSON form of a parameter value that ``_dec`` turns back into the same value (arrays and
-    tuples tagged; non-finite floats as JSON's NaN/Infinity); TypeError for anything else."""
+    tuples tagged; non-finite floats in ``jsonio``'s tagged form, which ``store`` writes and
+    ``load`` reads back); TypeError for anything else."""
     if v is None or isinstance(v, (bool, str)):
         return v
     if isinstance(v, (int, float)):
@@ -187,7 +188,7 @@ def entry_certificate(doc: Any, key: str, name: str, A: np.ndarray, W: Any, dist
     stored_A = np.asarray(doc.get("A_cl"), dtype=float)
     if stored_A.shape != A.shape or not np.array_equal(stored_A, A):
         _refuse("the entry's A_cl is not the caller's")
-    if json.dumps(doc.get("W"), sort_keys=True) != _set_form(W):
+    if jsonio.dumps(doc.get("W"), sort_keys=True, tag=True) != _set_form(W):
         _refuse("the entry's W is not the caller's")
     stored_verdict = doc.get("verdict")
     params = _dec(doc.get("params") or {})
@@ -229,7 +230,7 @@ def load(path: Path) -> Any | None:
         if path.stat().st_size > MAX_ENTRY_BYTES:
             raise ValueError("entry too large")
         with open(path, "rb") as fh:
-            return json.loads(fh.read().decode("utf-8"))
+            return jsonio.loads(fh.read().decode("utf-8"))
     except FileNotFoundError:
         return None
     except (OSError, ValueError, UnicodeDecodeError, RecursionError):  # a corrupt entry is rebuilt
@@ -247,7 +248,7 @@ def _remove(path: Path) -> None:
 def store(path: Path, obj: Any) -> bool:
     """Write the JSON document ``obj`` atomically to ``path``; False (and nothing written) if that fails."""
     try:
-        text = json.dumps(obj, allow_nan=True)
+        text = jsonio.dumps(obj, tag=True)
     except (TypeError, ValueError):
         return False
     try:
