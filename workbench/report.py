@@ -11,12 +11,13 @@ column. ``--wide``
 
 from __future__ import annotations
 
-import json
 import math
 import textwrap
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from . import jsonio
 
 if TYPE_CHECKING:  # annotations only: ``workbench scenario`` and ``--version`` load no pandas
     import pandas as pd
@@ -28,19 +29,6 @@ TABLE_WIDTH: int | None = 100
 FOOTNOTE_AFTER = 24
 #: A row label (first column) longer than this is cut, its full text in a footnote.
 LABEL_WIDTH = 48
-
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, (np.floating, float)):
-        f = float(v)
-        return None if math.isnan(f) else f
-    if isinstance(v, np.integer):
-        return int(v)
-    if isinstance(v, np.bool_):
-        return bool(v)
-    if isinstance(v, complex):
-        return str(v)
-    return v
 
 
 def _cell_text(v: Any, float_format: str) -> str:
@@ -59,8 +47,8 @@ def render(df: pd.DataFrame, fmt: str = "table", *, float_format: str = "{:.6g}"
     if fmt not in FORMATS:
         raise ValueError(f"format must be one of {list(FORMATS)}, got {fmt!r}")
     if fmt == "json":
-        rows = [{k: _jsonable(v) for k, v in row.items()} for row in df.to_dict(orient="records")]
-        return json.dumps(rows, indent=2, default=str)
+        # jsonio's rule: NaN and ±inf cells are null; default=str for complex, timestamps, pd.NA
+        return jsonio.dumps(df.to_dict(orient="records"), indent=2, default=str)
     if fmt == "csv":
         return df.to_csv(index=False)
     width = TABLE_WIDTH if width == "default" else width

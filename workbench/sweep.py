@@ -27,7 +27,6 @@ import concurrent.futures as cf
 import ctypes
 import hashlib
 import importlib
-import json
 import math
 import os
 import re
@@ -45,7 +44,7 @@ import numpy as np
 import pandas as pd
 from tqdm.auto import tqdm
 
-from . import __version__
+from . import __version__, jsonio
 from .outputs import (
     Interrupted,
     OutputError,
@@ -142,7 +141,8 @@ def _plain(value: Any) -> Any:
 
 
 def _canonical(value: Any) -> str:
-    return json.dumps(_plain(value), sort_keys=True, separators=(",", ":"), allow_nan=True)
+    # tagged: inf and nan stay distinct (and distinct from None) in keys and cells
+    return jsonio.dumps(_plain(value), sort_keys=True, separators=(",", ":"), tag=True)
 
 
 @dataclass(frozen=True)
@@ -420,7 +420,7 @@ def sweep_dir(out_dir: str | Path, name: str) -> Path:
 
 def _write_json(tmp: Path, row: Mapping[str, Any]) -> None:
     with open(tmp, "w") as fh:
-        json.dump(row, fh, allow_nan=True)
+        fh.write(jsonio.dumps(row, tag=True))  # tagged: an inf metric reads back as inf
         fh.flush()
         os.fsync(fh.fileno())
 
@@ -435,7 +435,7 @@ def _load_part(path: Path) -> dict | None:
     """The row stored in ``path``, or None when it is empty, corrupt or not this key's row."""
     try:
         with open(path) as fh:
-            row = json.load(fh)
+            row = jsonio.loads(fh.read())
     except (OSError, ValueError):
         return None
     return row if isinstance(row, dict) and row.get("key") == path.stem else None
@@ -493,7 +493,7 @@ def _keys_digest(keys: Iterable[str]) -> str:
 
 def _read_spec(where: Path) -> dict | None:
     try:
-        doc = json.loads((where / "spec.json").read_text(encoding="utf-8"))
+        doc = jsonio.loads((where / "spec.json").read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None
     return doc if isinstance(doc, dict) else None
@@ -682,7 +682,7 @@ def run_sweep(spec: SweepSpec | Mapping[str, Any] | str | Path, out_dir: str | P
         record["imported_job"] = spec.job
         print(f"# sweep {spec.name!r}: imported job {spec.job!r} (allowed explicitly)",
               file=sys.stderr)
-    atomic_write_text(where / "spec.json", json.dumps(record, indent=2, sort_keys=True))
+    atomic_write_text(where / "spec.json", jsonio.dumps(record, indent=2, sort_keys=True, tag=True))
 
     done = set(on_disk)
     if retry_errors:
