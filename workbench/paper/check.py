@@ -67,6 +67,8 @@ import numpy as np
 import pandas as pd
 from packaging.utils import canonicalize_name
 
+from .. import jsonio
+
 #: Name of the tolerance file, committed beside the outputs.
 TOLERANCES_FILE = "tolerances.toml"
 #: Columns of ``CheckResult.differences``.
@@ -220,7 +222,7 @@ class Tolerances:
 
 def _quote(key: Any) -> str:
     text = str(key)
-    return text if re.fullmatch(r"[A-Za-z0-9_-]+", text) else json.dumps(text, ensure_ascii=False)
+    return text if re.fullmatch(r"[A-Za-z0-9_-]+", text) else jsonio.dumps(text, ensure_ascii=False)
 
 
 def _unknown(table: Mapping[str, Any], allowed: tuple[str, ...], prefix: str, fail) -> None:

@@ -65,9 +65,9 @@ from packaging.utils import canonicalize_name
 from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
-from .. import __version__
+from .. import __version__, jsonio
 from ..certificates import CERTIFICATE_NAMES
-from ..outputs import atomic_write, atomic_write_text, write_failure
+from ..outputs import atomic_write, write_failure
 from ..precision import quantize_frame, write_csv
 from ..report import render
 from .cases import (
@@ -360,8 +360,7 @@ def write_manifest(out_dir: Path, files: list[Path]) -> Path:
         "files": {f.name: hashlib.sha256(f.read_bytes()).hexdigest()
                   for f in sorted(set(files), key=lambda f: f.name)},
     }
-    p = atomic_write_text(out_dir / "manifest.json",
-                          json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+    p = jsonio.write(out_dir / "manifest.json", manifest, indent=2, sort_keys=True)
     try:
         os.unlink(out_dir / INCOMPLETE)
     except FileNotFoundError:
@@ -377,12 +376,12 @@ def _begin(out_dir: Path) -> None:
         os.unlink(out_dir / "manifest.json")
     except FileNotFoundError:
         pass
-    atomic_write_text(out_dir / INCOMPLETE, json.dumps({
+    jsonio.write(out_dir / INCOMPLETE, {
         "note": ("workbench reproduce started writing here and has not finished: the files "
                  "beside this one may mix two runs; manifest.json is written when a run "
                  "completes"),
         "started_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-    }, indent=2) + "\n")
+    }, indent=2)
 
 
 def reproduce(scenario: Scenario, out_dir: Path | str = Path("paper_figures"), fmt: str = "table",
@@ -665,7 +664,7 @@ def _write_volatile(out_dir: Path, per_case: pd.DataFrame, part_times: dict[str,
             "finished_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
     for name, writer in (("timings.csv", lambda tmp: table.to_csv(tmp, index=False)),
                          ("provenance.json", lambda tmp: tmp.write_text(
-                             json.dumps(prov, indent=2) + "\n", encoding="utf-8"))):
+                             jsonio.dumps(prov, indent=2) + "\n", encoding="utf-8"))):
         try:
             atomic_write(out_dir / name, writer)
         except OSError as exc:
@@ -696,7 +695,7 @@ def _print(tables: dict[str, pd.DataFrame], fmt: str, stream, out_dir: Path | No
     (each table is in its own CSV file in out_dir); table: every table under its title."""
     if fmt == "json":
         doc = {title: json.loads(render(df, "json")) for title, df in tables.items()}
-        print(json.dumps(doc, indent=2), file=stream)
+        print(jsonio.dumps(doc, indent=2), file=stream)
         return
     if fmt == "csv":
         index = pd.DataFrame([{"table": t, "file": str(Path(out_dir or ".") / (

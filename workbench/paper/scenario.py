@@ -14,7 +14,6 @@ keys, ``scenario.mass``) to their part and field.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import operator
 import os
@@ -25,6 +24,7 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 
+from .. import jsonio
 from . import paper_values
 from ..spacecraft.state import NU, NX, STATE_NAMES
 
@@ -617,7 +617,7 @@ def _toml_value(value: Any) -> str:
     if isinstance(value, (int, float)):
         return repr(value)
     if isinstance(value, str):
-        return json.dumps(value)  # a JSON string is a valid TOML basic string
+        return jsonio.dumps(value)  # a JSON string is a valid TOML basic string
     if isinstance(value, list):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
     raise TypeError(f"cannot write {type(value).__name__} to TOML")
