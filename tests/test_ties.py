@@ -9,11 +9,11 @@ import pytest
 
 from workbench.certificates import check_rpi
 from workbench.certificates.switched import exact_mode_checks, zonotope_vertices
-from workbench.control.tightening import TighteningError
-from workbench.paper.design import tighten
-from workbench.paper.tube_policy import _least_input, input_share
+from workbench.control.tightening import TighteningError, tighten_boxes
 from workbench.sets import Box, Ellipsoid, Zonotope
 from workbench.ties import TIE_RTOL, argmax_tied, argmin_tied, exceeds, order_tied, tied_group
+
+from systems import lqr_gain, mpc_data, triple_integrator_axes
 
 #: Relative size of the perturbations: what another CPU's kernels change.
 PERTURBATION = 1e-12
@@ -72,109 +72,88 @@ def test_exceeds_needs_more_than_the_tie_tolerance():
 
 
 # ----------------------------------------------------------------------------- the tightening
+# Three identical double-integrator axes (tests/systems.py): whatever is measured per axis ties
+# exactly between the axes, as the three forces of a symmetric vehicle do.
 
-def _message(scenario, K, E) -> str:
+#: |p| ≤ 200, |v| ≤ 2 per axis; |u| ≤ 20.
+X_BOX, U_BOX = np.tile([200.0, 2.0], 3), np.full(3, 20.0)
+BOUNDS = SimpleNamespace(x_min=tuple(-X_BOX), x_max=tuple(X_BOX), u_min=tuple(-U_BOX), u_max=tuple(U_BOX))
+
+
+@pytest.fixture(scope="module")
+def axes_K():
+    A, B = triple_integrator_axes()
+    return lqr_gain(mpc_data(A, B, 10, X_BOX, U_BOX))
+
+
+def _tighten(b, K, E):
+    return tighten_boxes(b.x_min, b.x_max, b.u_min, b.u_max, K, E)
+
+
+def _message(b, K, E) -> str:
     with pytest.raises(TighteningError) as info:
-        tighten(scenario, SimpleNamespace(K=K), E)
+        _tighten(b, K, E)
     return str(info.value)
 
 
-def _perturbed_scenario(scenario, rng):
-    return SimpleNamespace(**{k: tuple(_perturbed(getattr(scenario, k), rng))
+def _perturbed_bounds(b, rng):
+    return SimpleNamespace(**{k: tuple(_perturbed(getattr(b, k), rng))
                               for k in ("x_min", "x_max", "u_min", "u_max")})
 
 
-def test_the_tightening_error_is_the_same_under_perturbed_gain_set_and_bounds(scenario, paper_design):
-    """Fx, Fy, Fz tie (to ~1e-13); a position box of radius 200 also fits exactly. Perturbing K,
-    the box's radius and every bound by 1e-12 relative changes neither the names nor the text."""
-    K = np.asarray(paper_design.K, float)
-    r = np.r_[np.full(3, 200.0), np.zeros(9)]
-    base = _message(scenario, K, Box.symmetric(r))
-    assert "input constraints Fx, Fy, Fz are empty" in base
+def test_the_tightening_error_is_the_same_under_perturbed_gain_set_and_bounds(axes_K):
+    """u0, u1, u2 tie (identical axes); a position box of radius 200 also fits exactly. Perturbing
+    K, the box's radius and every bound by 1e-12 relative changes neither the names nor the text."""
+    K = axes_K
+    r = np.tile([200.0, 0.0], 3)
+    base = _message(BOUNDS, K, Box.symmetric(r))
+    assert "input constraints u0, u1, u2 are empty" in base
     for seed in SEEDS:
         rng = np.random.default_rng(seed)
-        assert _message(_perturbed_scenario(scenario, rng), _perturbed(K, rng), Box.symmetric(_perturbed(r, rng))) == base
+        assert _message(_perturbed_bounds(BOUNDS, rng), _perturbed(K, rng), Box.symmetric(_perturbed(r, rng))) == base
 
 
-def test_a_zonotope_tube_names_the_tied_worst_then_the_others_under_perturbation(scenario, paper_design):
-    """Generators (shape) and centre perturbed: px, py, pz (300 of ±200, tied) first, then vx (a
-    different margin) as 'also empty', on every perturbation."""
-    G = np.diag(np.r_[np.full(3, 300.0), 2.5, 0.1, 0.1, np.zeros(6)])
-    G = np.hstack([G, 0.01 * np.ones((12, 1))])  # a coupling generator, the same for px, py, pz
-    K = np.zeros((6, 12))
-    base = _message(scenario, K, Zonotope(G=G, c=np.zeros(12)))
-    assert base.startswith("tightening: state constraints px, py, pz are empty")
-    assert "(also empty: vx)" in base
+def test_a_zonotope_tube_names_the_tied_worst_then_the_others_under_perturbation():
+    """Generators (shape) and centre perturbed: the positions x0, x2, x4 (300 of ±200, tied)
+    first, then the velocity x1 (2.5 of ±2, a different margin) as 'also empty', every time."""
+    G = np.diag([300.0, 2.5, 300.0, 0.1, 300.0, 0.1])
+    G = np.hstack([G, 0.01 * np.ones((6, 1))])  # a coupling generator, the same for every state
+    K = np.zeros((3, 6))
+    base = _message(BOUNDS, K, Zonotope(G=G, c=np.zeros(6)))
+    assert base.startswith("tightening: state constraints x0, x2, x4 are empty")
+    assert "(also empty: x1)" in base
     for seed in SEEDS:
         rng = np.random.default_rng(seed)
-        E = Zonotope(G=_perturbed(G, rng), c=1e-12 * rng.standard_normal(12))
-        assert _message(_perturbed_scenario(scenario, rng), _perturbed(K, rng), E) == base
+        E = Zonotope(G=_perturbed(G, rng), c=1e-12 * rng.standard_normal(6))
+        assert _message(_perturbed_bounds(BOUNDS, rng), _perturbed(K, rng), E) == base
 
 
-def test_an_exact_fit_fits_on_every_perturbation(scenario):
+def test_an_exact_fit_fits_on_every_perturbation():
     """A tube exactly as wide as the position box leaves one point (width 0 up to round-off, here
-    ≤ 1e-12 · 400 m), not an empty set, whichever way the perturbation crosses the bounds."""
-    K = np.zeros((6, 12))
-    r = np.r_[np.full(3, 200.0), np.zeros(9)]
+    ≤ 1e-12 · 400), not an empty set, whichever way the perturbation crosses the bounds."""
+    K = np.zeros((3, 6))
+    r = np.tile([200.0, 0.0], 3)
+    pos = slice(0, 6, 2)
     for seed in SEEDS:
         rng = np.random.default_rng(seed)
-        t = tighten(_perturbed_scenario(scenario, rng), SimpleNamespace(K=K), Box.symmetric(_perturbed(r, rng)))
-        assert np.all(t.x_min[:3] <= t.x_max[:3])
-        assert np.allclose(t.x_max[:3], 0.0, atol=4 * PERTURBATION * 200.0)
-        assert np.allclose(t.x_margin[:3], 0.0, atol=TIE_RTOL)
+        t = _tighten(_perturbed_bounds(BOUNDS, rng), K, Box.symmetric(_perturbed(r, rng)))
+        assert np.all(t.x_min[pos] <= t.x_max[pos])
+        assert np.allclose(t.x_max[pos], 0.0, atol=4 * PERTURBATION * 200.0)
+        assert np.allclose(t.x_margin[pos], 0.0, atol=TIE_RTOL)
 
 
-def test_ellipsoid_tightening_margins_move_by_round_off_only(scenario, paper_design):
+def test_ellipsoid_tightening_margins_move_by_round_off_only(axes_K):
     """E = {e : eᵀQ⁻¹e ≤ 1} with a perturbed (symmetric) shape: it fits on every perturbation and
     the margins move by ≤ 1e-10 (absolute, as fractions of each range)."""
-    K = np.asarray(paper_design.K, float)
-    Q = np.diag(np.linspace(1e-4, 1e-3, 12))
-    base = tighten(scenario, paper_design, Ellipsoid(Q=Q))
+    K = axes_K
+    Q = np.diag(np.linspace(1e-4, 1e-3, 6))
+    base = _tighten(BOUNDS, K, Ellipsoid(Q=Q))
     for seed in SEEDS:
         rng = np.random.default_rng(seed)
         Qp = _perturbed(Q, rng)
-        t = tighten(_perturbed_scenario(scenario, rng), SimpleNamespace(K=_perturbed(K, rng)),
-                    Ellipsoid(Q=0.5 * (Qp + Qp.T)))
+        t = _tighten(_perturbed_bounds(BOUNDS, rng), _perturbed(K, rng), Ellipsoid(Q=0.5 * (Qp + Qp.T)))
         assert np.allclose(t.u_margin, base.u_margin, rtol=0, atol=1e-10)
         assert np.allclose(t.x_margin, base.x_margin, rtol=0, atol=1e-10)
-
-
-# ----------------------------------------------------------------------------- the tube choice
-
-def _fits(shares, names):
-    return [(float(s), n, "paper-box", None) for s, n in zip(shares, names)]
-
-
-def test_least_input_ranking_keeps_the_first_listed_of_tied_shares():
-    """Shares equal to 3e-13 (two tubes that use the same input) go to the one listed first on
-    every perturbation; a share smaller by 1e-6 relative wins on every perturbation."""
-    names = ["mrpi-eps", "lmi-logdet", "lmi-trace"]
-    tied = np.array([0.866351542213, 0.866351542213 * (1 + 3e-13), 0.95])
-    apart = np.array([0.866351542213, 0.866351542213 * (1 - 1e-6), 0.95])
-    for seed in SEEDS:
-        rng = np.random.default_rng(seed)
-        assert _least_input(_fits(_perturbed(tied, rng), names))[1] == "mrpi-eps"
-        assert _least_input(_fits(_perturbed(apart, rng), names))[1] == "lmi-logdet"
-
-
-def test_least_input_choice_between_tightenings_of_perturbed_tubes(scenario, paper_design):
-    """The shares come from the tightening of the same ellipsoid, once as given and once perturbed
-    by 1e-12 (K, shape, bounds): they agree to round-off (≤ 1e-10 relative), so the choice is the
-    first candidate on every perturbation, whichever share round-off made smaller."""
-    K = np.asarray(paper_design.K, float)
-    Q = np.diag(np.linspace(1e-4, 1e-3, 12))
-
-    def share(sc, K_, Q_) -> float:
-        t = tighten(sc, SimpleNamespace(K=K_), Ellipsoid(Q=0.5 * (Q_ + Q_.T)))
-        return input_share(t.u_consumed_lo, t.u_consumed_hi, np.asarray(sc.u_min), np.asarray(sc.u_max))
-
-    first = share(scenario, K, Q)
-    for seed in SEEDS:
-        rng = np.random.default_rng(seed)
-        second = share(_perturbed_scenario(scenario, rng), _perturbed(K, rng), _perturbed(Q, rng))
-        assert second == pytest.approx(first, rel=1e-10)
-        assert _least_input(_fits([first, second], ["as given", "perturbed"]))[1] == "as given"
-        assert _least_input(_fits([second, first], ["perturbed", "as given"]))[1] == "perturbed"
 
 
 # ----------------------------------------------------------------------------- exact checks

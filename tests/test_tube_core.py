@@ -4,8 +4,6 @@ import numpy as np
 import pytest
 
 from workbench.sets import Box
-from workbench.paper.design import tighten
-from workbench.control.tightening import tighten_boxes
 from workbench.simulation.closed_loop import LinearPlant, closed_loop
 from workbench.control.tube import design_tube, tube_mpc
 
@@ -52,34 +50,3 @@ def test_bad_shapes_name_the_argument():
         design_tube(A, B, Box.symmetric([1.0]), X, U)
     with pytest.raises(ValueError, match="K must be"):
         design_tube(A, B, W, X, U, K=np.ones((2, 2)))
-
-
-def test_scenario_tightening_is_the_array_tightening(scenario, paper_design):
-    E = Box.symmetric(np.full(12, 0.01))
-    a = tighten(scenario, paper_design, E)
-    b = tighten_boxes(scenario.x_min, scenario.x_max, scenario.u_min, scenario.u_max, paper_design.K, E)
-    assert np.array_equal(a.x_max, b.x_max) and np.array_equal(a.u_min, b.u_min)
-
-
-@pytest.mark.slow
-def test_reproduce_studies_and_bench_share_one_tube_design(scenario):
-    """The main job, the studies and the benchmark obtain the same TubeDesign for the same policy."""
-    from workbench.paper.reproduce import select_tube_certificate
-    from workbench.studies.certs import tube_tightening
-    from workbench.paper.tube_policy import TUBE_POLICY, choose_tube
-
-    choice = choose_tube(scenario, TUBE_POLICY)
-    assert choice.design is not None and choice.design.verdict == "proved"
-    assert choose_tube(scenario.replace(seed=7), TUBE_POLICY) is choice  # the seed is not part of it
-    chosen, E, table = select_tube_certificate(scenario)
-    assert chosen["tube"] is choice.design and E is choice.design.E
-    assert choice.sim_options() == {"tube": choice.design}  # the design itself, never its name
-    assert (chosen["certificate"], chosen["certificate_disturbance"]) == (choice.certificate, choice.disturbance)
-    name, t = tube_tightening(scenario)
-    assert name == choice.certificate
-    assert np.allclose(t.x_margin, np.maximum(choice.design.tightened.x_consumed_lo,
-                                              choice.design.tightened.x_consumed_hi))
-    import workbench.bench as bench
-
-    if hasattr(bench, "tube_choice"):
-        assert bench.tube_choice(scenario) is choice
