@@ -98,53 +98,6 @@ def test_jsr_lower_bound_is_exact_on_commuting_modes_and_blocks_the_sdp():
     assert jsr_lower_bound(modes, 5, d_max=2).value <= jsr_lower_bound(modes, 5).value + 1e-15
 
 
-@pytest.mark.slow
-def test_spacecraft_d1_certificate_export_record():
-    from workbench.paper.delay_certificates import switched_certificates_json
-    from workbench.paper.scenario import Scenario
-
-    (rec,) = switched_certificates_json(Scenario(), d_values=(1,))
-    assert rec["status"] == "proved" and rec["lifted_dimension"] == 18
-    assert len(rec["A_cl_modes"]) == 2 and np.shape(rec["A_cl_modes"][0]) == (18, 18)
-    assert rec["set"]["type"] == "ellipsoid" and rec["W"]["type"] == "zonotope"
-    Q = np.array(rec["set"]["shape"])
-    V = zonotope_vertices(Zonotope(G=np.array(rec["W"]["generators"]), c=np.array(rec["W"]["center"])))
-    for A in rec["A_cl_modes"]:
-        assert _independent_growth(Q, np.array(A), V)[0] <= 1 + 1e-7
-    assert rec["jsr"]["lower_constrained"] < 1 <= rec["jsr"]["lower_constrained"] + 1  # finite, below 1
-    assert rec["jsr"]["lower_arbitrary"] <= rec["jsr"]["upper"] < 1
-
-
-@pytest.mark.slow
-def test_zero_exits_under_adversarial_delays_with_violations_counted():
-    from workbench.paper.scenario import Scenario
-    from workbench.studies.certified_delay import lifted_monte_carlo
-
-    s = Scenario()
-    inside = lifted_monte_carlo(s, 1, runs=40, steps=40, schedule="adversarial", increments="inside", seed=0)
-    assert inside["proved"] and inside["exits_certified"] == 0 and inside["certified_steps"] == 40 * 40
-    assert inside["dv_violations"] == 0 and inside["delay_violations"] == 0
-    # d̄ = 2: a command can be overtaken (out-of-order arrival, dropped)
-    rand = lifted_monte_carlo(s, 2, runs=40, steps=40, schedule="random", increments="inside", seed=1)
-    assert rand["exits_certified"] == 0 and rand["out_of_order"] > 0
-    over = lifted_monte_carlo(s, 1, runs=40, steps=40, schedule="adversarial", increments="exceeding", seed=0)
-    assert over["dv_violations"] > 0 and over["certified_steps"] < 40 * 40 and over["exits_certified"] == 0
-
-
-def test_certified_delay_study_is_registered_with_at_least_1000_runs_per_setting():
-    from workbench.studies import get_study
-
-    st = get_study("certified-delay")
-    for quick in (True, False):
-        cfgs = st.spec(quick).configurations()
-        runs = {}
-        for c in cfgs:
-            if c.options.get("kind") == "mc":
-                key = (c.options["schedule"], c.options["increments"])
-                runs[key] = runs.get(key, 0) + c.options["runs"]
-        assert len(runs) == 4 and min(runs.values()) >= 1000
-
-
 def test_switched_box_bound_is_rpi_for_every_mode_or_says_why_not():
     """Box iteration under arbitrary switching: |A_σ| s* + w̄ ≤ s* for every mode, checked here."""
     from workbench.certificates.switched import switched_box_bound

@@ -1,0 +1,93 @@
+"""The spacecraft's switched-delay certificate and the ``certified-delay`` study: the d̄ = 1 export
+record checked by an independent exact growth bound, zero exits of the lifted Monte Carlo under
+adversarial delays, the study's registration (moved from test_switched_certificates, whose
+tests run on a double integrator)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.optimize
+
+from workbench.certificates.switched import zonotope_vertices
+from workbench.sets import Zonotope
+
+
+def _independent_growth(Q: np.ndarray, A: np.ndarray, vertices: np.ndarray) -> tuple[float, float]:
+    """(upper, lower) of max_{e∈E, w} ‖L⁻¹(Ae + w)‖, E = {eᵀQ⁻¹e ≤ 1} = {Lz : ‖z‖ ≤ 1}, Q = LLᵀ.
+
+    Per vertex: the dual min_{λ > λ_max(MᵀM)} λ + ‖b‖² + gᵀ(λI − MᵀM)⁻¹g (scipy bounded scalar
+    minimisation, np.linalg.solve), M = L⁻¹AL, b = L⁻¹w, g = Mᵀb; primal lower bound by the
+    stationary point pushed to the sphere and random unit points.
+    """
+    L = np.linalg.cholesky(Q)
+    M = np.linalg.solve(L, A @ L)
+    H = M.T @ M
+    lmax = np.linalg.eigvalsh(H).max()
+    rng = np.random.default_rng(0)
+    up, lo = 0.0, 0.0
+    for w in vertices:
+        b = np.linalg.solve(L, w)
+        g = M.T @ b
+
+        def dual(t):
+            lam = lmax + np.exp(t)
+            return lam + b @ b + g @ np.linalg.solve(lam * np.eye(len(g)) - H, g)
+
+        r = scipy.optimize.minimize_scalar(dual, bounds=(-30, np.log(np.linalg.norm(g) + 1.0) + 1), method="bounded",
+                                           options={"xatol": 1e-12})
+        up = max(up, float(r.fun))
+        lam = lmax + np.exp(r.x)
+        z = np.linalg.solve(lam * np.eye(len(g)) - H, g)
+        z /= max(np.linalg.norm(z), 1e-300)
+        Z = np.vstack([z, rng.standard_normal((20, len(g)))])
+        Z /= np.linalg.norm(Z, axis=1, keepdims=True)
+        lo = max(lo, float(np.max(np.sum((Z @ M.T + b) ** 2, axis=1))))
+    return float(np.sqrt(up)), float(np.sqrt(lo))
+
+
+@pytest.mark.slow
+def test_spacecraft_d1_certificate_export_record():
+    from workbench.paper.delay_certificates import switched_certificates_json
+    from workbench.paper.scenario import Scenario
+
+    (rec,) = switched_certificates_json(Scenario(), d_values=(1,))
+    assert rec["status"] == "proved" and rec["lifted_dimension"] == 18
+    assert len(rec["A_cl_modes"]) == 2 and np.shape(rec["A_cl_modes"][0]) == (18, 18)
+    assert rec["set"]["type"] == "ellipsoid" and rec["W"]["type"] == "zonotope"
+    Q = np.array(rec["set"]["shape"])
+    V = zonotope_vertices(Zonotope(G=np.array(rec["W"]["generators"]), c=np.array(rec["W"]["center"])))
+    for A in rec["A_cl_modes"]:
+        assert _independent_growth(Q, np.array(A), V)[0] <= 1 + 1e-7
+    assert rec["jsr"]["lower_constrained"] < 1 <= rec["jsr"]["lower_constrained"] + 1  # finite, below 1
+    assert rec["jsr"]["lower_arbitrary"] <= rec["jsr"]["upper"] < 1
+
+
+@pytest.mark.slow
+def test_zero_exits_under_adversarial_delays_with_violations_counted():
+    from workbench.paper.scenario import Scenario
+    from workbench.studies.certified_delay import lifted_monte_carlo
+
+    s = Scenario()
+    inside = lifted_monte_carlo(s, 1, runs=40, steps=40, schedule="adversarial", increments="inside", seed=0)
+    assert inside["proved"] and inside["exits_certified"] == 0 and inside["certified_steps"] == 40 * 40
+    assert inside["dv_violations"] == 0 and inside["delay_violations"] == 0
+    # d̄ = 2: a command can be overtaken (out-of-order arrival, dropped)
+    rand = lifted_monte_carlo(s, 2, runs=40, steps=40, schedule="random", increments="inside", seed=1)
+    assert rand["exits_certified"] == 0 and rand["out_of_order"] > 0
+    over = lifted_monte_carlo(s, 1, runs=40, steps=40, schedule="adversarial", increments="exceeding", seed=0)
+    assert over["dv_violations"] > 0 and over["certified_steps"] < 40 * 40 and over["exits_certified"] == 0
+
+
+def test_certified_delay_study_is_registered_with_at_least_1000_runs_per_setting():
+    from workbench.studies import get_study
+
+    st = get_study("certified-delay")
+    for quick in (True, False):
+        cfgs = st.spec(quick).configurations()
+        runs = {}
+        for c in cfgs:
+            if c.options.get("kind") == "mc":
+                key = (c.options["schedule"], c.options["increments"])
+                runs[key] = runs.get(key, 0) + c.options["runs"]
+        assert len(runs) == 4 and min(runs.values()) >= 1000
