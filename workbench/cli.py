@@ -237,6 +237,8 @@ def _print_check(result, fmt: str, *, rerun_failed: bool) -> int:
     stdout; ``json``: one document; ``csv``: the differences on stdout, the rest on stderr)."""
     import json  # per command (module docstring)
 
+    from . import jsonio  # per command (module docstring)
+
     verdict = result.verdict()
     if rerun_failed:
         verdict = ("the rerun failed (workbench reproduce exited 1; its failed parts are named on "
@@ -247,7 +249,7 @@ def _print_check(result, fmt: str, *, rerun_failed: bool) -> int:
                "versions": json.loads(render(result.versions, "json")),
                "notes": list(result.notes), "cells": result.cells, "figures": result.figures,
                "rerun_failed": rerun_failed, "ok": code == 0, "verdict": verdict}
-        print(json.dumps(doc, indent=2))
+        print(jsonio.dumps(doc, indent=2))
         return code
     if fmt == "csv":
         print(render(result.differences, "csv"), end="")

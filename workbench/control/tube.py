@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
+from .. import jsonio
 from ..certificates import Certificate, build, certify, check_rpi, prove
 from ..certificates.exact import polytope_vertices
 from ..certificates.mrpi import mrpi_proof
@@ -42,7 +43,6 @@ from ..sets import Box, ConvexSet, HPolytope
 from ..sets.base import frozen
 from ..synthesis.linearize import as_discrete, looks_like_statespace
 from ..synthesis.lqr import dlqr, spectral_radius
-from ..outputs import atomic_write_text
 from ..ties import argmax_tied
 from .mpc import SOLVERS, NominalMPC, TubeController, _sqrt_psd, lqr_level_set
 from .qp import MPCProblemData
@@ -175,7 +175,7 @@ class TubeDesign:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         # atomic: never a half-written design under the final name
-        return atomic_write_text(path, json.dumps(self.to_json(), indent=1) + "\n")
+        return jsonio.write(path, self.to_json(), indent=1)
 
     @classmethod
     def load(cls, path: "str | Path", *, require_proved: bool = True) -> "TubeDesign":

@@ -25,7 +25,6 @@ f(x, u, Ts) are both common).
 from __future__ import annotations
 
 import inspect
-import json
 import operator
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -36,6 +35,7 @@ import numpy as np
 if TYPE_CHECKING:  # the frame's type; pandas itself is imported when a run is recorded
     import pandas as pd
 
+from .. import jsonio
 from ..control.tube import TubeDesign
 from ..sets import Box, ConvexSet
 from ..sets.base import SAMPLE_MODES
@@ -269,11 +269,12 @@ class ClosedLoopRun:
         return "; ".join(parts)
 
     def to_parquet(self, path) -> None:
-        """The frame as Parquet; names, Ts, w_tol and the metrics go in ``frame.attrs``."""
+        """The frame as Parquet; names, Ts, w_tol and the metrics (strict JSON text, ``jsonio``:
+        a NaN or inf metric is null) go in ``frame.attrs``."""
         out = self.frame.copy()
         out.attrs = {"state_names": list(self.state_names), "input_names": list(self.input_names),
                      "Ts": self.Ts, "w_tol": self.w_tol,
-                     "metrics": json.dumps(self.metrics.as_dict())}
+                     "metrics": jsonio.dumps(self.metrics.as_dict())}
         out.to_parquet(path)
 
     # ------------------------------------------------------------ plot

@@ -20,6 +20,7 @@ import json
 import sys
 from pathlib import Path
 
+from .. import jsonio
 from ..precision import write_csv
 from ..report import render
 from ..sweep import STUDY_JOBS, run_sweep
@@ -122,7 +123,7 @@ def _print_result(res: StudyResult, fmt: str) -> None:
     if fmt == "json":
         doc = {"summary": json.loads(render(res.summary, "json"))}
         doc.update({t: json.loads(render(df, "json")) for t, df in res.tables.items()})
-        print(json.dumps(doc, indent=2))
+        print(jsonio.dumps(doc, indent=2))
     elif fmt == "csv":
         print(render(res.summary, "csv"), end="")
         for tname, df in res.tables.items():

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -22,6 +21,7 @@ try:
 except ImportError:  # not POSIX: concurrent readers may each run the study
     fcntl = None
 
+from .. import jsonio
 from ..outputs import OutputError
 from ..precision import write_csv
 from ..paper.scenario import Scenario
@@ -88,7 +88,7 @@ def study_spec(study: Study, quick: bool, scenario: Scenario | None = None) -> S
     base = scenario_overrides(scenario)
     if not base:
         return spec
-    tag = hashlib.sha256(json.dumps(base, sort_keys=True, default=str).encode()).hexdigest()[:8]
+    tag = hashlib.sha256(jsonio.dumps(base, sort_keys=True, default=str, tag=True).encode()).hexdigest()[:8]
     data = spec.to_dict()
     data.update(name=f"{spec.name}-{tag}", scenario={**base, **spec.scenario})
     return SweepSpec.from_dict(data)

@@ -26,7 +26,6 @@ gives the stored summary again (``tests/test_studies.py`` checks it).
 
 from __future__ import annotations
 
-import json
 import math
 import re
 from dataclasses import dataclass, field
@@ -35,6 +34,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from .. import jsonio
 from ..outputs import atomic_write
 from ..precision import round_significant
 from .base import Study
@@ -67,7 +67,7 @@ def _uniform(col: pd.Series) -> pd.Series:
     if all(isinstance(v, str) for v in vals):
         return col.where(col.notna(), None).astype(object)
     return pd.Series([None if v is None or (isinstance(v, float) and math.isnan(v))
-                      else (v if isinstance(v, str) else json.dumps(v, sort_keys=True, default=str))
+                      else (v if isinstance(v, str) else jsonio.dumps(v, sort_keys=True, default=str))
                       for v in col], index=col.index, dtype=object)
 
 

@@ -18,7 +18,6 @@ s_failed, s_certified < s_failed, width ≤ tol unless the evaluations ran out).
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Any, Mapping
@@ -26,6 +25,7 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
+from .. import jsonio
 from ..paper.guarantee import (
     F_GRID,
     F_GRID_QUICK,
@@ -71,7 +71,7 @@ def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
     row = fp.row(scenario, region)
     row.pop("seconds", None)  # rows hold no wall-clock values
     row["f"] = float(options["f"]) if not lqr else row.get("input_consumed", math.nan)
-    row["iterations_json"] = json.dumps([{k: v for k, v in it.items() if k not in ("residual_seconds",)}
+    row["iterations_json"] = jsonio.dumps([{k: v for k, v in it.items() if k not in ("residual_seconds",)}
                                          for it in fp.iterations], default=float)
     if fp.sampled is not None and fp.residual is not None:
         for g, sl in GROUPS.items():
@@ -113,7 +113,7 @@ def fraction_job(scenario: Scenario, options: Mapping[str, Any], region: Nominal
     if b.on == "linear":  # the region plays no part on the linear model
         for k in ("region_attitude", "region_rate", "region_force", "region_torque"):
             row[k] = math.nan
-    row["evaluations_json"] = json.dumps([e.to_json() for e in b.evaluations], default=float)
+    row["evaluations_json"] = jsonio.dumps([e.to_json() for e in b.evaluations], default=float)
     row["cpu_seconds"] = b.cpu_seconds  # measured, not stored (results.TIMING drops it)
     return row
 
