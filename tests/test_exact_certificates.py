@@ -17,16 +17,17 @@ import scipy.optimize
 
 from workbench.certificates import (CERTIFICATE_NAMES, certify, check_rpi, mrpi_outer, mrpi_proof,
     smallest_inflation)
-from workbench.paper.certificates import compute_certificate
 from workbench.certificates.exact import polytope_vertices, trust_region_max
 from workbench.certificates.export import export_certificate, load_certificate
-from workbench.paper.disturbances import DISTURBANCE_MODELS, disturbance_set
 from workbench.sets import Box, Ellipsoid, Zonotope
 
-from exact_checks import exact_facet_excess_2d  # tests/exact_checks.py
+from workbench.control.tube import design_tube, tube_mpc
+from workbench.simulation.closed_loop import LinearPlant, closed_loop
 
-RAKOVIC_A = np.array([[1.0, 1.0], [0.0, 1.0]]) + np.array([[1.0], [1.0]]) @ (-np.array([[1.17, 1.03]]))
-RAKOVIC_W = Box.symmetric([1.0, 1.0])
+from exact_checks import exact_facet_excess_2d  # tests/exact_checks.py
+from systems import A as DI_A, B as DI_B, U as DI_U, W as DI_W, X as DI_X  # the README's double integrator
+from systems import RAKOVIC_A, RAKOVIC_W, cartpole, lqr_gain, mpc_data, random_stable
+
 
 
 # --------------------------------------------------------------------------- independent checks
@@ -170,90 +171,94 @@ def test_scalar_interval_verdicts_at_the_closed_form_radius():
                 assert abs(0.5 * e[0] + w[0]) > r  # the witness really leaves E
 
 
-def test_refuted_witness_is_a_real_counterexample_on_the_spacecraft(scenario, paper_design):
-    W = disturbance_set("paper-box", scenario, paper_design).set
-    cert = compute_certificate("lyapunov-paper", scenario, W, paper_design, verify=False)
+def test_refuted_witness_is_a_real_counterexample():
+    """The cart-pole's LQR loop, zonotope W: the paper's Lyapunov heuristic is refuted, and its witness
+    (e ∈ E, w ∈ W) really leaves E with the reported one-step growth (spacecraft:
+    tests/test_paper_certificates.py)."""
+    A_cl, W = GENERIC_CASES["cartpole-zonotope"]
+    cert = certify("lyapunov-paper", A_cl, W, verify=False)
     assert cert.verdict == "refuted"
     e, w = cert.proof.witness["e"], cert.proof.witness["w"]
     E = cert.set
     assert E.gauge(e[None, :])[0] <= 1 + 1e-9 and W.contains(w[None, :], tol=1e-9)[0]
-    assert E.gauge((paper_design.A_cl @ e + w)[None, :])[0] == pytest.approx(cert.growth, rel=1e-6)
-    assert cert.growth == pytest.approx(91.15, rel=1e-3)  # the one-step growth, not a 15-step figure
+    assert E.gauge((A_cl @ e + w)[None, :])[0] == pytest.approx(cert.growth, rel=1e-6) and cert.growth > 1
 
 
-# --------------------------------------------------------------------------- the scenario, every model
+# --------------------------------------------------------------------------- generic systems, every certificate
+def _cartpole_loop() -> np.ndarray:
+    A, B = cartpole()
+    return A - B @ lqr_gain(mpc_data(A, B, 10, [2.0, 3.0, 0.5, 3.0], 10.0))
+
+
+def _generic_cases() -> dict:
+    A_cp, (A_rs, _) = _cartpole_loop(), random_stable(4, 2, seed=0, rho=0.9)
+    rng = np.random.default_rng(1)
+    # (a 4-D box W on the cart-pole is left out: its 16-vertex LMIs take a second on their own)
+    return {"cartpole-zonotope": (A_cp, Zonotope(G=0.05 * rng.standard_normal((4, 2)))),
+            "stable-box": (A_rs, Box.symmetric([0.1, 0.2, 0.1, 0.05])),
+            "rakovic": (RAKOVIC_A, RAKOVIC_W)}
+
+
+#: (A_cl, W) of generic closed loops: the cart-pole under LQR, a random stable 4-state A, Raković's.
+GENERIC_CASES = _generic_cases()
+
+
 @pytest.fixture(scope="module")
-def all_certs(scenario, paper_design, once):
-    def compute():
-        out = {}
-        for dm in DISTURBANCE_MODELS:
-            W = disturbance_set(dm, scenario, paper_design).set
-            for name in CERTIFICATE_NAMES:
-                out[dm, name] = (W, compute_certificate(name, scenario, dm, paper_design, verify=False))
-        return out
-
-    return once("all_certs", compute)
+def generic_certs():
+    return {(case, name): (A, W, certify(name, A, W, disturbance=case, verify=False))
+            for case, (A, W) in GENERIC_CASES.items() for name in CERTIFICATE_NAMES}
 
 
-@pytest.mark.slow
-def test_every_proved_certificate_passes_an_independent_exact_check(all_certs, paper_design):
-    A = paper_design.A_cl
+def test_every_proved_certificate_passes_an_independent_exact_check_on_generic_systems(generic_certs):
+    """As the spacecraft's (tests/test_paper_certificates.py): each proved ellipsoid has
+    independent growth ≤ 1 and > 1 when 2 % smaller; each proved mRPI has α°(s) < α < 1."""
     checked = 0
-    for (dm, name), (W, cert) in all_certs.items():
+    for (case, name), (A, W, cert) in generic_certs.items():
         if cert.verdict != "proved":
             continue
         V = polytope_vertices(W)
         if isinstance(cert.set, Ellipsoid) and V is not None:
-            assert independent_ellipsoid_growth(cert.set, A, V) <= 1.0, (dm, name)
-            # the bound can fail: 2 % smaller, the set is no longer invariant, and it says so
+            assert independent_ellipsoid_growth(cert.set, A, V) <= 1.0, (case, name)
             small = Ellipsoid(Q=0.98 ** 2 * cert.set.Q, c=cert.set.center)
-            assert independent_ellipsoid_growth(small, A, V) > 1.0, (dm, name)
+            assert independent_ellipsoid_growth(small, A, V) > 1.0, (case, name)
             checked += 1
         elif name == "mrpi-eps" and isinstance(W, Box):
             s, alpha, lift = cert.params["s"], cert.params["alpha"], cert.params["lift"]
             if lift is None:
-                assert brute_alpha(A, s, W.radius) < alpha < 1, (dm, name)
-            else:  # W ⊕ δB with the absorbing box δB inside it
+                assert brute_alpha(A, s, W.radius) < alpha < 1, (case, name)
+            else:
                 lift = np.asarray(lift)
-                assert brute_alpha(A, s, W.radius + lift, lift) < alpha < 1, (dm, name)
+                assert brute_alpha(A, s, W.radius + lift, lift) < alpha < 1, (case, name)
             checked += 1
-    assert checked >= 6
+    assert checked >= 7
 
 
-@pytest.mark.slow
-def test_each_lmi_certificate_is_proved_with_margin_or_not_verified(all_certs):
-    for (dm, name), (W, cert) in all_certs.items():
+def test_each_lmi_certificate_is_proved_with_margin_or_not_verified_on_generic_systems(generic_certs):
+    for (case, name), (A, W, cert) in generic_certs.items():
         if name.startswith("lmi-"):
-            assert cert.verdict in ("proved", "undecided"), (dm, name)
+            assert cert.verdict in ("proved", "undecided"), (case, name)
             if cert.verified:
                 assert cert.proof.growth <= 1 - 1e-9
-    # the delay-induced log-det ellipsoid is proved as constructed: the closed form's exact optimum
-    # with its S-procedure margin needs no repair (the SDP's, growth 1 + 3.9e-6 as solved, did)
-    W, cert = all_certs["delay-induced", "lmi-logdet"]
-    assert cert.verified and cert.params["method"] == "lyapunov" and "repair_inflation" not in cert.params
-    assert cert.proof.growth <= 1 - 1e-9
-    # the SDP's repair path still works: its ellipsoid is repaired by a small inflation
-    sdp = certify("lmi-logdet", cert.A_cl, W, verify=False, method="sdp")
-    assert sdp.verified and sdp.params["repair_growth_before"] > 1.0 + 1e-6
-    assert 1.0 < sdp.params["repair_inflation"] < 1.001
 
 
-@pytest.mark.slow
-def test_the_paper_heuristics_are_refuted_with_their_one_step_growth(all_certs):
-    growth = {name: all_certs["paper-box", name][1].growth
-              for name in ("lyapunov-paper", "lyapunov-covariance", "tube-radius")}
-    assert {n: all_certs["paper-box", n][1].verdict for n in growth} == dict.fromkeys(growth, "refuted")
-    assert growth["lyapunov-paper"] == pytest.approx(91.15, rel=1e-3)
-    assert growth["lyapunov-covariance"] == pytest.approx(2.16, rel=1e-2)
-    assert growth["tube-radius"] == pytest.approx(2.96, rel=1e-2)
+def test_the_paper_heuristics_are_refuted_on_generic_systems(generic_certs):
+    """The Lyapunov and tube-radius heuristics are not RPI here either: refuted, growth > 1, with
+    a witness that really leaves the set."""
+    for case in GENERIC_CASES:
+        for name in ("lyapunov-paper", "lyapunov-covariance", "tube-radius"):
+            A, W, cert = generic_certs[case, name]
+            assert cert.verdict == "refuted" and cert.growth > 1, (case, name)
+            e, w = cert.proof.witness["e"], cert.proof.witness["w"]
+            assert cert.set.gauge((A @ e + w)[None, :])[0] > 1, (case, name)
 
 
-@pytest.mark.slow
-def test_unproved_sets_are_never_verified(all_certs):
-    for (dm, name), (W, cert) in all_certs.items():
+def test_unproved_sets_are_never_verified_on_generic_systems(generic_certs):
+    for (case, name), (A, W, cert) in generic_certs.items():
         assert cert.verified == (cert.verdict == "proved")
         if cert.heuristic:
             assert not cert.verified
+
+
 
 
 # --------------------------------------------------------------------------- mRPI orientation
@@ -350,41 +355,21 @@ def _fail_every_seventh_solve(monkeypatch):
     monkeypatch.setattr(mpc._PlanFollower, "_solve", failing)
 
 
-@pytest.mark.slow
-def test_failed_solves_are_uncertified_never_contained(monkeypatch, scenario):
-    from workbench.paper.simulate import simulate
-    from workbench.paper.tube_policy import tube_for
-
+def test_failed_solves_are_uncertified_never_contained(monkeypatch):
+    """The core loop (``simulation.closed_loop``) on the README's double integrator, extreme W:
+    a failed QP step is never certified and its containment is not claimed (NaN); a solved step
+    is certified iff every premise held (the paper's loop: tests/test_paper_certificates.py)."""
     _fail_every_seventh_solve(monkeypatch)
-    sc = scenario.replace(sim_steps=40)
-    res = simulate(sc, controller="tube", tube=tube_for(sc, "lmi-logdet", "delay-induced"))
-    f = res.frame.iloc[:-1]
+    tube = design_tube(DI_A, DI_B, DI_W, DI_X, DI_U, certificate="lmi-logdet")
+    run = closed_loop(LinearPlant(DI_A, DI_B, DI_W, seed=3, mode="extreme"), tube_mpc(tube, N=10),
+                      x0=[-8.0, 0.0], steps=40, design=tube)
+    f = run.frame.iloc[:-1]
     failed = f["fallback"] != "none"
     assert failed.sum() == len(range(3, len(f), 7))
     assert (f.loc[failed, "certified"] == 0).all() and f.loc[failed, "contained"].isna().all()
     assert (f.loc[failed, "qp_solved"] == 0).all() and (f.loc[~failed, "qp_solved"] == 1).all()
-    # a solved step is certified only when every other premise held too (w_k in this rank-6 W
-    # fails on the nonlinear plant: the old rule 'solved QP and proved set' called them certified)
-    rest = f.loc[~failed, ["E_proved", "tube_law_ok", "w_in_W", "contained"]]
+    rest = f.loc[~failed, ["E_proved", "w_in_W", "contained"]]
     assert (f.loc[~failed, "certified"] == (rest == 1).all(axis=1).astype(float)).all()
-    m = res.metrics
-    assert m["uncertified_steps"] == (f["certified"] != 1).sum() and m["certified_steps"] == (f["certified"] == 1).sum()
-    assert m["qp_violations"] == failed.sum() and m["w_violations"] == (f["w_in_W"] != 1).sum()
-    assert m["contained_fraction"] == pytest.approx(f.loc[~failed, "contained"].mean())
-
-
-@pytest.mark.slow
-def test_reproduce_exits_non_zero_and_says_why_when_solves_fail(monkeypatch, tmp_path, scenario):
-    import io
-
-    from workbench.paper.reproduce import reproduce
-
-    _fail_every_seventh_solve(monkeypatch)
-    out = io.StringIO()
-    # 8 steps: step 3 of every closed loop fails (k % 7 == 3), the rest are solved
-    code = reproduce(scenario.replace(sim_steps=8), out_dir=tmp_path, fmt="json", ablate=False,
-                     stream=out, progress=False)
-    text = out.getvalue()  # one JSON document holding every table
-    assert code != 0
-    assert "closed loop with failed solves" in text
-    assert "steps uncertified" in text  # the containment claim counts certified steps only
+    m = run.metrics
+    assert m.certified_steps == (f["certified"] == 1).sum() and m.premise_failures["qp_solved"] == failed.sum()
+    assert run.contained_fraction == pytest.approx(f.loc[~failed, "contained"].mean())

@@ -4,9 +4,9 @@ Facts checked: for a scalar system the optimum is the interval w/(1 − |a|) at 
 λ the closed form's objective equals a fresh SDP solve of the same program (never worse beyond
 the SDP's tolerance) and its λ search finds a λ no worse than the SDP's; X* solves the Stein
 equation and is tight (any smaller multiple violates the LMI); the log-det shares minimise their
-convex function; a re-solve of the compiled DPP program equals a fresh compile; on the 12-state
-scenario every closed-form ellipsoid is proved by the exact check without repair, and before its
-stated margin it is the SDP's optimum.
+convex function; a re-solve of the compiled DPP program equals a fresh compile; on every case
+the closed-form ellipsoid is proved by the exact check without repair, and before its stated
+margin it is the SDP's optimum (the 12-state spacecraft's: tests/test_paper_certificates.py).
 """
 
 import numpy as np
@@ -16,7 +16,6 @@ import scipy.optimize
 from workbench.certificates import certify, check_rpi, rpi_ellipsoid_lmi
 from workbench.certificates.base import centred_generators, error_scale
 from workbench.certificates.lmi import _inflation, _logdet_shares, _Program
-from workbench.paper.disturbances import DISTURBANCE_MODELS, disturbance_set
 from workbench.sets import Box, Ellipsoid, Zonotope
 
 RAKOVIC_A = np.array([[1.0, 1.0], [0.0, 1.0]]) + np.array([[1.0], [1.0]]) @ (-np.array([[1.17, 1.03]]))
@@ -200,15 +199,18 @@ def test_method_choice_and_its_errors():
         rpi_ellipsoid_lmi(np.diag([0.5, 0.6]), flat, "logdet", formulation="multipliers", method="lyapunov")
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("model", DISTURBANCE_MODELS)
-def test_twelve_state_closed_form_is_proved_and_no_larger_than_the_sdp(scenario, paper_design, model):
-    A = paper_design.A_cl
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_closed_form_is_proved_as_constructed_and_no_larger_than_the_sdp(case):
+    """Every closed-form ellipsoid is proved by the exact check without repair; before its stated
+    margin it is the SDP's optimum at the same λ (the 12-state version: test_paper_certificates)."""
+    A, W = CASES[case]
     n = A.shape[0]
-    W = disturbance_set(model, scenario, paper_design).set
+    model = case
     for objective in ("logdet", "trace"):
-        cf = certify(f"lmi-{objective}", A, W, disturbance=model, verify=False, method="lyapunov")
-        sdp = certify(f"lmi-{objective}", A, W, disturbance=model, verify=False, method="sdp")
+        cf = certify(f"lmi-{objective}", A, W, disturbance=model, verify=False, method="lyapunov",
+                     formulation="multipliers")
+        sdp = certify(f"lmi-{objective}", A, W, disturbance=model, verify=False, method="sdp",
+                      formulation="multipliers")
         assert cf.params["method"] == "lyapunov" and sdp.params["method"] == "sdp"
         assert cf.params["lambda"] == sdp.params["lambda"]  # the SDP solves at the closed form's λ*
         # proved as constructed: no repair, with the stated S-procedure margin
