@@ -72,7 +72,12 @@ from .disturbances import disturbance_set
 from .nominal import nominal_model
 from ..spacecraft.partition import AXIS_BLOCKS, JOINT_BLOCKS
 from ..spacecraft.plant import Plant
-from ..spacecraft.residual import proved_residual_bound, sampled_residual
+from ..spacecraft.residual import (
+    proved_residual_bound,
+    proved_residual_bound_correlated,
+    sampled_residual,
+    sampled_residual_correlated,
+)
 from .scenario import Scenario
 from ..spacecraft.state import ATT, GROUPS, NU, NX, RATE
 
@@ -115,6 +120,42 @@ def region_boxes(scenario: Scenario, region: NominalRegion, E_ext: np.ndarray, f
     return -x_hi, x_hi, -u_hi, u_hi
 
 
+#: The residual bound of the fixed point: 'correlated' (default) — over the set the loop occupies,
+#: x = z + e, u = v − K e + δ (``occupied_set``); 'box' — over R(E) with x and u independent.
+RESIDUAL_FORMS = ("correlated", "box")
+
+
+def occupied_set(scenario: Scenario, model: str, region: NominalRegion, tube: ProductTube,
+                 w_scale: float = 1.0) -> dict[str, Any]:
+    """The arguments of ``proved_residual_bound_correlated`` for the tube loop: x = z + e, e ∈ E,
+    z ∈ X_nom (|Θ| ≤ a, |ω| ≤ b; p, v: x_max − extent of E, the nominal MPC's bounds), torque
+    τ = v − K_τ e + δ_τ with v ∈ σ_τ·U and |δ| ≤ s·min(d̄Δu_max, u_max − u_min) (delay-induced model:
+    δ = u_applied − c_k, the held command's deviation from the current one, under the rate premise;
+    paper-box model: no delay, δ = 0).
+
+    The force channels are taken as the box |F| ≤ min(1, σ + f)·u_max of ``region_boxes``
+    (``box_inputs``): F = v − K_F e couples to the translational error only, which enters Φ
+    affinely, so correlating it buys nothing, while δ_F would widen it. Every (x, u_applied) is
+    also required in the box R(E) (``u_clip``), the premise the box form has.
+    """
+    u_max, x_max = np.array(scenario.u_max), np.array(scenario.x_max)
+    ext, cons = tube.extents(), tube.consumption() / u_max
+    _, _, u_lo, u_hi = region_boxes(scenario, region, ext, cons)
+    z_hi = np.maximum(x_max - ext, 0.0)
+    z_hi[ATT], z_hi[RATE] = region.attitude, region.rate
+    v_hi = region.input_fraction() * u_max
+    v_hi[:3] = u_hi[:3]
+    d_hi = np.zeros(NU)
+    if model == "delay-induced":
+        du = np.minimum(scenario.delay_max * np.asarray(scenario.du_max, float),
+                        u_max - np.asarray(scenario.u_min, float))
+        d_hi[3:] = float(w_scale) * du[3:]
+    return {"K": tube.K, "z_lo": -z_hi, "z_hi": z_hi,
+            "ellipsoids": [(sx, Q) for (sx, _), Q in zip(tube.blocks, tube.Qs)],
+            "v_lo": -v_hi, "v_hi": v_hi, "d_lo": -d_hi, "d_hi": d_hi, "box_inputs": (0, 1, 2),
+            "u_clip": (u_lo, u_hi)}
+
+
 @dataclass
 class FixedPoint:
     """The outcome of the residual–tube fixed point for one (model, f, region, structure).
@@ -142,6 +183,12 @@ class FixedPoint:
     region_box: tuple | None = None
     lam: float = math.nan
     seconds: float = 0.0
+    #: 'correlated' or 'box': the residual bound the fixed point used (``residual_bound``)
+    residual_form: str = "box"
+    #: the box-form bound over the last region, for comparison (``compare_box``), else None
+    residual_box: np.ndarray | None = None
+    #: the correlated bound's occupied set (``ResidualBound.occupied``), the premises it adds
+    occupied: dict | None = None
 
     @property
     def proved_model(self) -> bool:
@@ -161,7 +208,8 @@ class FixedPoint:
                                "iterations": len(self.iterations),
                                "proved_model": self.proved_model,
                                "certified_nonlinear": self.certified_nonlinear,
-                               "lambda": self.lam, "seconds": self.seconds}
+                               "lambda": self.lam, "seconds": self.seconds,
+                               "residual_form": self.residual_form}
         if self.tube is None:
             return out
         ext = self.tube.extents()
@@ -187,6 +235,9 @@ class FixedPoint:
         r_out = np.asarray(with_r[-1]["r_out"] if with_r else [math.nan] * NX)
         for g, sl in GROUPS.items():
             out[f"residual_{g}"] = float(np.max(r_out[sl]))
+        if self.residual_box is not None:  # the comparison: the box form over the same region
+            for g, sl in GROUPS.items():
+                out[f"residual_box_{g}"] = float(np.max(self.residual_box[sl]))
         return out
 
 
@@ -208,7 +259,7 @@ def scaled_disturbance(W, s: float):
 def fixed_point(scenario: Scenario, model: str, f: float | None, region: NominalRegion = NominalRegion(), *,
                 lqr: bool = False, structure: str = "axis", max_iter: int = 8, margin: float = 0.05,
                 splits: dict | None = None, sample_check: int = 0, torque_cap: float = TORQUE_CAP,
-                w_scale: float = 1.0) -> FixedPoint:
+                w_scale: float = 1.0, residual_form: str = "correlated", compare_box: bool = True) -> FixedPoint:
     """The residual–tube fixed point of the module docstring for one disturbance model and f.
 
     ``structure``: 'axis' — E a product of 2-D ellipsoids, one per axis and subsystem
@@ -216,8 +267,14 @@ def fixed_point(scenario: Scenario, model: str, f: float | None, region: Nominal
     'joint' — one 12-D ellipsoid. ``lqr``: keep the design's LQR gain (the Pareto marker; f is
     then not imposed). Each iterate is proved by the exact check (repaired by the smallest
     inflation, else rejected). ``w_scale`` s > 0: W_model replaced by c + s(W_model − c), c its
-    centre (``scaled_disturbance``; 1 leaves it unchanged).
+    centre (``scaled_disturbance``; 1 leaves it unchanged). ``residual_form``: 'correlated'
+    (default; ``occupied_set``, ``splits`` then in its groups) or 'box' (``region_boxes``).
+    ``compare_box``: also the box-form bound over the last region (``FixedPoint.residual_box``,
+    the row's ``residual_box_*``). ``sample_check`` n > 0: the sampled residual over the same set
+    (n points, for 'correlated' also a local optimiser), ``FixedPoint.sampled``.
     """
+    if residual_form not in RESIDUAL_FORMS:
+        raise ValueError(f"fixed_point: residual_form must be one of {RESIDUAL_FORMS}, got {residual_form!r}")
 
     if structure not in ("axis", "joint"):
         raise ValueError(f"fixed_point: structure must be 'axis' or 'joint', got {structure!r}")
@@ -231,7 +288,7 @@ def fixed_point(scenario: Scenario, model: str, f: float | None, region: Nominal
         W_model = scaled_disturbance(W_model, w_scale)
     u_max, x_max = np.array(scenario.u_max), np.array(scenario.x_max)
     fp = FixedPoint(model=model, f=None if lqr else f, gain="lqr" if lqr else "codesign", structure=structure,
-                    converged=False, reason="")
+                    converged=False, reason="", residual_form=residual_form)
     r = np.zeros(NX)
     for k in range(max_iter):
         r_in = (1.0 + margin) * r
@@ -267,7 +324,12 @@ def fixed_point(scenario: Scenario, model: str, f: float | None, region: Nominal
             fp.reason = (f"iteration {k}: the tube leaves the state box (attitude {x_hi[7]:.3f} rad, "
                          f"rate {x_hi[10]:.3f} rad/s); the residual grows faster than the tube can absorb it")
             break
-        rb = proved_residual_bound(plant, lin, x_lo, x_hi, u_lo, u_hi, splits=splits)
+        if residual_form == "correlated":
+            occ = occupied_set(scenario, model, region, tube, w_scale)
+            rb = proved_residual_bound_correlated(plant, lin, splits=splits, **occ)
+            fp.occupied = occ
+        else:
+            rb = proved_residual_bound(plant, lin, x_lo, x_hi, u_lo, u_hi, splits=splits)
         r_new = rb.bound
         it.update(r_out=r_new.tolist(), residual_seconds=rb.seconds, residual_boxes=rb.boxes)
         fp.iterations.append(it)
@@ -280,8 +342,14 @@ def fixed_point(scenario: Scenario, model: str, f: float | None, region: Nominal
         r = r_new
     else:
         fp.reason = f"no convergence in {max_iter} iterations"
+    if compare_box and residual_form != "box" and fp.region_box is not None:
+        fp.residual_box = proved_residual_bound(plant, lin, *fp.region_box).bound
+        [it for it in fp.iterations if "r_out" in it][-1]["r_out_box"] = fp.residual_box.tolist()
     if sample_check and fp.region_box is not None:
-        fp.sampled = sampled_residual(plant, lin, *fp.region_box, samples=sample_check, corners=sample_check)
+        if residual_form == "correlated":
+            fp.sampled = sampled_residual_correlated(plant, lin, samples=2 * sample_check, **fp.occupied)
+        else:
+            fp.sampled = sampled_residual(plant, lin, *fp.region_box, samples=sample_check, corners=sample_check)
         if fp.residual is None:  # the proved bound over the same region (last iterate with a region)
             fp.residual = np.asarray([it for it in fp.iterations if "r_out" in it][-1]["r_out"])
     fp.seconds = time.perf_counter() - t0
@@ -662,11 +730,13 @@ class _TubeBatch:
     def __init__(self, *, plant: Any, tube: ProductTube, K: np.ndarray, x_nom: np.ndarray, u_nom: np.ndarray,
                  runs: int, rng: np.random.Generator, W_model: Any, additive: bool, dbar: int, delays: str,
                  disturbance: str, du_max: np.ndarray, u_max: np.ndarray, boxes: tuple, Ts: float,
-                 record: bool) -> None:
+                 record: bool, occupied: dict | None = None) -> None:
         self.plant, self.tube, self.K, self.x_nom, self.u_nom = plant, tube, K, x_nom, u_nom
         self.rng, self.W_model, self.additive, self.dbar = rng, W_model, additive, dbar
         self.delays, self.disturbance, self.du_max, self.u_max, self.Ts = delays, disturbance, du_max, u_max, Ts
         self.x_lo, self.x_hi, self.u_lo, self.u_hi = boxes
+        # the correlated residual's further premises: e_k ∈ E and δ = u_applied − c_k in its box
+        self.occupied = occupied
         self.steps = T = len(u_nom)
         self.done = False
         self.e = np.zeros((runs, NX))
@@ -715,6 +785,12 @@ class _TubeBatch:
         self.input_viol += int(np.sum(np.any(np.abs(ua) > self.u_max + 1e-9, axis=1)))
         out_x = np.any((self.x < self.x_lo - 1e-12) | (self.x > self.x_hi + 1e-12), axis=1)
         out_u = np.any((ua < self.u_lo - 1e-12) | (ua > self.u_hi + 1e-12), axis=1)
+        if self.occupied is not None:
+            occ, dlt = self.occupied, ua - c
+            corr = [j for j in range(NU) if j not in occ["box_inputs"]]
+            out_u |= np.any((dlt[:, corr] < occ["d_lo"][corr] - 1e-12) | (dlt[:, corr] > occ["d_hi"][corr] + 1e-12),
+                            axis=1)
+            out_x |= self.tube.gauge(self.e) > 1.0 + 1e-9
         self.region_viol += int(np.sum(out_x | out_u))
         if self.trace is not None:
             self.trace["u_applied"].append(ua)
@@ -767,7 +843,8 @@ def monte_carlo(scenario: Scenario, fp: FixedPoint, region: NominalRegion, *, ru
     assumption of the certificate — Δu: |c_k − c_{k−1}| ≤ Δu_max (delay-induced model only; c_{−1} = 0,
     the zero input the channel applies before the first command arrives),
     nominal: x_nom in X_nom and u_nom in σ·U, input: |u_applied| ≤ u_max, region: (x, u_applied)
-    inside the box R(E) the residual was proved on.
+    inside the box R(E) the residual was proved on and, for the correlated bound, e_k ∈ E and
+    δ = u_applied − c_k inside its box (``occupied_set``).
 
     The runs are one batched ``engine.Run`` stepped by ``run_lockstep``. ``record``: the result
     also holds the trajectories — 'x' (T+1, R, 12), 'u_applied' (T, R, 6), 'commands' c (R, T, 6),
@@ -789,7 +866,7 @@ def monte_carlo(scenario: Scenario, fp: FixedPoint, region: NominalRegion, *, ru
                        rng=np.random.default_rng([seed, 7]), W_model=disturbance_set(fp.model, scenario, d).set,
                        additive=additive, dbar=dbar, delays=delays, disturbance=disturbance,
                        du_max=np.array(scenario.du_max), u_max=u_max, boxes=boxes, Ts=scenario.Ts,
-                       record=record)
+                       record=record, occupied=fp.occupied if fp.residual_form == "correlated" else None)
     run_lockstep(plant, [batch], scenario.Ts)
     T = batch.steps
     nom_x = int(np.sum(np.any(np.abs(x_nom[1:, ATT]) > region.attitude + 1e-9, axis=1)
@@ -829,5 +906,5 @@ def bench_pareto_point(scenario: Scenario | None = None) -> dict[str, Any]:
 
 __all__ = ["BUDGET_RTOL", "F_GRID", "FRACTION_F_GRID", "FRACTION_REASONS", "FixedPoint", "FractionBracket",
            "FractionEvaluation", "MODELS", "NominalRegion", "bench_pareto_point", "evaluate_fraction", "export",
-           "fixed_point", "largest_certified_fraction", "monte_carlo", "nominal_policy", "pareto", "region_boxes",
-           "region_search", "REGION_GRID", "scaled_disturbance"]
+           "fixed_point", "largest_certified_fraction", "monte_carlo", "nominal_policy", "occupied_set", "pareto",
+           "RESIDUAL_FORMS", "region_boxes", "region_search", "REGION_GRID", "scaled_disturbance"]
