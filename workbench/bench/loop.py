@@ -1,5 +1,6 @@
 """Sections ``loop`` and ``montecarlo``: the full closed loop and its parts, the batched plant
-step, and closed-loop runs per second on 1 and 2 local workers and on a Dask LocalCluster."""
+step, closed-loop runs per second on 1 and 2 local workers and on a Dask LocalCluster, and the
+monte-carlo study's runs through the batched engine beside the per-run path."""
 
 from __future__ import annotations
 
@@ -17,11 +18,15 @@ from ..spacecraft import plant
 from ..spacecraft.plant import Plant
 from ..paper.simulate import SimOptions, simulate, simulate_many
 from ..sets import base as sets_base
+from ..studies.certs import disturbance, tube_choice
+from ..studies.common import sim_options
+from ..studies.monte_carlo_batched import batched_rows, initial_states
 from ..sets.zonotope import Zonotope
 from ..sweep import DASK_CPU_BOUND
 from .common import BenchConfig, _quiet
 from .machine import children_cpu
 from .solve import _tube_cases, _tube_options
+from .targets import load_targets
 
 
 @contextmanager
@@ -174,6 +179,139 @@ def _run_batch(jobs: list[tuple]) -> float:
     return sum(_one_run(j) for j in jobs)
 
 
+def _study_case(scenario):
+    """The ``monte-carlo`` study's paper-box setting: its scenario, and the per-run options that
+    ``monte_carlo.job`` passes to ``simulate`` (the shared tube, random delays, w ~ U(W's box))."""
+    s = scenario.replace(disturbance_model="paper-box", seed=0)
+    choice = tube_choice(s)
+    opts = sim_options({"controller": "tube", "delay_schedule": "random", **choice.sim_options(),
+                        "disturbance_box": tuple(np.asarray(disturbance(s).set.extents(), float))})
+    return s, opts
+
+
+def _per_run(args: tuple) -> dict:
+    """One run of the study's configuration through the per-run path (``simulate``)."""
+    s, opts, seed = args
+    x0 = initial_states(s.replace(seed=seed), [seed])[0]
+    with _quiet():
+        return simulate(s.replace(seed=seed, x0=tuple(x0)), opts).metrics
+
+
+def _batched_part(args: tuple) -> tuple:
+    """(rows, solve paths, CPU s) of ``batched_rows`` for some seeds, in a worker."""
+    s, seeds, containment_seeds = args
+    c = time.process_time()
+    stats: dict = {}
+    with _quiet():
+        rows = batched_rows(s, seeds, additive=True, containment_seeds=containment_seeds, stats=stats)
+    return rows, stats, time.process_time() - c
+
+
+def _batched_limit() -> float:
+    t = load_targets().get("montecarlo-batched-10000")
+    return float(t.limit) if t is not None else float("nan")
+
+
+def bench_montecarlo_batched(scenario, cfg: BenchConfig) -> pd.DataFrame:
+    """The ``monte-carlo`` study's runs (paper-box setting) through the batched engine
+    (``studies.monte_carlo_batched``) beside the per-run path (``simulate``) in the same run.
+
+    Rows: the per-run path on ``cfg.mc_runs`` seeds in this process (its rate, and the batched
+    rows of the same seeds compared with it: ``max_rel_diff`` over the metrics they share); the
+    batched path on 1,000 runs in one process; 10,000 runs on 2 local worker processes (tasks
+    of 2,500 runs), end to end (pool start, imports, design and certificate per worker) and the
+    runs alone; containment e_k ∈ E is evaluated for seeds < 1000 (seeds < ``cfg.mc_runs`` in
+    one process; the documented subsample: e_k ∈ E of the mRPI zonotope takes ~13 ms of CPU a
+    run, 4 times the rest of it), every other premise on every run. With
+    ``--full`` and dask importable, 100,000 runs on a Dask LocalCluster of 2 workers.
+    """
+    s, opts = _study_case(scenario)
+    runs0 = cfg.mc_runs
+    many = 500 if cfg.quick else 10_000
+    one = 200 if cfg.quick else 1000
+    contain = 50 if cfg.quick else 1000
+    task = 100 if cfg.quick else 2500  # 4 tasks, 2 a worker: batches as large as CHUNK
+    rows = []
+    _per_run((s, opts, 0))  # imports, design, certificate
+    c, t = time.process_time(), time.perf_counter()
+    ref = [_per_run((s, opts, q)) for q in range(runs0)]
+    wall, cpu = time.perf_counter() - t, time.process_time() - c
+    rate0 = runs0 / wall
+    rows.append({"section": "montecarlo", "case": f"{runs0} study runs (paper-box)", "path": "per-run simulate",
+                 "n": runs0, "median_ms": wall / runs0 * 1e3, "cpu_ms": cpu / runs0 * 1e3,
+                 "runs_per_s": rate0, "runs_per_s_per_core": rate0,
+                 "note": "monte-carlo study's configuration, one simulate() per run, 1 process"})
+    _batched_part((s, [0], None))  # the batched path's own warm-up in this process
+    c, t = time.process_time(), time.perf_counter()
+    got, paths, _ = _batched_part((s, list(range(one)), runs0))  # containment: the compared seeds
+    wall, cpu = time.perf_counter() - t, time.process_time() - c
+    shared = [k for k in ref[0] if k in got and k not in ("mean_solve_time", "max_solve_time")]
+    a = got[shared].to_numpy(float)[:runs0]
+    b = np.array([[r[k] for k in shared] for r in ref], float)
+    diff = np.abs(a - b) / (1.0 + np.abs(b))
+    same_nan = bool(np.array_equal(np.isnan(a), np.isnan(b)))
+    worst = float(np.nanmax(diff)) if same_nan else float("inf")
+    active = sum(v for k, v in paths.items() if k != "unconstrained")
+    rows.append({"section": "montecarlo", "case": f"{one} study runs (paper-box)", "path": "batched, 1 process",
+                 "n": one, "median_ms": wall / one * 1e3, "cpu_ms": cpu / one * 1e3,
+                 "runs_per_s": one / wall, "runs_per_s_per_core": one / wall,
+                 "speedup_vs_per_run": (one / wall) / rate0, "max_rel_diff": worst,
+                 "active_fraction": active / max(1, sum(paths.values())),
+                 "note": f"{len(shared)} metrics of seeds 0-{runs0 - 1} equal the per-run path's to "
+                         f"{worst:.1e} (relative); {active} of {sum(paths.values())} QP solves had an "
+                         f"active bound ({', '.join(f'{k} {v}' for k, v in sorted(paths.items()))}); "
+                         f"containment on seeds < {runs0}"})
+    seeds = list(range(many))
+    tasks = [(s, seeds[i:i + task], contain) for i in range(0, many, task)]
+    c0, k0 = time.process_time(), children_cpu()
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=2) as ex:
+        list(ex.map(_batched_part, [(s, [0], None)] * 2))  # imports, design, certificate
+        t1 = time.perf_counter()
+        parts = list(ex.map(_batched_part, tasks))
+        t2 = time.perf_counter()
+    cpu = (time.process_time() - c0) + (children_cpu() - k0)
+    rate = many / (t2 - t1)
+    limit = _batched_limit()
+    rows.append({"section": "montecarlo", "case": f"{many} study runs (paper-box)", "path": "batched, 2 workers",
+                 "n": many, "median_ms": (t2 - t1) / many * 1e3, "cpu_ms": cpu / many * 1e3,
+                 "runs_per_s": rate, "runs_per_s_per_core": rate / 2, "end_to_end_s": t2 - t0,
+                 "end_to_end_cpu_s": cpu, "speedup_vs_per_run": rate / rate0,
+                 "target_s": limit, "met": bool(t2 - t0 <= limit),
+                 "note": f"end to end {t2 - t0:.1f} s wall (runs alone {t2 - t1:.1f} s), CPU over the "
+                         f"parent and both workers {cpu:.1f} s; tasks of {task} runs; containment on "
+                         f"seeds < {contain}; {sum(len(p[0]) for p in parts)} rows"})
+    try:
+        if not cfg.full:
+            raise ImportError("100,000 runs are opt-in (--full)")
+        import dask  # optional dependency (extra 'distributed')
+        from dask.distributed import Client, LocalCluster  # optional dependency (extra 'distributed')
+
+        big = 100_000
+        tasks = [(s, list(range(i, min(big, i + task))), contain) for i in range(0, big, task)]
+        c0, k0 = time.process_time(), children_cpu()
+        t0 = time.perf_counter()
+        with (dask.config.set(DASK_CPU_BOUND),
+              LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                           dashboard_address=None) as cluster,
+              Client(cluster) as client):
+            client.run(_batched_part, (s, [0], None))  # every worker: imports, design, certificate
+            t1 = time.perf_counter()
+            client.gather(client.map(_batched_part, tasks, pure=False))
+            t2 = time.perf_counter()
+        cpu = (time.process_time() - c0) + (children_cpu() - k0)
+        rate = big / (t2 - t1)
+        rows.append({"section": "montecarlo", "case": f"{big} study runs (paper-box)",
+                     "path": "batched, dask LocalCluster, 2 workers", "n": big,
+                     "median_ms": (t2 - t1) / big * 1e3, "cpu_ms": cpu / big * 1e3, "runs_per_s": rate,
+                     "runs_per_s_per_core": rate / 2, "end_to_end_s": t2 - t0, "end_to_end_cpu_s": cpu,
+                     "note": f"tasks of {task} runs; containment on seeds < {contain}"})
+    except ImportError as exc:
+        rows.append({"section": "montecarlo", "case": "100000 study runs (paper-box)",
+                     "path": "batched, dask LocalCluster, 2 workers", "note": f"skipped: {exc}"})
+    return pd.DataFrame(rows)
+
+
 def bench_montecarlo(scenario, cfg: BenchConfig) -> pd.DataFrame:
     """Closed-loop runs per second (random delays, fast path): 1 worker, 2 local workers, Dask.
 
@@ -214,8 +352,7 @@ def bench_montecarlo(scenario, cfg: BenchConfig) -> pd.DataFrame:
     except ImportError as exc:
         rows.append({"section": "montecarlo", "case": f"{runs} tube runs", "path": "dask LocalCluster, 2 workers",
                      "note": f"skipped: {exc} (pip install -e '.[distributed]')"})
-    return pd.DataFrame(rows)
+    return pd.concat([pd.DataFrame(rows), bench_montecarlo_batched(scenario, cfg)], ignore_index=True)
 
 
-
-__all__ = ["bench_loop", "bench_montecarlo"]
+__all__ = ["bench_loop", "bench_montecarlo", "bench_montecarlo_batched"]

@@ -43,9 +43,10 @@ from ..spacecraft.state import ATT, POS
 from .certs import disturbance, tube_choice
 from .monte_carlo import X0_SPREAD
 
-#: Runs per batch: large enough that a step's numpy calls are shared by many runs, small enough
-#: that the recorded (R, T, n) arrays stay in tens of MB.
-CHUNK = 1000
+#: Runs per batch: large enough that a step's numpy calls are shared by many runs (3.6 ms of
+#: CPU a 150-step run at 2000, 4.3 at 1000, 5.1 at 500, without containment), small enough that
+#: the recorded (R, T, n) arrays stay near half a GB.
+CHUNK = 2500
 #: Generators of E's least-norm pre-test (the largest by 2-norm; the rest bounded together).
 TOP_GENERATORS = 2048
 #: Points per block of the pre-test's product with the generators (a block stays in cache).
