@@ -18,9 +18,9 @@ from hypothesis import given, settings, strategies as st
 
 from workbench.control.fastmpc import FastMPC, condensed_matrices, riccati_policy
 from workbench.control.qp import MPCProblemData
-from workbench.paper.scenario import Scenario
-from workbench.paper.design import design
 from workbench.synthesis.lqr import dlqr
+
+from systems import mpc_data, triple_integrator_axes
 
 #: Clarabel's default gap tolerance (1e-8) leaves first-input errors up to ~1e-2 relative when
 #: bounds are active (the objective is flat to 1e-8 in weakly constrained directions).
@@ -69,13 +69,16 @@ class CvxpyReference:
         return self.u.value, self.x.value, float(self.problem.value)
 
 
-def paper_data(**overrides) -> MPCProblemData:
-    s = Scenario(**overrides)
-    d = design(s)
-    return MPCProblemData(A=np.array(d.A), B=np.array(d.B), Q=np.array(d.Q), R=np.array(d.R),
-                          P=np.array(d.P), N=s.N, x_min=np.array(s.x_min),
-                          x_max=np.array(s.x_max), u_min=np.array(s.u_min),
-                          u_max=np.array(s.u_max), x_ref=np.array(s.x_ref))
+#: Three identical double-integrator axes (Ts = 1) steered from AXES_X0 to the origin: |p| ≤ 100,
+#: |v| ≤ 10, |u| ≤ 10, Q = I, R = 100 I, the DARE P. From AXES_X0 no bound is active (the plan
+#: peaks at |u| ≈ 4, |v| ≈ 7); the axes move in both directions, so tight input bounds bind on
+#: both sides.
+AXES_X0 = np.array([-50.0, 0.0, 30.0, 0.0, -20.0, 0.0])
+
+
+def axes_data(N: int = 20) -> MPCProblemData:
+    A, B = triple_integrator_axes()
+    return mpc_data(A, B, N, np.tile([100.0, 10.0], 3), 10.0, R=100.0 * np.eye(3))
 
 
 def small_data(N=4, seed=0, nx=3, nu=2, box=np.inf, x_ref=None) -> MPCProblemData:
@@ -219,19 +222,19 @@ def test_random_bounded_qps_agree_with_cvxpy_clarabel(seed, N, box, xcap):
     assert np.abs(res.u - ref.u.value[0]).max() <= 1e-5 * max(1.0, np.abs(ref.u.value[0]).max())
 
 
-# ------------------------------------------------------------------ the paper's QP
+# ------------------------------------------------------------------ a constrained multi-axis QP
 @pytest.fixture(scope="module")
-def paper():
-    d = paper_data()
+def axes():
+    d = axes_data()
     return d, CvxpyReference(d)
 
 
-@pytest.mark.slow
-def test_paper_qp_agrees_with_cvxpy_clarabel_along_the_lqr_run(paper):
-    """Paper's scenario (bounds inactive): first input equal to the reference to 1e-5 rel."""
-    d, ref = paper
+def test_lqr_run_agrees_with_cvxpy_clarabel(axes):
+    """Bounds inactive along the run: first input equal to the reference to 1e-5 rel, objective to
+    1e-7, every solve on the unconstrained path (the paper's QP: tests/test_paper_fastmpc.py)."""
+    d, ref = axes
     fast = FastMPC(d)
-    x = np.array(Scenario().x0)
+    x = AXES_X0.copy()
     for _ in range(4):
         res = fast.solve(x)
         u_ref, _, obj = ref.solve(x)
@@ -242,15 +245,15 @@ def test_paper_qp_agrees_with_cvxpy_clarabel_along_the_lqr_run(paper):
     assert fast.stats["unconstrained"] == 4 and fast.stats["qp"] == 0
 
 
-def test_paper_qp_with_tight_input_bound_agrees_and_is_kkt_optimal(paper):
-    """Inputs bounded at 2 % of the actuator limits: saturated QP, solved by the fallback."""
-    d, ref = paper
-    u_lo, u_hi = 0.02 * d.u_min, 0.02 * d.u_max
+def test_tight_input_bound_agrees_and_is_kkt_optimal(axes):
+    """Inputs bounded at 10 % of their limits: saturated QP on both sides, solved by the fallback."""
+    d, ref = axes
+    u_lo, u_hi = 0.1 * d.u_min, 0.1 * d.u_max
     fast = FastMPC(d)
     fast.set_bounds(u_min=u_lo, u_max=u_hi)
     ref.set_bounds(d.x_min, d.x_max, u_lo, u_hi)
     try:
-        x = np.array(Scenario().x0)
+        x = AXES_X0.copy()
         for _ in range(3):  # warm-started re-solves along a trajectory
             x_solved = x
             res = fast.solve(x)
@@ -280,13 +283,13 @@ def test_paper_qp_with_tight_input_bound_agrees_and_is_kkt_optimal(paper):
 
 
 def test_active_stagewise_state_bound_agrees_with_reference():
-    """A stage-wise (tightened) state bound that binds: v_x capped at half its free peak."""
-    d = paper_data(N=12)
-    x = np.array(Scenario().x0)
+    """A stage-wise (tightened) state bound that binds: v_1 capped at half its free peak."""
+    d = axes_data(N=12)
+    x = AXES_X0.copy()
     fast = FastMPC(d)
-    vx_peak = fast.solve(x).x_pred[:, 3].max()
+    v_peak = fast.solve(x).x_pred[:, 1].max()
     x_hi = np.tile(np.array(d.x_max), (d.N, 1))
-    x_hi[1:, 3] = 0.5 * vx_peak  # from stage 2 on
+    x_hi[1:, 1] = 0.5 * v_peak  # from stage 2 on
     fast.set_bounds(x_max=x_hi)
     ref = CvxpyReference(d)
     ref.set_bounds(d.x_min, x_hi, d.u_min, d.u_max)
@@ -295,8 +298,8 @@ def test_active_stagewise_state_bound_agrees_with_reference():
     assert res.ok and res.info["path"] == "qp"  # state rows needed
     assert rel_err(res.u, u_ref[0]) < 1e-5
     assert res.objective == pytest.approx(obj, rel=1e-9)
-    assert np.max(res.x_pred[2:, 3]) == pytest.approx(0.5 * vx_peak, rel=1e-9)  # active
-    assert np.all(res.x_pred[1:, 3] <= x_hi[:, 3] + 1e-9)
+    assert np.max(res.x_pred[2:, 1]) == pytest.approx(0.5 * v_peak, rel=1e-9)  # active
+    assert np.all(res.x_pred[1:, 1] <= x_hi[:, 1] + 1e-9)
 
 
 def test_wrong_active_set_guess_is_rejected_by_the_kkt_check():
@@ -338,10 +341,10 @@ def test_the_kept_active_set_stays_sorted_so_the_shifted_guess_is_the_stage_shif
     assert seen > 5  # the box is tight enough that most steps end on a bound
 
 
-def test_set_bounds_back_to_loose_returns_to_unconstrained_path(paper):
-    d, _ = paper
+def test_set_bounds_back_to_loose_returns_to_unconstrained_path(axes):
+    d, _ = axes
     fast = FastMPC(d)
-    x = np.array(Scenario().x0)
+    x = AXES_X0.copy()
     u_free = fast.solve(x).u
     fast.set_bounds(u_min=0.02 * d.u_min, u_max=0.02 * d.u_max)
     assert fast.solve(x).info["path"] != "unconstrained"
@@ -410,22 +413,21 @@ def test_bad_solve_input_and_options_raise_value_error():
 
 
 # ------------------------------------------------------------------ the benchmark's direct paths
-@pytest.mark.slow
 @pytest.mark.parametrize("cls_name", ["DirectOSQP", "DirectClarabel", "DirectDAQP", "cvxpy+CLARABEL"])
-def test_benchmark_direct_solver_paths_solve_the_identical_qp(cls_name):
-    """Every ``QPBackend`` the benchmark times encodes the same QP: the same first input as the
-    fast path, also through bench's (u_0, ok) view of it."""
+def test_direct_solver_paths_solve_the_identical_qp(cls_name):
+    """Every ``QPBackend`` encodes the same QP: the same first input as the fast path, also
+    through the benchmark's (u_0, ok) view of it (the paper's QP: tests/test_paper_fastmpc.py)."""
     from workbench.control import solvers
     from workbench.control.mpc import NominalMPC
 
-    d = paper_data(N=10)
-    bounds = {"x_min": d.x_min, "x_max": d.x_max, "u_min": 0.05 * d.u_min, "u_max": 0.05 * d.u_max}
+    d = axes_data(N=10)
+    bounds = {"x_min": d.x_min, "x_max": d.x_max, "u_min": 0.1 * d.u_min, "u_max": 0.1 * d.u_max}
     fast = FastMPC(MPCProblemData(**{**d.__dict__, **bounds}))
     backend = (NominalMPC(d, "CLARABEL") if cls_name.startswith("cvxpy")
                else getattr(solvers, cls_name)(d))
     backend.set_bounds(**bounds)
     path = solvers.BenchPath(backend)
-    for x in (np.array(Scenario().x0), 0.3 * np.array(Scenario().x0)):
+    for x in (AXES_X0, 0.3 * AXES_X0):
         ref = fast.solve(x)
         u, ok = path.solve(x)
         assert ok and ref.ok
@@ -449,13 +451,13 @@ def test_condensed_qp_is_shared_between_identical_controllers_only():
     np.testing.assert_array_equal(a.solve(x).u, b.solve(x).u)
 
 
-def test_closed_form_objectives_equal_the_evaluated_cost(paper):
+def test_closed_form_objectives_equal_the_evaluated_cost(axes):
     """The value-function (unconstrained) and ½μᵀ(H⁻¹)_AA μ (guess) objectives equal the cost
     evaluated on the returned trajectory."""
-    d, _ = paper
+    d, _ = axes
     fast = FastMPC(d)
-    fast.set_bounds(u_min=0.1 * d.u_min, u_max=0.1 * d.u_max)
-    x = np.array(Scenario().x0)
+    fast.set_bounds(u_min=0.2 * d.u_min, u_max=0.2 * d.u_max)
+    x = AXES_X0.copy()
     paths = set()
     for _ in range(40):
         res = fast.solve(x)

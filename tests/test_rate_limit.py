@@ -1,42 +1,56 @@
 """Rate limit on the nominal inputs (the switched delay certificate's one exogenous assumption):
-enforced by the cvxpy QP and by the fast path, first increment against v_prev included."""
+enforced by the cvxpy QP and by the fast path, first increment against v_prev included, on three
+identical double-integrator axes (the paper's controllers and loop:
+tests/test_paper_rate_limit.py)."""
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from workbench.control.fastmpc import FastMPC
-from workbench.paper.controllers import build_controller, problem_data
-from workbench.paper.simulate import simulate
-from workbench.paper.design import design
+from workbench.control.mpc import NominalMPC, TubeController, rate_vector
+
+from systems import lqr_gain, mpc_data, triple_integrator_axes
+
+#: From X0 the unconstrained plan's first input is ≈ 4 per axis: a rate limit of 0.5 binds.
+X0 = np.array([-50.0, 0.0, 30.0, 0.0, -20.0, 0.0])
+DU = np.full(3, 0.5)
 
 
-def _linear_tube_loop(scenario, solver: str, steps: int = 30):
-    d = design(scenario)
-    du = np.asarray(scenario.du_max)
-    ctrl = build_controller(scenario, kind="tube", solver=solver, rate_limit=du)
-    A, B = np.asarray(d.A), np.asarray(d.B)
-    x = np.array(scenario.x0)
+def _data(rate_limit=None):
+    A, B = triple_integrator_axes()
+    d = mpc_data(A, B, 10, np.tile([100.0, 10.0], 3), 10.0, R=100.0 * np.eye(3))
+    return d if rate_limit is None else replace(d, rate_limit=rate_vector(rate_limit, d.nu))
+
+
+def _tube(data, solver="CLARABEL") -> TubeController:
+    return TubeController(NominalMPC(data, solver=solver), lqr_gain(data), data.u_min, data.u_max,
+                          data.x_ref, None, 0)
+
+
+def _linear_tube_loop(solver: str, steps: int = 30):
+    data = _data(DU)
+    ctrl = _tube(data, solver)
+    x = X0.copy()
     out = []
     for _ in range(steps):
         x_nom = ctrl.x_nom.copy() if ctrl.x_nom is not None else x.copy()
         u_prev = ctrl.qp.previous_input  # the backend's u_prev, whichever it is
         st = ctrl.command(x)
         out.append((x_nom, u_prev, st))
-        x = A @ x + B @ st.u
-    return out, du
+        x = data.A @ x + data.B @ st.u
+    return out, data
 
 
-@pytest.mark.slow
-def test_rate_limit_holds_on_every_nominal_increment_cvxpy_and_fast_agrees(scenario):
-    loop, du = _linear_tube_loop(scenario, "CLARABEL")
-    prev = np.zeros(6)  # v_{-1} = 0: the first increment is v_0 itself
+def test_rate_limit_holds_on_every_nominal_increment_cvxpy_and_fast_agrees_on_three_axes():
+    loop, data = _linear_tube_loop("CLARABEL")
+    du = data.rate_limit
+    prev = np.zeros(3)  # v_{-1} = 0: the first increment is v_0 itself
     active = 0
-    data = problem_data(scenario)
-    from dataclasses import replace
-
-    fast = FastMPC(replace(data, rate_limit=du))
+    fast = FastMPC(data)
     for k, (x_nom, u_prev, st) in enumerate(loop):
         assert st.status in ("optimal", "optimal_inaccurate") and st.fallback == "none", (k, st.status)
         np.testing.assert_allclose(u_prev, prev, atol=0)       # the QP's v_prev is the last v
@@ -47,9 +61,8 @@ def test_rate_limit_holds_on_every_nominal_increment_cvxpy_and_fast_agrees(scena
         fast.set_previous_input(u_prev)
         r = fast.solve(x_nom)
         assert r.ok, r.status
-        # objectives to 1e-7 (as the fast path's other tests); inputs to Clarabel's accuracy
-        # on these constrained solves (~3e-7 relative seen); DAQP's exact active-set point is
-        # never worse than the interior-point one
+        # objectives to 1e-7; inputs to Clarabel's accuracy on constrained solves; DAQP's exact
+        # active-set point is never worse than the interior-point one
         assert r.objective == pytest.approx(st.objective, rel=1e-7)
         assert r.objective <= st.objective * (1 + 1e-9)
         np.testing.assert_allclose(r.u, st.u_nom, rtol=1e-5, atol=1e-7)
@@ -59,54 +72,27 @@ def test_rate_limit_holds_on_every_nominal_increment_cvxpy_and_fast_agrees(scena
     assert active > 0, "the rate limit never binds: the test does not test it"
 
 
-def test_fast_path_closed_loop_respects_the_rate_limit(scenario):
-    loop, du = _linear_tube_loop(scenario, "fast")
-    prev = np.zeros(6)
+def test_fast_path_closed_loop_respects_the_rate_limit():
+    loop, data = _linear_tube_loop("fast")
+    prev = np.zeros(3)
     for k, (_, u_prev, st) in enumerate(loop):
         assert st.fallback == "none", (k, st.status)
         np.testing.assert_allclose(u_prev, prev, atol=0)
-        assert np.all(np.abs(st.u_nom - prev) <= du * (1 + 1e-9) + 1e-12), k
+        assert np.all(np.abs(st.u_nom - prev) <= data.rate_limit * (1 + 1e-9) + 1e-12), k
         prev = st.u_nom
 
 
-def test_without_rate_limit_the_increment_is_not_bounded_and_the_qp_is_unchanged(scenario):
-    ctrl = build_controller(scenario, kind="tube")
+def test_without_rate_limit_the_increment_is_not_bounded_and_the_qp_is_unchanged():
+    ctrl = _tube(_data())
     assert ctrl.qp.previous_input is None and not ctrl.qp.has_rate_limit
-    st = ctrl.command(np.array(scenario.x0))
-    assert np.any(np.abs(st.u_nom) > np.asarray(scenario.du_max))  # |v_0| exceeds du_max here
+    st = ctrl.command(X0)
+    assert np.any(np.abs(st.u_nom) > DU)  # |v_0| exceeds the rate limit here
 
 
-def test_bad_rate_limit_is_a_clear_error(scenario):
+def test_bad_rate_limit_is_a_clear_error():
     with pytest.raises(ValueError, match="rate_limit"):
-        build_controller(scenario, kind="tube", rate_limit=[1.0, 2.0])
+        rate_vector([1.0, 2.0], 3)
     with pytest.raises(ValueError, match="rate_limit"):
-        build_controller(scenario, kind="tube", rate_limit=-np.ones(6))
-
-
-@pytest.mark.slow
-def test_closed_loop_monitors_every_premise_of_the_switched_certificate(scenario):
-    """Without the rate limit |Δv| ≤ du_max breaks and is counted; with it (cvxpy path) it holds
-    on every step. The nonlinear plant's model residual breaks the linear certificate's premise
-    on every step, so no step is delay-certified (the honest answer for this loop)."""
-    off = simulate(scenario, controller="tube", steps=12)
-    on = simulate(scenario, controller="tube", steps=12, rate_limit=True)
-    for r in (off, on):
-        f = r.frame.iloc[:-1]
-        v = f[[c for c in f.columns if c.startswith("vnom_")]].to_numpy()
-        dv = np.abs(np.diff(np.vstack([np.zeros(6), v]), axis=0))  # v_{-1} = 0
-        ok = np.all(dv <= np.asarray(scenario.du_max) * (1 + 1e-9), axis=1)
-        np.testing.assert_array_equal(f["dv_ok"].to_numpy() == 1.0, ok)
-        assert {"dv_ok", "delay_ok", "law_ok", "residual_ok", "assumption_ok",
-                "delay_certified", "model_residual"} <= set(f.columns)
-        assert r.metrics["assumption_violations"] == int((f["assumption_ok"] != 1).sum())
-        assert r.metrics["delay_certified_steps"] + r.metrics["delay_uncertified_steps"] == len(f)
-        # delay_certified is the running AND of assumption_ok
-        np.testing.assert_array_equal(f["delay_certified"].to_numpy(),
-                                      np.cumprod(f["assumption_ok"].to_numpy()))
-    assert off.metrics["dv_violations"] > 0
-    assert on.metrics["dv_violations"] == 0
-    assert on.metrics["residual_violations"] == len(on.frame) - 1
-    assert on.metrics["delay_certified_steps"] == 0
-    # a nominal-MPC loop is not modelled by the switched certificate: no delay-certified column
-    nom = simulate(scenario, steps=3)
-    assert nom.frame["delay_certified"].isna().all() and nom.metrics["delay_uncertified_steps"] == 0
+        rate_vector(-np.ones(3), 3)
+    with pytest.raises(ValueError, match="rate_limit"):
+        rate_vector([1.0, np.inf, 1.0], 3)
