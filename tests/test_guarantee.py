@@ -232,3 +232,24 @@ def test_fraction_check_flags_an_inconsistent_bracket():
     assert any("not an evaluation failing" in m for m in msgs)
     assert any("bracket width" in m for m in msgs)
     assert any("not below" in m for m in msgs)
+
+
+# ------------------------------------------------------------------ the correlated residual (issue 23)
+
+def test_fixed_point_uses_the_smaller_of_the_correlated_and_box_bounds():
+    """Default residual_form 'correlated': r_out = min(correlated, box) per component, both kept, and
+    the box-only fixed point's iteration 0 is the same tube with r_out = the box bound (bit for bit)."""
+    s = Scenario()
+    reg = NominalRegion(0.07, 0.006, 0.1, 0.02)
+    fp = fixed_point(s, "delay-induced", 0.3, reg, max_iter=1)
+    fb = fixed_point(s, "delay-induced", 0.3, reg, max_iter=1, residual_form="box")
+    it, ib = fp.iterations[0], fb.iterations[0]
+    rc, rx, r = (np.array(it[k]) for k in ("r_out_correlated", "r_out_box", "r_out"))
+    assert np.array_equal(r, np.minimum(rc, rx))
+    assert [v.hex() for v in rx] == [v.hex() for v in ib["r_out"]]
+    assert np.all(rc[6:9] < 0.8 * rx[6:9])  # the attitude, where x and τ = v − K e meet
+    assert fp.residual_form == "correlated" and fb.residual_form == "box"
+    row = fp.row(s, reg)
+    assert row["residual_box_attitude"] == float(np.max(rx[6:9]))
+    assert row["residual_correlated_attitude"] == float(np.max(rc[6:9]))
+    assert fp.occupied is not None and fp.occupied["box_inputs"] == (0, 1, 2)

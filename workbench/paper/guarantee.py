@@ -185,8 +185,9 @@ class FixedPoint:
     seconds: float = 0.0
     #: 'correlated' or 'box': the residual bound the fixed point used (``residual_bound``)
     residual_form: str = "box"
-    #: the box-form bound over the last region, for comparison (``compare_box``), else None
+    #: the box-form and the correlated-form bound over the last region (``compare_box``), else None
     residual_box: np.ndarray | None = None
+    residual_correlated: np.ndarray | None = None
     #: the correlated bound's occupied set (``ResidualBound.occupied``), the premises it adds
     occupied: dict | None = None
 
@@ -235,9 +236,10 @@ class FixedPoint:
         r_out = np.asarray(with_r[-1]["r_out"] if with_r else [math.nan] * NX)
         for g, sl in GROUPS.items():
             out[f"residual_{g}"] = float(np.max(r_out[sl]))
-        if self.residual_box is not None:  # the comparison: the box form over the same region
+        if self.residual_box is not None:  # the comparison: each form over the same region
             for g, sl in GROUPS.items():
                 out[f"residual_box_{g}"] = float(np.max(self.residual_box[sl]))
+                out[f"residual_correlated_{g}"] = float(np.max(self.residual_correlated[sl]))
         return out
 
 
@@ -268,9 +270,11 @@ def fixed_point(scenario: Scenario, model: str, f: float | None, region: Nominal
     then not imposed). Each iterate is proved by the exact check (repaired by the smallest
     inflation, else rejected). ``w_scale`` s > 0: W_model replaced by c + s(W_model − c), c its
     centre (``scaled_disturbance``; 1 leaves it unchanged). ``residual_form``: 'correlated'
-    (default; ``occupied_set``, ``splits`` then in its groups) or 'box' (``region_boxes``).
-    ``compare_box``: also the box-form bound over the last region (``FixedPoint.residual_box``,
-    the row's ``residual_box_*``). ``sample_check`` n > 0: the sampled residual over the same set
+    (default: r̄ = min(correlated bound over ``occupied_set``, box bound over ``region_boxes``)
+    per component, both sound on the loop's set; ``splits`` then in the correlated groups) or
+    'box' (the box bound alone, as before). ``compare_box``: keep both forms of the last region
+    (``FixedPoint.residual_box``, ``residual_correlated``; the row's ``residual_box_*``,
+    ``residual_correlated_*``). ``sample_check`` n > 0: the sampled residual over the same set
     (n points, for 'correlated' also a local optimiser), ``FixedPoint.sampled``.
     """
     if residual_form not in RESIDUAL_FORMS:
@@ -325,12 +329,17 @@ def fixed_point(scenario: Scenario, model: str, f: float | None, region: Nominal
                          f"rate {x_hi[10]:.3f} rad/s); the residual grows faster than the tube can absorb it")
             break
         if residual_form == "correlated":
+            # both enclose r on the loop's set (its premises include (x, u_applied) ∈ R(E)), so the
+            # smaller per component does; the correlated form alone is kept beside it
             occ = occupied_set(scenario, model, region, tube, w_scale)
             rb = proved_residual_bound_correlated(plant, lin, splits=splits, **occ)
+            rbox = proved_residual_bound(plant, lin, x_lo, x_hi, u_lo, u_hi)
             fp.occupied = occ
+            r_new = np.minimum(rb.bound, rbox.bound)
+            it.update(r_out_correlated=rb.bound.tolist(), r_out_box=rbox.bound.tolist())
         else:
             rb = proved_residual_bound(plant, lin, x_lo, x_hi, u_lo, u_hi, splits=splits)
-        r_new = rb.bound
+            r_new = rb.bound
         it.update(r_out=r_new.tolist(), residual_seconds=rb.seconds, residual_boxes=rb.boxes)
         fp.iterations.append(it)
         fp.region_box = (x_lo, x_hi, u_lo, u_hi)
@@ -343,8 +352,9 @@ def fixed_point(scenario: Scenario, model: str, f: float | None, region: Nominal
     else:
         fp.reason = f"no convergence in {max_iter} iterations"
     if compare_box and residual_form != "box" and fp.region_box is not None:
-        fp.residual_box = proved_residual_bound(plant, lin, *fp.region_box).bound
-        [it for it in fp.iterations if "r_out" in it][-1]["r_out_box"] = fp.residual_box.tolist()
+        last = [it for it in fp.iterations if "r_out" in it][-1]
+        fp.residual_box = np.asarray(last["r_out_box"])
+        fp.residual_correlated = np.asarray(last["r_out_correlated"])
     if sample_check and fp.region_box is not None:
         if residual_form == "correlated":
             fp.sampled = sampled_residual_correlated(plant, lin, samples=2 * sample_check, **fp.occupied)
