@@ -115,3 +115,34 @@ def test_switched_box_bound_is_rpi_for_every_mode_or_says_why_not():
     big = [np.array([[0.0, 1.1], [0.0, 0.0]]), np.array([[0.0, 0.0], [1.1, 0.0]])]  # each nilpotent
     b2 = switched_box_bound(big, Zonotope(G=np.eye(2)))
     assert not b2.proved and b2.set is None and "does not converge" in b2.reason
+
+
+@pytest.mark.parametrize("d_max,schedule", [(1, "alternating"), (2, "random")])
+def test_zero_exits_through_the_channel_on_a_double_integrator(d_max, schedule):
+    """The tube law through the actuator channel itself (``simulation.linear``): with increments
+    |Δv| ≤ 0.1 (the lifted W) the error state η never leaves the proved switched ellipsoid, on
+    the largest delay jumps and on random (out-of-order) delays; increments 20 × larger do leave
+    it, so the containment is not vacuous (the spacecraft's lifted Monte Carlo:
+    tests/test_paper_certified_delay.py)."""
+    from workbench.delay.channel import delay_schedule
+    from workbench.simulation.linear import tube_run_through_channel
+
+    A, B = np.array([[1.0, 1.0], [0.0, 1.0]]), np.array([[0.5], [1.0]])
+    K = np.array([[0.03, 0.25]]) * (1 + 0.05 * np.random.default_rng(0).standard_normal(2))  # _small_lifted(0, ·)'s
+    modes, F = lifted_error_modes(A, B, K, d_max)
+    cert = switched_rpi_ellipsoid(modes, Zonotope(G=F @ np.diag([0.1])), d_max=d_max)
+    assert cert.proved, cert.reason
+    Pinv = np.linalg.inv(cert.set.Q)
+    rng = np.random.default_rng(d_max)
+    T, worst_out = 80, 0.0
+    for run_index in range(10):
+        delays = delay_schedule(schedule, T, d_max=d_max, seed=run_index)
+        for scale, inside in ((0.1, True), (2.0, False)):
+            dv = scale * rng.choice([-1.0, 1.0], (T, 1))  # vertices of the increment box: the worst case
+            run = tube_run_through_channel(A, B, K, np.cumsum(dv, axis=0), delays, d_max)
+            gauge = np.einsum("ki,ij,kj->k", run.eta, Pinv, run.eta)
+            if inside:
+                assert gauge.max() <= 1 + 1e-9, (run_index, gauge.max())
+            else:
+                worst_out = max(worst_out, gauge.max())
+    assert worst_out > 1
