@@ -48,6 +48,7 @@ import hashlib
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import daqp
 import numpy as np
@@ -59,6 +60,8 @@ from .qp import OK_STATUSES, MPCProblemData, MPCResult, failed_result
 _DAQP_INF = 1e30
 #: DAQP exit flags that mean an optimal point (1: optimal, 2: optimal with soft constraints).
 _DAQP_OK = (1, 2)
+#: Rows per block of ``solve_many``'s feasibility test.
+_ROWS = 256
 #: Primal-dual active-set refinements tried before handing the QP to DAQP.
 _PDAS_ITERS = 4
 _DAQP_STATUS = {-1: "infeasible", -2: "cycling", -3: "unbounded", -4: "iteration_limit",
@@ -222,10 +225,13 @@ class BatchSolve:
     """First inputs (R, n_u); NaN on a failed row."""
     u_pred: np.ndarray
     """Predicted inputs (R, N, n_u)."""
-    x_pred: np.ndarray
-    """Predicted states (R, N+1, n_x); row 0 is x_init up to round-off."""
+    dx_pred: np.ndarray
+    """Predicted states in deviation from the reference, x_pred − x_ref (R, N+1, n_x)."""
+    x_ref: np.ndarray
     status: np.ndarray
     """``MPCResult.status`` per row (object array of str)."""
+    ok: np.ndarray
+    """Rows with a usable optimum (status in ``OK_STATUSES``)."""
     objective: np.ndarray
     path: np.ndarray
     active_upper: np.ndarray
@@ -237,10 +243,14 @@ class BatchSolve:
     solve_time: float
     """Wall-clock seconds of the whole batch."""
 
-    @property
-    def ok(self) -> np.ndarray:
-        """Rows with a usable optimum (status in ``OK_STATUSES``)."""
-        return np.isin(self.status, list(OK_STATUSES))
+    @cached_property
+    def x_pred(self) -> np.ndarray:
+        """Predicted states (R, N+1, n_x); row 0 is x_init up to round-off."""
+        return self.dx_pred + self.x_ref
+
+    def state(self, i: int) -> np.ndarray:
+        """The predicted states x_i of every row (R, n_x), without forming all of ``x_pred``."""
+        return self.dx_pred[:, i] + self.x_ref
 
     def __len__(self) -> int:
         return len(self.status)
@@ -249,7 +259,7 @@ class BatchSolve:
         """Row r as the ``MPCResult`` of one solve (solve_time: the batch's share)."""
         solver = ("fast-unconstrained" if self.path[r] == "unconstrained"
                   else "fast-qp" if self.ok[r] else "fast")
-        return MPCResult(u=self.u[r].copy(), x_pred=self.x_pred[r].copy(),
+        return MPCResult(u=self.u[r].copy(), x_pred=self.dx_pred[r] + self.x_ref,
                          u_pred=self.u_pred[r].copy(), status=str(self.status[r]),
                          objective=float(self.objective[r]), solve_time=self.solve_time / len(self),
                          solver=solver, info={"path": str(self.path[r])})
@@ -483,7 +493,8 @@ class FastMPC:
         warm_lo = np.zeros((R, nU), bool) if warm is None else warm.active_lower
         self.stats["solves"] += R
         DX0 = X0 - self._x_ref
-        Z = DX0 @ self._Mx.T + self._m0  # every row's unconstrained optimum [U; dx_0; dx_1…dx_N]
+        Z = DX0 @ self._Mx.T  # every row's unconstrained optimum [U; dx_0; dx_1…dx_N]
+        Z += self._m0
         obj = np.einsum("ij,ij->i", DX0, DX0 @ self._Jxx.T + self._jx2) + self._j0
         status = np.full(R, "unconstrained-optimal", dtype=object)
         path = np.full(R, "unconstrained", dtype=object)
@@ -495,16 +506,22 @@ class FastMPC:
             Z[bad], obj[bad] = np.nan, np.nan
             up[bad], lo[bad] = warm_up[bad], warm_lo[bad]  # solve keeps its warm start there
             todo &= ~bad
-        free = todo & ((Z >= self._z_lo) & (Z <= self._z_hi)).all(axis=1)
+        free = np.empty(R, bool)
+        for i in range(0, R, _ROWS):  # row blocks: the comparisons' temporaries stay in cache
+            Zi = Z[i:i + _ROWS]
+            free[i:i + _ROWS] = ((Zi >= self._z_lo) & (Zi <= self._z_hi)).all(axis=1)
+        free &= todo
         self.stats["unconstrained"] += int(free.sum())
         rest = np.flatnonzero(todo & ~free)
         if rest.size:
             self._solve_bounded_rows(rest, Z, DX0, obj, status, path, up, lo, warm_up, warm_lo)
         U = Z[:, :nU].reshape(R, N, nu)
-        X = Z[:, nU:].reshape(R, N + 1, nx) + self._x_ref
-        return BatchSolve(u=U[:, 0].copy(), u_pred=U, x_pred=X, status=status, objective=obj,
-                          path=path, active_upper=up, active_lower=lo,
-                          solve_time=time.perf_counter() - t0)
+        ok = free.copy()
+        if rest.size:
+            ok[rest] = np.isin(status[rest], list(OK_STATUSES))
+        return BatchSolve(u=U[:, 0].copy(), u_pred=U, dx_pred=Z[:, nU:].reshape(R, N + 1, nx),
+                          x_ref=self._x_ref, status=status, ok=ok, objective=obj, path=path,
+                          active_upper=up, active_lower=lo, solve_time=time.perf_counter() - t0)
 
     def _try_guess_rows(self, Z: np.ndarray, idx: np.ndarray, GU: np.ndarray,
                         GL: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -520,7 +537,7 @@ class FastMPC:
         raw = U_new.copy()
         mu_full = np.zeros((n, nU))
         dJ = np.zeros(n)
-        DXs = Z[idx, nU + nx:].copy()
+        DXs = np.empty((n, Z.shape[1] - nU - nx))  # filled on the accepted rows only
         if n == 0:
             return ok, states, U_new, DXs, dJ, raw, mu_full
         groups: dict[bytes, list[int]] = {}
@@ -553,7 +570,7 @@ class FastMPC:
             acc = mem[good]
             ok[acc] = True
             U_new[acc] = Ug[good]
-            DXs[acc] -= mu[good] @ cd["HinvGt"].take(A, axis=0)
+            DXs[acc] = Z[idx[acc], nU + nx:] - mu[good] @ cd["HinvGt"].take(A, axis=0)
             dJ[acc] = 0.5 * np.einsum("ij,ij->i", mu[good] @ S, mu[good])
         if self._has_state_bounds:
             states[ok] = ((DXs[ok] >= self._dx_lo).all(axis=1) & (DXs[ok] <= self._dx_hi).all(axis=1))

@@ -31,7 +31,6 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..control.qp import OK_STATUSES
 from ..delay.channel import newest_arrived
 from .engine import run_lockstep
 from .monitors import W_TOL
@@ -146,6 +145,7 @@ class TubeBatch:
         self.A_idx = np.full((R, T), -1)
         self.status = np.full((R, T), "", dtype=object)
         self.fb = np.zeros((R, T), np.int8)
+        self.solved = np.zeros((R, T), bool)
         self.finite = np.ones(R, bool)
         self.paths: Counter = Counter()
 
@@ -163,18 +163,20 @@ class TubeBatch:
         ok = sol.ok
         self.plan_age = np.where(ok, 0, self.plan_age + 1)
         if ok.all() or self.plan_U is None:  # the last good plan of every run: no copy
-            self.plan_U, self.plan_X = sol.u_pred, sol.x_pred
+            self.plan_U, self.plan_X = sol.u_pred, sol.dx_pred
         else:  # the failed rows keep their last good plan
             old_U, old_X = self.plan_U, self.plan_X
-            self.plan_U, self.plan_X = sol.u_pred.copy(), sol.x_pred.copy()
+            self.plan_U, self.plan_X = sol.u_pred.copy(), sol.dx_pred.copy()
             self.plan_U[~ok], self.plan_X[~ok] = old_U[~ok], old_X[~ok]
         self.has_plan |= ok
-        v, x_nom, z_next = sol.u, sol.x_pred[:, 0], sol.x_pred[:, 1]
+        v, x_nom, z_next = sol.u, sol.state(0), sol.state(1)
         if not ok.all():
-            v, x_nom, z_next = v.copy(), x_nom.copy(), z_next.copy()
+            v = v.copy()
             shifted = ~ok & self.has_plan & (self.plan_age < self.N)
             r, j = np.flatnonzero(shifted), self.plan_age[shifted]
-            v[r], x_nom[r], z_next[r] = self.plan_U[r, j], self.plan_X[r, j], self.plan_X[r, j + 1]
+            v[r] = self.plan_U[r, j]
+            x_nom[r] = self.plan_X[r, j] + self.x_ref
+            z_next[r] = self.plan_X[r, j + 1] + self.x_ref
             anc = ~ok & ~shifted
             v[anc] = -(x[anc] - self.x_ref) @ self.K.T
             x_nom[anc] = x[anc]
@@ -185,6 +187,7 @@ class TubeBatch:
         self.z, self.z_known = z_next, ok | (self.fb[:, k] == 1)
         self.XN[:, k], self.V[:, k], self.C[:, k] = x_nom, v, c
         self.status[:, k] = sol.status
+        self.solved[:, k] = ok
         self.a = newest_arrived(self.a, k, self.delays[:, k])
         u = np.where((self.a >= 0)[:, None], self.C[self.rows, np.maximum(self.a, 0), :], 0.0)
         self.U[:, k], self.A_idx[:, k] = u, self.a
@@ -201,7 +204,7 @@ class TubeBatch:
         """The recorded runs and the premises of the tube's certificate on every step."""
         tube, T = self.tube, self.steps
         X, XN, V, C = self.X, self.XN, self.V, self.C
-        solved = (self.fb == 0) & np.isin(self.status, list(OK_STATUSES))
+        solved = self.solved & (self.fb == 0)  # status in OK_STATUSES and no fallback
         qp_solved = solved.astype(float)
         gap = np.abs(C - (V - (X[:, :T] - XN) @ self.K.T)).max(axis=2)
         law_ok = (gap <= self.law_tol * (1.0 + np.abs(C).max(axis=2))).astype(float)

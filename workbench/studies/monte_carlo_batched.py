@@ -30,7 +30,6 @@ import numpy as np
 import pandas as pd
 import scipy.linalg
 
-from ..control.qp import OK_STATUSES
 from ..delay.channel import delay_schedule
 from ..paper import paper_values
 from ..paper.controllers import build_controller
@@ -151,7 +150,7 @@ def batch_metrics(res: TubeBatchResult, scenario: Scenario) -> dict[str, np.ndar
     delay_ok = (res.delays <= scenario.delay_max).astype(float)
     u_lo, u_hi = np.array(scenario.u_min), np.array(scenario.u_max)
     in_U = np.all(C >= u_lo - 1e-9, axis=2) & np.all(C <= u_hi + 1e-9, axis=2)
-    solved = (res.fallback == 0) & np.isin(res.status, list(OK_STATUSES))
+    solved = res.qp_solved == 1.0  # status in OK_STATUSES, no fallback
     law_ok = (solved & in_U).astype(float)
     m = nominal_model(scenario)
     pred = (X[:, :T] - m.x_op) @ np.asarray(m.A).T + (U - m.u_op) @ np.asarray(m.B).T + m.x_next_op
@@ -172,7 +171,7 @@ def batch_metrics(res: TubeBatchResult, scenario: Scenario) -> dict[str, np.ndar
     out["state_violations"] = np.sum(np.any(xv > 1e-9, axis=2), axis=1)
     out["max_input_violation"] = np.max(uv * (1.0 + np.abs(u_hi)), axis=(1, 2))
     out["max_state_violation"] = np.max(xv * (1.0 + np.abs(x_hi)), axis=(1, 2))
-    out["failed_solves"] = (~np.isin(res.status, list(OK_STATUSES))).sum(axis=1)
+    out["failed_solves"] = (~solved).sum(axis=1)  # a failed solve is what makes a fallback
     out["fallback_steps"] = (res.fallback != 0).sum(axis=1)
     out["rms_attitude"] = np.sqrt(sum(out[f"rms_{a}"] ** 2 for a in ("roll", "pitch", "yaw")))
     out["max_attitude"] = np.maximum.reduce([out[f"max_{a}"] for a in ("roll", "pitch", "yaw")])
