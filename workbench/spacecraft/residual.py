@@ -453,7 +453,7 @@ def sampled_residual_correlated(plant: Plant, model, K, z_lo, z_hi, ellipsoids, 
     ``box_inputs`` and ``u_clip`` as in ``proved_residual_bound_correlated``: points with u outside
     u_clip are not part of the set (they count as 0).
     """
-    from scipy.optimize import minimize
+    from scipy.optimize import minimize  # only the sampled check needs scipy: keep it off the import path
 
     rng = np.random.default_rng(seed)
     K = np.asarray(K, float).reshape(NU, NX)
