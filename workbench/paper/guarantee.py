@@ -18,6 +18,9 @@ f the tightening fraction (|K e| ≤ f·u_max on E). R depends on E, E on W, W o
 
     r̄₀ = 0;   E_k = codesign(W_model ⊕ Box((1 + δ) r̄_k), f);   r̄_{k+1} = proved bound over R(E_k)
 
+(default ``residual_form='correlated'``: r̄_{k+1} = min per component of that box bound and the
+correlated bound over the set the loop occupies, x = z + e, u = v − K e + δ with e ∈ E_k
+(``occupied_set``, ``workbench.spacecraft.residual.proved_residual_bound_correlated``))
 stops, **certified**, at the first k with r̄_{k+1} ≤ (1 + δ) r̄_k componentwise (then the W that
 E_k was proved RPI for contains the true one), or reports that it does not converge (the tube
 leaves the state box, pitch reaches ±π/2, the LMI is infeasible, or ``max_iter`` is reached).
@@ -28,7 +31,9 @@ contraction λ_b) and proved by the exact check of A_bb E_b ⊕ hull(Σ_{c≠b} 
 (``certificates.codesign.exact_check_product``). One shared ellipsoid with one λ ('joint') is
 ≈ 1.5–7× larger per axis on the default scenario, which is what stopped the fixed point before.
 
-Outcome on the default scenario (delay-induced W, d̄ = 3, T_s = 2 s): no nominal region of
+Outcome on the default scenario (delay-induced W, d̄ = 3, T_s = 2 s), correlated default, f = 0.3:
+the smallest region of ``REGION_GRID`` converges (iteration 6), the other eight and the study's
+region (which holds the paper's x0) diverge. With the box bound alone: no nominal region of
 ``REGION_GRID`` × f converges — already at iteration 0 the proved attitude residual (≈ 4e-3 rad
 for the smallest region) exceeds the attitude part of W_model (3.6e-3 rad), and the loop gain of
 r̄ → E → r̄ through |Θ|·|ω| exceeds 1. With Δu_max / 10 and the region (0.02 rad, 0.002 rad/s, 5 %
@@ -394,6 +399,12 @@ def export(fp: FixedPoint, scenario: Scenario) -> dict[str, Any]:
         "set": None if fp.tube is None else fp.tube.to_json(),
         "proof": None if fp.proof is None else fp.proof.to_json(),
         "residual_bound": None if fp.residual is None else np.asarray(fp.residual).tolist(),
+        # 'correlated': min per component of the bound over the occupied set and over the box R(E)
+        "residual_form": fp.residual_form,
+        "occupied": None if fp.occupied is None else {
+            k: (np.asarray(v).tolist() if k != "ellipsoids" else
+                [{"states": list(idx), "Q": np.asarray(Q).tolist()} for idx, Q in v])
+            for k, v in fp.occupied.items() if k not in ("u_clip",)},
         "region": None if fp.region_box is None else {k: np.asarray(v).tolist() for k, v in
                                                        zip(("x_lo", "x_hi", "u_lo", "u_hi"), fp.region_box)},
         "fixed_point": {"converged": fp.converged, "reason": fp.reason, "iterations": fp.iterations},

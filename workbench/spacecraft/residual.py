@@ -39,7 +39,15 @@ Assumptions, stated so they can be checked:
   * The pitch interval must stay inside (−π/2, π/2) (T(Θ) is singular at ±π/2); otherwise the
     bound is refused (``ValueError``).
 
-The sampled estimate (``sampled_residual``) is kept as the check that no sample exceeds the
+The correlated form (``proved_residual_bound_correlated``) proves the same bound over the set a
+tube loop occupies instead of a box: x = z + e, u = v − K e + δ with z, v, δ in boxes and e in a
+product of ellipsoids E. It is the mean-value form in p = (z, e, v, δ), the AD seeded with
+M = ∂(x, u)/∂p (the e direction carries ∂Φ/∂x − ∂Φ/∂u·K as one tangent), and the e-term the
+support of E at the interval slope (``mean_value_bound_correlated``, which takes any map's
+enclosure; the tests check it on a scalar map in closed form).
+
+The sampled estimate (``sampled_residual``; ``sampled_residual_correlated`` over the occupied set,
+with a local optimiser) is kept as the check that no sample exceeds the
 proved bound and as the measure of how loose the proof is (proved / sampled per component).
 """
 
@@ -524,6 +532,6 @@ def sampled_residual_correlated(plant: Plant, model, K, z_lo, z_hi, ellipsoids, 
     return best
 
 
-__all__ = ["CORRELATED_SPLITS", "DEFAULT_SPLITS", "FLOAT_ALLOWANCE", "ResidualBound", "proved_residual_bound",
-           "proved_residual_bound_correlated", "residual", "rk4_enclosure", "sampled_residual",
+__all__ = ["CORRELATED_SPLITS", "DEFAULT_SPLITS", "FLOAT_ALLOWANCE", "ResidualBound", "mean_value_bound_correlated",
+           "proved_residual_bound", "proved_residual_bound_correlated", "residual", "rk4_enclosure", "sampled_residual",
            "sampled_residual_correlated"]
