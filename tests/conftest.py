@@ -98,7 +98,7 @@ LONG_FIRST = (
     "test_release.py::test_wheel_builds_passes_twine_and_runs_outside_the_checkout",
     "test_figures.py::test_reproduce_reruns_are_byte_identical_and_timings_stay_out",
     "test_notebooks.py::test_notebook_executes_and_its_stored_numbers_are_current",
-    "test_exact_certificates.py::test_reproduce_exits_non_zero_and_says_why_when_solves_fail",
+    "test_paper_certificates.py::test_reproduce_exits_non_zero_and_says_why_when_solves_fail",
 )
 
 
