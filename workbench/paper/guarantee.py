@@ -340,12 +340,12 @@ def fixed_point(scenario: Scenario, model: str, f: float | None, region: Nominal
             rb = proved_residual_bound_correlated(plant, lin, splits=splits, **occ)
             rbox = proved_residual_bound(plant, lin, x_lo, x_hi, u_lo, u_hi)
             fp.occupied = occ
-            r_new = np.minimum(rb.bound, rbox.bound)
+            r_new, seconds = np.minimum(rb.bound, rbox.bound), rb.seconds + rbox.seconds
             it.update(r_out_correlated=rb.bound.tolist(), r_out_box=rbox.bound.tolist())
         else:
             rb = proved_residual_bound(plant, lin, x_lo, x_hi, u_lo, u_hi, splits=splits)
-            r_new = rb.bound
-        it.update(r_out=r_new.tolist(), residual_seconds=rb.seconds, residual_boxes=rb.boxes)
+            r_new, seconds = rb.bound, rb.seconds
+        it.update(r_out=r_new.tolist(), residual_seconds=seconds, residual_boxes=rb.boxes)
         fp.iterations.append(it)
         fp.region_box = (x_lo, x_hi, u_lo, u_hi)
         if k > 0 and np.all(r_new <= r_in):
