@@ -223,3 +223,24 @@ def test_a_batch_of_one_is_the_per_run_job(study_runs):
     for c in _shared(one, ref):
         a, b = float(one[c].iloc[0]), float(ref[5][c])
         assert (np.isnan(a) and np.isnan(b)) or abs(a - b) <= 1e-9 * (1.0 + abs(b)), c
+
+
+def test_the_fast_membership_of_the_mrpi_zonotope_decides_as_its_own_contains():
+    """The certificates of ``_least_norm_test`` (least-norm ξ, projections' witness, support
+    inequality) decide exactly as ``Zonotope.contains`` on points inside, near and beyond E's
+    boundary (radial scalings of E's own extreme points)."""
+    from workbench.paper.scenario import Scenario
+    from workbench.studies.certs import tube_choice
+    from workbench.studies.monte_carlo_batched import _least_norm_test
+
+    E = tube_choice(Scenario(disturbance_model="paper-box", seed=0)).design.E
+    test = _least_norm_test(E)
+    assert test is not None
+    rng = np.random.default_rng(7)
+    D = rng.standard_normal((60, 12))
+    edge = np.asarray(E.support_point(D), float) - E.center  # on E's boundary
+    scale = np.repeat([0.5, 0.9, 0.99, 1.01, 1.1], 12)
+    P = E.center + edge * scale[:, None]
+    got = test(P)
+    assert np.array_equal(got, np.asarray(E.contains(P), bool))
+    assert got[scale < 1].all() and not got[scale > 1].any()  # the support points' own verdicts

@@ -220,16 +220,15 @@ def bench_montecarlo_batched(scenario, cfg: BenchConfig) -> pd.DataFrame:
     rows of the same seeds compared with it: ``max_rel_diff`` over the metrics they share); the
     batched path on 1,000 runs in one process; 10,000 runs on 2 local worker processes (tasks
     of 2,500 runs), end to end (pool start, imports, design and certificate per worker) and the
-    runs alone; containment e_k ∈ E is evaluated for seeds < 1000 (seeds < ``cfg.mc_runs`` in
-    one process; the documented subsample: e_k ∈ E of the mRPI zonotope takes ~13 ms of CPU a
-    run, 4 times the rest of it), every other premise on every run. With
+    runs alone. Every premise, containment e_k ∈ E included, is evaluated on every run and step
+    (e_k ∈ E of the mRPI zonotope is most of a batched run's CPU: ``monte_carlo_batched``). With
     ``--full`` and dask importable, 100,000 runs on a Dask LocalCluster of 2 workers.
     """
     s, opts = _study_case(scenario)
     runs0 = cfg.mc_runs
     many = 500 if cfg.quick else 10_000
     one = 200 if cfg.quick else 1000
-    contain = 50 if cfg.quick else 1000
+    contain = None  # e_k ∈ E on every run and step, as the per-run path does
     task = 100 if cfg.quick else 2500  # 4 tasks, 2 a worker: batches as large as CHUNK
     rows = []
     _per_run((s, opts, 0))  # imports, design, certificate
@@ -243,7 +242,7 @@ def bench_montecarlo_batched(scenario, cfg: BenchConfig) -> pd.DataFrame:
                  "note": "monte-carlo study's configuration, one simulate() per run, 1 process"})
     _batched_part((s, [0], None))  # the batched path's own warm-up in this process
     c, t = time.process_time(), time.perf_counter()
-    got, paths, _ = _batched_part((s, list(range(one)), runs0))  # containment: the compared seeds
+    got, paths, _ = _batched_part((s, list(range(one)), contain))
     wall, cpu = time.perf_counter() - t, time.process_time() - c
     shared = [k for k in ref[0] if k in got and k not in ("mean_solve_time", "max_solve_time")]
     a = got[shared].to_numpy(float)[:runs0]
@@ -260,7 +259,7 @@ def bench_montecarlo_batched(scenario, cfg: BenchConfig) -> pd.DataFrame:
                  "note": f"{len(shared)} metrics of seeds 0-{runs0 - 1} equal the per-run path's to "
                          f"{worst:.1e} (relative); {active} of {sum(paths.values())} QP solves had an "
                          f"active bound ({', '.join(f'{k} {v}' for k, v in sorted(paths.items()))}); "
-                         f"containment on seeds < {runs0}"})
+                         "containment on every run"})
     seeds = list(range(many))
     tasks = [(s, seeds[i:i + task], contain) for i in range(0, many, task)]
     c0, k0 = time.process_time(), children_cpu()
@@ -280,7 +279,7 @@ def bench_montecarlo_batched(scenario, cfg: BenchConfig) -> pd.DataFrame:
                  "target_s": limit, "met": bool(t2 - t0 <= limit),
                  "note": f"end to end {t2 - t0:.1f} s wall (runs alone {t2 - t1:.1f} s), CPU over the "
                          f"parent and both workers {cpu:.1f} s; tasks of {task} runs; containment on "
-                         f"seeds < {contain}; {sum(len(p[0]) for p in parts)} rows"})
+                         f"every run; {sum(len(p[0]) for p in parts)} rows"})
     try:
         if not cfg.full:
             raise ImportError("100,000 runs are opt-in (--full)")
@@ -305,7 +304,7 @@ def bench_montecarlo_batched(scenario, cfg: BenchConfig) -> pd.DataFrame:
                      "path": "batched, dask LocalCluster, 2 workers", "n": big,
                      "median_ms": (t2 - t1) / big * 1e3, "cpu_ms": cpu / big * 1e3, "runs_per_s": rate,
                      "runs_per_s_per_core": rate / 2, "end_to_end_s": t2 - t0, "end_to_end_cpu_s": cpu,
-                     "note": f"tasks of {task} runs; containment on seeds < {contain}"})
+                     "note": f"tasks of {task} runs; containment on every run"})
     except ImportError as exc:
         rows.append({"section": "montecarlo", "case": "100000 study runs (paper-box)",
                      "path": "batched, dask LocalCluster, 2 workers", "note": f"skipped: {exc}"})
