@@ -244,3 +244,20 @@ def test_the_fast_membership_of_the_mrpi_zonotope_decides_as_its_own_contains():
     got = test(P)
     assert np.array_equal(got, np.asarray(E.contains(P), bool))
     assert got[scale < 1].all() and not got[scale > 1].any()  # the support points' own verdicts
+
+
+def test_the_delay_induced_setting_batched_is_the_per_run_job():
+    """The study's other setting: no additive w, the tube for the delay-induced W (a zonotope)."""
+    from workbench.paper.scenario import Scenario
+    from workbench.studies import monte_carlo as mc
+    from workbench.studies.monte_carlo_batched import batched_rows
+
+    s = Scenario(disturbance_model="delay-induced", seed=0)
+    seeds = [0, 1]
+    rows = batched_rows(s, seeds, additive=False)
+    ref = [mc.job(s.replace(seed=q), {"additive": False, "expensive_seeds": 0}) for q in seeds]
+    for c in _shared(rows, ref):
+        a, b = rows[c].to_numpy(float), np.array([r[c] for r in ref], float)
+        assert np.array_equal(np.isnan(a), np.isnan(b)), c
+        ok = ~np.isnan(a)
+        assert np.all(np.abs(a[ok] - b[ok]) <= 1e-9 * (1.0 + np.abs(b[ok]))), c
