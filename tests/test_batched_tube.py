@@ -226,15 +226,15 @@ def test_a_batch_of_one_is_the_per_run_job(study_runs):
 
 
 def test_the_fast_membership_of_the_mrpi_zonotope_decides_as_its_own_contains():
-    """The certificates of ``_least_norm_test`` (least-norm ξ, projections' witness, support
+    """The certificates of ``_membership`` (least-norm ξ, projections' witness, support
     inequality) decide exactly as ``Zonotope.contains`` on points inside, near and beyond E's
     boundary (radial scalings of E's own extreme points)."""
     from workbench.paper.scenario import Scenario
     from workbench.studies.certs import tube_choice
-    from workbench.studies.monte_carlo_batched import _least_norm_test
+    from workbench.studies.monte_carlo_batched import _membership
 
     E = tube_choice(Scenario(disturbance_model="paper-box", seed=0)).design.E
-    test = _least_norm_test(E)
+    test = _membership(E)
     assert test is not None
     rng = np.random.default_rng(7)
     D = rng.standard_normal((60, 12))

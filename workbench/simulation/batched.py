@@ -101,7 +101,12 @@ class TubeBatchResult:
 
 
 class TubeBatch:
-    """The ``engine.Run`` of R rigid-tube runs (module docstring); ``result()`` once stepped."""
+    """The ``engine.Run`` of R rigid-tube runs (module docstring); ``result()`` once stepped.
+
+    ``tube``: a ``TubeDesign`` (A, B, K, U, W, E, verdict); ``qp``: the nominal QP on the tube's
+    tightened bounds with ``solve_many``, ``N`` and ``data.x_ref`` (a ``FastMPC``); x0 (R, n),
+    delays (R, T) in samples, w (R, T, n) or None; ``membership``: an exact test of rows in E.
+    """
 
     def __init__(self, tube: Any, qp: Any, x0: np.ndarray, delays: np.ndarray,
                  w: np.ndarray | None = None, *, law_tol: float = LAW_TOL, w_tol: float = W_TOL,

@@ -15,7 +15,7 @@ error-model run of its own per certificate; ``loop_exits[·]``: the deviations a
 certificates' sets), and the wall-clock solve times.
 
 Containment e_k ∈ E for the mRPI zonotope E = c ⊕ G[−1, 1]^p (thousands of generators) is
-decided by exact certificates before ``E.contains`` (``_least_norm_test``): inside when the
+decided by exact certificates before ``E.contains`` (``_membership``): inside when the
 least-norm coefficients ξ* = Gᵀ(GGᵀ)⁻¹e have ‖ξ*‖_∞ ≤ 1 + tol (the test ``Zonotope.contains``
 starts with; on the largest generators, the rest bounded by max_j ‖g_j‖₂ · ‖(GGᵀ)⁻¹e‖₂), or when
 alternating projections between the cube and {Gξ = e} find such a ξ; outside when a support
@@ -65,7 +65,7 @@ def initial_states(scenario: Scenario, seeds: Sequence[int]) -> np.ndarray:
                      for q in seeds])
 
 
-def _least_norm_test(E: Any, tol: float = 1e-9) -> Callable[[np.ndarray], np.ndarray] | None:
+def _membership(E: Any, tol: float = 1e-9) -> Callable[[np.ndarray], np.ndarray] | None:
     """An exact membership test for rows of points in a zonotope E = c ⊕ G[−1, 1]^p, or None
     when E is no zonotope (module docstring: the least-norm coefficients on the largest
     generators, the others bounded by Cauchy–Schwarz; E.contains for the rest)."""
@@ -259,7 +259,7 @@ def batched_rows(scenario: Scenario, seeds: Sequence[int], *, additive: bool,
     plant = Plant.from_scenario(scenario)
     T = int(steps or scenario.sim_steps)
     W_box = Box.symmetric(np.asarray(disturbance(scenario).set.extents(), float)) if additive else None
-    membership = _least_norm_test(tube.E)
+    membership = _membership(tube.E)
     seeds = [int(s) for s in seeds]
     frames, paths = [], {}
     for i in range(0, len(seeds), int(chunk)):
