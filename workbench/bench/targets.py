@@ -73,7 +73,7 @@ KEYS = ("step-median", "step-worst", "speedup-cvxpy", "speedup-direct", "speedup
         "growth-exponent", "closed-loop", "lmi-ellipsoid", "exact-check", "reproduce-wall",
         "reproduce-cpu-empty", "certificates-cpu-empty", "diagnose-cpu", "import-version",
         "import-core", "switched-lmi-cpu", "montecarlo-1000", "montecarlo-efficiency",
-        "dask-efficiency", "tests-fast", "tests-full")
+        "montecarlo-batched-10000", "dask-efficiency", "tests-fast", "tests-full")
 
 
 def targets(df: pd.DataFrame, path: Path | str | None = None) -> pd.DataFrame:
@@ -217,6 +217,16 @@ def targets(df: pd.DataFrame, path: Path | str | None = None) -> pd.DataFrame:
     else:
         add("montecarlo-1000", None)
         add("montecarlo-efficiency", None)
+    bt = df[(df.section == "montecarlo") & (df.path == "batched, 2 workers")] if "path" in df else df.iloc[:0]
+    if len(bt) and "end_to_end_s" in bt and bt.end_to_end_s.notna().any():
+        b = bt.iloc[0]
+        v = float(b.end_to_end_s)
+        add("montecarlo-batched-10000", v,
+            detail=f"{verdict('montecarlo-batched-10000', v)} ({int(b.n)} runs, wall on 2 workers, end to end; "
+                   f"{float(b.runs_per_s_per_core):.1f} runs/s/core, {float(b.speedup_vs_per_run):.1f}x the "
+                   f"per-run path's rate in the same run; CPU {float(b.end_to_end_cpu_s):.1f} s)")
+    else:
+        add("montecarlo-batched-10000", None)
     dk = df[(df.section == "montecarlo") & (df.path == "dask LocalCluster, 2 workers")] \
         if "path" in df else df.iloc[:0]
     if len(dk) and "parallel_efficiency" in dk and dk.parallel_efficiency.notna().any():
