@@ -2,7 +2,7 @@
 
 Usage: ``python scripts/run_notebooks.py [NAME ...]`` (needs the ``notebooks`` or ``test``
 extra). Each notebook runs in a fresh kernel that imports this checkout's ``workbench``, exactly
-as ``tests/test_notebooks.py`` runs them in CI, so the stored outputs are what CI reproduces; that
+as ``tests/tools/test_notebooks.py`` runs them in CI, so the stored outputs are what CI reproduces; that
 test fails when the stored key numbers (the cell tagged ``key-numbers``) no longer match.
 
 The notebooks compute no study and no result of the main job: they read the committed outputs,
@@ -49,7 +49,7 @@ ORDER = ("table1_rpi_extents", "table2_conditioning", "table3_attitude_tracking"
          "certificate_conservatism", "ablations", "certified_delay", "nonlinear_guarantee")
 #: Significant digits of every float a notebook displays: the precision policy's, whose
 #: ``format_float`` (the table writer's rule) the kernel start-up uses.
-SIGNIFICANT_DIGITS = 6  # == workbench.precision.SIGNIFICANT_DIGITS (tests/test_notebooks.py)
+SIGNIFICANT_DIGITS = 6  # == workbench.precision.SIGNIFICANT_DIGITS (tests/tools/test_notebooks.py)
 #: Resolution of every stored figure (matplotlib's default figure.dpi, fixed here so that a
 #: user's matplotlibrc cannot change the stored bytes).
 FIGURE_DPI = 100

@@ -88,8 +88,8 @@ _JOB_RE = re.compile(r"[A-Za-z_][\w.]*:[A-Za-z_]\w*")
 
 #: The job of every study of ``workbench.studies``, as data: a sweep may name these without
 #: ``allow_import`` from plain Python, before (or without) ``workbench.studies`` being imported.
-#: The runner never imports the studies above it (tests/test_architecture.py); the studies'
-#: table ``workbench.studies.MODULES`` must match this one (tests/test_sweep.py checks it).
+#: The runner never imports the studies above it (tests/tools/test_architecture.py); the studies'
+#: table ``workbench.studies.MODULES`` must match this one (tests/tools/test_sweep.py checks it).
 STUDY_JOBS: frozenset[str] = frozenset(
     f"workbench.studies.{module}:job" for module in (
         "delay_bound", "disturbance_model", "monte_carlo", "conservatism", "certified_delay",

@@ -21,7 +21,7 @@ Conversely every sequence obeying it is produced by the channel with d_k = σ_k.
 with x_{k+1} = A x_k + B c_{k−σ_k} (σ_k = 0: the fresh command; σ_k = j ≥ 1: buffer slot j)
 and the buffer shifted by one (c_k enters slot 1, slot d̄ is dropped). This is exact for the
 linear plant x⁺ = Ax + Bu: ``lifted_open_loop`` and ``simulate_lifted`` reproduce the channel
-simulation to rounding (``tests/test_delay_lifted.py``, out-of-order arrivals included).
+simulation to rounding (``tests/core/test_delay_lifted.py``, out-of-order arrivals included).
 The closed-loop run through the real channel, with η_k read off its buffer, is a time loop and so
 lives in the simulation layer: ``workbench.simulation.linear.tube_run_through_channel``.
 

@@ -37,7 +37,7 @@ region (which holds the paper's x0) diverge. With the box bound alone: no nomina
 ``REGION_GRID`` × f converges — already at iteration 0 the proved attitude residual (≈ 4e-3 rad
 for the smallest region) exceeds the attitude part of W_model (3.6e-3 rad), and the loop gain of
 r̄ → E → r̄ through |Θ|·|ω| exceeds 1. With Δu_max / 10 and the region (0.02 rad, 0.002 rad/s, 5 %
-force, 1 % torque) it converges in 3 iterations (``tests/test_guarantee.py``).
+force, 1 % torque) it converges in 3 iterations (``tests/tools/test_guarantee.py``).
 
 The paper's box W (Table I as printed) fails before any residual: the co-design is infeasible for
 it at iteration 0 for every f ≤ 0.7. ``largest_certified_fraction`` brackets the largest scale s of

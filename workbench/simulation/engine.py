@@ -15,7 +15,7 @@ user's plant with ``step(x, u, Ts)`` on one state is enough.
 
 Everything a time loop needs besides the plant lives in the run: the delay channel
 (``workbench.delay.channel``), disturbances (``ConvexSet.sample``), and the per-step premise
-monitors (``workbench.simulation.monitors``). ``tests/test_architecture.py`` allows a loop over
+monitors (``workbench.simulation.monitors``). ``tests/tools/test_architecture.py`` allows a loop over
 the time index that steps a plant or a controller in this module only.
 """
 

@@ -7,7 +7,7 @@ X⁺ = X Aᵀ + U Bᵀ, or x⁺ = A x + B u on one state. An additive disturbanc
 
 ``tube_run_through_channel`` lives here, not beside the lifted model in ``workbench.delay.lifted``,
 because it is a time loop: ``delay`` sits below ``simulation`` in the pipeline
-(``tests/test_architecture.py``) and may not import the engine.
+(``tests/tools/test_architecture.py``) and may not import the engine.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ class BatchedLinearPlant:
     stay bit for bit: a stack of R ≥ 2 rows is one matrix product (BLAS gemm), which rounds
     differently from R products A x (gemv) in the last bits; a stack of one row is routed by
     numpy's matmul to the same gemv as A @ x, so it equals the per-state step exactly
-    (``tests/test_lifted_engine.py`` checks both facts).
+    (``tests/tools/test_lifted_engine.py`` checks both facts).
     """
 
     A: np.ndarray

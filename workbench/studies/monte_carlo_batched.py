@@ -8,7 +8,7 @@ setting (``additive=True``), w_k ~ U(W's box) (stream [seed, 1]). The runs go th
 ``workbench.simulation.batched`` in chunks (one plant call, one ``FastMPC.solve_many`` per step
 and chunk) and the metrics are those of ``paper.metrics.compute_metrics`` (plus the job's
 ``rms_attitude``, ``max_attitude``, ``du_exceed``), computed on the (R, T) arrays at once: each
-row equals the per-run job's to round-off (``tests/test_batched_tube.py``: 1e-9).
+row equals the per-run job's to round-off (``tests/tools/test_batched_tube.py``: 1e-9).
 
 Not in these rows: the job's per-certificate containment columns (``model_exits[·]``: an
 error-model run of its own per certificate; ``loop_exits[·]``: the deviations against all seven
@@ -21,7 +21,7 @@ starts with; on the largest generators, the rest bounded by max_j ‖g_j‖₂ �
 alternating projections between the cube and {Gξ = e} find such a ξ; outside when a support
 inequality ηᵀe > (1 + tol)‖Gᵀη‖₁ holds for the projections' residual η. Only the points none of
 them settles go to ``E.contains`` (its corrections, then its LP): on the study's runs about 1 in
-400. The decisions are ``E.contains``'s (``tests/test_batched_tube.py``).
+400. The decisions are ``E.contains``'s (``tests/tools/test_batched_tube.py``).
 """
 
 from __future__ import annotations

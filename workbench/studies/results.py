@@ -21,7 +21,7 @@ fixed by the code and the seeds, so a rerun on one machine gives byte-identical 
 * the parquet writer of ``trajectories.parquet`` (pyarrow, zstd, no index).
 
 The summaries are computed from the rounded table, so ``summarise(read_results(...).table)``
-gives the stored summary again (``tests/test_studies.py`` checks it).
+gives the stored summary again (``tests/tools/test_studies.py`` checks it).
 """
 
 from __future__ import annotations

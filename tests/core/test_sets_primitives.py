@@ -36,7 +36,7 @@ def sets(draw, n=3):
     # full-dimensional: fewer than n generators (or nearly parallel ones) make the set a
     # lower-dimensional sliver, and points built on it with round-off lie off it by 1e-16, where
     # the gauge is infinite (not a bug: membership of a set without interior is ill-posed, and
-    # tests/test_sets_zonotope_membership.py checks the flat case where it is exact); the
+    # tests/core/test_sets_zonotope_membership.py checks the flat case where it is exact); the
     # 0.05·I generators keep σ_min(G) ≥ 0.05
     return Zonotope(c=c, G=np.hstack([G, 0.05 * np.eye(n)]))
 

@@ -22,7 +22,7 @@ from workbench.cli import main
 from workbench.paper.check import (NUMBER, TOLERANCES_FILE, Cell, Tolerances, ToleranceError,
                                    check_outputs, compare_text)
 
-COMMITTED = Path(__file__).resolve().parent.parent / "paper_figures"
+COMMITTED = Path(__file__).resolve().parents[2] / "paper_figures"
 TOL = Tolerances.load(COMMITTED / TOLERANCES_FILE)
 
 

@@ -18,7 +18,7 @@ from workbench.simulation import FunctionPlant, LinearPlant, closed_loop
 from workbench.simulation import engine
 from workbench.synthesis import linearize
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture

@@ -231,7 +231,7 @@ def axes():
 
 def test_lqr_run_agrees_with_cvxpy_clarabel(axes):
     """Bounds inactive along the run: first input equal to the reference to 1e-5 rel, objective to
-    1e-7, every solve on the unconstrained path (the paper's QP: tests/test_paper_fastmpc.py)."""
+    1e-7, every solve on the unconstrained path (the paper's QP: tests/paper/test_paper_fastmpc.py)."""
     d, ref = axes
     fast = FastMPC(d)
     x = AXES_X0.copy()
@@ -416,7 +416,7 @@ def test_bad_solve_input_and_options_raise_value_error():
 @pytest.mark.parametrize("cls_name", ["DirectOSQP", "DirectClarabel", "DirectDAQP", "cvxpy+CLARABEL"])
 def test_direct_solver_paths_solve_the_identical_qp(cls_name):
     """Every ``QPBackend`` encodes the same QP: the same first input as the fast path, also
-    through the benchmark's (u_0, ok) view of it (the paper's QP: tests/test_paper_fastmpc.py)."""
+    through the benchmark's (u_0, ok) view of it (the paper's QP: tests/paper/test_paper_fastmpc.py)."""
     from workbench.control import solvers
     from workbench.control.mpc import NominalMPC
 

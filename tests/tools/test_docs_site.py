@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 DOCS = ROOT / "docs"
 PAPER = ROOT / "paper_figures"
 
@@ -40,7 +40,7 @@ def site(tmp_path_factory):
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     out = tmp_path_factory.mktemp("site")
-    # the examples' own run is tests/test_examples.py's (slow tier); here the gallery shows their text
+    # the examples' own run is tests/tools/test_examples.py's (slow tier); here the gallery shows their text
     assert mod.build(out, examples=False).is_file()
     return out
 

@@ -1,7 +1,7 @@
 """One version, written once: ``workbench.__version__`` is what the built wheel is named by (the
 build reads it, pyproject.toml states no version of its own), what CITATION.cff cites and the
 newest release of CHANGELOG.md, dated as CITATION.cff dates it. Nothing is built here: the
-files are parsed (tests/test_release.py builds the wheel and checks its version, slow tier).
+files are parsed (tests/tools/test_release.py builds the wheel and checks its version, slow tier).
 
 The changelog follows Keep a Changelog 1.1.0: ``## [Unreleased]`` first, then releases
 ``## [X.Y.Z] - YYYY-MM-DD``, newest first, each with ``### Added / Changed / Deprecated /
@@ -18,7 +18,7 @@ from packaging.version import Version
 
 import workbench
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 #: Keep a Changelog's section kinds, in the order it lists them.
 KINDS = ("Added", "Changed", "Deprecated", "Removed", "Fixed", "Security")
 RELEASE = re.compile(r"## \[(?P<version>[^\]]+)\] - (?P<date>\d{4}-\d{2}-\d{2})")

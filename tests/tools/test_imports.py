@@ -16,7 +16,7 @@ import textwrap
 from pathlib import Path
 
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 HEAVY = ("cvxpy", "pandas", "matplotlib")
 
 #: The imports of the first ```python block of README.md (the core example).

@@ -247,7 +247,7 @@ def test_no_class_but_proof_carries_a_verdict():
     import ast
     from pathlib import Path
 
-    root = Path(__file__).resolve().parents[1] / "workbench"
+    root = Path(__file__).resolve().parents[2] / "workbench"
     owners = []
     for path in sorted(root.rglob("*.py")):
         tree = ast.parse(path.read_text(encoding="utf-8"))

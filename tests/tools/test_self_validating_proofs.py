@@ -24,7 +24,7 @@ from workbench.certificates.exact import (ball_check_two_multiplier, ball_check_
 from workbench.certificates.export import export_certificate, load_certificate
 from workbench.sets import Box, Ellipsoid
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = ROOT / "scripts" / "recheck_certificates.py"
 
 # 2-D closed form: A = aI, W = [−d, d]², E = the disc of radius r about 0. In z = x/r the

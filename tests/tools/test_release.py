@@ -29,7 +29,7 @@ import pytest
 
 import workbench
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DIST = "tube_mpc_workbench"
 #: Files of an sdist besides the package: what the build reads (pyproject.toml, README.md as the
 #: long description, LICENSE, MANIFEST.in), what a reader of the source wants (CHANGELOG.md,
@@ -55,7 +55,7 @@ def package_sources() -> set[str]:
 
 
 def first_python_block() -> str:
-    """The README's core example (its first ``python`` block), as tests/test_readme.py reads it."""
+    """The README's core example (its first ``python`` block), as tests/tools/test_readme.py reads it."""
     m = re.search(r"```python\n(.*?)```", (ROOT / "README.md").read_text(encoding="utf-8"), re.S)
     assert m, "the README has no ```python block"
     return m.group(1)

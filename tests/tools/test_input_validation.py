@@ -1,6 +1,6 @@
 """Issue 25, items 11, 12, 15, 16 and the dlqr bullet of 17: bad input refused at its cause.
 
-``CLI_CASES`` drives the command line in-process like ``tests/test_bad_inputs.py``: each case
+``CLI_CASES`` drives the command line in-process like ``tests/tools/test_bad_inputs.py``: each case
 asserts the exit code, no traceback, the needles of its one-line message and a time limit (the
 refusal comes before any computing). ``LIB_CASES`` does the same for the library. Then: the
 delay default that moves with its bound (12), Ctrl-C at any moment of ``workbench`` (16), and
@@ -22,7 +22,7 @@ from bad_paths import a_file, readonly_itself  # tests/bad_paths.py
 
 from workbench.cli import main
 
-TESTS = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]  # tests/, its shared helpers
 ROOT = TESTS.parent
 
 

@@ -28,7 +28,7 @@ from light_reproduce import light_reproduce  # tests/light_reproduce.py
 
 from workbench.cli import main
 
-TESTS = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]  # tests/, its shared helpers
 ROOT = TESTS.parent
 X0_OUT = "x0=[-250, 40.3, -10.5, 0.01, 0.02, 0.04, 0.03, -0.06, 0.01, 0.005, 0.003, 0.002]"
 XREF_OUT = "x_ref=[0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 5]"

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-PACKAGE = Path(__file__).resolve().parents[1] / "workbench"
+PACKAGE = Path(__file__).resolve().parents[2] / "workbench"
 
 #: Rank of each top-level part of the package; an import must not go to a higher rank.
 RANK = {
@@ -201,12 +201,12 @@ def test_no_import_cycle():
 def test_the_slow_tier_is_marked_on_the_tests_themselves():
     """``@pytest.mark.slow`` sits on each slow test; conftest.py adds no marker by name, so a
     reader sees a test's tier where the test is written."""
-    conftest = Path(__file__).with_name("conftest.py")
+    conftest = Path(__file__).resolve().parents[1] / "conftest.py"
     calls = [n for n in ast.walk(ast.parse(conftest.read_text(encoding="utf-8")))
              if isinstance(n, ast.Call) and isinstance(n.func, ast.Attribute) and n.func.attr == "add_marker"]
     assert not calls, f"conftest.py adds markers at lines {[c.lineno for c in calls]}"
     marked = sum(text.count("@pytest.mark.slow") for text in
-                 (p.read_text(encoding="utf-8") for p in Path(__file__).parent.glob("test_*.py")))
+                 (p.read_text(encoding="utf-8") for p in Path(__file__).resolve().parents[1].rglob("test_*.py")))
     assert marked > 0
 
 
@@ -274,3 +274,41 @@ def test_the_former_time_loops_have_no_loop_over_time(module):
         assert fname in funcs, f"{module}.{fname} is gone: update FORMER_LOOPS"
         loops = [n.lineno for n in ast.walk(funcs[fname]) if isinstance(n, ast.For) and _is_range_loop(n)]
         assert not loops, f"{module}.{fname} still loops over range() at lines {loops}: use the engine"
+
+
+# --------------------------------------------------------------------------- tests mirror the package
+
+TESTS = Path(__file__).resolve().parents[1]
+#: What the tests of each folder may import from the package (the shared helpers in tests/ aside).
+TEST_FOLDERS = {
+    "core": set(CORE) | {"report", "outputs", "precision", "ties", "lazy", "intervals", "jsonio"},
+    "spacecraft": set(CORE) | {"spacecraft", "paper", "report", "outputs", "precision", "ties", "lazy",
+                               "intervals", "jsonio"},
+    "paper": set(CORE) | {"spacecraft", "paper", "report", "outputs", "precision", "ties", "lazy",
+                          "intervals", "jsonio"},
+    "tools": None,  # the command line, sweeps, studies, bench, docs, release: anything
+}
+
+
+def _test_imports(path: Path) -> set[str]:
+    parts = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                 [node.module] if isinstance(node, ast.ImportFrom) and node.module and node.level == 0 else [])
+        parts |= {n.split(".")[1] for n in names if n.startswith("workbench.") and n.count(".") >= 1}
+    return parts
+
+
+def test_every_test_sits_in_the_folder_of_its_layer():
+    """tests/core tests the core on generic systems (double integrator, random stable (A, B),
+    Raković's example): no spacecraft, no paper. tests/spacecraft and tests/paper may use the
+    paper's scenario; tests/tools holds the command line, sweeps, studies, bench and docs."""
+    loose = sorted(p.name for p in TESTS.glob("test_*.py"))
+    assert not loose, f"tests outside a layer folder {sorted(TEST_FOLDERS)}: {loose}"
+    bad = []
+    for folder, allowed in TEST_FOLDERS.items():
+        for path in sorted((TESTS / folder).glob("test_*.py")):
+            extra = _test_imports(path) - allowed if allowed is not None else set()
+            if extra:
+                bad.append(f"tests/{folder}/{path.name} imports workbench.{sorted(extra)}")
+    assert not bad, "\n".join(bad)

@@ -20,7 +20,7 @@ from workbench.sweep import (
     Config, SweepSpec, finished_keys, load_table, metric_columns, run_config, run_sweep,
 )
 
-TESTS = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]  # tests/, its shared helpers
 ROOT = TESTS.parent
 
 SPEC = {

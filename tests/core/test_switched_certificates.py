@@ -123,7 +123,7 @@ def test_zero_exits_through_the_channel_on_a_double_integrator(d_max, schedule):
     |Δv| ≤ 0.1 (the lifted W) the error state η never leaves the proved switched ellipsoid, on
     the largest delay jumps and on random (out-of-order) delays; increments 20 × larger do leave
     it, so the containment is not vacuous (the spacecraft's lifted Monte Carlo:
-    tests/test_paper_certified_delay.py)."""
+    tests/tools/test_paper_certified_delay.py)."""
     from workbench.delay.channel import delay_schedule
     from workbench.simulation.linear import tube_run_through_channel
 

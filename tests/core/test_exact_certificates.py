@@ -174,7 +174,7 @@ def test_scalar_interval_verdicts_at_the_closed_form_radius():
 def test_refuted_witness_is_a_real_counterexample():
     """The cart-pole's LQR loop, zonotope W: the paper's Lyapunov heuristic is refuted, and its witness
     (e ∈ E, w ∈ W) really leaves E with the reported one-step growth (spacecraft:
-    tests/test_paper_certificates.py)."""
+    tests/paper/test_paper_certificates.py)."""
     A_cl, W = GENERIC_CASES["cartpole-zonotope"]
     cert = certify("lyapunov-paper", A_cl, W, verify=False)
     assert cert.verdict == "refuted"
@@ -210,7 +210,7 @@ def generic_certs():
 
 
 def test_every_proved_certificate_passes_an_independent_exact_check_on_generic_systems(generic_certs):
-    """As the spacecraft's (tests/test_paper_certificates.py): each proved ellipsoid has
+    """As the spacecraft's (tests/paper/test_paper_certificates.py): each proved ellipsoid has
     independent growth ≤ 1 and > 1 when 2 % smaller; each proved mRPI has α°(s) < α < 1."""
     checked = 0
     for (case, name), (A, W, cert) in generic_certs.items():
@@ -358,7 +358,7 @@ def _fail_every_seventh_solve(monkeypatch):
 def test_failed_solves_are_uncertified_never_contained(monkeypatch):
     """The core loop (``simulation.closed_loop``) on the README's double integrator, extreme W:
     a failed QP step is never certified and its containment is not claimed (NaN); a solved step
-    is certified iff every premise held (the paper's loop: tests/test_paper_certificates.py)."""
+    is certified iff every premise held (the paper's loop: tests/paper/test_paper_certificates.py)."""
     _fail_every_seventh_solve(monkeypatch)
     tube = design_tube(DI_A, DI_B, DI_W, DI_X, DI_U, certificate="lmi-logdet")
     run = closed_loop(LinearPlant(DI_A, DI_B, DI_W, seed=3, mode="extreme"), tube_mpc(tube, N=10),

@@ -1,6 +1,6 @@
 """Nominal MPC and Tube-MPC (``control.mpc``) on three identical double-integrator axes: QP size,
 LQR equivalence, solver agreement, tube error dynamics, terminal sets, parametric models (the
-paper's 12-state QP and controllers: tests/test_paper_mpc.py)."""
+paper's 12-state QP and controllers: tests/paper/test_paper_mpc.py)."""
 
 from types import SimpleNamespace
 
@@ -89,7 +89,7 @@ def test_unconstrained_first_input_is_the_lqr_law(axes, scale):
 
 def test_solvers_agree_on_a_constrained_instance_of_three_axes(axes):
     """OSQP and SCS against Clarabel with an active input bound (the 12-state QP's:
-    tests/test_paper_mpc.py)."""
+    tests/paper/test_paper_mpc.py)."""
     from dataclasses import replace
 
     _, data = axes

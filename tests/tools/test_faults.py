@@ -30,7 +30,7 @@ import pandas as pd
 import pytest
 from light_reproduce import light_reproduce  # tests/light_reproduce.py
 
-TESTS = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]  # tests/, its shared helpers
 ROOT = TESTS.parent
 SCALAR = {"name": "scalar", "job": "sweep_jobs:scalar_loop", "seeds": [0, 1],
           "options": {"a": 0.5}, "scenario": {"sim_steps": 5}}

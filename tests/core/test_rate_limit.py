@@ -1,7 +1,7 @@
 """Rate limit on the nominal inputs (the switched delay certificate's one exogenous assumption):
 enforced by the cvxpy QP and by the fast path, first increment against v_prev included, on three
 identical double-integrator axes (the paper's controllers and loop:
-tests/test_paper_rate_limit.py)."""
+tests/paper/test_paper_rate_limit.py)."""
 
 from __future__ import annotations
 

@@ -18,7 +18,7 @@ import pytest
 from workbench import jsonio
 from workbench.jsonio import FLOAT_TAG, dumps, loads, to_jsonable, untag
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = ROOT / "workbench"
 NONFINITE = (math.nan, math.inf, -math.inf)
 

@@ -24,7 +24,7 @@ from workbench.paper.scenario import Scenario  # noqa: E402
 from workbench.paper.simulate import SimOptions, SimResult  # noqa: E402
 from workbench.sets import Box, Ellipsoid  # noqa: E402
 
-TRAJECTORIES = Path(__file__).resolve().parents[1] / "paper_figures" / "trajectories.parquet"
+TRAJECTORIES = Path(__file__).resolve().parents[2] / "paper_figures" / "trajectories.parquet"
 #: Half-widths of a tube like the Tube-MPC case's (p, v, Θ, ω per axis; m, m/s, rad, rad/s).
 E_HALF = np.repeat([63.9, 1.06, 0.135, 0.0087], 3)
 

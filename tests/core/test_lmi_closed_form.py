@@ -6,7 +6,7 @@ the SDP's tolerance) and its λ search finds a λ no worse than the SDP's; X* so
 equation and is tight (any smaller multiple violates the LMI); the log-det shares minimise their
 convex function; a re-solve of the compiled DPP program equals a fresh compile; on every case
 the closed-form ellipsoid is proved by the exact check without repair, and before its stated
-margin it is the SDP's optimum (the 12-state spacecraft's: tests/test_paper_certificates.py).
+margin it is the SDP's optimum (the 12-state spacecraft's: tests/paper/test_paper_certificates.py).
 """
 
 import numpy as np

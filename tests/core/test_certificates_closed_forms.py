@@ -63,7 +63,7 @@ def test_paper_sufficient_test_is_stricter_than_the_exact_one():
     assert box_iteration(A, Box.symmetric([1.0, 1.0])).params["paper_sufficient_test"]
 
 
-# s at the published eps from the definitions (exact rationals, tests/test_mrpi_precision.py):
+# s at the published eps from the definitions (exact rationals, tests/core/test_mrpi_precision.py):
 # 6, 8, 10; the earlier absolute margin 1e-6 on alpha gave 11 at eps = 5e-5
 @pytest.mark.slow
 @pytest.mark.parametrize("eps,s_expected", [(1e-2, 6), (1e-3, 8), (5e-5, 10)])
