@@ -1,4 +1,5 @@
-"""Exact RPI verdicts, checked by methods written here independently of ``workbench.certificates.exact``.
+"""Exact RPI verdicts, checked by methods written independently of ``workbench.certificates.exact``
+(here and in tests/exact_checks.py).
 
 Independent checks used below:
 * ellipsoid E with polytopic W: for each vertex w the successor gauge² max_{‖z‖≤1} ‖Mz + b‖² is
@@ -13,7 +14,6 @@ Independent checks used below:
 
 import numpy as np
 import pytest
-import scipy.optimize
 
 from workbench.certificates import (CERTIFICATE_NAMES, certify, check_rpi, mrpi_outer, mrpi_proof,
     smallest_inflation)
@@ -24,71 +24,15 @@ from workbench.sets import Box, Ellipsoid, Zonotope
 from workbench.control.tube import design_tube, tube_mpc
 from workbench.simulation.closed_loop import LinearPlant, closed_loop
 
-from exact_checks import exact_facet_excess_2d  # tests/exact_checks.py
+from exact_checks import (brute_alpha, check_proved_certificate, dual_gauge2,  # tests/exact_checks.py
+    exact_facet_excess_2d)
+from solve_faults import fail_every_seventh_solve
 from systems import A as DI_A, B as DI_B, U as DI_U, W as DI_W, X as DI_X  # the README's double integrator
 from systems import RAKOVIC_A, RAKOVIC_W, cartpole, lqr_gain, mpc_data, random_stable
 
 
 
 # --------------------------------------------------------------------------- independent checks
-def dual_gauge2(M: np.ndarray, b: np.ndarray) -> float:
-    """max_{‖z‖≤1} ‖Mz + b‖² by the Lagrangian dual, minimised numerically (an upper bound)."""
-    H, g = M.T @ M, M.T @ b
-    hmax = float(np.linalg.norm(H, 2))
-    n = len(b)
-
-    def phi(t):
-        lam = hmax * (1 + np.exp(t)) + 1e-300
-        try:  # λI − H must be positive definite for the dual bound to hold
-            C = np.linalg.cholesky(lam * np.eye(n) - H)
-        except np.linalg.LinAlgError:
-            return np.inf
-        y = np.linalg.solve(C, g)
-        return lam + b @ b + y @ y
-
-    res = scipy.optimize.minimize_scalar(phi, bounds=(-25.0, 5.0), method="bounded",
-                                         options={"xatol": 1e-12})
-    return float(min(res.fun, phi(-25.0)))
-
-
-def dual_gauge2_grid(M: np.ndarray, B: np.ndarray, points: int = 80) -> np.ndarray:
-    """The same dual bound for every column b of B at once, minimised over a grid of λ only
-    (each value is an upper bound on its own, the grid minimum too): one Cholesky factor of
-    λI − H per grid point serves every column."""
-    H = M.T @ M
-    hmax = float(np.linalg.norm(H, 2))
-    n = H.shape[0]
-    G = M.T @ B
-    best = np.full(B.shape[1], np.inf)
-    for t in np.linspace(-25.0, 5.0, points):
-        lam = hmax * (1 + np.exp(t)) + 1e-300
-        try:
-            C = np.linalg.cholesky(lam * np.eye(n) - H)
-        except np.linalg.LinAlgError:
-            continue
-        Y = np.linalg.solve(C, G)
-        best = np.minimum(best, lam + np.einsum("ij,ij->j", B, B) + np.einsum("ij,ij->j", Y, Y))
-    return best
-
-
-def independent_ellipsoid_growth(E: Ellipsoid, A: np.ndarray, V: np.ndarray) -> float:
-    """An upper bound of max_{w ∈ V} max_{η∈E} gauge_E(Aη + w): the grid bound for every
-    vertex, refined by the scalar minimiser (``dual_gauge2``) where the grid leaves it above 1,
-    largest first, until one stays above 1 (every value is an upper bound, so the maximum is
-    one too: ≤ 1 proves invariance, and > 1 follows whenever the set is not invariant)."""
-    L = np.linalg.cholesky(E.Q)
-    M = np.linalg.solve(L, A @ L)
-    B = np.linalg.solve(L, (V + A @ E.center - E.center).T)
-    bound = dual_gauge2_grid(M, B)
-    for j in np.argsort(-bound):
-        if bound[j] <= 1.0:
-            break
-        bound[j] = min(bound[j], dual_gauge2(M, B[:, j]))
-        if bound[j] > 1.0:
-            break
-    return float(np.sqrt(bound.max()))
-
-
 def zonotope_vertices_2d(Z: Zonotope) -> np.ndarray:
     G = Z.G[:, np.linalg.norm(Z.G, axis=0) > 0].copy()
     G[:, G[1] < 0] *= -1  # all generators in the upper half-plane
@@ -112,12 +56,6 @@ def facet_test_2d(Z: Zonotope, A: np.ndarray, W_vertices: np.ndarray) -> float:
     h = lambda pts: (normals @ pts.T).max(axis=1)  # noqa: E731
     succ = (P @ A.T)[:, None, :] + W_vertices[None, :, :]
     return float(np.max((h(succ.reshape(-1, 2)) - normals @ c) / (h(P) - normals @ c)))
-
-
-def brute_alpha(A: np.ndarray, s: int, r: np.ndarray, absorb: np.ndarray | None = None) -> float:
-    """max over the vertices v of the box W = {|w| ≤ r} of ‖Aˢv ./ absorb‖∞ (absorb = r: α°(s))."""
-    V = polytope_vertices(Box.symmetric(r))
-    return float(np.max(np.abs(V @ np.linalg.matrix_power(A, s).T) / (r if absorb is None else absorb)))
 
 
 def brute_M(A: np.ndarray, s: int, r: np.ndarray) -> float:
@@ -216,20 +154,7 @@ def test_every_proved_certificate_passes_an_independent_exact_check_on_generic_s
     for (case, name), (A, W, cert) in generic_certs.items():
         if cert.verdict != "proved":
             continue
-        V = polytope_vertices(W)
-        if isinstance(cert.set, Ellipsoid) and V is not None:
-            assert independent_ellipsoid_growth(cert.set, A, V) <= 1.0, (case, name)
-            small = Ellipsoid(Q=0.98 ** 2 * cert.set.Q, c=cert.set.center)
-            assert independent_ellipsoid_growth(small, A, V) > 1.0, (case, name)
-            checked += 1
-        elif name == "mrpi-eps" and isinstance(W, Box):
-            s, alpha, lift = cert.params["s"], cert.params["alpha"], cert.params["lift"]
-            if lift is None:
-                assert brute_alpha(A, s, W.radius) < alpha < 1, (case, name)
-            else:
-                lift = np.asarray(lift)
-                assert brute_alpha(A, s, W.radius + lift, lift) < alpha < 1, (case, name)
-            checked += 1
+        checked += check_proved_certificate(cert, name, A, W, (case, name))
     assert checked >= 7
 
 
@@ -336,30 +261,11 @@ def test_export_and_reload_round_trip(tmp_path):
 
 
 # --------------------------------------------------------------------------- closed loop
-def _fail_every_seventh_solve(monkeypatch):
-    """Make the tube's QP report a failure on steps k ≡ 3 (mod 7): the fallback law runs there."""
-    import dataclasses
-
-    from workbench.control import mpc
-
-    orig = mpc._PlanFollower._solve
-
-    def failing(self, x_from):
-        if self.k % 7 == 3:
-            res = dataclasses.replace(self.qp.solve(x_from), status="solver_error")
-            self.plan_age += 1
-            return res, ("shifted-plan" if self.plan is not None and self.plan_age < self.plan.u_pred.shape[0]
-                         else "ancillary-clipped")
-        return orig(self, x_from)
-
-    monkeypatch.setattr(mpc._PlanFollower, "_solve", failing)
-
-
 def test_failed_solves_are_uncertified_never_contained(monkeypatch):
     """The core loop (``simulation.closed_loop``) on the README's double integrator, extreme W:
     a failed QP step is never certified and its containment is not claimed (NaN); a solved step
     is certified iff every premise held (the paper's loop: tests/paper/test_paper_certificates.py)."""
-    _fail_every_seventh_solve(monkeypatch)
+    fail_every_seventh_solve(monkeypatch)
     tube = design_tube(DI_A, DI_B, DI_W, DI_X, DI_U, certificate="lmi-logdet")
     run = closed_loop(LinearPlant(DI_A, DI_B, DI_W, seed=3, mode="extreme"), tube_mpc(tube, N=10),
                       x0=[-8.0, 0.0], steps=40, design=tube)

@@ -13,10 +13,12 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from workbench.certificates import certify, check_rpi, rpi_ellipsoid_lmi
+from workbench.certificates import rpi_ellipsoid_lmi
 from workbench.certificates.base import centred_generators, error_scale
 from workbench.certificates.lmi import _inflation, _logdet_shares, _Program
 from workbench.sets import Box, Ellipsoid, Zonotope
+
+from lmi_closed_form_checks import assert_closed_form_is_proved_and_no_larger_than_the_sdp, logdet
 
 RAKOVIC_A = np.array([[1.0, 1.0], [0.0, 1.0]]) + np.array([[1.0], [1.0]]) @ (-np.array([[1.17, 1.03]]))
 RAKOVIC_W = Box.symmetric([1.0, 1.0])
@@ -25,10 +27,6 @@ RAKOVIC_W = Box.symmetric([1.0, 1.0])
 def _stable(n: int, rho: float, seed: int) -> np.ndarray:
     A = np.random.default_rng(seed).standard_normal((n, n))
     return rho * A / max(abs(np.linalg.eigvals(A)))
-
-
-def _logdet(X: np.ndarray) -> float:
-    return float(np.linalg.slogdet(X)[1])
 
 
 #: The SDP's accuracy: Clarabel's default relative gap and feasibility tolerances.
@@ -85,7 +83,7 @@ def test_closed_form_equals_a_fresh_sdp_at_the_same_multiplier(case, objective):
     X = cf.shape / cf.inflation  # the exact optimum, before the margin
     if objective == "logdet":
         # log det is invariant to the diagonal scaling: compare in original coordinates
-        assert _logdet(X) == pytest.approx(_logdet(sdp.shape), abs=1e-5)
+        assert logdet(X) == pytest.approx(logdet(sdp.shape), abs=1e-5)
     else:
         assert cf.objective / cf.inflation == pytest.approx(sdp.objective, rel=1e-5)
         assert cf.objective / cf.inflation <= sdp.objective * (1 + 1e-6)  # exact vs interior point
@@ -106,7 +104,7 @@ def test_closed_form_search_is_no_worse_than_the_sdp_golden_search(case):
     # the SDP with its own grid + golden-section search on lambda (no closed-form lambda involved)
     sdp = rpi_ellipsoid_lmi(A, W, "logdet", formulation="multipliers", method="sdp", grid=6, refine=12)
     # within the SDP's tolerance (its solutions violate the LMI by ~1e-8, relative) ...
-    assert _logdet(cf.shape / cf.inflation) <= _logdet(sdp.shape) + 1e-5
+    assert logdet(cf.shape / cf.inflation) <= logdet(sdp.shape) + 1e-5
     assert cf.lam == pytest.approx(sdp.lam, abs=2e-3)
     # ... and exactly: the closed form at the SDP's lambda is no better than at its own
     at_sdp_lam = rpi_ellipsoid_lmi(A, W, "logdet", lam=sdp.lam, formulation="multipliers", method="lyapunov")
@@ -204,25 +202,4 @@ def test_closed_form_is_proved_as_constructed_and_no_larger_than_the_sdp(case):
     """Every closed-form ellipsoid is proved by the exact check without repair; before its stated
     margin it is the SDP's optimum at the same λ (the 12-state version: test_paper_certificates)."""
     A, W = CASES[case]
-    n = A.shape[0]
-    model = case
-    for objective in ("logdet", "trace"):
-        cf = certify(f"lmi-{objective}", A, W, disturbance=model, verify=False, method="lyapunov",
-                     formulation="multipliers")
-        sdp = certify(f"lmi-{objective}", A, W, disturbance=model, verify=False, method="sdp",
-                      formulation="multipliers")
-        assert cf.params["method"] == "lyapunov" and sdp.params["method"] == "sdp"
-        assert cf.params["lambda"] == sdp.params["lambda"]  # the SDP solves at the closed form's λ*
-        # proved as constructed: no repair, with the stated S-procedure margin
-        assert cf.verified and "repair_inflation" not in cf.params, (model, objective)
-        assert cf.proof.growth <= 1 - 1e-9
-        assert check_rpi(cf.set, A, W).proved
-        assert sdp.verified
-        # the optimum before its margin is the SDP's optimum, up to the SDP's tolerance; the margin
-        # costs exactly the factor 1 + δ of ``_inflation`` (n·log(1 + δ) in log det)
-        grow = cf.params["inflation"]
-        assert grow == pytest.approx(_inflation(cf.params["lambda"]), rel=1e-15) and grow < 1 + 1e-6
-        if objective == "logdet":
-            assert _logdet(cf.set.Q) - n * np.log(grow) <= _logdet(sdp.set.Q) + 1e-5, model
-        else:  # the objective is the trace in the programs' scaled coordinates
-            assert cf.params["objective_value"] / grow <= sdp.params["objective_value"] * (1 + 1e-5), model
+    assert_closed_form_is_proved_and_no_larger_than_the_sdp(A, W, case, formulation="multipliers")

@@ -5,45 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import scipy.optimize
 
 from workbench.certificates.switched import (jsr_lower_bound, switched_rpi_ellipsoid,
                                              zonotope_vertices)
 from workbench.delay.lifted import lifted_error_modes
 from workbench.sets import Zonotope
 
-
-def _independent_growth(Q: np.ndarray, A: np.ndarray, vertices: np.ndarray) -> tuple[float, float]:
-    """(upper, lower) of max_{e∈E, w} ‖L⁻¹(Ae + w)‖, E = {eᵀQ⁻¹e ≤ 1} = {Lz : ‖z‖ ≤ 1}, Q = LLᵀ.
-
-    Per vertex: the dual min_{λ > λ_max(MᵀM)} λ + ‖b‖² + gᵀ(λI − MᵀM)⁻¹g (scipy bounded scalar
-    minimisation, np.linalg.solve), M = L⁻¹AL, b = L⁻¹w, g = Mᵀb; primal lower bound by the
-    stationary point pushed to the sphere and random unit points.
-    """
-    L = np.linalg.cholesky(Q)
-    M = np.linalg.solve(L, A @ L)
-    H = M.T @ M
-    lmax = np.linalg.eigvalsh(H).max()
-    rng = np.random.default_rng(0)
-    up, lo = 0.0, 0.0
-    for w in vertices:
-        b = np.linalg.solve(L, w)
-        g = M.T @ b
-
-        def dual(t):
-            lam = lmax + np.exp(t)
-            return lam + b @ b + g @ np.linalg.solve(lam * np.eye(len(g)) - H, g)
-
-        r = scipy.optimize.minimize_scalar(dual, bounds=(-30, np.log(np.linalg.norm(g) + 1.0) + 1), method="bounded",
-                                           options={"xatol": 1e-12})
-        up = max(up, float(r.fun))
-        lam = lmax + np.exp(r.x)
-        z = np.linalg.solve(lam * np.eye(len(g)) - H, g)
-        z /= max(np.linalg.norm(z), 1e-300)
-        Z = np.vstack([z, rng.standard_normal((20, len(g)))])
-        Z /= np.linalg.norm(Z, axis=1, keepdims=True)
-        lo = max(lo, float(np.max(np.sum((Z @ M.T + b) ** 2, axis=1))))
-    return float(np.sqrt(up)), float(np.sqrt(lo))
+from exact_checks import ellipsoid_growth_bounds  # tests/exact_checks.py
 
 
 def _small_lifted(seed: int, d_max: int):
@@ -62,13 +30,13 @@ def test_every_proved_switched_certificate_passes_an_independent_exact_check_per
     assert cert.proved, cert.reason
     V = zonotope_vertices(W)
     for i, A in enumerate(modes):
-        up, lo = _independent_growth(cert.set.Q, A, V)
+        up, lo = ellipsoid_growth_bounds(cert.set.Q, A, V)
         assert up <= 1 + 1e-7, f"mode {i}: growth {up}"
         assert lo <= up + 1e-9
         assert cert.proof.parts[i].growth == pytest.approx(up, abs=1e-6)
         assert cert.api_proof.parts[i].proved
     # tight: shrinking the set by 2 % breaks it in some mode (the radius is minimal for the shape)
-    worst = max(_independent_growth(0.98 ** 2 * cert.set.Q, A, V)[1] for A in modes)
+    worst = max(ellipsoid_growth_bounds(0.98 ** 2 * cert.set.Q, A, V)[1] for A in modes)
     assert worst > 1.0
     # arbitrary switching simulated from the origin never leaves E (it is a superset of the channel's)
     rng = np.random.default_rng(seed)

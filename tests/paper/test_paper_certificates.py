@@ -2,103 +2,18 @@
 every proved set of every disturbance model passes an independent exact check, the paper's
 heuristics are refuted with their committed one-step growths, and failed solves in the
 paper's closed loop and in ``reproduce`` are uncertified (moved from test_exact_certificates
-and test_lmi_closed_form, whose tests run on generic systems). The independent checks are
-copies of test_exact_certificates' (written there independently of ``certificates.exact``)."""
+and test_lmi_closed_form, whose tests run on generic systems). The independent checks
+are tests/exact_checks.py's (written independently of ``certificates.exact``)."""
 
-import numpy as np
 import pytest
-import scipy.optimize
 
-from workbench.certificates import CERTIFICATE_NAMES, certify, check_rpi
-from workbench.certificates.lmi import _inflation
-from workbench.certificates.exact import polytope_vertices
+from workbench.certificates import CERTIFICATE_NAMES, certify
 from workbench.paper.certificates import compute_certificate
 from workbench.paper.disturbances import DISTURBANCE_MODELS, disturbance_set
-from workbench.sets import Box, Ellipsoid
 
-
-# --------------------------------------------------------------------------- independent checks
-def dual_gauge2(M: np.ndarray, b: np.ndarray) -> float:
-    """max_{‖z‖≤1} ‖Mz + b‖² by the Lagrangian dual, minimised numerically (an upper bound)."""
-    H, g = M.T @ M, M.T @ b
-    hmax = float(np.linalg.norm(H, 2))
-    n = len(b)
-
-    def phi(t):
-        lam = hmax * (1 + np.exp(t)) + 1e-300
-        try:  # λI − H must be positive definite for the dual bound to hold
-            C = np.linalg.cholesky(lam * np.eye(n) - H)
-        except np.linalg.LinAlgError:
-            return np.inf
-        y = np.linalg.solve(C, g)
-        return lam + b @ b + y @ y
-
-    res = scipy.optimize.minimize_scalar(phi, bounds=(-25.0, 5.0), method="bounded",
-                                         options={"xatol": 1e-12})
-    return float(min(res.fun, phi(-25.0)))
-
-
-def dual_gauge2_grid(M: np.ndarray, B: np.ndarray, points: int = 80) -> np.ndarray:
-    """The same dual bound for every column b of B at once, minimised over a grid of λ only
-    (each value is an upper bound on its own, the grid minimum too): one Cholesky factor of
-    λI − H per grid point serves every column."""
-    H = M.T @ M
-    hmax = float(np.linalg.norm(H, 2))
-    n = H.shape[0]
-    G = M.T @ B
-    best = np.full(B.shape[1], np.inf)
-    for t in np.linspace(-25.0, 5.0, points):
-        lam = hmax * (1 + np.exp(t)) + 1e-300
-        try:
-            C = np.linalg.cholesky(lam * np.eye(n) - H)
-        except np.linalg.LinAlgError:
-            continue
-        Y = np.linalg.solve(C, G)
-        best = np.minimum(best, lam + np.einsum("ij,ij->j", B, B) + np.einsum("ij,ij->j", Y, Y))
-    return best
-
-
-def independent_ellipsoid_growth(E: Ellipsoid, A: np.ndarray, V: np.ndarray) -> float:
-    """An upper bound of max_{w ∈ V} max_{η∈E} gauge_E(Aη + w): the grid bound for every
-    vertex, refined by the scalar minimiser (``dual_gauge2``) where the grid leaves it above 1,
-    largest first, until one stays above 1 (every value is an upper bound, so the maximum is
-    one too: ≤ 1 proves invariance, and > 1 follows whenever the set is not invariant)."""
-    L = np.linalg.cholesky(E.Q)
-    M = np.linalg.solve(L, A @ L)
-    B = np.linalg.solve(L, (V + A @ E.center - E.center).T)
-    bound = dual_gauge2_grid(M, B)
-    for j in np.argsort(-bound):
-        if bound[j] <= 1.0:
-            break
-        bound[j] = min(bound[j], dual_gauge2(M, B[:, j]))
-        if bound[j] > 1.0:
-            break
-    return float(np.sqrt(bound.max()))
-
-
-def brute_alpha(A: np.ndarray, s: int, r: np.ndarray, absorb: np.ndarray | None = None) -> float:
-    """max over the vertices v of the box W = {|w| ≤ r} of ‖Aˢv ./ absorb‖∞ (absorb = r: α°(s))."""
-    V = polytope_vertices(Box.symmetric(r))
-    return float(np.max(np.abs(V @ np.linalg.matrix_power(A, s).T) / (r if absorb is None else absorb)))
-
-
-def _fail_every_seventh_solve(monkeypatch):
-    """Make the tube's QP report a failure on steps k ≡ 3 (mod 7): the fallback law runs there."""
-    import dataclasses
-
-    from workbench.control import mpc
-
-    orig = mpc._PlanFollower._solve
-
-    def failing(self, x_from):
-        if self.k % 7 == 3:
-            res = dataclasses.replace(self.qp.solve(x_from), status="solver_error")
-            self.plan_age += 1
-            return res, ("shifted-plan" if self.plan is not None and self.plan_age < self.plan.u_pred.shape[0]
-                         else "ancillary-clipped")
-        return orig(self, x_from)
-
-    monkeypatch.setattr(mpc._PlanFollower, "_solve", failing)
+from exact_checks import check_proved_certificate  # tests/exact_checks.py
+from lmi_closed_form_checks import assert_closed_form_is_proved_and_no_larger_than_the_sdp
+from solve_faults import fail_every_seventh_solve
 
 
 # --------------------------------------------------------------------------- the spacecraft, every model
@@ -133,21 +48,7 @@ def test_every_proved_certificate_passes_an_independent_exact_check(all_certs, p
     for (dm, name), (W, cert) in all_certs.items():
         if cert.verdict != "proved":
             continue
-        V = polytope_vertices(W)
-        if isinstance(cert.set, Ellipsoid) and V is not None:
-            assert independent_ellipsoid_growth(cert.set, A, V) <= 1.0, (dm, name)
-            # the bound can fail: 2 % smaller, the set is no longer invariant, and it says so
-            small = Ellipsoid(Q=0.98 ** 2 * cert.set.Q, c=cert.set.center)
-            assert independent_ellipsoid_growth(small, A, V) > 1.0, (dm, name)
-            checked += 1
-        elif name == "mrpi-eps" and isinstance(W, Box):
-            s, alpha, lift = cert.params["s"], cert.params["alpha"], cert.params["lift"]
-            if lift is None:
-                assert brute_alpha(A, s, W.radius) < alpha < 1, (dm, name)
-            else:  # W ⊕ δB with the absorbing box δB inside it
-                lift = np.asarray(lift)
-                assert brute_alpha(A, s, W.radius + lift, lift) < alpha < 1, (dm, name)
-            checked += 1
+        checked += check_proved_certificate(cert, name, A, W, (dm, name))
     assert checked >= 6
 
 
@@ -192,7 +93,7 @@ def test_failed_solves_are_uncertified_never_contained(monkeypatch, scenario):
     from workbench.paper.simulate import simulate
     from workbench.paper.tube_policy import tube_for
 
-    _fail_every_seventh_solve(monkeypatch)
+    fail_every_seventh_solve(monkeypatch)
     sc = scenario.replace(sim_steps=40)
     res = simulate(sc, controller="tube", tube=tube_for(sc, "lmi-logdet", "delay-induced"))
     f = res.frame.iloc[:-1]
@@ -216,7 +117,7 @@ def test_reproduce_exits_non_zero_and_says_why_when_solves_fail(monkeypatch, tmp
 
     from workbench.paper.reproduce import reproduce
 
-    _fail_every_seventh_solve(monkeypatch)
+    fail_every_seventh_solve(monkeypatch)
     out = io.StringIO()
     # 8 steps: step 3 of every closed loop fails (k % 7 == 3), the rest are solved
     code = reproduce(scenario.replace(sim_steps=8), out_dir=tmp_path, fmt="json", ablate=False,
@@ -228,31 +129,9 @@ def test_reproduce_exits_non_zero_and_says_why_when_solves_fail(monkeypatch, tmp
 
 
 # --------------------------------------------------------------------------- the closed-form LMI, 12 states
-def _logdet(X: np.ndarray) -> float:
-    return float(np.linalg.slogdet(X)[1])
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("model", DISTURBANCE_MODELS)
 def test_twelve_state_closed_form_is_proved_and_no_larger_than_the_sdp(scenario, paper_design, model):
     A = paper_design.A_cl
-    n = A.shape[0]
     W = disturbance_set(model, scenario, paper_design).set
-    for objective in ("logdet", "trace"):
-        cf = certify(f"lmi-{objective}", A, W, disturbance=model, verify=False, method="lyapunov")
-        sdp = certify(f"lmi-{objective}", A, W, disturbance=model, verify=False, method="sdp")
-        assert cf.params["method"] == "lyapunov" and sdp.params["method"] == "sdp"
-        assert cf.params["lambda"] == sdp.params["lambda"]  # the SDP solves at the closed form's λ*
-        # proved as constructed: no repair, with the stated S-procedure margin
-        assert cf.verified and "repair_inflation" not in cf.params, (model, objective)
-        assert cf.proof.growth <= 1 - 1e-9
-        assert check_rpi(cf.set, A, W).proved
-        assert sdp.verified
-        # the optimum before its margin is the SDP's optimum, up to the SDP's tolerance; the margin
-        # costs exactly the factor 1 + δ of ``_inflation`` (n·log(1 + δ) in log det)
-        grow = cf.params["inflation"]
-        assert grow == pytest.approx(_inflation(cf.params["lambda"]), rel=1e-15) and grow < 1 + 1e-6
-        if objective == "logdet":
-            assert _logdet(cf.set.Q) - n * np.log(grow) <= _logdet(sdp.set.Q) + 1e-5, model
-        else:  # the objective is the trace in the programs' scaled coordinates
-            assert cf.params["objective_value"] / grow <= sdp.params["objective_value"] * (1 + 1e-5), model
+    assert_closed_form_is_proved_and_no_larger_than_the_sdp(A, W, model)

@@ -7,43 +7,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import scipy.optimize
 
 from workbench.certificates.switched import zonotope_vertices
 from workbench.sets import Zonotope
 
-
-def _independent_growth(Q: np.ndarray, A: np.ndarray, vertices: np.ndarray) -> tuple[float, float]:
-    """(upper, lower) of max_{e∈E, w} ‖L⁻¹(Ae + w)‖, E = {eᵀQ⁻¹e ≤ 1} = {Lz : ‖z‖ ≤ 1}, Q = LLᵀ.
-
-    Per vertex: the dual min_{λ > λ_max(MᵀM)} λ + ‖b‖² + gᵀ(λI − MᵀM)⁻¹g (scipy bounded scalar
-    minimisation, np.linalg.solve), M = L⁻¹AL, b = L⁻¹w, g = Mᵀb; primal lower bound by the
-    stationary point pushed to the sphere and random unit points.
-    """
-    L = np.linalg.cholesky(Q)
-    M = np.linalg.solve(L, A @ L)
-    H = M.T @ M
-    lmax = np.linalg.eigvalsh(H).max()
-    rng = np.random.default_rng(0)
-    up, lo = 0.0, 0.0
-    for w in vertices:
-        b = np.linalg.solve(L, w)
-        g = M.T @ b
-
-        def dual(t):
-            lam = lmax + np.exp(t)
-            return lam + b @ b + g @ np.linalg.solve(lam * np.eye(len(g)) - H, g)
-
-        r = scipy.optimize.minimize_scalar(dual, bounds=(-30, np.log(np.linalg.norm(g) + 1.0) + 1), method="bounded",
-                                           options={"xatol": 1e-12})
-        up = max(up, float(r.fun))
-        lam = lmax + np.exp(r.x)
-        z = np.linalg.solve(lam * np.eye(len(g)) - H, g)
-        z /= max(np.linalg.norm(z), 1e-300)
-        Z = np.vstack([z, rng.standard_normal((20, len(g)))])
-        Z /= np.linalg.norm(Z, axis=1, keepdims=True)
-        lo = max(lo, float(np.max(np.sum((Z @ M.T + b) ** 2, axis=1))))
-    return float(np.sqrt(up)), float(np.sqrt(lo))
+from exact_checks import ellipsoid_growth_bounds  # tests/exact_checks.py
 
 
 @pytest.mark.slow
@@ -58,7 +26,7 @@ def test_spacecraft_d1_certificate_export_record():
     Q = np.array(rec["set"]["shape"])
     V = zonotope_vertices(Zonotope(G=np.array(rec["W"]["generators"]), c=np.array(rec["W"]["center"])))
     for A in rec["A_cl_modes"]:
-        assert _independent_growth(Q, np.array(A), V)[0] <= 1 + 1e-7
+        assert ellipsoid_growth_bounds(Q, np.array(A), V)[0] <= 1 + 1e-7
     assert rec["jsr"]["lower_constrained"] < 1 <= rec["jsr"]["lower_constrained"] + 1  # finite, below 1
     assert rec["jsr"]["lower_arbitrary"] <= rec["jsr"]["upper"] < 1
 
