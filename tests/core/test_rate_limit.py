@@ -13,6 +13,7 @@ import pytest
 from workbench.control.fastmpc import FastMPC
 from workbench.control.mpc import NominalMPC, TubeController, rate_vector
 
+from rate_limit_checks import assert_rate_limit_holds_and_fast_agrees, record_tube_loop
 from systems import lqr_gain, mpc_data, triple_integrator_axes
 
 #: From X0 the unconstrained plan's first input is ≈ 4 per axis: a rate limit of 0.5 binds.
@@ -33,43 +34,12 @@ def _tube(data, solver="CLARABEL") -> TubeController:
 
 def _linear_tube_loop(solver: str, steps: int = 30):
     data = _data(DU)
-    ctrl = _tube(data, solver)
-    x = X0.copy()
-    out = []
-    for _ in range(steps):
-        x_nom = ctrl.x_nom.copy() if ctrl.x_nom is not None else x.copy()
-        u_prev = ctrl.qp.previous_input  # the backend's u_prev, whichever it is
-        st = ctrl.command(x)
-        out.append((x_nom, u_prev, st))
-        x = data.A @ x + data.B @ st.u
-    return out, data
+    return record_tube_loop(_tube(data, solver), data.A, data.B, X0, steps), data
 
 
 def test_rate_limit_holds_on_every_nominal_increment_cvxpy_and_fast_agrees_on_three_axes():
     loop, data = _linear_tube_loop("CLARABEL")
-    du = data.rate_limit
-    prev = np.zeros(3)  # v_{-1} = 0: the first increment is v_0 itself
-    active = 0
-    fast = FastMPC(data)
-    for k, (x_nom, u_prev, st) in enumerate(loop):
-        assert st.status in ("optimal", "optimal_inaccurate") and st.fallback == "none", (k, st.status)
-        np.testing.assert_allclose(u_prev, prev, atol=0)       # the QP's v_prev is the last v
-        inc = np.abs(st.u_nom - prev)
-        assert np.all(inc <= du * (1 + 1e-7) + 1e-9), (k, inc / du)
-        active += int(np.any(inc >= du * (1 - 1e-6)))
-        # the same QP on the fast path (DAQP with the rate rows), from the same x_nom and v_prev
-        fast.set_previous_input(u_prev)
-        r = fast.solve(x_nom)
-        assert r.ok, r.status
-        # objectives to 1e-7; inputs to Clarabel's accuracy on constrained solves; DAQP's exact
-        # active-set point is never worse than the interior-point one
-        assert r.objective == pytest.approx(st.objective, rel=1e-7)
-        assert r.objective <= st.objective * (1 + 1e-9)
-        np.testing.assert_allclose(r.u, st.u_nom, rtol=1e-5, atol=1e-7)
-        dU = np.abs(np.diff(np.vstack([u_prev, r.u_pred]), axis=0))
-        assert np.all(dU <= du * (1 + 1e-9) + 1e-12)
-        prev = st.u_nom
-    assert active > 0, "the rate limit never binds: the test does not test it"
+    assert_rate_limit_holds_and_fast_agrees(loop, FastMPC(data), data.rate_limit)
 
 
 def test_fast_path_closed_loop_respects_the_rate_limit():

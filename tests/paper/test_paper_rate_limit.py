@@ -5,6 +5,8 @@ from test_rate_limit, whose tests run on three double-integrator axes)."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -13,52 +15,21 @@ from workbench.paper.controllers import build_controller, problem_data
 from workbench.paper.simulate import simulate
 from workbench.paper.design import design
 
+from rate_limit_checks import assert_rate_limit_holds_and_fast_agrees, record_tube_loop
+
 
 def _linear_tube_loop(scenario, solver: str, steps: int = 30):
     d = design(scenario)
     du = np.asarray(scenario.du_max)
     ctrl = build_controller(scenario, kind="tube", solver=solver, rate_limit=du)
-    A, B = np.asarray(d.A), np.asarray(d.B)
-    x = np.array(scenario.x0)
-    out = []
-    for _ in range(steps):
-        x_nom = ctrl.x_nom.copy() if ctrl.x_nom is not None else x.copy()
-        u_prev = ctrl.qp.previous_input  # the backend's u_prev, whichever it is
-        st = ctrl.command(x)
-        out.append((x_nom, u_prev, st))
-        x = A @ x + B @ st.u
-    return out, du
+    return record_tube_loop(ctrl, np.asarray(d.A), np.asarray(d.B), scenario.x0, steps), du
 
 
 @pytest.mark.slow
 def test_rate_limit_holds_on_every_nominal_increment_cvxpy_and_fast_agrees(scenario):
     loop, du = _linear_tube_loop(scenario, "CLARABEL")
-    prev = np.zeros(6)  # v_{-1} = 0: the first increment is v_0 itself
-    active = 0
-    data = problem_data(scenario)
-    from dataclasses import replace
-
-    fast = FastMPC(replace(data, rate_limit=du))
-    for k, (x_nom, u_prev, st) in enumerate(loop):
-        assert st.status in ("optimal", "optimal_inaccurate") and st.fallback == "none", (k, st.status)
-        np.testing.assert_allclose(u_prev, prev, atol=0)       # the QP's v_prev is the last v
-        inc = np.abs(st.u_nom - prev)
-        assert np.all(inc <= du * (1 + 1e-7) + 1e-9), (k, inc / du)
-        active += int(np.any(inc >= du * (1 - 1e-6)))
-        # the same QP on the fast path (DAQP with the rate rows), from the same x_nom and v_prev
-        fast.set_previous_input(u_prev)
-        r = fast.solve(x_nom)
-        assert r.ok, r.status
-        # objectives to 1e-7 (as the fast path's other tests); inputs to Clarabel's accuracy
-        # on these constrained solves (~3e-7 relative seen); DAQP's exact active-set point is
-        # never worse than the interior-point one
-        assert r.objective == pytest.approx(st.objective, rel=1e-7)
-        assert r.objective <= st.objective * (1 + 1e-9)
-        np.testing.assert_allclose(r.u, st.u_nom, rtol=1e-5, atol=1e-7)
-        dU = np.abs(np.diff(np.vstack([u_prev, r.u_pred]), axis=0))
-        assert np.all(dU <= du * (1 + 1e-9) + 1e-12)
-        prev = st.u_nom
-    assert active > 0, "the rate limit never binds: the test does not test it"
+    fast = FastMPC(replace(problem_data(scenario), rate_limit=du))
+    assert_rate_limit_holds_and_fast_agrees(loop, fast, du)
 
 
 def test_bad_rate_limit_is_a_clear_error(scenario):
