@@ -11,6 +11,7 @@ import pytest
 from workbench.control.mpc import (NominalController, NominalMPC, TubeController, ancillary_gain,
                                    lqr_terminal_set)
 
+from mpc_checks import assert_parameter_updates_never_recompile, assert_terminal_set_binds_when_it_must
 from systems import lqr_gain, mpc_data, triple_integrator_axes
 
 #: Clarabel at tight tolerances (as ``paper.crosscheck.REFERENCE_OPTIONS``): the reference optimum.
@@ -247,15 +248,7 @@ def test_msr_tube_with_a_sets_ellipsoid_in_closed_loop_on_three_axes(axes):
 def test_parameter_updates_never_recompile_on_three_axes(axes):
     """Model, bounds and x_init are Parameters: cvxpy keeps its one compiled program."""
     _, data = axes
-    mpc = NominalMPC(data, parametric_model=True)
-    mpc.solve(X0)
-    program = getattr(getattr(mpc.backend.problem, "_cache", None), "param_prog", None)
-    if program is None:
-        pytest.skip("this cvxpy version does not expose its compiled-program cache")
-    mpc.set_model(*_affine_model(data))
-    mpc.set_bounds(u_min=0.5 * data.u_min, u_max=0.5 * data.u_max)
-    assert mpc.solve(0.5 * X0).ok
-    assert mpc.backend.problem._cache.param_prog is program
+    assert_parameter_updates_never_recompile(data, X0, _affine_model(data))
 
 
 def test_terminal_set_constraint_binds_when_it_must_on_three_axes(axes):
@@ -263,19 +256,6 @@ def test_terminal_set_constraint_binds_when_it_must_on_three_axes(axes):
     ends outside it); from near the origin the free plan ends inside and X_f changes nothing."""
     from dataclasses import replace
 
-    from workbench.sets import Box
-
     d, data = axes
     Xf = lqr_terminal_set(replace(data, u_min=0.05 * data.u_min, u_max=0.05 * data.u_max), d.K)
-    near = 0.01 * X0
-    free = NominalMPC(data).solve(near)
-    assert free.x_pred[-1] @ data.P @ free.x_pred[-1] <= Xf.level
-    np.testing.assert_allclose(NominalMPC(data, terminal_set=Xf).solve(near).u, free.u, rtol=1e-5, atol=1e-6)
-    far = X0
-    free, bound = NominalMPC(data).solve(far), NominalMPC(data, terminal_set=Xf).solve(far)
-    assert free.x_pred[-1] @ data.P @ free.x_pred[-1] > Xf.level
-    assert bound.ok and bound.x_pred[-1] @ data.P @ bound.x_pred[-1] <= Xf.level * (1 + 1e-6)
-    assert bound.objective > free.objective
-    tiny = Box.symmetric(np.full(6, 1e-3))  # any sets-protocol X_f works too
-    forced = NominalMPC(data, terminal_set=tiny).solve(near)
-    assert forced.ok and np.abs(forced.x_pred[-1]).max() <= 1e-3 * (1 + 1e-6)
+    assert_terminal_set_binds_when_it_must(data, Xf, near=0.01 * X0, far=X0)

@@ -11,6 +11,8 @@ from workbench.paper.controllers import build_controller, problem_data, relinear
 from workbench.paper.scenario import Scenario
 from workbench.paper.design import design
 
+from mpc_checks import assert_parameter_updates_never_recompile, assert_terminal_set_binds_when_it_must
+
 
 @pytest.fixture(scope="module")
 def paper():
@@ -97,37 +99,16 @@ def test_msr_tube_with_a_sets_ellipsoid_in_closed_loop():
 def test_parameter_updates_never_recompile(paper):
     """Model, bounds and x_init are Parameters: cvxpy keeps its one compiled program."""
     s, _, data = paper
-    mpc = NominalMPC(data, parametric_model=True)
     x = np.array(s.x0)
-    mpc.solve(x)
-    program = getattr(getattr(mpc.backend.problem, "_cache", None), "param_prog", None)
-    if program is None:
-        pytest.skip("this cvxpy version does not expose its compiled-program cache")
-    mpc.set_model(*relinearizer(s)(x, np.zeros(6)))
-    mpc.set_bounds(u_min=0.5 * data.u_min, u_max=0.5 * data.u_max)
-    assert mpc.solve(0.5 * x).ok
-    assert mpc.backend.problem._cache.param_prog is program
+    assert_parameter_updates_never_recompile(data, x, relinearizer(s)(x, np.zeros(6)))
 
 
 @pytest.mark.slow
 def test_terminal_set_constraint_binds_when_it_must(paper):
     s, d, data = paper
-    from workbench.sets import Box
-
-    Xf = lqr_terminal_set(data, d.K)
-    near = 0.1 * np.array(s.x0)  # the free plan from here ends inside X_f: X_f changes nothing
-    free = NominalMPC(data).solve(near)
-    assert free.x_pred[-1] @ data.P @ free.x_pred[-1] <= Xf.level
-    np.testing.assert_allclose(NominalMPC(data, terminal_set=Xf).solve(near).u, free.u,
-                               rtol=1e-5, atol=1e-6)
-    far = np.array(s.x0)  # from x0 the free plan ends ~20 m out, far outside X_f: it binds
-    free, bound = NominalMPC(data).solve(far), NominalMPC(data, terminal_set=Xf).solve(far)
-    assert free.x_pred[-1] @ data.P @ free.x_pred[-1] > Xf.level
-    assert bound.ok and bound.x_pred[-1] @ data.P @ bound.x_pred[-1] <= Xf.level * (1 + 1e-6)
-    assert bound.objective > free.objective
-    tiny = Box.symmetric(np.full(12, 1e-3))  # any sets-protocol X_f works too
-    forced = NominalMPC(data, terminal_set=tiny).solve(near)
-    assert forced.ok and np.abs(forced.x_pred[-1]).max() <= 1e-3 * (1 + 1e-6)
+    # near: the free plan from 0.1 x0 ends inside X_f; far: from x0 it ends ~20 m out, outside X_f
+    assert_terminal_set_binds_when_it_must(data, lqr_terminal_set(data, d.K), near=0.1 * np.array(s.x0),
+                                           far=np.array(s.x0))
 
 
 def test_build_controller_rejects_bad_options():
