@@ -13,17 +13,8 @@ from workbench.control.tightening import TighteningError, tighten_boxes
 from workbench.sets import Box, Ellipsoid, Zonotope
 from workbench.ties import TIE_RTOL, argmax_tied, argmin_tied, exceeds, order_tied, tied_group
 
+from perturbations import PERTURBATION, SEEDS, perturbed, perturbed_bounds
 from systems import lqr_gain, mpc_data, triple_integrator_axes
-
-#: Relative size of the perturbations: what another CPU's kernels change.
-PERTURBATION = 1e-12
-SEEDS = range(8)
-
-
-def _perturbed(a, rng: np.random.Generator) -> np.ndarray:
-    """a · (1 + 1e-12 ξ), ξ ~ N(0, 1) per entry."""
-    a = np.asarray(a, float)
-    return a * (1.0 + PERTURBATION * rng.standard_normal(a.shape))
 
 
 def _perturbed_dense(M, rng: np.random.Generator) -> np.ndarray:
@@ -38,7 +29,7 @@ def _perturbed_dense(M, rng: np.random.Generator) -> np.ndarray:
 def test_argmin_and_argmax_take_the_first_index_among_values_tied_to_round_off():
     v = np.array([2.0, 1.0 + 1e-13, 1.0, 3.0, 3.0 - 2e-13])
     for seed in SEEDS:
-        p = _perturbed(v, np.random.default_rng(seed))
+        p = perturbed(v, np.random.default_rng(seed))
         assert argmin_tied(p) == 1 and argmax_tied(p) == 3
         assert list(tied_group(p)) == [1, 2] and list(tied_group(p, largest=True)) == [3, 4]
     # a difference of 1e-6 relative is a real one: the plain argmin's answer
@@ -58,7 +49,7 @@ def test_scale_ties_values_that_are_zero_up_to_round_off_and_nan_is_never_chosen
 def test_order_tied_keeps_index_order_within_ties_under_perturbation():
     v = np.array([3.0, 1.0 + 1e-13, 1.0, 2.0, 1.0 - 1e-14, 3.0 + 1e-13])
     for seed in SEEDS:
-        p = _perturbed(v, np.random.default_rng(seed))
+        p = perturbed(v, np.random.default_rng(seed))
         assert order_tied(p).tolist() == [1, 2, 4, 3, 0, 5]
         assert order_tied(p, descending=True).tolist() == [0, 5, 3, 1, 2, 4]
 
@@ -96,11 +87,6 @@ def _message(b, K, E) -> str:
     return str(info.value)
 
 
-def _perturbed_bounds(b, rng):
-    return SimpleNamespace(**{k: tuple(_perturbed(getattr(b, k), rng))
-                              for k in ("x_min", "x_max", "u_min", "u_max")})
-
-
 def test_the_tightening_error_is_the_same_under_perturbed_gain_set_and_bounds(axes_K):
     """u0, u1, u2 tie (identical axes); a position box of radius 200 also fits exactly. Perturbing
     K, the box's radius and every bound by 1e-12 relative changes neither the names nor the text."""
@@ -110,7 +96,7 @@ def test_the_tightening_error_is_the_same_under_perturbed_gain_set_and_bounds(ax
     assert "input constraints u0, u1, u2 are empty" in base
     for seed in SEEDS:
         rng = np.random.default_rng(seed)
-        assert _message(_perturbed_bounds(BOUNDS, rng), _perturbed(K, rng), Box.symmetric(_perturbed(r, rng))) == base
+        assert _message(perturbed_bounds(BOUNDS, rng), perturbed(K, rng), Box.symmetric(perturbed(r, rng))) == base
 
 
 def test_a_zonotope_tube_names_the_tied_worst_then_the_others_under_perturbation():
@@ -124,8 +110,8 @@ def test_a_zonotope_tube_names_the_tied_worst_then_the_others_under_perturbation
     assert "(also empty: x1)" in base
     for seed in SEEDS:
         rng = np.random.default_rng(seed)
-        E = Zonotope(G=_perturbed(G, rng), c=1e-12 * rng.standard_normal(6))
-        assert _message(_perturbed_bounds(BOUNDS, rng), _perturbed(K, rng), E) == base
+        E = Zonotope(G=perturbed(G, rng), c=1e-12 * rng.standard_normal(6))
+        assert _message(perturbed_bounds(BOUNDS, rng), perturbed(K, rng), E) == base
 
 
 def test_an_exact_fit_fits_on_every_perturbation():
@@ -136,7 +122,7 @@ def test_an_exact_fit_fits_on_every_perturbation():
     pos = slice(0, 6, 2)
     for seed in SEEDS:
         rng = np.random.default_rng(seed)
-        t = _tighten(_perturbed_bounds(BOUNDS, rng), K, Box.symmetric(_perturbed(r, rng)))
+        t = _tighten(perturbed_bounds(BOUNDS, rng), K, Box.symmetric(perturbed(r, rng)))
         assert np.all(t.x_min[pos] <= t.x_max[pos])
         assert np.allclose(t.x_max[pos], 0.0, atol=4 * PERTURBATION * 200.0)
         assert np.allclose(t.x_margin[pos], 0.0, atol=TIE_RTOL)
@@ -150,8 +136,8 @@ def test_ellipsoid_tightening_margins_move_by_round_off_only(axes_K):
     base = _tighten(BOUNDS, K, Ellipsoid(Q=Q))
     for seed in SEEDS:
         rng = np.random.default_rng(seed)
-        Qp = _perturbed(Q, rng)
-        t = _tighten(_perturbed_bounds(BOUNDS, rng), _perturbed(K, rng), Ellipsoid(Q=0.5 * (Qp + Qp.T)))
+        Qp = perturbed(Q, rng)
+        t = _tighten(perturbed_bounds(BOUNDS, rng), perturbed(K, rng), Ellipsoid(Q=0.5 * (Qp + Qp.T)))
         assert np.allclose(t.u_margin, base.u_margin, rtol=0, atol=1e-10)
         assert np.allclose(t.x_margin, base.x_margin, rtol=0, atol=1e-10)
 
@@ -173,7 +159,7 @@ def test_the_refuting_witness_and_the_worst_vertex_are_the_same_under_perturbati
     for seed in SEEDS:
         rng = np.random.default_rng(seed)
         Qp = _perturbed_dense(Q, rng)
-        p = check_rpi(Ellipsoid(Q=0.5 * (Qp + Qp.T)), _perturbed_dense(A, rng), Box.symmetric(_perturbed(r, rng)))
+        p = check_rpi(Ellipsoid(Q=0.5 * (Qp + Qp.T)), _perturbed_dense(A, rng), Box.symmetric(perturbed(r, rng)))
         assert p.verdict == "refuted"
         assert np.allclose(p.witness["w"], w0, rtol=0, atol=1e-11)  # the same vertex (to 1e-12 · 0.2)
         Wp = Zonotope(G=_perturbed_dense(G, rng))

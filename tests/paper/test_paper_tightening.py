@@ -14,9 +14,7 @@ from workbench.paper.design import tighten
 from workbench.sets import Box, Ellipsoid, Zonotope
 from workbench.ties import TIE_RTOL
 
-#: Relative size of the perturbations: what another CPU's kernels change.
-PERTURBATION = 1e-12
-SEEDS = range(8)
+from perturbations import PERTURBATION, SEEDS, perturbed, perturbed_bounds
 
 
 def test_scenario_tightening_is_the_array_tightening(scenario, paper_design):
@@ -55,21 +53,10 @@ def test_delay_induced_mrpi_tube_fits(scenario, paper_design):
     assert len(rows) == 18 and {r["kind"] for r in rows} == {"state", "input"}
 
 
-def _perturbed(a, rng: np.random.Generator) -> np.ndarray:
-    """a · (1 + 1e-12 ξ), ξ ~ N(0, 1) per entry."""
-    a = np.asarray(a, float)
-    return a * (1.0 + PERTURBATION * rng.standard_normal(a.shape))
-
-
 def _message(scenario, K, E) -> str:
     with pytest.raises(TighteningError) as info:
         tighten(scenario, SimpleNamespace(K=K), E)
     return str(info.value)
-
-
-def _perturbed_scenario(scenario, rng):
-    return SimpleNamespace(**{k: tuple(_perturbed(getattr(scenario, k), rng))
-                              for k in ("x_min", "x_max", "u_min", "u_max")})
 
 
 def test_the_tightening_error_is_the_same_under_perturbed_gain_set_and_bounds(scenario, paper_design):
@@ -81,7 +68,7 @@ def test_the_tightening_error_is_the_same_under_perturbed_gain_set_and_bounds(sc
     assert "input constraints Fx, Fy, Fz are empty" in base
     for seed in SEEDS:
         rng = np.random.default_rng(seed)
-        assert _message(_perturbed_scenario(scenario, rng), _perturbed(K, rng), Box.symmetric(_perturbed(r, rng))) == base
+        assert _message(perturbed_bounds(scenario, rng), perturbed(K, rng), Box.symmetric(perturbed(r, rng))) == base
 
 
 def test_a_zonotope_tube_names_the_tied_worst_then_the_others_under_perturbation(scenario, paper_design):
@@ -95,8 +82,8 @@ def test_a_zonotope_tube_names_the_tied_worst_then_the_others_under_perturbation
     assert "(also empty: vx)" in base
     for seed in SEEDS:
         rng = np.random.default_rng(seed)
-        E = Zonotope(G=_perturbed(G, rng), c=1e-12 * rng.standard_normal(12))
-        assert _message(_perturbed_scenario(scenario, rng), _perturbed(K, rng), E) == base
+        E = Zonotope(G=perturbed(G, rng), c=1e-12 * rng.standard_normal(12))
+        assert _message(perturbed_bounds(scenario, rng), perturbed(K, rng), E) == base
 
 
 def test_an_exact_fit_fits_on_every_perturbation(scenario):
@@ -106,7 +93,7 @@ def test_an_exact_fit_fits_on_every_perturbation(scenario):
     r = np.r_[np.full(3, 200.0), np.zeros(9)]
     for seed in SEEDS:
         rng = np.random.default_rng(seed)
-        t = tighten(_perturbed_scenario(scenario, rng), SimpleNamespace(K=K), Box.symmetric(_perturbed(r, rng)))
+        t = tighten(perturbed_bounds(scenario, rng), SimpleNamespace(K=K), Box.symmetric(perturbed(r, rng)))
         assert np.all(t.x_min[:3] <= t.x_max[:3])
         assert np.allclose(t.x_max[:3], 0.0, atol=4 * PERTURBATION * 200.0)
         assert np.allclose(t.x_margin[:3], 0.0, atol=TIE_RTOL)
@@ -120,8 +107,8 @@ def test_ellipsoid_tightening_margins_move_by_round_off_only(scenario, paper_des
     base = tighten(scenario, paper_design, Ellipsoid(Q=Q))
     for seed in SEEDS:
         rng = np.random.default_rng(seed)
-        Qp = _perturbed(Q, rng)
-        t = tighten(_perturbed_scenario(scenario, rng), SimpleNamespace(K=_perturbed(K, rng)),
+        Qp = perturbed(Q, rng)
+        t = tighten(perturbed_bounds(scenario, rng), SimpleNamespace(K=perturbed(K, rng)),
                     Ellipsoid(Q=0.5 * (Qp + Qp.T)))
         assert np.allclose(t.u_margin, base.u_margin, rtol=0, atol=1e-10)
         assert np.allclose(t.x_margin, base.x_margin, rtol=0, atol=1e-10)
