@@ -20,7 +20,11 @@ from workbench.control.fastmpc import FastMPC, condensed_matrices, riccati_polic
 from workbench.control.qp import MPCProblemData
 from workbench.synthesis.lqr import dlqr
 
-from qp_reference import TIGHT, CvxpyReference, assert_input_bounded_kkt, rel_err
+from fastmpc_checks import (assert_active_stagewise_state_bound_agrees,
+    assert_closed_form_objectives_equal_the_evaluated_cost, assert_direct_solver_path_solves_the_identical_qp,
+    assert_loose_bounds_return_to_the_unconstrained_path, assert_lqr_run_agrees,
+    assert_tight_input_bound_agrees_and_is_kkt_optimal)
+from qp_reference import TIGHT, CvxpyReference
 from systems import mpc_data, triple_integrator_axes
 
 #: Three identical double-integrator axes (Ts = 1) steered from AXES_X0 to the origin: |p| ≤ 100,
@@ -187,61 +191,18 @@ def test_lqr_run_agrees_with_cvxpy_clarabel(axes):
     """Bounds inactive along the run: first input equal to the reference to 1e-5 rel, objective to
     1e-7, every solve on the unconstrained path (the paper's QP: tests/paper/test_paper_fastmpc.py)."""
     d, ref = axes
-    fast = FastMPC(d)
-    x = AXES_X0.copy()
-    for _ in range(4):
-        res = fast.solve(x)
-        u_ref, _, obj = ref.solve(x)
-        assert res.status == "unconstrained-optimal"
-        assert rel_err(res.u, u_ref[0]) < 1e-5
-        assert res.objective == pytest.approx(obj, rel=1e-7)
-        x = d.A @ x + d.B @ res.u
-    assert fast.stats["unconstrained"] == 4 and fast.stats["qp"] == 0
+    assert_lqr_run_agrees(d, ref, AXES_X0)
 
 
 def test_tight_input_bound_agrees_and_is_kkt_optimal(axes):
     """Inputs bounded at 10 % of their limits: saturated QP on both sides, solved by the fallback."""
     d, ref = axes
-    u_lo, u_hi = 0.1 * d.u_min, 0.1 * d.u_max
-    fast = FastMPC(d)
-    fast.set_bounds(u_min=u_lo, u_max=u_hi)
-    ref.set_bounds(d.x_min, d.x_max, u_lo, u_hi)
-    try:
-        x = AXES_X0.copy()
-        for _ in range(3):  # warm-started re-solves along a trajectory
-            x_solved = x
-            res = fast.solve(x)
-            u_ref, _, obj = ref.solve(x)
-            assert res.ok and res.info["path"] != "unconstrained"
-            assert rel_err(res.u, u_ref[0]) < 1e-5
-            assert res.objective == pytest.approx(obj, rel=1e-9)
-            assert np.all(res.u_pred >= u_lo - 1e-9) and np.all(res.u_pred <= u_hi + 1e-9)
-            x = d.A @ x + d.B @ res.u
-        assert fast.stats["guess"] >= 1  # the verified active-set guess did some of the work
-        # KKT by independent linear algebra on the condensed QP (state bounds are far away here)
-        assert_input_bounded_kkt(d, x_solved, res.u_pred, u_lo, u_hi)
-    finally:
-        ref.set_bounds(d.x_min, d.x_max, d.u_min, d.u_max)
+    assert_tight_input_bound_agrees_and_is_kkt_optimal(d, ref, AXES_X0, 0.1)
 
 
 def test_active_stagewise_state_bound_agrees_with_reference():
     """A stage-wise (tightened) state bound that binds: v_1 capped at half its free peak."""
-    d = axes_data(N=12)
-    x = AXES_X0.copy()
-    fast = FastMPC(d)
-    v_peak = fast.solve(x).x_pred[:, 1].max()
-    x_hi = np.tile(np.array(d.x_max), (d.N, 1))
-    x_hi[1:, 1] = 0.5 * v_peak  # from stage 2 on
-    fast.set_bounds(x_max=x_hi)
-    ref = CvxpyReference(d)
-    ref.set_bounds(d.x_min, x_hi, d.u_min, d.u_max)
-    res = fast.solve(x)
-    u_ref, _, obj = ref.solve(x)
-    assert res.ok and res.info["path"] == "qp"  # state rows needed
-    assert rel_err(res.u, u_ref[0]) < 1e-5
-    assert res.objective == pytest.approx(obj, rel=1e-9)
-    assert np.max(res.x_pred[2:, 1]) == pytest.approx(0.5 * v_peak, rel=1e-9)  # active
-    assert np.all(res.x_pred[1:, 1] <= x_hi[:, 1] + 1e-9)
+    assert_active_stagewise_state_bound_agrees(axes_data(N=12), AXES_X0, 1)
 
 
 def test_wrong_active_set_guess_is_rejected_by_the_kkt_check():
@@ -285,15 +246,7 @@ def test_the_kept_active_set_stays_sorted_so_the_shifted_guess_is_the_stage_shif
 
 def test_set_bounds_back_to_loose_returns_to_unconstrained_path(axes):
     d, _ = axes
-    fast = FastMPC(d)
-    x = AXES_X0.copy()
-    u_free = fast.solve(x).u
-    fast.set_bounds(u_min=0.02 * d.u_min, u_max=0.02 * d.u_max)
-    assert fast.solve(x).info["path"] != "unconstrained"
-    fast.set_bounds(u_min=d.u_min, u_max=d.u_max)
-    res = fast.solve(x)
-    assert res.info["path"] == "unconstrained"
-    np.testing.assert_array_equal(res.u, u_free)
+    assert_loose_bounds_return_to_the_unconstrained_path(d, AXES_X0)
 
 
 # ------------------------------------------------------------------ edge cases and errors
@@ -359,26 +312,7 @@ def test_bad_solve_input_and_options_raise_value_error():
 def test_direct_solver_paths_solve_the_identical_qp(cls_name):
     """Every ``QPBackend`` encodes the same QP: the same first input as the fast path, also
     through the benchmark's (u_0, ok) view of it (the paper's QP: tests/paper/test_paper_fastmpc.py)."""
-    from workbench.control import solvers
-    from workbench.control.mpc import NominalMPC
-
-    d = axes_data(N=10)
-    bounds = {"x_min": d.x_min, "x_max": d.x_max, "u_min": 0.1 * d.u_min, "u_max": 0.1 * d.u_max}
-    fast = FastMPC(MPCProblemData(**{**d.__dict__, **bounds}))
-    backend = (NominalMPC(d, "CLARABEL") if cls_name.startswith("cvxpy")
-               else getattr(solvers, cls_name)(d))
-    backend.set_bounds(**bounds)
-    path = solvers.BenchPath(backend)
-    for x in (AXES_X0, 0.3 * AXES_X0):
-        ref = fast.solve(x)
-        u, ok = path.solve(x)
-        assert ok and ref.ok
-        assert rel_err(u, ref.u) < 1e-5
-        res = backend.solve(x)  # the whole MPCResult: the same optimum, a consistent plan
-        assert res.ok and res.objective == pytest.approx(ref.objective, rel=1e-6)
-        np.testing.assert_allclose(res.x_pred[0], x, atol=1e-7 * np.abs(x).max())
-        np.testing.assert_allclose(res.x_pred[1:], res.x_pred[:-1] @ d.A.T + res.u_pred @ d.B.T,
-                                   atol=1e-6 * np.abs(res.x_pred).max())
+    assert_direct_solver_path_solves_the_identical_qp(axes_data(N=10), cls_name, 0.1, (AXES_X0, 0.3 * AXES_X0))
 
 
 def test_condensed_qp_is_shared_between_identical_controllers_only():
@@ -397,16 +331,4 @@ def test_closed_form_objectives_equal_the_evaluated_cost(axes):
     """The value-function (unconstrained) and ½μᵀ(H⁻¹)_AA μ (guess) objectives equal the cost
     evaluated on the returned trajectory."""
     d, _ = axes
-    fast = FastMPC(d)
-    fast.set_bounds(u_min=0.2 * d.u_min, u_max=0.2 * d.u_max)
-    x = AXES_X0.copy()
-    paths = set()
-    for _ in range(40):
-        res = fast.solve(x)
-        dx = res.x_pred - d.x_ref
-        cost = (np.einsum("ij,jk,ik->", dx[:-1], d.Q, dx[:-1])
-                + np.einsum("ij,jk,ik->", res.u_pred, d.R, res.u_pred) + dx[-1] @ d.P @ dx[-1])
-        assert res.objective == pytest.approx(cost, rel=1e-10)
-        paths.add(res.info["path"].split("-")[0])
-        x = d.A @ x + d.B @ res.u
-    assert {"unconstrained", "active"} <= paths
+    assert_closed_form_objectives_equal_the_evaluated_cost(d, AXES_X0, 0.2)
