@@ -24,6 +24,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from bad_paths import a_file, readonly_itself, readonly_parent  # tests/bad_paths.py
+from cli_errors import assert_refused  # tests/cli_errors.py
 from light_reproduce import light_reproduce  # tests/light_reproduce.py
 
 from workbench.cli import main
@@ -173,21 +174,7 @@ def test_cli_bad_input_and_fault_table(case, tmp_path, capsys, monkeypatch):
     name, argv_of, code, needles, limit, one_line = case
     monkeypatch.chdir(tmp_path)  # nothing lands in the checkout, whatever a case writes
     monkeypatch.syspath_prepend(str(TESTS))
-    argv = argv_of(tmp_path)
-    t0 = time.perf_counter()
-    try:
-        got = main(argv)
-    except SystemExit as exc:  # argparse usage errors
-        got = exc.code
-    elapsed = time.perf_counter() - t0
-    out, err = capsys.readouterr()
-    assert got == code, (name, got, err)
-    assert "Traceback" not in err and "Traceback" not in out, err
-    for needle in needles:
-        assert needle in err, (name, needle, err)
-    if one_line:
-        assert err.count("\n") == 1, err
-    assert elapsed < limit, f"{name}: {elapsed:.2f} s > {limit} s"
+    assert_refused(name, argv_of(tmp_path), code, needles, limit, capsys, one_line)
 
 
 def test_the_table_covers_at_least_forty_cases():

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from bad_paths import a_file, readonly_itself  # tests/bad_paths.py
+from cli_errors import assert_refused  # tests/cli_errors.py
 
 from workbench.cli import main
 
@@ -81,20 +82,7 @@ CLI_CASES = [
 def test_cli_bad_input_table(case, tmp_path, capsys, monkeypatch):
     name, argv_of, code, needles, limit = case
     monkeypatch.chdir(tmp_path)
-    argv = argv_of(tmp_path)
-    t0 = time.perf_counter()
-    try:
-        got = main(argv)
-    except SystemExit as exc:
-        got = exc.code
-    elapsed = time.perf_counter() - t0
-    out, err = capsys.readouterr()
-    assert got == code, (name, got, err)
-    assert "Traceback" not in err and "Traceback" not in out, err
-    for needle in needles:
-        assert needle in err, (name, needle, err)
-    assert err.count("\n") == 1, err
-    assert elapsed < limit, f"{name}: {elapsed:.2f} s > {limit} s"
+    assert_refused(name, argv_of(tmp_path), code, needles, limit, capsys)
 
 
 def _lib_cases():
