@@ -418,3 +418,32 @@ def test_names_and_Ts_given_to_design_tube_reach_the_run():
     run = closed_loop(LinearPlant(A, B, W, seed=1), tube_mpc(t, N=10), X0, 4, design=t)
     assert run.state_names == ("p", "v") and run.input_names == ("F",) and run.Ts == 0.5
     assert np.array_equal(run.frame["time"], np.arange(5) * 0.5) and "F_nom" in run.frame
+
+
+def test_a_users_premise_monitor_gates_certified_and_is_counted():
+    """A monitor with premise=True is one more premise: a step it fails is uncertified, and the
+    metrics count its failures like the built-in ones'."""
+    from dataclasses import dataclass
+
+    from systems import A, B, U, W, X
+    from workbench.control import design_tube, tube_mpc
+    from workbench.simulation import LinearPlant, closed_loop
+
+    @dataclass(frozen=True)
+    class SmallInput:  # |u_k| ≤ 0.5: a rate or region premise of one's own
+        name: str = "small_input"
+        premise: bool = True
+
+        def observe(self, step) -> float:
+            return float(abs(step.u[0]) <= 0.5)
+
+    tube = design_tube(A, B, W, X, U, certificate="mrpi-eps")
+    run = closed_loop(LinearPlant(A, B, W, seed=2), tube_mpc(tube, N=10), [3.0, 0.0], 25,
+                      design=tube, monitors=[SmallInput()])
+    f = run.frame.iloc[:-1]
+    small = (f["u0"].abs() <= 0.5).to_numpy()
+    assert not small.all() and small.any()  # the run has steps on both sides
+    np.testing.assert_array_equal(f["certified"].to_numpy() == 1.0,
+                                  small & (f[["qp_solved", "E_proved", "w_in_W"]] == 1.0).all(axis=1).to_numpy())
+    assert run.metrics.premise_failures["small_input"] == int((~small).sum())
+    assert run.premises == ("qp_solved", "E_proved", "w_in_W", "small_input")

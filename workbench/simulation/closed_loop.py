@@ -174,7 +174,8 @@ class ClosedLoopRun:
 
     Columns: step, time (k·Ts in s when Ts is known, else k), the states by name, ``<state>_nom``,
     the inputs by name, ``<input>_nom`` (u_nom), status, fallback, one column per premise
-    (``PREMISES``), ``w_<state>`` (the realised w_k), contained, certified. Flags are 1.0/0.0, nan
+    (``premises``: ``PREMISES`` and the premise monitors passed to ``closed_loop``), ``w_<state>``
+    (the realised w_k), contained and the other monitors, certified. Flags are 1.0/0.0, nan
     where not evaluated; the last row (step T, status 'end') holds the final state only.
     """
 
@@ -184,6 +185,8 @@ class ClosedLoopRun:
     input_names: tuple[str, ...]
     Ts: float | None = None
     w_tol: float = W_TOL
+    premises: tuple[str, ...] = PREMISES
+    """The frame's premise columns: certified = every one held on the step."""
 
     # ------------------------------------------------------------ arrays (name-free access)
     def _cols(self, cols: Sequence[str], last: bool) -> np.ndarray:
@@ -237,13 +240,13 @@ class ClosedLoopRun:
         fb = f["fallback"].astype(str)
         kinds = fb[fb != "none"].value_counts()
         failures, first = {}, {}
-        for p in PREMISES:
+        for p in self.premises:
             v = f[p].to_numpy(dtype=float)
             bad = np.flatnonzero(v == 0.0)
             failures[p] = int(bad.size)
             if bad.size:
                 first[p] = int(f["step"].iloc[bad[0]])
-        unmon = int(np.sum(np.isnan(f[list(PREMISES)].to_numpy(dtype=float)).any(axis=1)))
+        unmon = int(np.sum(np.isnan(f[list(self.premises)].to_numpy(dtype=float)).any(axis=1)))
         return RunMetrics(steps=T, certified_steps=int(np.sum(cert == 1.0)),
                           certified_fraction=float(np.mean(cert == 1.0)) if T else float("nan"),
                           contained_fraction=float(cont.mean()) if cont.size else float("nan"),
@@ -581,7 +584,8 @@ class _CoreRun:
                              **dict(zip(self.names, x_last)), "status": "end"}]
         return ClosedLoopRun(frame=pd.DataFrame(rows), design=self.design, state_names=self.names,
                              input_names=self.u_names or (), Ts=self.Ts,
-                             w_tol=self.w_tol)
+                             w_tol=self.w_tol,
+                             premises=tuple(m.name for m in self.monitors if m.premise))
 
     def _fail(self, k: int, message: str) -> None:
         self.error = ClosedLoopError(message, step=k, run=self.finish(self.x))
