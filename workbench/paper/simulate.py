@@ -91,7 +91,7 @@ from ..control.qp import OK_STATUSES
 from ..delay.channel import ActuatorChannel, MeasurementChannel, delay_schedule
 from ..sets import Box
 from ..simulation.closed_loop import W_TOL
-from ..simulation.monitors import realised_disturbance, w_in_W
+from ..simulation.monitors import hull_ratios, realised_disturbance, w_in_W
 from ..simulation.engine import run_lockstep
 from .controllers import build_controller
 from .design import design
@@ -271,17 +271,6 @@ def _assumed_delay(scenario: Scenario, options: SimOptions, schedule: str) -> in
     return 0 if schedule == "none" else math.ceil(scenario.delay_max / 2)
 
 
-def _hull_ratios(W: Any, w: np.ndarray) -> np.ndarray:
-    """|w_i − c_i| / h_i per component (rows of ``w``), c and h the centre and half-widths of W's
-    interval hull: w's size in units of w̄ (> 1 in some component iff w ∉ W, for a box W). A
-    component with h_i = 0 gives 0 where w_i = c_i and inf elsewhere."""
-    lo, hi = W.interval_hull()
-    c, h = 0.5 * (lo + hi), 0.5 * (hi - lo)
-    d = np.abs(np.asarray(w, float) - c)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(h > 0, d / np.where(h > 0, h, 1.0), np.where(d > 0, np.inf, 0.0))
-
-
 class _ClosedLoop:
     """One run as an ``engine.Run``: its state between plant steps, so that many runs share one
     batched plant call (``engine.run_lockstep``)."""
@@ -427,7 +416,7 @@ class _ClosedLoop:
             return inside, ratio
         Wk = self.Wreal[:last]
         inside[:last] = w_in_W(W, Wk)
-        ratio[:last] = _hull_ratios(W, Wk).max(axis=1)
+        ratio[:last] = hull_ratios(W, Wk).max(axis=1)
         return inside, ratio
 
     def result(self) -> SimResult:
@@ -505,7 +494,7 @@ def certification_summary(result: SimResult) -> str:
         text = f"{PREMISE_FAILURE_TEXT[p]} on {_steps_text(steps[bad])}"
         W = result.tube.W if result.tube is not None else None
         if p == "w_in_W" and W is not None:
-            q = _hull_ratios(W, f[["wk_" + n for n in STATE_NAMES]].to_numpy(dtype=float)[bad])
+            q = hull_ratios(W, f[["wk_" + n for n in STATE_NAMES]].to_numpy(dtype=float)[bad])
             over = [f"{g} {np.max(q[:, sl]):.3g} w̄" for g, sl in GROUPS.items() if np.max(q[:, sl]) > 1.0]
             if over:
                 text += f" ({', '.join(over)})"

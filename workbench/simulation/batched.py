@@ -9,7 +9,7 @@ state x_0, delay schedule d_k and additive disturbance stream. Per step k, for a
                    its own previous solve); on a failed solve the controller's fallback, as
                    ``control.mpc.TubeController``: the last plan shifted, else −K(x_k − x_ref)
     c_k            = v_k − K(x_k − x_nom,k), clipped to U on a fallback step
-    u_k            = c_{a_k}, a_k = max(a_{k−1}, k − d_k) (actuator channel, ``newest_arrived``;
+    u_k            = c_{a_k}, a_k = max(a_{k−1}, k − d_k) (actuator channel, ``BatchedActuatorChannel``;
                    the zero input while a_k < 0)
     x_{k+1}        = Φ(x_k, u_k) + w_k       (Φ: the engine's one batched plant call)
 
@@ -31,26 +31,14 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..delay.channel import newest_arrived
+from ..delay.channel import BatchedActuatorChannel
 from .engine import run_lockstep
-from .monitors import W_TOL
+from .monitors import W_TOL, hull_ratio
 
 #: Relative tolerance of the tube-law check (the per-run loop's ``LAW_TOL``).
 LAW_TOL = 1e-9
 #: Fallback codes of ``TubeBatchResult.fallback`` (``ControlStep.fallback``).
 FALLBACKS = ("none", "shifted-plan", "ancillary-clipped")
-
-
-def hull_ratio(W: Any, w: np.ndarray) -> np.ndarray:
-    """max_i |w_i − c_i| / h_i per row of ``w`` (..., n), with c, h the centre and half-widths of
-    W's interval hull: w's size in units of w̄ (> 1 iff w ∉ W for a box W); a component with
-    h_i = 0 counts 0 where w_i = c_i and inf elsewhere."""
-    lo, hi = W.interval_hull()
-    c, h = 0.5 * (lo + hi), 0.5 * (hi - lo)
-    d = np.abs(np.asarray(w, float) - c)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        q = np.where(h > 0, d / np.where(h > 0, h, 1.0), np.where(d > 0, np.inf, 0.0))
-    return q.max(axis=-1)
 
 
 @dataclass(frozen=True)
@@ -143,7 +131,7 @@ class TubeBatch:
         self.plan_X: np.ndarray | None = None
         self.has_plan = np.zeros(R, bool)
         self.plan_age = np.zeros(R, int)
-        self.a = np.full(R, -1)
+        self.channel = BatchedActuatorChannel(R, m, T)
         self.X = np.full((R, T + 1, n), np.nan)
         self.X[:, 0] = x0
         self.XN, self.V, self.C, self.U = (np.full((R, T, d), np.nan) for d in (n, m, m, m))
@@ -193,9 +181,8 @@ class TubeBatch:
         self.XN[:, k], self.V[:, k], self.C[:, k] = x_nom, v, c
         self.status[:, k] = sol.status
         self.solved[:, k] = ok
-        self.a = newest_arrived(self.a, k, self.delays[:, k])
-        u = np.where((self.a >= 0)[:, None], self.C[self.rows, np.maximum(self.a, 0), :], 0.0)
-        self.U[:, k], self.A_idx[:, k] = u, self.a
+        u, self.A_idx[:, k] = self.channel.push(c, self.delays[:, k])
+        self.U[:, k] = u
         return u
 
     def advance(self, k: int, x_next: np.ndarray) -> None:

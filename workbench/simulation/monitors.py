@@ -71,6 +71,22 @@ def w_in_W(W: ConvexSet, w: np.ndarray, tol: float = W_TOL) -> np.ndarray:
     return np.asarray(W.contains(np.atleast_2d(w), tol=tol), dtype=float).reshape(-1)
 
 
+def hull_ratios(W: ConvexSet, w: np.ndarray) -> np.ndarray:
+    """|w_i − c_i| / h_i per component of the rows of ``w`` (..., n), with c, h the centre and
+    half-widths of W's interval hull: w's size in units of w̄ (> 1 in some component iff w ∉ W
+    for a box W); a component with h_i = 0 counts 0 where w_i = c_i and inf elsewhere."""
+    lo, hi = W.interval_hull()
+    c, h = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    d = np.abs(np.asarray(w, float) - c)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(h > 0, d / np.where(h > 0, h, 1.0), np.where(d > 0, np.inf, 0.0))
+
+
+def hull_ratio(W: ConvexSet, w: np.ndarray) -> np.ndarray:
+    """max_i of ``hull_ratios``: the largest component of each row of w in units of w̄."""
+    return hull_ratios(W, w).max(axis=-1)
+
+
 @dataclass(frozen=True)
 class QPSolved:
     name: str = "qp_solved"
@@ -129,5 +145,5 @@ def premise_monitors(design: Any, tol: float) -> tuple[Monitor, ...]:
     return (QPSolved(), EProved(design), WInW(design, tol), Contained(design))
 
 
-__all__ = ["W_TOL", "Contained", "EProved", "Monitor", "QPSolved", "StepRecord", "WInW", "premise_monitors",
+__all__ = ["W_TOL", "Contained", "hull_ratio", "hull_ratios", "EProved", "Monitor", "QPSolved", "StepRecord", "WInW", "premise_monitors",
            "realised_disturbance", "w_in_W"]
