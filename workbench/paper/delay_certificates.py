@@ -14,6 +14,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ..certificates.delay_aware import DelayAwareLaw, certify_delay_aware
 from ..certificates.switched import (
     BENCH_TARGET_S,
     SOLVER,
@@ -74,6 +75,21 @@ def _cached_delay_induced(scenario, d_max: int) -> SwitchedCertificate:
                                   disturbance="delay-induced")
 
 
+def delay_aware_certificate(scenario, d_max: int) -> tuple[DelayAwareLaw, SwitchedCertificate | None]:
+    """The delay-aware law c = v − K_η η co-designed for d̄ = ``d_max`` on the design's (A, B), its
+    inputs scaled by Δv_max and its states by the rigid law's lifted loop (``K_ref`` = the design's
+    K), and its RPI ellipsoid for W = F·box(Δv_max) proved by the exact per-mode checks
+    (``workbench.certificates.delay_aware``; cached per scenario and d̄: the LMI takes minutes)."""
+    return _cached_aware(scenario.replace(seed=0), int(d_max))
+
+
+@lru_cache(maxsize=16)
+def _cached_aware(scenario, d_max: int) -> tuple[DelayAwareLaw, SwitchedCertificate | None]:
+    d = design(scenario)
+    return certify_delay_aware(np.asarray(d.A), np.asarray(d.B), d_max, nominal_increment_bound(scenario),
+                               K_ref=np.asarray(d.K))
+
+
 def constant_delay_spectral(scenario, d: int, K: np.ndarray | None = None) -> float:
     """ρ of the lifted loop under the constant delay d (mode σ = d held): < 1 iff stable for d_k ≡ d."""
     modes, _ = lifted_problem(scenario, d, K)
@@ -81,10 +97,12 @@ def constant_delay_spectral(scenario, d: int, K: np.ndarray | None = None) -> fl
 
 
 PAPER_CLAIM = "d_k in [0, 3] (Ts = 2 s)"
+DELAY_AWARE_APPROACH = "delay-aware lifted-state feedback (co-designed, every delay sequence)"
 
 
 def delay_margin_table(scenario, d_range: Sequence[int] = tuple(range(0, 7))) -> list[dict[str, Any]]:
-    """Largest d̄ with a proved certificate, per approach, for the design's gain (rows of dicts)."""
+    """Largest d̄ with a proved certificate, per approach, for the design's gain (rows of dicts); the
+    last row is the delay-aware law co-designed per d̄ (``delay_aware_certificate``)."""
     rows = []
     d_range = sorted(int(d) for d in d_range)
 
@@ -117,6 +135,14 @@ def delay_margin_table(scenario, d_range: Sequence[int] = tuple(range(0, 7))) ->
         b = switched_box_bound(*lifted_problem(scenario, d))
         return b.proved, f"d̄ = {d}: {b.reason}"
 
+    def aware(d):
+        if d == 0:
+            return True, ""
+        law, c = delay_aware_certificate(scenario, d)
+        if c is None:
+            return False, f"d̄ = {d}: co-design {law.status} ({law.reason})"
+        return c.proved, f"d̄ = {d}: {c.status} ({c.reason})"
+
     lifted_ok, lifted_note = margin(lifted)
     spec_ok, spec_note = margin(spectral)
     di_ok, di_note = margin(delay_induced)
@@ -135,6 +161,11 @@ def delay_margin_table(scenario, d_range: Sequence[int] = tuple(range(0, 7))) ->
     rows.append({"approach": "delay-induced W = B·box(d̄·du_max)", "certified_delay_margin": di_ok, "shown": fmt(di_ok),
                  "guarantee": "no: rests on |u_k - u_(k-1)| <= du_max, which nothing enforces",
                  "paper_claim": PAPER_CLAIM, "note": di_note or "W scales with d̄, so a set exists for every d̄"})
+    aware_ok, aware_note = margin(aware)
+    rows.append({"approach": DELAY_AWARE_APPROACH, "certified_delay_margin": aware_ok, "shown": fmt(aware_ok),
+                 "guarantee": "yes, for |Δv| <= Δv_max, d_k <= d̄, no saturation (law c = v − K_η η, "
+                              "K_η co-designed per d̄)",
+                 "paper_claim": PAPER_CLAIM, "note": aware_note or "proved for every d̄ tested"})
     return rows
 
 
@@ -178,6 +209,7 @@ def bench_switched_lmi(scenario=None, d_max: int = 3) -> dict[str, Any]:
             "met": bool(dt <= BENCH_TARGET_S)}
 
 
-__all__ = ["bench_switched_lmi", "constant_delay_spectral", "delay_induced_certificate",
+__all__ = ["bench_switched_lmi", "constant_delay_spectral", "DELAY_AWARE_APPROACH", "delay_aware_certificate",
+           "delay_induced_certificate",
            "delay_margin_table", "export_switched", "lifted_problem", "nominal_increment_bound",
            "PAPER_CLAIM", "switched_certificate", "switched_certificates_json"]

@@ -33,9 +33,12 @@ import numpy as np
 import pandas as pd
 
 from ..delay.channel import BatchedActuatorChannel
+from ..certificates.delay_aware import delay_aware_modes
 from ..delay.lifted import lifted_error_modes
 from ..paper.delay_certificates import (
+    DELAY_AWARE_APPROACH,
     constant_delay_spectral,
+    delay_aware_certificate,
     delay_induced_certificate,
     delay_margin_table,
     switched_certificate,
@@ -51,6 +54,9 @@ from .common import new_figure, ok_rows, save
 
 D_RANGE = tuple(range(0, 7))
 D_MC = 3
+#: d̄ of the delay-aware law's Monte Carlo: its largest certified d̄ over D_RANGE (the margin row).
+D_MC_AWARE = 4
+LAWS = ("rigid", "delay-aware")
 RUNS_PER_ROW = {False: 100, True: 100}
 SEEDS = {False: 12, True: 11}      # rows per MC point: 11 × 100 = 1100 runs per point in quick too
 STEPS = {False: 150, True: 60}
@@ -61,27 +67,43 @@ def _vertices(m: int) -> np.ndarray:
 
 
 def lifted_monte_carlo(scenario: Scenario, d_max: int, *, runs: int, steps: int, schedule: str,
-                       increments: str, seed: int) -> dict[str, Any]:
-    """Runs of the linear plant through the delay channel under the tube law (module docstring):
-    one batched ``engine.Run`` of R runs stepped by ``engine.run_lockstep``."""
+                       increments: str, seed: int, law: str = "rigid") -> dict[str, Any]:
+    """Runs of the linear plant through the delay channel (module docstring): one batched
+    ``engine.Run`` of R runs stepped by ``engine.run_lockstep``.
 
-    cert = switched_certificate(scenario, d_max)
-    di = delay_induced_certificate(scenario, d_max)
+    ``law='rigid'``: the tube law c = v − K e and its switched certificate (with the delay-induced
+    set beside it). ``law='delay-aware'``: c = v − K_η η, K_η co-designed for d̄
+    (``delay_aware_certificate``), and its own proved ellipsoid; the same runs, premises and counts
+    (no delay-induced set: ``di_*`` stay 0).
+    """
+
+    if law not in LAWS:
+        raise ValueError(f"lifted_monte_carlo: law must be one of {LAWS}, got {law!r}")
     d = design(scenario)
     plant = BatchedLinearPlant(d.A, d.B)
+    if law == "rigid":
+        cert, di, K_eta = switched_certificate(scenario, d_max), delay_induced_certificate(scenario, d_max), None
+    else:
+        aware, cert = delay_aware_certificate(scenario, d_max)
+        if cert is None:
+            raise RuntimeError(f"lifted_monte_carlo: no delay-aware law for d̄ = {d_max}: {aware.reason}")
+        di, K_eta = None, aware.K_eta
     batch = _LiftedRuns(scenario, plant, np.asarray(d.K), cert, di, d_max, runs=runs, steps=steps,
-                        schedule=schedule, increments=increments, seed=seed)
+                        schedule=schedule, increments=increments, seed=seed, K_eta=K_eta)
     run_lockstep(plant, [batch], float(scenario.Ts))
     out = batch.out
-    out.update(runs=batch.R, steps=batch.steps, proved=bool(cert.proved), di_proved=bool(di.proved),
-               lifted_dimension=cert.lifted_dimension)
+    out.update(runs=batch.R, steps=batch.steps, proved=bool(cert.proved),
+               di_proved=bool(di is not None and di.proved), lifted_dimension=cert.lifted_dimension)
+    if law != "rigid":
+        out.update(law=law, d_max=int(d_max))
     return out
 
 
 class _LiftedRuns:
     """R runs of ``lifted_monte_carlo`` as one batched ``engine.Run`` (x of shape (R, n)).
 
-    ``command(k)`` chooses Δv_k and d_k (schedule, adversary), issues c_k = v_k − K(x_k − z_k),
+    ``command(k)`` chooses Δv_k and d_k (schedule, adversary), issues c_k = v_k − K(x_k − z_k)
+    (or c_k = v_k − K_η η_k for a delay-aware ``K_eta``, its modes the adversary's),
     applies the newest arrived command (a_k = max(a_{k−1}, k − d_k), ``delay.channel.BatchedActuatorChannel``)
     and counts the premises and the membership of η_k; ``advance`` takes x_{k+1} from the plant
     and moves the nominal z_{k+1} = A z_k + B v_k.
@@ -90,11 +112,16 @@ class _LiftedRuns:
     done = False
 
     def __init__(self, scenario: Scenario, plant: BatchedLinearPlant, K: np.ndarray, cert: Any, di: Any,
-                 d_max: int, *, runs: int, steps: int, schedule: str, increments: str, seed: int) -> None:
+                 d_max: int, *, runs: int, steps: int, schedule: str, increments: str, seed: int,
+                 K_eta: np.ndarray | None = None) -> None:
         A = plant.A
         n, m = plant.B.shape
         self.plant, self.K, self.d_max, self.schedule, self.m = plant, K, d_max, schedule, m
-        modes, F = lifted_error_modes(A, plant.B, K, d_max)
+        self.K_eta = K_eta
+        if K_eta is None:
+            modes, F = lifted_error_modes(A, plant.B, K, d_max)
+        else:
+            modes, F = delay_aware_modes(A, plant.B, K_eta, d_max)
         self.dv_max = np.asarray(scenario.du_max, float)
         self.u_lo, self.u_hi = np.asarray(scenario.u_min), np.asarray(scenario.u_max)
         self.rng = rng = np.random.default_rng([seed, 31])
@@ -102,7 +129,7 @@ class _LiftedRuns:
         self.scale = scale = 1.5 if increments == "exceeding" else 1.0
         self.Pinv = None if cert.set is None else np.linalg.inv(cert.set.Q)
         C = None if self.Pinv is None else np.linalg.cholesky(self.Pinv).T
-        self.Pdi = None if di.set is None else np.linalg.inv(di.set.Q)
+        self.Pdi = None if di is None or di.set is None else np.linalg.inv(di.set.Q)
         self.x = rng.uniform(-1, 1, (R, n)) * 0.0
         self.z = self.x.copy()
         self.v = np.zeros((R, m))                     # v_{−1} = 0
@@ -162,7 +189,10 @@ class _LiftedRuns:
         self.v = v = v_new
         bad_dv = np.any(np.abs(dv) > dv_max * (1 + 1e-12), axis=1)
         bad_delay = (delays > d_max) | (delays < 0)
-        c = v - (x - z) @ K.T
+        if self.K_eta is None:
+            c = v - (x - z) @ K.T
+        else:  # η_k from the commands issued before this one (b_{k,j} = c_{k−j} − v_k)
+            c = v - _eta(x - z, self.channel, k, v, d_max) @ self.K_eta.T
         applied, a = self.channel.push(c, delays)
         out["out_of_order"] = self.channel.out_of_order
         self.sigma = k - a
@@ -229,10 +259,20 @@ def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
             row[f"rho_constant[d={d}]"] = constant_delay_spectral(scenario, d)
             if c.set is not None:
                 row[f"position_extent_m[d={d}]"] = float(np.max(c.set.extents()[:3]))
+        aware_margin = next(r["certified_delay_margin"] for r in rows if r["approach"] == DELAY_AWARE_APPROACH)
+        for d in options.get("d_range", D_RANGE):
+            if 0 < d <= aware_margin + 1:   # the d̄ the margin computed (cached): up to the first failure
+                law, c = delay_aware_certificate(scenario, d)
+                row[f"aware_status[d={d}]"] = law.status if c is None else c.status
+                row[f"aware_cpu_s[d={d}]"] = law.cpu_time
+                row[f"aware_lmi_lambda[d={d}]"] = np.nan if law.lam is None else law.lam
+                row[f"aware_gain_max[d={d}]"] = np.nan if law.K_eta is None else float(np.abs(law.K_eta).max())
         return row
+    law = options.get("law", "rigid")
+    kw = {} if law == "rigid" else {"law": law}
     return lifted_monte_carlo(scenario, int(options.get("d_max", D_MC)), runs=int(options["runs"]),
                               steps=int(options["steps"]), schedule=options["schedule"],
-                              increments=options["increments"], seed=scenario.seed)
+                              increments=options["increments"], seed=scenario.seed, **kw)
 
 
 #: Reader names of the Monte Carlo settings (delay schedule, nominal increments Δv).
@@ -241,6 +281,11 @@ MC_SETTING_NAMES = {
     ("random", "exceeding"): f"random delays d_k ∈ {{0…{D_MC}}} steps, |Δv| up to 1.5 × du_max",
     ("adversarial", "inside"): "adversarial delays and Δv, |Δv| within du_max",
     ("adversarial", "exceeding"): "adversarial delays and Δv, |Δv| up to 1.5 × du_max",
+}
+#: The delay-aware law's settings (|Δv| within du_max, d̄ = D_MC_AWARE).
+MC_AWARE_NAMES = {
+    "random": f"delay-aware law, random delays d_k ∈ {{0…{D_MC_AWARE}}} steps, |Δv| within du_max",
+    "adversarial": f"delay-aware law, adversarial delays (d̄ = {D_MC_AWARE}) and Δv, |Δv| within du_max",
 }
 
 
@@ -253,6 +298,10 @@ def spec(quick: bool) -> SweepSpec:
             points.append({"label": MC_SETTING_NAMES[(sched, inc)], "scenario": {},
                            "options": {"kind": "mc", "schedule": sched, "increments": inc,
                                        "runs": RUNS_PER_ROW[quick], "steps": STEPS[quick], "d_max": D_MC}})
+    for sched in ("random", "adversarial"):
+        points.append({"label": MC_AWARE_NAMES[sched], "scenario": {},
+                       "options": {"kind": "mc", "law": "delay-aware", "schedule": sched, "increments": "inside",
+                                   "runs": RUNS_PER_ROW[quick], "steps": STEPS[quick], "d_max": D_MC_AWARE}})
     return SweepSpec(name="certified-delay-quick" if quick else "certified-delay", job=f"{__name__}:job",
                      seeds=tuple(range(SEEDS[quick])), points=tuple(points))
 
@@ -270,7 +319,8 @@ def summarise(table: pd.DataFrame) -> pd.DataFrame:
     names = {"lifted_switched_model": "lifted switched model (CQLF, every delay sequence)",
              "polytopic_box_bound_under_switching": "polytopic box bound under switching",
              "constant_delay_spectral_test": "constant-delay spectral test",
-             "delay_induced": "delay-induced W = B·box(d̄·du_max)"}
+             "delay_induced": "delay-induced W = B·box(d̄·du_max)",
+             "delay_aware_lifted_state_feedback": DELAY_AWARE_APPROACH}
     top = max(int(c.split("=")[1].rstrip("]")) for c in t.columns if c.startswith("status[d="))
     rows = []
     for key, label in names.items():
@@ -285,7 +335,10 @@ def summarise(table: pd.DataFrame) -> pd.DataFrame:
                                                     "polytopic_box_bound_under_switching":
                                                     "only where it exists (same premises as the CQLF)",
                                                     "constant_delay_spectral_test": "constant delays only",
-                                                    "delay_induced": "no (premise broken, see Monte Carlo)"}[key],
+                                                    "delay_induced": "no (premise broken, see Monte Carlo)",
+                                                    "delay_aware_lifted_state_feedback":
+                                                    "linear plant: yes (assumptions monitored, its own "
+                                                    "Monte Carlo); nonlinear plant: not analysed"}[key],
                      "note": r[f"note[{key}]"]})
     return pd.DataFrame(rows)
 
@@ -311,8 +364,10 @@ def monte_carlo_table(table: pd.DataFrame) -> pd.DataFrame:
     for label, part in t.groupby("label", sort=False):
         cs = part["certified_steps"].sum()
         dcs = part["di_certified_steps"].sum()
+        aware = "law" in part and (part["law"] == "delay-aware").any()
+        name = f"delay-aware-cqlf d̄={int(part['d_max'].iloc[0])}" if aware else f"switched-cqlf d̄={D_MC}"
         rows.append({"setting": label, "runs": int(part["runs"].sum()), "steps_per_run": int(part["steps"].iloc[0]),
-                     "set": f"switched-cqlf d̄={D_MC}", "proved": bool(part["proved"].all()),
+                     "set": name, "proved": bool(part["proved"].all()),
                      "certified_steps": int(cs), "exits_certified": int(part["exits_certified"].sum()),
                      "exit_rate_certified": float(part["exits_certified"].sum() / max(cs, 1)),
                      "exits_uncertified": int(part["exits_uncertified"].sum()),
@@ -333,6 +388,8 @@ def check(table: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
     bad = [f"{r.setting}: {r.exits_certified} exits from the proved set on certified steps"
            for r in mc.itertuples() if r.proved and r.exits_certified > 0]
     bad += [f"{r.setting}: only {r.runs} runs (< 1000)" for r in mc.itertuples() if r.runs < 1000]
+    bad += [f"{r.setting}: the delay-aware set is not proved" for r in mc.itertuples()
+            if r.set.startswith("delay-aware") and not r.proved]
     return bad
 
 
