@@ -324,6 +324,8 @@ def summarise(table: pd.DataFrame) -> pd.DataFrame:
     top = max(int(c.split("=")[1].rstrip("]")) for c in t.columns if c.startswith("status[d="))
     rows = []
     for key, label in names.items():
+        if f"margin[{key}]" not in r:   # a table stored before the delay-aware row
+            continue
         v = int(r[f"margin[{key}]"])
         rows.append({"approach": label, "certified_delay_margin": v,
                      "shown": f">= {v} (every d̄ tested)" if v >= top else str(v),
