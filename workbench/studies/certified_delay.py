@@ -54,7 +54,9 @@ from .common import new_figure, ok_rows, save
 
 D_RANGE = tuple(range(0, 7))
 D_MC = 3
-#: d̄ of the delay-aware law's Monte Carlo: its largest certified d̄ over D_RANGE (the margin row).
+#: d̄ of the delay-aware law's Monte Carlo: its largest certified d̄ (the margin row). 4 is proved;
+#: d̄ = 5 was not solved when this was set (its LMI ran > 19 min of CPU), so ``check`` compares it
+#: with the margin the study computes and flags a difference.
 D_MC_AWARE = 4
 LAWS = ("rigid", "delay-aware")
 RUNS_PER_ROW = {False: 100, True: 100}
@@ -392,6 +394,13 @@ def check(table: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
     bad += [f"{r.setting}: only {r.runs} runs (< 1000)" for r in mc.itertuples() if r.runs < 1000]
     bad += [f"{r.setting}: the delay-aware set is not proved" for r in mc.itertuples()
             if r.set.startswith("delay-aware") and not r.proved]
+    t = _margin_rows(table)
+    key = "margin[delay_aware_lifted_state_feedback]"
+    if not t.empty and key in t and not mc.empty and mc["set"].str.startswith("delay-aware").any():
+        top = max(int(c.split("=")[1].rstrip("]")) for c in t.columns if c.startswith("status[d="))
+        got = int(t.iloc[0][key])
+        if got != D_MC_AWARE and not (got >= top and D_MC_AWARE >= top):
+            bad.append(f"the delay-aware Monte Carlo runs at d̄ = {D_MC_AWARE}, its certified margin is {got}")
     return bad
 
 
