@@ -14,6 +14,10 @@ Rows of the sweep:
   each step the admissible age σ_k ≤ σ_{k−1}+1, realised by d_k = σ_k, and the vertex Δv of the
   increment box that maximise ηᵀPη of the successor). Nominal increments Δv are drawn inside
   the bound ('inside') or, to show the monitor at work, from a box 1.5× too large ('exceeding').
+* the delay-aware law (``workbench.certificates.delay_aware``): its margin is the table's last
+  row, and its ``mc`` rows run c_k = v_k − K_η η_k at d̄ = ``D_MC_AWARE`` (random and adversarial
+  delays, |Δv| inside the bound) through the same batched run, counted the same way, against its
+  own proved ellipsoid (the adversary maximises that ellipsoid's ηᵀPη over the law's modes).
 
 Assumptions the certificate rests on, each **monitored on every step**: |Δv_k| ≤ Δv_max
 (``dv_violations``), d_k ≤ d̄ (``delay_violations``), the applied input inside U so the plant
