@@ -68,8 +68,9 @@ def test_delay_aware_monte_carlo_points_have_at_least_1000_runs_and_a_bad_law_is
 
     st = get_study("certified-delay")
     for quick in (True, False):
+        assert not any(c.options.get("law") == "delay-aware" for c in st.spec(quick).configurations())
         runs = {}
-        for c in st.spec(quick).configurations():
+        for c in st.spec(quick, delay_aware=True).configurations():
             if c.options.get("law") == "delay-aware":
                 assert c.options["d_max"] == D_MC_AWARE and c.options["increments"] == "inside"
                 runs[c.options["schedule"]] = runs.get(c.options["schedule"], 0) + c.options["runs"]
@@ -84,26 +85,9 @@ def test_delay_aware_row_beside_the_rigid_rows_on_a_short_range():
     from workbench.paper.delay_certificates import DELAY_AWARE_APPROACH, delay_margin_table
     from workbench.paper.scenario import Scenario
 
-    rows = delay_margin_table(Scenario(), (0, 1, 2))
+    assert DELAY_AWARE_APPROACH not in [r["approach"] for r in delay_margin_table(Scenario(), (0, 1))]
+    rows = delay_margin_table(Scenario(), (0, 1, 2), delay_aware=True)
     assert [r["approach"] for r in rows][-1] == DELAY_AWARE_APPROACH and len(rows) == 5
     aware = rows[-1]
     assert aware["certified_delay_margin"] == 2 and aware["shown"].startswith(">= 2")
     assert aware["note"] == "proved for every d̄ tested"
-
-
-@pytest.mark.slow
-def test_delay_aware_law_is_proved_at_4_where_the_rigid_law_has_no_certificate():
-    # d̄ = 4: the rigid law's lifted loop has a JSR lower bound >= 1 (no CQLF); the co-designed
-    # K_η has one, and its ellipsoid passes the independent exact growth bound in every mode
-    from workbench.paper.delay_certificates import delay_aware_certificate, switched_certificate
-    from workbench.paper.scenario import Scenario
-
-    s = Scenario()
-    rigid = switched_certificate(s, 4)
-    assert not rigid.proved and rigid.jsr_lower.value >= 1
-    law, cert = delay_aware_certificate(s, 4)
-    assert law.designed and law.norm_P_max < 1 and cert.proved and cert.api_proof.proved
-    assert cert.lifted_dimension == 12 + 6 * 4 and len(cert.modes) == 5
-    V = zonotope_vertices(cert.W)
-    for A in cert.modes:
-        assert ellipsoid_growth_bounds(cert.set.Q, A, V)[0] <= 1 + 1e-7

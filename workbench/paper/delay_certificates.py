@@ -100,9 +100,13 @@ PAPER_CLAIM = "d_k in [0, 3] (Ts = 2 s)"
 DELAY_AWARE_APPROACH = "delay-aware lifted-state feedback (co-designed, every delay sequence)"
 
 
-def delay_margin_table(scenario, d_range: Sequence[int] = tuple(range(0, 7))) -> list[dict[str, Any]]:
-    """Largest d̄ with a proved certificate, per approach, for the design's gain (rows of dicts); the
-    last row is the delay-aware law co-designed per d̄ (``delay_aware_certificate``)."""
+def delay_margin_table(scenario, d_range: Sequence[int] = tuple(range(0, 7)), *,
+                       delay_aware: bool = False) -> list[dict[str, Any]]:
+    """Largest d̄ with a proved certificate, per approach, for the design's gain (rows of dicts).
+
+    ``delay_aware=True`` adds a last row, the delay-aware law co-designed per d̄
+    (``delay_aware_certificate``). It is opt-in: on the spacecraft its LMI takes 82 s of CPU at
+    d̄ = 3 and 410 s at d̄ = 4 (proved), and d̄ = 5 was not solved in 19 min."""
     rows = []
     d_range = sorted(int(d) for d in d_range)
 
@@ -161,6 +165,8 @@ def delay_margin_table(scenario, d_range: Sequence[int] = tuple(range(0, 7))) ->
     rows.append({"approach": "delay-induced W = B·box(d̄·du_max)", "certified_delay_margin": di_ok, "shown": fmt(di_ok),
                  "guarantee": "no: rests on |u_k - u_(k-1)| <= du_max, which nothing enforces",
                  "paper_claim": PAPER_CLAIM, "note": di_note or "W scales with d̄, so a set exists for every d̄"})
+    if not delay_aware:
+        return rows
     aware_ok, aware_note = margin(aware)
     rows.append({"approach": DELAY_AWARE_APPROACH, "certified_delay_margin": aware_ok, "shown": fmt(aware_ok),
                  "guarantee": "yes, for |Δv| <= Δv_max, d_k <= d̄, no saturation (law c = v − K_η η, "

@@ -14,10 +14,11 @@ Rows of the sweep:
   each step the admissible age σ_k ≤ σ_{k−1}+1, realised by d_k = σ_k, and the vertex Δv of the
   increment box that maximise ηᵀPη of the successor). Nominal increments Δv are drawn inside
   the bound ('inside') or, to show the monitor at work, from a box 1.5× too large ('exceeding').
-* the delay-aware law (``workbench.certificates.delay_aware``): its margin is the table's last
-  row, and its ``mc`` rows run c_k = v_k − K_η η_k at d̄ = ``D_MC_AWARE`` (random and adversarial
-  delays, |Δv| inside the bound) through the same batched run, counted the same way, against its
-  own proved ellipsoid (the adversary maximises that ellipsoid's ηᵀPη over the law's modes).
+* opt-in (``spec(quick, delay_aware=True)``: its co-design takes minutes per d̄), the delay-aware
+  law (``workbench.certificates.delay_aware``): its margin is the table's last row, and its
+  ``mc`` rows run c_k = v_k − K_η η_k at d̄ = ``D_MC_AWARE`` (random and adversarial delays,
+  |Δv| inside the bound) through the same batched run, counted the same way, against its own
+  proved ellipsoid (the adversary maximises that ellipsoid's ηᵀPη over the law's modes).
 
 Assumptions the certificate rests on, each **monitored on every step**: |Δv_k| ≤ Δv_max
 (``dv_violations``), d_k ≤ d̄ (``delay_violations``), the applied input inside U so the plant
@@ -248,7 +249,8 @@ def _eta(e: np.ndarray, channel: BatchedActuatorChannel, k: int, v: np.ndarray, 
 def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
     kind = options.get("kind")
     if kind == "margin":
-        rows = delay_margin_table(scenario, tuple(options.get("d_range", D_RANGE)))
+        rows = delay_margin_table(scenario, tuple(options.get("d_range", D_RANGE)),
+                                  delay_aware=bool(options.get("delay_aware", False)))
         row: dict[str, Any] = {}
         for r in rows:
             key = r["approach"].split(" (")[0].split(" W")[0].replace(" ", "_").replace("-", "_")
@@ -265,7 +267,8 @@ def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
             row[f"rho_constant[d={d}]"] = constant_delay_spectral(scenario, d)
             if c.set is not None:
                 row[f"position_extent_m[d={d}]"] = float(np.max(c.set.extents()[:3]))
-        aware_margin = next(r["certified_delay_margin"] for r in rows if r["approach"] == DELAY_AWARE_APPROACH)
+        aware_rows = [r["certified_delay_margin"] for r in rows if r["approach"] == DELAY_AWARE_APPROACH]
+        aware_margin = aware_rows[0] if aware_rows else -2  # not asked for: no aware_* columns
         for d in options.get("d_range", D_RANGE):
             if 0 < d <= aware_margin + 1:   # the d̄ the margin computed (cached): up to the first failure
                 law, c = delay_aware_certificate(scenario, d)
@@ -295,20 +298,25 @@ MC_AWARE_NAMES = {
 }
 
 
-def spec(quick: bool) -> SweepSpec:
-    points = [{"label": "certified delay margin per approach", "options": {"kind": "margin",
-                                              "d_range": list(range(0, 5)) if quick else list(D_RANGE)},
-               "scenario": {}}]
+def spec(quick: bool, delay_aware: bool = False) -> SweepSpec:
+    """The sweep: the margin table and the Monte Carlo settings. ``delay_aware=True`` adds the
+    delay-aware law's margin row and its two Monte Carlo settings at d̄ = ``D_MC_AWARE``: opt-in,
+    since its co-design takes minutes per d̄ on the spacecraft (``delay_margin_table``)."""
+    margin = {"kind": "margin", "d_range": list(range(0, 5)) if quick else list(D_RANGE)}
+    if delay_aware:
+        margin["delay_aware"] = True
+    points = [{"label": "certified delay margin per approach", "options": margin, "scenario": {}}]
     for sched in ("random", "adversarial"):
         for inc in ("inside", "exceeding"):
             points.append({"label": MC_SETTING_NAMES[(sched, inc)], "scenario": {},
                            "options": {"kind": "mc", "schedule": sched, "increments": inc,
                                        "runs": RUNS_PER_ROW[quick], "steps": STEPS[quick], "d_max": D_MC}})
-    for sched in ("random", "adversarial"):
+    for sched in ("random", "adversarial") if delay_aware else ():
         points.append({"label": MC_AWARE_NAMES[sched], "scenario": {},
                        "options": {"kind": "mc", "law": "delay-aware", "schedule": sched, "increments": "inside",
                                    "runs": RUNS_PER_ROW[quick], "steps": STEPS[quick], "d_max": D_MC_AWARE}})
-    return SweepSpec(name="certified-delay-quick" if quick else "certified-delay", job=f"{__name__}:job",
+    name = "certified-delay" + ("-aware" if delay_aware else "") + ("-quick" if quick else "")
+    return SweepSpec(name=name, job=f"{__name__}:job",
                      seeds=tuple(range(SEEDS[quick])), points=tuple(points))
 
 
