@@ -36,7 +36,6 @@ a superset of the channel's admissible ages, so the proof covers every delay seq
 from __future__ import annotations
 
 import time
-import warnings
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
@@ -46,9 +45,8 @@ import numpy as np
 from ..delay.lifted import lifted_error_modes, lifted_open_loop
 from ..sets import Zonotope
 from ..synthesis.lqr import dlqr
-from .switched import SwitchedCertificate, _scaling, switched_rpi_ellipsoid
+from .switched import SOLVER, SwitchedCertificate, _scaling, solve_clarabel, switched_rpi_ellipsoid
 
-SOLVER = "CLARABEL"
 #: Decay rates λ tried for the co-design LMI, smallest (fastest decay) first.
 LAMBDA_GRID = (0.95, 0.99, 0.999)
 
@@ -103,15 +101,6 @@ def delay_aware_modes(A: np.ndarray, B: np.ndarray, K_eta: np.ndarray, d_max: in
     return [Ah - Bh @ K_eta for Ah, Bh in zip(As, Bs)], F
 
 
-def _solve(prob) -> None:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        try:
-            prob.solve(solver=SOLVER, direct_solve_method="faer", max_threads=1)
-        except (cp.SolverError, ValueError, TypeError, AttributeError):
-            prob.solve(solver=SOLVER)
-
-
 def codesign_delay_aware(A: np.ndarray, B: np.ndarray, d_max: int, dv_max: Sequence[float] | np.ndarray, *,
                          K_ref: np.ndarray | None = None, lambdas: Sequence[float] = LAMBDA_GRID) -> DelayAwareLaw:
     """K_η and a common P with A_σᵀPA_σ ⪯ λP ∀σ, by the LMI of the module docstring.
@@ -150,7 +139,7 @@ def codesign_delay_aware(A: np.ndarray, B: np.ndarray, d_max: int, dv_max: Seque
             cons.append(cp.bmat([[lam * Q, M.T], [M, Q]]) >> 0)
         prob = cp.Problem(cp.Minimize(cp.trace(Q)), cons)
         try:
-            _solve(prob)
+            solve_clarabel(prob)
             status = str(prob.status)
         except cp.SolverError as exc:
             status = f"solver_error: {exc}"

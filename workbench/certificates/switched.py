@@ -186,7 +186,7 @@ def _scaling(modes: Sequence[np.ndarray], G: np.ndarray, iters: int = 3000) -> n
     return np.where(sig > 0, sig, pos.min() if pos.size else 1.0)
 
 
-def _solve_clarabel(prob) -> None:
+def solve_clarabel(prob) -> None:
     """Solve with Clarabel's supernodal LDL (faer, one thread) where the build has it, else with
     its default: the KKT systems of the CQLF LMI have dense N(N + 1)/2-square cone blocks (465
     for N = 30), on which the default scalar QDLDL is about 2× slower (measured,
@@ -219,7 +219,7 @@ def _cqlf_dual(modes_s: Sequence[np.ndarray], lam: float) -> tuple[str, np.ndarr
     off, diag = cp.upper_tri(expr) == 0, cp.diag(expr) == 1
     prob = cp.Problem(cp.Maximize(cp.trace(Z0)), [off, diag])
     try:
-        _solve_clarabel(prob)
+        solve_clarabel(prob)
     except cp.SolverError as exc:
         return f"solver_error: {exc}", None
     if prob.status not in ("optimal", "optimal_inaccurate") or diag.dual_value is None:
@@ -247,7 +247,7 @@ def _cqlf(modes_s: Sequence[np.ndarray], lam: float) -> tuple[str, np.ndarray | 
         cons.append(0.5 * (Lm + Lm.T) >> 0)
     prob = cp.Problem(cp.Minimize(cp.trace(P)), cons)
     try:
-        _solve_clarabel(prob)
+        solve_clarabel(prob)
     except cp.SolverError as exc:
         return f"dual: {st}; primal: solver_error: {exc}", None
     if prob.status not in ("optimal", "optimal_inaccurate") or P.value is None:
@@ -453,5 +453,5 @@ def switched_box_bound(modes: Sequence[np.ndarray], W) -> SwitchedBox:
                        "; ".join(p.reason for p in proofs if not p.proved))
 
 
-__all__ = ["api_mode_checks", "exact_mode_checks", "jsr_lower_bound", "JSRBound", "MODE_METHOD",
+__all__ = ["api_mode_checks", "solve_clarabel", "exact_mode_checks", "jsr_lower_bound", "JSRBound", "MODE_METHOD",
            "switched_rpi_ellipsoid", "SwitchedCertificate", "zonotope_vertices"]
