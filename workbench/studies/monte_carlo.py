@@ -74,9 +74,15 @@ DISTRIBUTION_METRICS = TABLE3 + ("rms_attitude", "max_attitude", "peak_force", "
                                  "failed_solves", "du_exceed")
 
 
+def initial_state(scenario: Scenario, seed: int) -> np.ndarray:
+    """x₀ + δ of run ``seed``: δ = U[−1, 1]·``X0_SPREAD`` from its own stream ``default_rng([seed, 20])``
+    (the per-run job and the batched rows draw the same state)."""
+    rng = np.random.default_rng([int(seed), 20])
+    return np.array(scenario.x0, float) + rng.uniform(-1.0, 1.0, len(X0_SPREAD)) * np.array(X0_SPREAD)
+
+
 def job(scenario: Scenario, options: Mapping[str, Any]) -> dict[str, Any]:
-    rng = np.random.default_rng([scenario.seed, 20])
-    x0 = np.array(scenario.x0) + rng.uniform(-1.0, 1.0, len(X0_SPREAD)) * np.array(X0_SPREAD)
+    x0 = initial_state(scenario, scenario.seed)
     W = disturbance(scenario).set
     choice = tube_choice(scenario)
     tube_name = choice.certificate if choice.design is not None else "none"

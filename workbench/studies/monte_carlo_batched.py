@@ -43,7 +43,7 @@ from ..simulation.batched import TubeBatchResult, run_tube_batch
 from ..spacecraft.plant import Plant
 from ..spacecraft.state import ATT, POS
 from .certs import disturbance, tube_choice
-from .monte_carlo import X0_SPREAD
+from .monte_carlo import initial_state
 
 #: Runs per batch: large enough that a step's numpy calls are shared by many runs (3.6 ms of
 #: CPU a 150-step run at 2000, 4.3 at 1000, 5.1 at 500, without containment), small enough that
@@ -59,10 +59,8 @@ WITNESS_STEPS, CAP = 80, 0.75
 
 
 def initial_states(scenario: Scenario, seeds: Sequence[int]) -> np.ndarray:
-    """x_0 + δ per seed, δ = U[−1, 1]·``X0_SPREAD`` from ``default_rng([seed, 20])`` (the job's)."""
-    x0, s = np.array(scenario.x0, float), np.array(X0_SPREAD)
-    return np.array([x0 + np.random.default_rng([int(q), 20]).uniform(-1.0, 1.0, len(s)) * s
-                     for q in seeds])
+    """``monte_carlo.initial_state`` of every seed, (len(seeds), n): the per-run job's x_0 + δ."""
+    return np.array([initial_state(scenario, q) for q in seeds])
 
 
 def _membership(E: Any, tol: float = 1e-9) -> Callable[[np.ndarray], np.ndarray] | None:
